@@ -1,0 +1,50 @@
+cmake_minimum_required(VERSION 3.25)
+project(jwm LANGUAGES C CXX)
+
+# jwm: CPU-only JEPA world models (training over MPI, CEM planning).
+# Libraries, one per top-level folder, dependencies point one way:
+#   jwm_model <- jwm_comm <- jwm_data <- jwm_eval, jwm_trainer <- jwm_bench <- jwm (tools/)
+
+option(JWM_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(JWM_NATIVE "Compile for this machine's ISA (-march=native)" ON)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "" FORCE)
+endif()
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+if(JWM_NATIVE)
+  add_compile_options(-march=native)
+endif()
+
+find_package(MPI REQUIRED COMPONENTS C)
+find_package(dnnl REQUIRED)
+find_package(Eigen3 REQUIRED NO_MODULE)
+find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc videoio imgcodecs)
+find_package(fmt REQUIRED)
+find_package(yaml-cpp REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(Threads REQUIRED)
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+
+include_directories(${CMAKE_SOURCE_DIR})
+
+add_subdirectory(model)
+add_subdirectory(comm)
+add_subdirectory(data)
+add_subdirectory(eval)
+add_subdirectory(trainer)
+add_subdirectory(bench)
+add_subdirectory(tools)
+
+if(JWM_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+  add_subdirectory(tests)
+endif()

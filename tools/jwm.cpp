@@ -1,0 +1,24 @@
+// jwm.cpp — the `jwm` command: one executable, one subcommand per capability.
+// Each library registers its own subcommands (<lib>/cli.h); main() maps errors to a one-line message
+// and a non-zero exit code.
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <exception>
+
+#include "tools/cli.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"jwm: JEPA world models on CPU clusters (train over MPI, plan with CEM)"};
+  app.require_subcommand(1);
+  app.set_help_all_flag("--help-all", "Show help for every subcommand");
+  jwm::cli_register_all(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "jwm: error: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}
