@@ -7,11 +7,13 @@ PKGS=(
   build-essential cmake ninja-build pkg-config git
   openmpi-bin libopenmpi-dev
   libdnnl-dev libeigen3-dev
+  ocl-icd-opencl-dev opencl-c-headers
   libhdf5-dev hdf5-tools
   libopencv-dev
   libfmt-dev libgtest-dev libgmock-dev
   libyaml-cpp-dev nlohmann-json3-dev libcli11-dev
   libmujoco-dev libchipmunk-dev libosmesa6-dev
+  libqhull-dev
   python3 python3-numpy python3-torch python3-h5py
   libopenblas0-pthread
   ffmpeg
