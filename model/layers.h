@@ -45,16 +45,33 @@ void silu_backward(T* dinp, const T* dout, const T* inp, int64_t n);
 // Frame-causal multi-head attention on pre-split heads.
 //   q, k, v: (B, H, L, Dh) with L = T·S (S tokens per frame).
 //   out:     (B, L, H·Dh)   (heads merged, ready for the output projection)
-//   prob:    training cache of the softmax probabilities, frame-block packed: for frame t the block
-//            (B, H, S, (t+1)·S); null for inference. Blocks above the diagonal are never computed.
-//   causal=false gives full bidirectional attention (then prob holds (B, H, L, L)).
+//   prob:    training (keep=true): the softmax probabilities, frame-block packed — per batch b and frame t
+//            a block (H, S, (t+1)·S); attention_prob_size() floats. Blocks above the diagonal are never
+//            computed. Inference (keep=false): a scratch of attention_scratch_size() floats, reused.
+//   causal=false gives full bidirectional attention over all L tokens.
 template <class T>
 void attention_forward(MatmulCtx& mm, T* out, T* prob, const T* q, const T* k, const T* v, int64_t B, int64_t H,
-                       int64_t T_, int64_t S, int64_t Dh, bool causal);
+                       int64_t T_, int64_t S, int64_t Dh, bool causal, bool keep);
+// dq, dk, dv (B, H, L, Dh) += ...; scratch: attention_scratch_size() floats.
 template <class T>
-void attention_backward(MatmulCtx& mm, T* dq, T* dk, T* dv, const T* dout, const T* prob, const T* q, const T* k,
-                        const T* v, int64_t B, int64_t H, int64_t T_, int64_t S, int64_t Dh, bool causal);
-// Elements of the prob cache for these dims.
+void attention_backward(MatmulCtx& mm, T* dq, T* dk, T* dv, T* scratch, const T* dout, const T* prob, const T* q,
+                        const T* k, const T* v, int64_t B, int64_t H, int64_t T_, int64_t S, int64_t Dh, bool causal);
 int64_t attention_prob_size(int64_t B, int64_t H, int64_t T_, int64_t S, bool causal);
+int64_t attention_scratch_size(int64_t H, int64_t T_, int64_t S);
+
+// RoPE as the reference's rotate_queries_or_keys, in place on x (B, H, L, Dh), L = T·(C + GH·GW):
+// per head, channels [0,d) rotate by the frame index, [d,2d) by the row, [2d,3d) by the column·GH/GW,
+// d = 2·((Dh/3)/2); the C conditioning tokens of each frame rotate [0,d) by the frame index only.
+// rope_backward applies the transpose (the rotation is not orthogonal: see docs/predictor.md §6).
+template <class T>
+void rope_forward(T* x, int64_t B, int64_t H, int64_t T_, int64_t C, int64_t GH, int64_t GW, int64_t Dh);
+template <class T>
+void rope_backward(T* dx, int64_t B, int64_t H, int64_t T_, int64_t C, int64_t GH, int64_t GW, int64_t Dh);
+
+// qkv (B, L, 3, H, Dh) → q, k, v (B, H, L, Dh), and the accumulating reverse.
+template <class T>
+void qkv_split_forward(T* q, T* k, T* v, const T* qkv, int64_t B, int64_t L, int64_t H, int64_t Dh);
+template <class T>
+void qkv_split_backward(T* dqkv, const T* dq, const T* dk, const T* dv, int64_t B, int64_t L, int64_t H, int64_t Dh);
 
 }  // namespace jwm

@@ -24,12 +24,17 @@ struct VitBlockWeights {
   const float* ls2;                // (D) or null
 };
 
-// Floats of scratch one vit_block_infer call needs for these dims.
-int64_t vit_block_scratch_floats(int64_t B, int64_t L, int64_t D, int64_t H, int64_t F);
+// RoPE token grid of a frame (predictor blocks): C conditioning tokens then GH×GW patches. Null = no RoPE.
+struct RopeGrid {
+  int64_t C, GH, GW;
+};
+
+// Floats of scratch one vit_block_infer call needs for these dims (T_ frames of S tokens, L = T_·S).
+int64_t vit_block_scratch_floats(int64_t B, int64_t T_, int64_t S, int64_t D, int64_t H, int64_t F, bool causal);
 
 // In place on x (B, L, D). T_ frames of S tokens each (L = T_·S); causal selects frame-causal attention,
 // otherwise full attention over all L tokens (encoders: T_ = 1, S = L). scratch: vit_block_scratch_floats.
-void vit_block_infer(MatmulCtx& mm, float* x, float* scratch, const VitBlockWeights& w, int64_t B, int64_t L, int64_t D,
-                     int64_t H, int64_t F, double eps, bool causal, int64_t T_, int64_t S);
+void vit_block_infer(MatmulCtx& mm, float* x, float* scratch, const VitBlockWeights& w, int64_t B, int64_t T_,
+                     int64_t S, int64_t D, int64_t H, int64_t F, double eps, bool causal, const RopeGrid* rope);
 
 }  // namespace jwm

@@ -1,0 +1,411 @@
+// layers.cpp — the layer functions of model/layers.h, for float (oneDNN matmuls) and double (reference).
+// Elementwise loops are OpenMP-parallel and written so GCC vectorizes them (expf via libmvec).
+#include "model/layers.h"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include "model/check.h"
+#include "model/matmul.h"
+
+namespace jwm {
+
+// ---------------------------------------------------------------------------------------------------
+// linear
+
+template <class T>
+void linear_forward(MatmulCtx& mm, T* out, const T* inp, const T* w, const T* b, int64_t M, int64_t I, int64_t O) {
+  // out (M, O) = inp (M, I) · wᵀ: B[k=i, n=o] = w[o, i] → strides sBk = 1, sBn = I
+  matmul_strided(mm, out, 0, O, inp, 0, I, 1, w, 0, 1, I, b, 1, M, O, I, T(1), false);
+}
+
+template <class T>
+void linear_backward(MatmulCtx& mm, T* dinp, T* dw, T* db, const T* dout, const T* inp, const T* w, int64_t M,
+                     int64_t I, int64_t O) {
+  // dinp (M, I) += dout (M, O) · w (O, I)
+  if (dinp) matmul_strided(mm, dinp, 0, I, dout, 0, O, 1, w, 0, I, 1, nullptr, 1, M, I, O, T(1), true);
+  // dw (O, I) += doutᵀ (O, M) · inp (M, I): A[m=o, k=m'] = dout[m', o] → sAm = 1, sAk = O
+  if (dw) matmul_strided(mm, dw, 0, I, dout, 0, 1, O, inp, 0, I, 1, nullptr, 1, O, I, M, T(1), true);
+  if (db) {
+    // column sums; rows split over threads into per-thread partials so the sum order is fixed
+    const int nt = omp_get_max_threads();
+    std::vector<double> part(std::size_t(nt) * std::size_t(O), 0.0);
+#pragma omp parallel num_threads(nt)
+    {
+      const int t = omp_get_thread_num();
+      double* p = part.data() + std::size_t(t) * std::size_t(O);
+      const int64_t m0 = M * t / nt, m1 = M * (t + 1) / nt;
+      for (int64_t m = m0; m < m1; ++m) {
+        const T* r = dout + m * O;
+        for (int64_t o = 0; o < O; ++o) p[o] += double(r[o]);
+      }
+    }
+    for (int64_t o = 0; o < O; ++o) {
+      double s = 0;
+      for (int t = 0; t < nt; ++t) s += part[std::size_t(t) * std::size_t(O) + std::size_t(o)];
+      db[o] += T(s);
+    }
+  }
+}
+
+// ---------------------------------------------------------------------------------------------------
+// layernorm — reference: https://pytorch.org/docs/stable/generated/torch.nn.LayerNorm.html (biased variance)
+
+template <class T>
+void layernorm_forward(T* out, T* mean, T* rstd, const T* inp, const T* w, const T* b, int64_t M, int64_t C,
+                       double eps) {
+#pragma omp parallel for schedule(static)
+  for (int64_t m = 0; m < M; ++m) {
+    const T* x = inp + m * C;
+    double s = 0;
+    for (int64_t c = 0; c < C; ++c) s += double(x[c]);
+    const double mu = s / double(C);
+    double v = 0;
+    for (int64_t c = 0; c < C; ++c) {
+      const double d = double(x[c]) - mu;
+      v += d * d;
+    }
+    const double rs = 1.0 / std::sqrt(v / double(C) + eps);
+    T* y = out + m * C;
+    const T mu_t = T(mu), rs_t = T(rs);
+    for (int64_t c = 0; c < C; ++c) {
+      T n = (x[c] - mu_t) * rs_t;
+      y[c] = w ? n * w[c] + (b ? b[c] : T(0)) : n;
+    }
+    if (mean) mean[m] = mu_t;
+    if (rstd) rstd[m] = rs_t;
+  }
+}
+
+template <class T>
+void layernorm_backward(T* dinp, T* dw, T* db, const T* dout, const T* inp, const T* w, const T* mean, const T* rstd,
+                        int64_t M, int64_t C) {
+  // dx = rstd · (g − mean(g) − n·mean(g·n)), g = dy ⊙ w, n = normalized input
+  const int nt = omp_get_max_threads();
+  std::vector<double> pw((dw ? std::size_t(nt) * std::size_t(C) : 0), 0.0), pb((db ? std::size_t(nt) * std::size_t(C) : 0), 0.0);
+#pragma omp parallel num_threads(nt)
+  {
+    const int t = omp_get_thread_num();
+    const int64_t m0 = M * t / nt, m1 = M * (t + 1) / nt;
+    double* pwt = dw ? pw.data() + std::size_t(t) * std::size_t(C) : nullptr;
+    double* pbt = db ? pb.data() + std::size_t(t) * std::size_t(C) : nullptr;
+    for (int64_t m = m0; m < m1; ++m) {
+      const T* x = inp + m * C;
+      const T* dy = dout + m * C;
+      const T mu = mean[m], rs = rstd[m];
+      double sg = 0, sgn = 0;
+      for (int64_t c = 0; c < C; ++c) {
+        const T n = (x[c] - mu) * rs;
+        const T g = w ? dy[c] * w[c] : dy[c];
+        sg += double(g);
+        sgn += double(g) * double(n);
+        if (pwt) pwt[c] += double(dy[c]) * double(n);
+        if (pbt) pbt[c] += double(dy[c]);
+      }
+      if (dinp) {
+        const T mg = T(sg / double(C)), mgn = T(sgn / double(C));
+        T* dx = dinp + m * C;
+        for (int64_t c = 0; c < C; ++c) {
+          const T n = (x[c] - mu) * rs;
+          const T g = w ? dy[c] * w[c] : dy[c];
+          dx[c] += rs * (g - mg - n * mgn);
+        }
+      }
+    }
+  }
+  for (int64_t c = 0; c < C; ++c) {
+    double sw = 0, sb = 0;
+    for (int t = 0; t < nt; ++t) {
+      if (dw) sw += pw[std::size_t(t) * std::size_t(C) + std::size_t(c)];
+      if (db) sb += pb[std::size_t(t) * std::size_t(C) + std::size_t(c)];
+    }
+    if (dw) dw[c] += T(sw);
+    if (db) db[c] += T(sb);
+  }
+}
+
+// ---------------------------------------------------------------------------------------------------
+// GELU (erf) and SiLU
+
+// erf for float: Abramowitz & Stegun 7.1.26 (|error| < 1.5e-7, below fp32 resolution of 1 + erf), written
+// branch-free so the loop vectorizes; double uses std::erf (the finite-difference oracle).
+static inline float erf_fast(float x) {
+  const float ax = std::fabs(x);
+  const float t = 1.0f / (1.0f + 0.3275911f * ax);
+  const float poly =
+      t * (0.254829592f + t * (-0.284496736f + t * (1.421413741f + t * (-1.453152027f + t * 1.061405429f))));
+  const float r = 1.0f - poly * std::exp(-ax * ax);
+  return std::copysign(r, x);
+}
+static inline double erf_any(double x) { return std::erf(x); }
+static inline float erf_any(float x) { return erf_fast(x); }
+
+template <class T>
+void gelu_forward(T* out, const T* inp, int64_t n) {
+  const T r2 = T(0.70710678118654752440);
+#pragma omp parallel for simd schedule(static)
+  for (int64_t i = 0; i < n; ++i) {
+    const T x = inp[i];
+    out[i] = T(0.5) * x * (T(1) + erf_any(x * r2));
+  }
+}
+
+template <class T>
+void gelu_backward(T* dinp, const T* dout, const T* inp, int64_t n) {
+  const T r2 = T(0.70710678118654752440), c = T(0.39894228040143267794);  // 1/√2, 1/√(2π)
+#pragma omp parallel for simd schedule(static)
+  for (int64_t i = 0; i < n; ++i) {
+    const T x = inp[i];
+    const T cdf = T(0.5) * (T(1) + erf_any(x * r2));
+    const T pdf = c * std::exp(T(-0.5) * x * x);
+    dinp[i] += dout[i] * (cdf + x * pdf);
+  }
+}
+
+template <class T>
+void silu_forward(T* out, const T* inp, int64_t n) {
+#pragma omp parallel for simd schedule(static)
+  for (int64_t i = 0; i < n; ++i) out[i] = inp[i] / (T(1) + std::exp(-inp[i]));
+}
+
+template <class T>
+void silu_backward(T* dinp, const T* dout, const T* inp, int64_t n) {
+#pragma omp parallel for simd schedule(static)
+  for (int64_t i = 0; i < n; ++i) {
+    const T s = T(1) / (T(1) + std::exp(-inp[i]));
+    dinp[i] += dout[i] * s * (T(1) + inp[i] * (T(1) - s));
+  }
+}
+
+// ---------------------------------------------------------------------------------------------------
+// attention
+
+int64_t attention_prob_size(int64_t B, int64_t H, int64_t T_, int64_t S, bool causal) {
+  if (!causal) return B * H * (T_ * S) * (T_ * S);
+  return B * H * S * S * (T_ * (T_ + 1) / 2);
+}
+int64_t attention_scratch_size(int64_t H, int64_t T_, int64_t S) { return H * S * T_ * S; }
+
+// Row-wise softmax of a (R, Cn) block in place.
+template <class T>
+static void softmax_rows(T* p, int64_t R, int64_t Cn) {
+#pragma omp parallel for schedule(static)
+  for (int64_t r = 0; r < R; ++r) {
+    T* x = p + r * Cn;
+    T mx = x[0];
+    for (int64_t c = 1; c < Cn; ++c) mx = std::max(mx, x[c]);
+    T s = 0;
+#pragma omp simd reduction(+ : s)
+    for (int64_t c = 0; c < Cn; ++c) {
+      x[c] = std::exp(x[c] - mx);
+      s += x[c];
+    }
+    const T inv = T(1) / s;
+#pragma omp simd
+    for (int64_t c = 0; c < Cn; ++c) x[c] *= inv;
+  }
+}
+
+template <class T>
+void attention_forward(MatmulCtx& mm, T* out, T* prob, const T* q, const T* k, const T* v, int64_t B, int64_t H,
+                       int64_t T_, int64_t S, int64_t Dh, bool causal, bool keep) {
+  if (!causal) {
+    S = T_ * S;
+    T_ = 1;
+  }
+  const int64_t L = T_ * S, D = H * Dh;
+  const T scale = T(1.0 / std::sqrt(double(Dh)));
+  const int64_t per_b = H * S * S * (T_ * (T_ + 1) / 2);
+  for (int64_t b = 0; b < B; ++b) {
+    const T* qb = q + b * H * L * Dh;
+    const T* kb = k + b * H * L * Dh;
+    const T* vb = v + b * H * L * Dh;
+    for (int64_t t = 0; t < T_; ++t) {
+      const int64_t nk = (t + 1) * S;  // keys visible to frame t: frames 0..t
+      T* p = keep ? prob + b * per_b + H * S * S * (t * (t + 1) / 2) : prob;
+      // scores (H, S, nk) = scale · q_t (H, S, Dh) · kᵀ (H, Dh, nk)
+      matmul_strided(mm, p, S * nk, nk, qb + t * S * Dh, L * Dh, Dh, 1, kb, L * Dh, 1, Dh, nullptr, H, S, nk, Dh, scale,
+                     false);
+      softmax_rows(p, H * S, nk);
+      // out rows of frame t, head h at column h·Dh: (H, S, Dh) with batch stride Dh and row stride D
+      matmul_strided(mm, out + b * L * D + t * S * D, Dh, D, p, S * nk, nk, 1, vb, L * Dh, Dh, 1, nullptr, H, S, Dh,
+                     nk, T(1), false);
+    }
+  }
+}
+
+template <class T>
+void attention_backward(MatmulCtx& mm, T* dq, T* dk, T* dv, T* scratch, const T* dout, const T* prob, const T* q,
+                        const T* k, const T* v, int64_t B, int64_t H, int64_t T_, int64_t S, int64_t Dh, bool causal) {
+  if (!causal) {
+    S = T_ * S;
+    T_ = 1;
+  }
+  const int64_t L = T_ * S, D = H * Dh;
+  const T scale = T(1.0 / std::sqrt(double(Dh)));
+  const int64_t per_b = H * S * S * (T_ * (T_ + 1) / 2);
+  for (int64_t b = 0; b < B; ++b) {
+    const int64_t hb = b * H * L * Dh;
+    for (int64_t t = 0; t < T_; ++t) {
+      const int64_t nk = (t + 1) * S;
+      const T* p = prob + b * per_b + H * S * S * (t * (t + 1) / 2);  // (H, S, nk)
+      const T* dO = dout + b * L * D + t * S * D;                      // (H, S, Dh) strides (Dh, D, 1)
+      T* dp = scratch;                                                 // (H, S, nk)
+      // dP = dO · vᵀ
+      matmul_strided(mm, dp, S * nk, nk, dO, Dh, D, 1, v + hb, L * Dh, 1, Dh, nullptr, H, S, nk, Dh, T(1), false);
+      // dv (H, nk, Dh) += Pᵀ · dO
+      matmul_strided(mm, dv + hb, L * Dh, Dh, p, S * nk, 1, nk, dO, Dh, D, 1, nullptr, H, nk, Dh, S, T(1), true);
+      // dS = P ⊙ (dP − Σ_j dP·P), in place in dp
+#pragma omp parallel for schedule(static)
+      for (int64_t r = 0; r < H * S; ++r) {
+        T* g = dp + r * nk;
+        const T* pr = p + r * nk;
+        T s = 0;
+#pragma omp simd reduction(+ : s)
+        for (int64_t c = 0; c < nk; ++c) s += g[c] * pr[c];
+#pragma omp simd
+        for (int64_t c = 0; c < nk; ++c) g[c] = pr[c] * (g[c] - s);
+      }
+      // dq_t (H, S, Dh) += scale · dS · k
+      matmul_strided(mm, dq + hb + t * S * Dh, L * Dh, Dh, dp, S * nk, nk, 1, k + hb, L * Dh, Dh, 1, nullptr, H, S, Dh,
+                     nk, scale, true);
+      // dk (H, nk, Dh) += scale · dSᵀ · q_t
+      matmul_strided(mm, dk + hb, L * Dh, Dh, dp, S * nk, 1, nk, q + hb + t * S * Dh, L * Dh, Dh, 1, nullptr, H, nk, Dh,
+                     S, scale, true);
+    }
+  }
+}
+
+// ---------------------------------------------------------------------------------------------------
+// RoPE
+
+// Fills cs (L, 3, d) cos and sn (L, 3, d) sin for every token's three slices; unused slices (cond tokens'
+// row/col) get cos 1, sin 0 so one loop handles every token.
+template <class T>
+static void rope_tables(std::vector<T>& cs, std::vector<T>& sn, int64_t T_, int64_t C, int64_t GH, int64_t GW,
+                        int64_t d) {
+  const int64_t S = C + GH * GW, L = T_ * S, h = d / 2;
+  cs.assign(std::size_t(L * 3 * d), T(1));
+  sn.assign(std::size_t(L * 3 * d), T(0));
+  const double col_scale = double(GH) / double(GW);
+  for (int64_t l = 0; l < L; ++l) {
+    const int64_t t = l / S, j = l % S;
+    double pos[3] = {double(t), 0, 0};
+    int nslices = 1;
+    if (j >= C) {
+      const int64_t n = j - C;
+      pos[1] = double(n / GW);
+      pos[2] = double(n % GW) * col_scale;
+      nslices = 3;
+    }
+    for (int s = 0; s < nslices; ++s)
+      for (int64_t kk = 0; kk < d; ++kk) {
+        const int64_t i = kk % h;
+        const double omega = std::pow(10000.0, -double(i) / double(h));
+        cs[std::size_t((l * 3 + s) * d + kk)] = T(std::cos(pos[s] * omega));
+        sn[std::size_t((l * 3 + s) * d + kk)] = T(std::sin(pos[s] * omega));
+      }
+  }
+}
+
+template <class T>
+static void rope_apply(T* x, int64_t B, int64_t H, int64_t T_, int64_t C, int64_t GH, int64_t GW, int64_t Dh,
+                       bool transpose) {
+  const int64_t d = 2 * ((Dh / 3) / 2);
+  if (d == 0) return;
+  const int64_t L = T_ * (C + GH * GW);
+  thread_local std::vector<T> cs, sn;
+  rope_tables(cs, sn, T_, C, GH, GW, d);
+#pragma omp parallel for collapse(2) schedule(static)
+  for (int64_t bh = 0; bh < B * H; ++bh)
+    for (int64_t l = 0; l < L; ++l) {
+      T* r = x + (bh * L + l) * Dh;
+      for (int s = 0; s < 3; ++s) {
+        T* u = r + s * d;
+        const T* c = cs.data() + (l * 3 + s) * d;
+        const T* sv = sn.data() + (l * 3 + s) * d;
+        for (int64_t j = 0; j < d; j += 2) {
+          const T a = u[j], bb = u[j + 1];
+          if (!transpose) {
+            // out_k = x_k·C_k + y_k·S_k with y = (−x_{2j+1}, x_{2j})
+            u[j] = a * c[j] - bb * sv[j];
+            u[j + 1] = bb * c[j + 1] + a * sv[j + 1];
+          } else {
+            u[j] = a * c[j] + bb * sv[j + 1];
+            u[j + 1] = bb * c[j + 1] - a * sv[j];
+          }
+        }
+      }
+    }
+}
+
+template <class T>
+void rope_forward(T* x, int64_t B, int64_t H, int64_t T_, int64_t C, int64_t GH, int64_t GW, int64_t Dh) {
+  rope_apply(x, B, H, T_, C, GH, GW, Dh, false);
+}
+template <class T>
+void rope_backward(T* dx, int64_t B, int64_t H, int64_t T_, int64_t C, int64_t GH, int64_t GW, int64_t Dh) {
+  rope_apply(dx, B, H, T_, C, GH, GW, Dh, true);
+}
+
+template <class T>
+void qkv_split_forward(T* q, T* k, T* v, const T* qkv, int64_t B, int64_t L, int64_t H, int64_t Dh) {
+  const int64_t D = H * Dh;
+#pragma omp parallel for collapse(3) schedule(static)
+  for (int64_t b = 0; b < B; ++b)
+    for (int64_t h = 0; h < H; ++h)
+      for (int64_t l = 0; l < L; ++l) {
+        const T* src = qkv + (b * L + l) * 3 * D + h * Dh;
+        const int64_t o = ((b * H + h) * L + l) * Dh;
+        for (int64_t j = 0; j < Dh; ++j) {
+          q[o + j] = src[j];
+          k[o + j] = src[D + j];
+          v[o + j] = src[2 * D + j];
+        }
+      }
+}
+
+template <class T>
+void qkv_split_backward(T* dqkv, const T* dq, const T* dk, const T* dv, int64_t B, int64_t L, int64_t H, int64_t Dh) {
+  const int64_t D = H * Dh;
+#pragma omp parallel for collapse(2) schedule(static)
+  for (int64_t b = 0; b < B; ++b)
+    for (int64_t l = 0; l < L; ++l)
+      for (int64_t h = 0; h < H; ++h) {
+        T* dst = dqkv + (b * L + l) * 3 * D + h * Dh;
+        const int64_t o = ((b * H + h) * L + l) * Dh;
+        for (int64_t j = 0; j < Dh; ++j) {
+          dst[j] += dq[o + j];
+          dst[D + j] += dk[o + j];
+          dst[2 * D + j] += dv[o + j];
+        }
+      }
+}
+
+// ---------------------------------------------------------------------------------------------------
+
+#define JWM_LAYERS_INSTANTIATE(T)                                                                                    \
+  template void linear_forward<T>(MatmulCtx&, T*, const T*, const T*, const T*, int64_t, int64_t, int64_t);          \
+  template void linear_backward<T>(MatmulCtx&, T*, T*, T*, const T*, const T*, const T*, int64_t, int64_t, int64_t);  \
+  template void layernorm_forward<T>(T*, T*, T*, const T*, const T*, const T*, int64_t, int64_t, double);            \
+  template void layernorm_backward<T>(T*, T*, T*, const T*, const T*, const T*, const T*, const T*, int64_t, int64_t); \
+  template void gelu_forward<T>(T*, const T*, int64_t);                                                              \
+  template void gelu_backward<T>(T*, const T*, const T*, int64_t);                                                   \
+  template void silu_forward<T>(T*, const T*, int64_t);                                                              \
+  template void silu_backward<T>(T*, const T*, const T*, int64_t);                                                   \
+  template void attention_forward<T>(MatmulCtx&, T*, T*, const T*, const T*, const T*, int64_t, int64_t, int64_t,    \
+                                     int64_t, int64_t, bool, bool);                                                  \
+  template void attention_backward<T>(MatmulCtx&, T*, T*, T*, T*, const T*, const T*, const T*, const T*, const T*,  \
+                                      int64_t, int64_t, int64_t, int64_t, int64_t, bool);                            \
+  template void rope_forward<T>(T*, int64_t, int64_t, int64_t, int64_t, int64_t, int64_t, int64_t);                  \
+  template void rope_backward<T>(T*, int64_t, int64_t, int64_t, int64_t, int64_t, int64_t, int64_t);                 \
+  template void qkv_split_forward<T>(T*, T*, T*, const T*, int64_t, int64_t, int64_t, int64_t);                      \
+  template void qkv_split_backward<T>(T*, const T*, const T*, const T*, int64_t, int64_t, int64_t, int64_t);
+
+JWM_LAYERS_INSTANTIATE(float)
+JWM_LAYERS_INSTANTIATE(double)
+
+}  // namespace jwm
