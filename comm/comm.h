@@ -4,6 +4,14 @@
 // A Comm wraps an MPI communicator (MPI_COMM_WORLD by default). Collectives are blocking and typed.
 // See Note [Gradient average]: comm_allreduce_sum never scales; the caller divides by size() once.
 #pragma once
+// Only the C API is used: keep Open MPI's / MPICH's C++ bindings out, otherwise every TU that includes
+// mpi.h references libmpi_cxx symbols that jwm_comm (linked to MPI::MPI_C) does not provide.
+#ifndef OMPI_SKIP_MPICXX
+#define OMPI_SKIP_MPICXX 1
+#endif
+#ifndef MPICH_SKIP_MPICXX
+#define MPICH_SKIP_MPICXX 1
+#endif
 #include <mpi.h>
 
 #include <cstdint>
