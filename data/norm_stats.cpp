@@ -1,0 +1,154 @@
+// norm_stats.cpp — two-pass (mean, then centred sum of squares) statistics in double, JSON storage.
+#include "data/norm_stats.h"
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "data/slices.h"
+#include "model/check.h"
+
+namespace jwm {
+
+namespace {
+
+constexpr const char* kFormat = "jwm-norm-stats";
+constexpr int kVersion = 1;
+
+// Per-dim mean and unbiased std of the rows [0, rows_of(T)) of every episode's (T, dim) array.
+template <class ReadFn, class RowsFn>
+void stats_two_pass(std::vector<float>& mean_out, std::vector<float>& std_out, int64_t& rows_out,
+                    const SliceSource& src, const std::vector<int64_t>& eps, int dim, ReadFn read, RowsFn rows_of) {
+  std::vector<double> sum(dim, 0.0), ssq(dim, 0.0);
+  std::vector<float> buf;  // (T, dim)
+  int64_t n = 0;
+  for (int64_t ep : eps) {
+    const int64_t T = src.length(ep);
+    buf.resize(static_cast<size_t>(T) * dim);
+    read(buf.data(), ep);
+    const int64_t R = rows_of(T);
+    for (int64_t t = 0; t < R; ++t)
+      for (int d = 0; d < dim; ++d) sum[d] += buf[t * dim + d];
+    n += R;
+  }
+  JWM_CHECK(n >= 2, "normalization statistics need at least 2 rows over the train split, got {}", n);
+  std::vector<double> mean(dim);
+  for (int d = 0; d < dim; ++d) mean[d] = sum[d] / static_cast<double>(n);
+  for (int64_t ep : eps) {
+    const int64_t T = src.length(ep);
+    buf.resize(static_cast<size_t>(T) * dim);
+    read(buf.data(), ep);
+    const int64_t R = rows_of(T);
+    for (int64_t t = 0; t < R; ++t)
+      for (int d = 0; d < dim; ++d) {
+        const double c = buf[t * dim + d] - mean[d];
+        ssq[d] += c * c;
+      }
+  }
+  mean_out.resize(dim);
+  std_out.resize(dim);
+  for (int d = 0; d < dim; ++d) {
+    mean_out[d] = static_cast<float>(mean[d]);
+    const double sd = std::sqrt(ssq[d] / static_cast<double>(n - 1));
+    std_out[d] = sd > 0.0 ? static_cast<float>(sd) : 1.0f;
+  }
+  rows_out = n;
+}
+
+std::vector<float> json_floats(const nlohmann::json& j, const std::string& path, const char* key) {
+  JWM_CHECK(j.contains(key), "{}: missing key '{}' (expected an array of numbers)", path, key);
+  const auto& v = j.at(key);
+  JWM_CHECK(v.is_array(), "{}: key '{}' is {}, expected an array of numbers", path, key, v.type_name());
+  std::vector<float> out;
+  for (const auto& x : v) {
+    JWM_CHECK(x.is_number(), "{}: key '{}' has a non-number element ({}), expected numbers", path, key, x.dump());
+    out.push_back(x.get<float>());
+  }
+  return out;
+}
+
+}  // namespace
+
+NormStats norm_stats_compute(const SliceSource& src, const std::vector<int64_t>& train_episodes) {
+  NormStats s;
+  stats_two_pass(
+      s.action_mean, s.action_std, s.action_rows, src, train_episodes, src.action_dim(),
+      [&](float* o, int64_t ep) { src.read_actions(o, ep); }, [](int64_t T) { return T > 0 ? T - 1 : 0; });
+  stats_two_pass(
+      s.proprio_mean, s.proprio_std, s.proprio_rows, src, train_episodes, src.proprio_dim(),
+      [&](float* o, int64_t ep) { src.read_proprio(o, ep); }, [](int64_t T) { return T; });
+  return s;
+}
+
+NormStats norm_stats_identity(int action_dim, int proprio_dim) {
+  NormStats s;
+  s.action_mean.assign(action_dim, 0.0f);
+  s.action_std.assign(action_dim, 1.0f);
+  s.proprio_mean.assign(proprio_dim, 0.0f);
+  s.proprio_std.assign(proprio_dim, 1.0f);
+  s.note = "identity (not normalized)";
+  return s;
+}
+
+void norm_stats_write(const std::string& path, const NormStats& s) {
+  nlohmann::json j;
+  j["format"] = kFormat;
+  j["version"] = kVersion;
+  j["action_mean"] = s.action_mean;
+  j["action_std"] = s.action_std;
+  j["proprio_mean"] = s.proprio_mean;
+  j["proprio_std"] = s.proprio_std;
+  j["action_rows"] = s.action_rows;
+  j["proprio_rows"] = s.proprio_rows;
+  j["note"] = s.note;
+  const std::string tmp = path + ".partial";
+  {
+    std::ofstream f(tmp);
+    JWM_CHECK(f.good(), "{}: cannot open for writing", tmp);
+    // max_digits10 via nlohmann's shortest round-trip float printing: read back bit-exactly.
+    f << j.dump(2) << "\n";
+    f.close();
+    JWM_CHECK(f.good(), "{}: write failed", tmp);
+  }
+  JWM_CHECK(std::rename(tmp.c_str(), path.c_str()) == 0, "{}: cannot rename {} to it", path, tmp);
+}
+
+NormStats norm_stats_read(const std::string& path) {
+  std::ifstream f(path);
+  JWM_CHECK(f.good(), "{}: cannot open normalization statistics file", path);
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(f);
+  } catch (const nlohmann::json::exception& e) {
+    JWM_FAIL("{}: not valid JSON ({})", path, e.what());
+  }
+  JWM_CHECK(j.is_object(), "{}: expected a JSON object", path);
+  JWM_CHECK(j.value("format", std::string()) == kFormat, "{}: key 'format' is not '{}'", path, kFormat);
+  JWM_CHECK(j.value("version", 0) == kVersion, "{}: key 'version' is not {}", path, kVersion);
+  NormStats s;
+  s.action_mean = json_floats(j, path, "action_mean");
+  s.action_std = json_floats(j, path, "action_std");
+  s.proprio_mean = json_floats(j, path, "proprio_mean");
+  s.proprio_std = json_floats(j, path, "proprio_std");
+  JWM_CHECK(s.action_mean.size() == s.action_std.size(), "{}: 'action_mean' has {} entries but 'action_std' {}", path,
+            s.action_mean.size(), s.action_std.size());
+  JWM_CHECK(s.proprio_mean.size() == s.proprio_std.size(), "{}: 'proprio_mean' has {} entries but 'proprio_std' {}",
+            path, s.proprio_mean.size(), s.proprio_std.size());
+  for (float v : s.action_std) JWM_CHECK(v > 0, "{}: 'action_std' has a non-positive entry {}", path, v);
+  for (float v : s.proprio_std) JWM_CHECK(v > 0, "{}: 'proprio_std' has a non-positive entry {}", path, v);
+  s.action_rows = j.value("action_rows", int64_t{0});
+  s.proprio_rows = j.value("proprio_rows", int64_t{0});
+  s.note = j.value("note", std::string());
+  return s;
+}
+
+void norm_stats_apply(float* x, const std::vector<float>& mean, const std::vector<float>& std, int64_t rows,
+                      int64_t dim) {
+  JWM_CHECK(static_cast<int64_t>(mean.size()) == dim && static_cast<int64_t>(std.size()) == dim,
+            "normalization: statistics have {} / {} dims, data has {}", mean.size(), std.size(), dim);
+  for (int64_t r = 0; r < rows; ++r)
+    for (int64_t d = 0; d < dim; ++d) x[r * dim + d] = (x[r * dim + d] - mean[d]) / std[d];
+}
+
+}  // namespace jwm

@@ -1,0 +1,263 @@
+// test_loader.cpp — batch contents against hand-computed values (frames, action concatenation order,
+// normalization), the prefetch thread against synchronous assembly, rank-count independence, error
+// propagation from the thread, resume, shutdown.
+#include <gtest/gtest.h>
+
+#include <atomic>
+
+#include "data/loader.h"
+#include "model/check.h"
+
+using namespace jwm;
+
+namespace {
+
+// Values that encode their own coordinates so a misplaced element shows up as a wrong number.
+float zval(int64_t ep, int64_t t, int n, int e) { return static_cast<float>(ep * 100000 + t * 1000 + n * 10 + e); }
+float aval(int64_t ep, int64_t t, int d) { return static_cast<float>(ep * 1000 + t * 10 + d); }
+float qval(int64_t ep, int64_t t, int d) { return static_cast<float>(-(ep * 1000 + t * 10 + d)); }
+
+// N tokens, E width, A env action dim, Q proprio dim.
+MemorySliceSource make_source(const std::vector<int64_t>& lengths, int N, int E, int A, int Q) {
+  MemorySliceSource src(N, E, A, Q);
+  for (size_t ep = 0; ep < lengths.size(); ++ep) {
+    MemorySliceSource::Ep e;
+    e.T = lengths[ep];
+    for (int64_t t = 0; t < e.T; ++t) {
+      for (int n = 0; n < N; ++n)
+        for (int c = 0; c < E; ++c) e.z.push_back(zval(ep, t, n, c));
+      for (int d = 0; d < A; ++d) e.actions.push_back(aval(ep, t, d));
+      for (int d = 0; d < Q; ++d) e.proprio.push_back(qval(ep, t, d));
+    }
+    src.add(std::move(e));
+  }
+  return src;
+}
+
+void expect_batches_equal(const Batch& x, const Batch& y) {
+  EXPECT_EQ(x.epoch, y.epoch);
+  EXPECT_EQ(x.step, y.step);
+  ASSERT_EQ(x.refs.size(), y.refs.size());
+  for (size_t i = 0; i < x.refs.size(); ++i) EXPECT_EQ(x.refs[i], y.refs[i]);
+  EXPECT_EQ(x.z, y.z);
+  EXPECT_EQ(x.a, y.a);
+  EXPECT_EQ(x.q, y.q);
+}
+
+NormStats some_stats() {
+  NormStats s;
+  s.action_mean = {5.0f, -2.0f};
+  s.action_std = {2.0f, 4.0f};
+  s.proprio_mean = {1.0f, 0.5f, -3.0f};
+  s.proprio_std = {0.5f, 2.0f, 8.0f};
+  return s;
+}
+
+}  // namespace
+
+TEST(Assembler, HandComputedSliceContents) {
+  // One episode id 1 of T = 12; slice start 1, frames 3, frameskip 3 → frames 1, 4, 7; env steps [1, 10).
+  MemorySliceSource src = make_source({9, 12}, /*N=*/2, /*E=*/3, /*A=*/2, /*Q=*/3);
+  const SliceSpec spec{3, 3};
+  NormStats id = norm_stats_identity(2, 3);
+  SliceAssembler as(src, spec, id, {1});
+  EXPECT_EQ(as.model_action_dim(), 6);
+  Batch b;
+  as.assemble(b, {{1, 1}});
+  ASSERT_EQ(b.B, 1);
+  ASSERT_EQ(b.T, 3);
+  ASSERT_EQ(b.A, 6);
+  const int64_t frames[3] = {1, 4, 7};
+  for (int n = 0; n < 3; ++n)
+    for (int tok = 0; tok < 2; ++tok)
+      for (int c = 0; c < 3; ++c) EXPECT_EQ(b.z[(n * 2 + tok) * 3 + c], zval(1, frames[n], tok, c));
+  // Model action 1 = env actions 4, 5, 6 time-major then dim: (x4, y4, x5, y5, x6, y6).
+  const std::vector<float> a1 = {1040, 1041, 1050, 1051, 1060, 1061};
+  for (int k = 0; k < 6; ++k) EXPECT_EQ(b.a[1 * 6 + k], a1[k]) << k;
+  // Model action 2 ends at env step 9 = the last step of the slice (start + (W+1)·f − 1).
+  EXPECT_EQ(b.a[2 * 6 + 5], 1091.0f);
+  for (int n = 0; n < 3; ++n)
+    for (int d = 0; d < 3; ++d) EXPECT_EQ(b.q[n * 3 + d], qval(1, frames[n], d));
+  // The last valid start of T = 12 is 12 − 9 = 3; start 4 runs past the end.
+  EXPECT_NO_THROW(as.assemble(b, {{1, 3}}));
+  EXPECT_THROW(as.assemble(b, {{1, 4}}), Error);
+  EXPECT_THROW(as.assemble(b, {{0, 0}}), Error);  // episode 0 not prepared
+}
+
+TEST(Assembler, NormalizesEachEnvActionBeforeConcatenation) {
+  MemorySliceSource src = make_source({10}, 1, 1, 2, 3);
+  const NormStats s = some_stats();
+  SliceAssembler as(src, SliceSpec{2, 2}, s, {0});
+  Batch b;
+  as.assemble(b, {{0, 5}});  // frames 5, 7; env actions 5, 6 | 7, 8
+  const int env_steps[2][2] = {{5, 6}, {7, 8}};
+  for (int n = 0; n < 2; ++n)
+    for (int j = 0; j < 2; ++j)
+      for (int d = 0; d < 2; ++d) {
+        const float want = (aval(0, env_steps[n][j], d) - s.action_mean[d]) / s.action_std[d];
+        EXPECT_FLOAT_EQ(b.a[n * 4 + j * 2 + d], want) << n << " " << j << " " << d;
+      }
+  for (int n = 0; n < 2; ++n)
+    for (int d = 0; d < 3; ++d)
+      EXPECT_FLOAT_EQ(b.q[n * 3 + d], (qval(0, 5 + 2 * n, d) - s.proprio_mean[d]) / s.proprio_std[d]);
+  // Features are never normalized.
+  EXPECT_EQ(b.z[1], zval(0, 7, 0, 0));
+}
+
+TEST(Loader, PrefetchDeliversTheSynchronousBatchesAcrossEpochs) {
+  MemorySliceSource src = make_source({30, 25, 9, 40, 22}, 4, 8, 2, 3);
+  SliceIndex idx(SliceMode::every_offset, SliceSpec{4, 5}, {0, 1, 3, 4}, {30, 25, 40, 22}, 1);
+  // 11 + 6 + 21 + 3 = 41 slices → 5 steps of 8 per epoch.
+  ASSERT_EQ(idx.size(), 41);
+  LoaderConfig cfg;
+  cfg.sampler.global_batch = 8;
+  cfg.sampler.seed = 17;
+  cfg.prefetch = 2;
+  const NormStats s = some_stats();
+  Loader loader(src, idx, s, cfg);
+  ASSERT_EQ(loader.steps_per_epoch(), 5);
+  DistributedSampler sampler(idx.size(), cfg.sampler);
+  SliceAssembler as(src, idx.spec(), s, idx.episodes());
+  std::vector<int64_t> order;
+  for (int64_t e = 0; e < 3; ++e) {
+    sampler.epoch_order(order, e);
+    for (int64_t k = 0; k < 5; ++k) {
+      Batch want;
+      loader_make_batch(want, sampler, idx, as, order, e, k);
+      Batch got = loader.next();
+      expect_batches_equal(got, want);
+      // And independently of the assembler: the first slice's first token of its last frame.
+      const SliceRef r = got.refs[0];
+      EXPECT_EQ(got.z[(3 * 4 + 0) * 8 + 0], zval(r.episode, r.start + 15, 0, 0));
+      loader.recycle(std::move(got));
+    }
+  }
+}
+
+TEST(Loader, SameGlobalBatchForOneTwoFourRanks) {
+  MemorySliceSource src = make_source({30, 25, 40, 22, 35}, 2, 4, 2, 3);
+  const std::vector<int64_t> eps = {0, 1, 2, 3, 4};
+  const std::vector<int64_t> lens = {30, 25, 40, 22, 35};
+  const NormStats s = some_stats();
+  for (SliceMode mode : {SliceMode::every_offset, SliceMode::droid_random}) {
+    // droid_random at 4 frames, frameskip 5 (20 steps): every trajectory valid; 5 items → G = 4.
+    const int64_t G = mode == SliceMode::every_offset ? 8 : 4;
+    SliceIndex idx(mode, SliceSpec{4, 5}, eps, lens, 3);
+    auto make_cfg = [&](int rank, int world) {
+      LoaderConfig c;
+      c.sampler.global_batch = G;
+      c.sampler.rank = rank;
+      c.sampler.world = world;
+      c.sampler.seed = 99;
+      c.prefetch = 3;
+      return c;
+    };
+    Loader ref(src, idx, s, make_cfg(0, 1));
+    std::vector<Batch> ref_batches;
+    for (int k = 0; k < 2 * ref.steps_per_epoch(); ++k) ref_batches.push_back(ref.next());
+    for (int world : {2, 4}) {
+      std::vector<std::unique_ptr<Loader>> ranks;
+      for (int r = 0; r < world; ++r) ranks.push_back(std::make_unique<Loader>(src, idx, s, make_cfg(r, world)));
+      for (const Batch& want : ref_batches) {
+        std::vector<float> z, a, q;
+        std::vector<SliceRef> refs;
+        for (auto& l : ranks) {
+          Batch b = l->next();
+          ASSERT_EQ(b.B, G / world);
+          ASSERT_EQ(b.step, want.step);
+          z.insert(z.end(), b.z.begin(), b.z.end());
+          a.insert(a.end(), b.a.begin(), b.a.end());
+          q.insert(q.end(), b.q.begin(), b.q.end());
+          refs.insert(refs.end(), b.refs.begin(), b.refs.end());
+        }
+        EXPECT_EQ(refs, want.refs) << "world " << world;
+        EXPECT_EQ(z, want.z);
+        EXPECT_EQ(a, want.a);
+        EXPECT_EQ(q, want.q);
+      }
+    }
+  }
+}
+
+TEST(Loader, ResumeStartsAtTheRequestedStep) {
+  MemorySliceSource src = make_source({30, 25, 40}, 2, 2, 2, 3);
+  SliceIndex idx(SliceMode::every_offset, SliceSpec{4, 5}, {0, 1, 2}, {30, 25, 40}, 3);
+  LoaderConfig c;
+  c.sampler.global_batch = 4;
+  const NormStats s = some_stats();
+  Loader full(src, idx, s, c);
+  const int64_t spe = full.steps_per_epoch();
+  std::vector<Batch> all;
+  for (int64_t k = 0; k < spe + 3; ++k) all.push_back(full.next());
+  c.start_epoch = 1;
+  c.start_step = 2;
+  Loader resumed(src, idx, s, c);
+  expect_batches_equal(resumed.next(), all[spe + 2]);
+  c.start_step = spe;  // not a step of an epoch
+  EXPECT_THROW(Loader(src, idx, s, c), Error);
+}
+
+namespace {
+// Fails on the k-th read_features call (counting from 0), to check the exception crosses the thread.
+class FailingSource final : public SliceSource {
+ public:
+  FailingSource(const MemorySliceSource& inner, int fail_at) : inner_(inner), fail_at_(fail_at) {}
+  int64_t n_episodes() const override { return inner_.n_episodes(); }
+  int64_t length(int64_t ep) const override { return inner_.length(ep); }
+  int tokens() const override { return inner_.tokens(); }
+  int width() const override { return inner_.width(); }
+  int action_dim() const override { return inner_.action_dim(); }
+  int proprio_dim() const override { return inner_.proprio_dim(); }
+  void read_features(float* out, int64_t ep, const int64_t* frames, int n) const override {
+    if (calls_++ == fail_at_) JWM_FAIL("features.h5: dataset /episodes/{:06d}/z truncated (test)", ep);
+    inner_.read_features(out, ep, frames, n);
+  }
+  void read_actions(float* out, int64_t ep) const override { inner_.read_actions(out, ep); }
+  void read_proprio(float* out, int64_t ep) const override { inner_.read_proprio(out, ep); }
+
+ private:
+  const MemorySliceSource& inner_;
+  int fail_at_;
+  mutable std::atomic<int> calls_{0};
+};
+}  // namespace
+
+TEST(Loader, ThreadExceptionIsRethrownAfterEarlierBatches) {
+  MemorySliceSource mem = make_source({30, 30, 30}, 2, 2, 2, 3);
+  FailingSource src(mem, /*fail_at=*/4 * 2 + 1);  // B = 4 reads per batch: batches 0, 1 fine, batch 2 fails
+  SliceIndex idx(SliceMode::every_offset, SliceSpec{4, 5}, {0, 1, 2}, {30, 30, 30}, 3);
+  LoaderConfig c;
+  c.sampler.global_batch = 4;
+  c.prefetch = 8;
+  Loader l(src, idx, norm_stats_identity(2, 3), c);
+  EXPECT_EQ(l.next().step, 0);
+  EXPECT_EQ(l.next().step, 1);
+  try {
+    l.next();
+    FAIL() << "expected the prefetch thread's error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("truncated (test)"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(l.next(), Error);  // stays failed, never hangs
+}
+
+TEST(Loader, ShutdownWhileTheQueueIsFullOrEmpty) {
+  MemorySliceSource src = make_source({30, 30}, 2, 2, 2, 3);
+  SliceIndex idx(SliceMode::every_offset, SliceSpec{4, 5}, {0, 1}, {30, 30}, 3);
+  LoaderConfig c;
+  c.sampler.global_batch = 2;
+  c.prefetch = 1;
+  for (int rep = 0; rep < 20; ++rep) {
+    Loader l(src, idx, norm_stats_identity(2, 3), c);
+    if (rep % 2) l.next();
+  }  // each destructor joins a thread that is blocked on a full queue or mid-assembly
+  SUCCEED();
+}
+
+TEST(Loader, NoFullBatchIsAnError) {
+  MemorySliceSource src = make_source({21}, 1, 1, 2, 3);
+  SliceIndex idx(SliceMode::every_offset, SliceSpec{4, 5}, {0}, {21}, 0);  // 2 slices
+  LoaderConfig c;
+  c.sampler.global_batch = 8;
+  EXPECT_THROW(Loader(src, idx, norm_stats_identity(2, 3), c), Error);
+}
