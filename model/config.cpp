@@ -1,0 +1,149 @@
+// config.cpp — predictor config parsing (YAML run configs, JSON in checkpoints) and validation.
+#include "model/config.h"
+
+#include <fmt/format.h>
+
+#include <set>
+
+#include "model/check.h"
+
+namespace jwm {
+
+static const char* proprio_name(ProprioMode p) {
+  return p == ProprioMode::none ? "none" : p == ProprioMode::feature ? "feature" : "token";
+}
+static ProprioMode proprio_parse(const std::string& s, const std::string& where) {
+  if (s == "none") return ProprioMode::none;
+  if (s == "feature") return ProprioMode::feature;
+  if (s == "token") return ProprioMode::token;
+  JWM_FAIL("{}: key 'proprio' = '{}': expected none, feature or token", where, s);
+}
+
+void predictor_config_finalize(PredictorConfig& c, const std::string& where) {
+  if (c.variant == "adaln") {
+    c.cond = Cond::adaln, c.pos = Pos::rope, c.adaln_init_std = 0.2;
+  } else if (c.variant == "adaln_zero") {
+    c.cond = Cond::adaln, c.pos = Pos::rope, c.adaln_init_std = 0.0;
+  } else if (c.variant == "feature_sincos") {
+    c.cond = Cond::feature, c.pos = Pos::sincos;
+  } else if (c.variant == "feature_rope") {
+    c.cond = Cond::feature, c.pos = Pos::rope;
+  } else if (c.variant == "sequence_rope") {
+    c.cond = Cond::sequence, c.pos = Pos::rope;
+  } else {
+    JWM_FAIL("{}: key 'variant' = '{}': expected adaln, adaln_zero, feature_sincos, feature_rope or sequence_rope", where,
+             c.variant);
+  }
+  auto positive = [&](const char* key, int64_t v) {
+    JWM_CHECK(v > 0, "{}: key '{}' = {}: expected a positive integer", where, key, v);
+  };
+  positive("encoder_dim", c.encoder_dim);
+  positive("embed_dim", c.embed_dim);
+  positive("depth", c.depth);
+  positive("heads", c.heads);
+  positive("frames", c.frames);
+  positive("grid_h", c.grid_h);
+  positive("grid_w", c.grid_w);
+  positive("action_dim", c.action_dim);
+  if (c.cond == Cond::feature) positive("action_embed_dim", c.action_embed_dim);
+  if (c.proprio != ProprioMode::none) {
+    positive("proprio_dim", c.proprio_dim);
+    positive("proprio_embed_dim", c.proprio_embed_dim);
+  }
+  JWM_CHECK(c.mlp_hidden >= 0, "{}: key 'mlp_hidden' = {}: expected >= 0 (0 = 4 x width)", where, c.mlp_hidden);
+  JWM_CHECK(c.ln_eps > 0 && c.ln_eps < 1, "{}: key 'ln_eps' = {}: expected in (0, 1)", where, c.ln_eps);
+
+  c.D = c.embed_dim + (c.proprio == ProprioMode::feature ? c.proprio_embed_dim : 0) +
+        (c.cond == Cond::feature ? c.action_embed_dim : 0);
+  c.F = c.mlp_hidden > 0 ? c.mlp_hidden : 4 * c.D;
+  c.Aout = c.cond == Cond::feature ? c.action_embed_dim : c.D;
+  c.N = c.grid_h * c.grid_w;
+  c.C = (c.cond == Cond::sequence ? 1 : 0) + (c.proprio == ProprioMode::token ? 1 : 0);
+  c.S = c.C + c.N;
+  JWM_CHECK(c.D % c.heads == 0, "{}: width D = {} (embed_dim {} + feature channels) is not divisible by heads = {}",
+            where, c.D, c.embed_dim, c.heads);
+  c.Dh = c.D / c.heads;
+  if (c.proprio == ProprioMode::token)
+    JWM_CHECK(c.proprio_embed_dim == c.D, "{}: proprio 'token' needs proprio_embed_dim = width D = {}, got {}", where,
+              c.D, c.proprio_embed_dim);
+  if (c.pos == Pos::sincos)
+    JWM_CHECK(c.C == 0, "{}: variant '{}' (sincos) supports no conditioning tokens: use proprio 'feature' or 'none'",
+              where, c.variant);
+}
+
+PredictorConfig predictor_config_from_yaml(const YAML::Node& n, const std::string& where) {
+  JWM_CHECK(n && n.IsMap(), "{}: expected a mapping of predictor keys", where);
+  static const std::set<std::string> known{"variant",    "encoder_dim",      "embed_dim",   "depth",
+                                           "heads",      "mlp_hidden",       "frames",      "grid_h",
+                                           "grid_w",     "action_dim",       "action_embed_dim", "proprio",
+                                           "proprio_dim", "proprio_embed_dim", "ln_eps"};
+  PredictorConfig c;
+  for (const auto& kv : n) {
+    const std::string key = kv.first.as<std::string>();
+    JWM_CHECK(known.count(key), "{}: unknown key '{}'", where, key);
+    try {
+      if (key == "variant") c.variant = kv.second.as<std::string>();
+      else if (key == "proprio") c.proprio = proprio_parse(kv.second.as<std::string>(), where);
+      else if (key == "ln_eps") c.ln_eps = kv.second.as<double>();
+      else {
+        const int64_t v = kv.second.as<int64_t>();
+        if (key == "encoder_dim") c.encoder_dim = v;
+        else if (key == "embed_dim") c.embed_dim = v;
+        else if (key == "depth") c.depth = v;
+        else if (key == "heads") c.heads = v;
+        else if (key == "mlp_hidden") c.mlp_hidden = v;
+        else if (key == "frames") c.frames = v;
+        else if (key == "grid_h") c.grid_h = v;
+        else if (key == "grid_w") c.grid_w = v;
+        else if (key == "action_dim") c.action_dim = v;
+        else if (key == "action_embed_dim") c.action_embed_dim = v;
+        else if (key == "proprio_dim") c.proprio_dim = v;
+        else if (key == "proprio_embed_dim") c.proprio_embed_dim = v;
+      }
+    } catch (const YAML::Exception&) {
+      JWM_FAIL("{}: key '{}' = '{}': wrong type", where, key, YAML::Dump(kv.second));
+    }
+  }
+  predictor_config_finalize(c, where);
+  return c;
+}
+
+nlohmann::json predictor_config_to_json(const PredictorConfig& c) {
+  return nlohmann::json{{"variant", c.variant},
+                        {"encoder_dim", c.encoder_dim},
+                        {"embed_dim", c.embed_dim},
+                        {"depth", c.depth},
+                        {"heads", c.heads},
+                        {"mlp_hidden", c.F},
+                        {"frames", c.frames},
+                        {"grid_h", c.grid_h},
+                        {"grid_w", c.grid_w},
+                        {"action_dim", c.action_dim},
+                        {"action_embed_dim", c.action_embed_dim},
+                        {"proprio", proprio_name(c.proprio)},
+                        {"proprio_dim", c.proprio_dim},
+                        {"proprio_embed_dim", c.proprio_embed_dim},
+                        {"ln_eps", c.ln_eps}};
+}
+
+PredictorConfig predictor_config_from_json(const nlohmann::json& j, const std::string& where) {
+  JWM_CHECK(j.is_object(), "{}: predictor config is not a JSON object", where);
+  // Same key set and checks as YAML: round-trip through a YAML node keeps one parser.
+  YAML::Node n;
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    if (it->is_string()) n[it.key()] = it->get<std::string>();
+    else if (it->is_number_integer()) n[it.key()] = it->get<int64_t>();
+    else if (it->is_number()) n[it.key()] = it->get<double>();
+    else JWM_FAIL("{}: key '{}' has an unsupported JSON type", where, it.key());
+  }
+  return predictor_config_from_yaml(n, where);
+}
+
+std::string predictor_config_describe(const PredictorConfig& c) {
+  return fmt::format(
+      "variant={} E={} P={} D={} depth={} heads={} (Dh={}) F={} T={} grid={}x{} C={} A={} proprio={} Q={} Qe={}",
+      c.variant, c.encoder_dim, c.embed_dim, c.D, c.depth, c.heads, c.Dh, c.F, c.frames, c.grid_h, c.grid_w, c.C,
+      c.action_dim, proprio_name(c.proprio), c.proprio_dim, c.proprio_embed_dim);
+}
+
+}  // namespace jwm

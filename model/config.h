@@ -1,0 +1,47 @@
+// config.h — the typed predictor configuration (docs/predictor.md), with loud validation.
+// defines: Cond, Pos, ProprioMode, PredictorConfig, predictor_config_{finalize,from_yaml,to_json,from_json}
+#pragma once
+#include <yaml-cpp/yaml.h>
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+
+namespace jwm {
+
+enum class Cond { adaln, feature, sequence };
+enum class Pos { rope, sincos };
+enum class ProprioMode { none, feature, token };
+
+struct PredictorConfig {
+  // user keys (docs/predictor.md), paper Wall defaults
+  std::string variant = "adaln";
+  int64_t encoder_dim = 384;   // E
+  int64_t embed_dim = 384;     // P
+  int64_t depth = 6;
+  int64_t heads = 16;          // H
+  int64_t mlp_hidden = 0;      // F; 0 → 4·D
+  int64_t frames = 4;          // T
+  int64_t grid_h = 16, grid_w = 16;
+  int64_t action_dim = 10;     // A
+  int64_t action_embed_dim = 10;  // Ae (feature conditioning)
+  ProprioMode proprio = ProprioMode::feature;
+  int64_t proprio_dim = 2;         // Q
+  int64_t proprio_embed_dim = 16;  // Qe
+  double ln_eps = 1e-6;
+
+  // derived by predictor_config_finalize
+  Cond cond = Cond::adaln;
+  Pos pos = Pos::rope;
+  double adaln_init_std = 0.2;
+  int64_t D = 0, F = 0, Dh = 0, N = 0, C = 0, S = 0, Aout = 0;
+};
+
+// Validates every key and fills the derived fields; throws naming `where` (file or section) and the key.
+void predictor_config_finalize(PredictorConfig& c, const std::string& where = "predictor config");
+PredictorConfig predictor_config_from_yaml(const YAML::Node& n, const std::string& where);
+nlohmann::json predictor_config_to_json(const PredictorConfig& c);
+PredictorConfig predictor_config_from_json(const nlohmann::json& j, const std::string& where);
+std::string predictor_config_describe(const PredictorConfig& c);
+
+}  // namespace jwm
