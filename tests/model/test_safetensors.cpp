@@ -299,3 +299,81 @@ TEST(Safetensors, TruncationsAndCorruptionNeverCrash) {
   }
   EXPECT_GT(rejected, 200);  // most corruptions break the JSON or the offsets
 }
+
+// Interop: tests/golden/layers.safetensors is written by tests/reference/gen_golden.py with Python's
+// struct+json (not this writer). The values are checked against closed forms computed here.
+TEST(Safetensors, ReadsFilesWrittenByPython) {
+  const std::string p = std::string(JWM_SOURCE_DIR) + "/tests/golden/layers.safetensors";
+  ASSERT_TRUE(fs::exists(p)) << p << " missing: run /usr/bin/python3 tests/reference/gen_golden.py";
+  SafetensorsFile f(p);
+  EXPECT_NE(f.metadata().count("dims"), 0u);
+
+  // linear: y = x wᵀ + b, x (5, 7), w (6, 7), b (6).
+  std::vector<double> x(35), w(42), b(6), y(30);
+  f.read_f64("linear.x", x.data(), {5, 7});
+  f.read_f64("linear.w", w.data(), {6, 7});
+  f.read_f64("linear.b", b.data(), {6});
+  f.read_f64("linear.y", y.data(), {5, 6});
+  for (int m = 0; m < 5; ++m)
+    for (int o = 0; o < 6; ++o) {
+      double s = b[o];
+      for (int i = 0; i < 7; ++i) s += x[m * 7 + i] * w[o * 7 + i];
+      EXPECT_NEAR(y[m * 6 + o], s, 1e-12);
+    }
+  // gelu: y = x Φ(x) (exact erf).
+  std::vector<double> gx(50), gy(50);
+  f.read_f64("gelu.x", gx.data(), {50});
+  f.read_f64("gelu.y", gy.data(), {50});
+  for (int i = 0; i < 50; ++i) EXPECT_NEAR(gy[i], 0.5 * gx[i] * (1 + std::erf(gx[i] / std::sqrt(2.0))), 1e-14);
+
+  // Every dtype torch writes, of the same values: exactly representable ones compare exactly.
+  std::vector<double> ref(8);
+  f.read_f64("interop.f64", ref.data(), {2, 4});
+  for (const char* name : {"interop.f32", "interop.f16", "interop.bf16"}) {
+    std::vector<float> v(8);
+    f.read_f32(name, v.data(), {2, 4});
+    for (int i = 0; i < 8; ++i) EXPECT_EQ(double(v[i]), ref[i]) << name << "[" << i << "]";
+  }
+  EXPECT_EQ(f.find("interop.f16")->dtype, "F16");
+  EXPECT_EQ(f.find("interop.bf16")->dtype, "BF16");
+  const StTensor* ti = f.find("interop.i64");
+  ASSERT_NE(ti, nullptr);
+  ASSERT_EQ(ti->shape, (std::vector<int64_t>{3}));
+  int64_t iv[3];
+  std::memcpy(iv, f.data(*ti), 24);
+  EXPECT_EQ(iv[0], -3);
+  EXPECT_EQ(iv[1], 0);
+  EXPECT_EQ(iv[2], int64_t(1) << 40);
+}
+
+// The predictor golden files (also Python-written) open cleanly and are self-consistent: every parameter
+// has a gradient of the same shape, and the inputs/outputs have the shapes their config implies.
+TEST(Safetensors, PredictorGoldenFilesAreConsistent) {
+  for (const char* v : {"adaln", "adaln_zero", "feature_sincos", "feature_rope", "sequence_rope"}) {
+    const std::string p = std::string(JWM_SOURCE_DIR) + "/tests/golden/predictor_" + v + ".safetensors";
+    SafetensorsFile f(p);
+    ASSERT_EQ(f.metadata().at("variant"), v);
+    const int64_t B = std::stoll(f.metadata().at("B")), T = std::stoll(f.metadata().at("T"));
+    ASSERT_NE(f.metadata().at("config").find("\"variant\": \"" + std::string(v) + "\""), std::string::npos);
+    const StTensor* z = f.find("input.z");
+    ASSERT_NE(z, nullptr) << p;
+    ASSERT_EQ(z->shape.size(), 4u);
+    EXPECT_EQ(z->shape[0], B);
+    EXPECT_EQ(z->shape[1], T);
+    ASSERT_NE(f.find("output.vis"), nullptr) << p;
+    EXPECT_EQ(f.find("output.vis")->shape, z->shape);
+    EXPECT_EQ(f.find("grad_input.z")->shape, z->shape);
+    EXPECT_EQ(f.find("output.loss")->shape, (std::vector<int64_t>{1}));
+    int params = 0;
+    for (const auto& t : f.tensors()) {
+      if (t.name.find('.') == std::string::npos || t.name.rfind("input.", 0) == 0 ||
+          t.name.rfind("output.", 0) == 0 || t.name.rfind("grad", 0) == 0)
+        continue;
+      ++params;
+      const StTensor* g = f.find("grad." + t.name);
+      ASSERT_NE(g, nullptr) << p << ": no grad." << t.name;
+      EXPECT_EQ(g->shape, t.shape) << t.name;
+    }
+    EXPECT_GT(params, 20) << p;
+  }
+}
