@@ -1,0 +1,315 @@
+// test_env_wall.cpp — Wall environment: numpy RandomState reproduction, hand-computed wall hits, the
+// no-crossing property over long random rollouts, rendering, success rule, state round trip.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include "eval/datagen.h"
+#include "eval/envs/env.h"
+#include "eval/envs/mt19937_numpy.h"
+#include "eval/envs/wall_sim.h"
+
+namespace jwm {
+namespace {
+
+// --- MT19937 / numpy RandomState -------------------------------------------------------------------
+
+TEST(NumpyRandomState, Mt19937StreamMatchesStdMt19937) {
+  // libstdc++'s std::mt19937(seed) is an independent implementation of the same init_genrand + tempering.
+  for (uint32_t seed : {5489u, 0u, 1u, 12345u, 4294967295u}) {
+    NumpyRandomState rs(seed);
+    std::mt19937 ref(seed);
+    for (int i = 0; i < 2000; ++i) ASSERT_EQ(rs.next_u32(), ref()) << "seed " << seed << " draw " << i;
+  }
+  NumpyRandomState d(5489);
+  EXPECT_EQ(d.next_u32(), 3499211612u);  // first output of the default-seeded MT19937
+  NumpyRandomState d2(5489);
+  uint32_t v = 0;
+  for (int i = 0; i < 10000; ++i) v = d2.next_u32();
+  EXPECT_EQ(v, 4123659995u);  // the C++ standard's required 10000th output of std::mt19937
+}
+
+TEST(NumpyRandomState, RandomSampleIsThe53BitFormula) {
+  std::mt19937 ref(42);
+  NumpyRandomState rs(42);
+  for (int i = 0; i < 100; ++i) {
+    const uint32_t a = ref() >> 5, b = ref() >> 6;
+    const double expect = (static_cast<double>(a) * 67108864.0 + b) / 9007199254740992.0;
+    ASSERT_EQ(rs.random_sample(), expect);
+  }
+}
+
+TEST(NumpyRandomState, MatchesNumpyFixture) {
+  // Expected values printed by /usr/bin/python3 with numpy 1.24.2:
+  //   np.random.RandomState(7).random_sample(3), np.random.RandomState(7).standard_normal(3)
+  NumpyRandomState rs(7);
+  EXPECT_EQ(rs.random_sample(), 0.076308289373957172);
+  EXPECT_EQ(rs.random_sample(), 0.77991879224011462);
+  EXPECT_EQ(rs.random_sample(), 0.4384092314408935);
+  NumpyRandomState g(7);
+  EXPECT_NEAR(g.standard_normal(), 1.690525703800356, 1e-15);
+  EXPECT_NEAR(g.standard_normal(), -0.46593737054083278, 1e-15);
+  EXPECT_NEAR(g.standard_normal(), 0.032820163678584403, 1e-15);
+}
+
+// --- sampler ---------------------------------------------------------------------------------------
+
+TEST(WallSampler, ReproducesReferenceGenerateRandomState) {
+  // Fixture: DINO-WM DotWall.generate_random_state(seed) re-typed in Python with the DEFAULT_CFG numbers
+  // (padding = 1.7*2, border_padding = 5-1+padding, …) and run with numpy 1.24.2 RandomState(seed).
+  struct Row {
+    uint32_t seed;
+    double sx, sy, gx, gy;
+  };
+  const Row rows[] = {
+      {0, 51.416446467978034, 37.05595810272488, 17.388405771477313, 34.208252603447328},
+      {1, 51.50990578064728, 7.4056272410133683, 14.989800485586848, 22.27476257348652},
+      {2, 38.87185741926762, 34.443393911632491, 15.33510721898447, 28.817861716819223},
+      {100, 43.466322808707091, 28.286265464857351, 17.289969940595572, 48.962985710139264},
+      {199, 56.273114982805083, 27.075311146868316, 19.317208842341458, 48.932308010271754},
+      {4851, 42.852698644517552, 16.45865715976673, 19.285630347313692, 33.46858190492425},
+      {4294967295u, 55.005367784507719, 46.22053685110069, 9.1769029276910512, 45.776177027182612},
+  };
+  for (const Row& r : rows) {
+    const WallInitGoal ig = wall_sample_init_goal(r.seed);
+    EXPECT_EQ(ig.start.x, r.sx) << r.seed;
+    EXPECT_EQ(ig.start.y, r.sy) << r.seed;
+    EXPECT_EQ(ig.goal.x, r.gx) << r.seed;
+    EXPECT_EQ(ig.goal.y, r.gy) << r.seed;
+  }
+  auto env = env_make("wall");
+  const EpisodeInit e = env->sample_init_goal(100);
+  EXPECT_EQ(e.init_state, (std::vector<double>{43.466322808707091, 28.286265464857351}));
+  EXPECT_EQ(e.goal_state, (std::vector<double>{17.289969940595572, 48.962985710139264}));
+  env->reset(100);
+  EXPECT_EQ(env->state(), e.init_state);
+  EXPECT_THROW(env->reset(1ull << 32), std::exception);
+}
+
+TEST(WallSampler, OppositeRoomsWithinPaddedBounds) {
+  int swapped = 0;
+  for (uint32_t seed = 0; seed < 2000; ++seed) {
+    const WallInitGoal ig = wall_sample_init_goal(seed);
+    const bool start_left = ig.start.x < kWallX;
+    EXPECT_NE(start_left, ig.goal.x < kWallX) << seed;
+    swapped += !start_left;
+    for (WallPos p : {ig.start, ig.goal}) {
+      EXPECT_GE(p.y, 7.4 - 1e-12);
+      EXPECT_LE(p.y, 56.6 + 1e-12);
+      const bool left = p.x < kWallX;
+      EXPECT_GE(p.x, left ? 7.4 - 1e-12 : 38.4 - 1e-12);
+      EXPECT_LE(p.x, left ? 25.6 + 1e-12 : 56.6 + 1e-12);
+    }
+  }
+  EXPECT_NEAR(swapped / 2000.0, 0.5, 0.05);  // the coin
+}
+
+// --- dynamics --------------------------------------------------------------------------------------
+
+void expect_pos(WallPos got, double x, double y) {
+  EXPECT_NEAR(got.x, x, 1e-12);
+  EXPECT_NEAR(got.y, y, 1e-12);
+}
+
+TEST(WallStep, HandComputedCases) {
+  expect_pos(wall_step({10, 10}, 1, 0.5), 12, 11);            // free: p + 2a, no clipping
+  expect_pos(wall_step({10, 10}, 3, 4), 16, 18);              // |a| > 1 is not clipped
+  expect_pos(wall_step({27, 20}, 1, 0), 28.5, 20.5);          // touches left face x=29 → (29,20)+(-0.5,+0.5)
+  expect_pos(wall_step({27, 30}, 2, 0), 31, 30);              // through the door
+  expect_pos(wall_step({30, 32}, 0.5, 1.5), 92.0 / 3 + 0.5, 33.5);  // door-frame edge y=34 at x=30.667
+  expect_pos(wall_step({31, 28}, 0.5, -1.5), 31 + 2.0 / 3 + 0.5, 26.5);  // door-frame edge y=26 moving up-image
+  expect_pos(wall_step({6, 30}, -2, 0), 4.5, 30.5);           // left border x=4
+  expect_pos(wall_step({37, 20}, -2, 0), 35.5, 20.5);         // right room, wall face x=35
+  // Corner: vertical hit (4, 4.5) at 2.5 from p1 beats horizontal hit (3.33, 4) at 3.33.
+  expect_pos(wall_step({6, 6}, -2, -1.5), 4.5, 5.0);
+  // Horizontal hit (28.933, 60) is closer than the vertical one (29, 61); after +0.5 the x clamps to 29
+  // and the on-bound rule moves it 0.3 inside.
+  expect_pos(wall_step({28.8, 58}, 0.1, 1.5), 28.7, 59.5);
+}
+
+TEST(WallStep, DegenerateSlopesStayFinite) {
+  // Exactly vertical/horizontal motion: the reference divides by zero here; we take the limit.
+  expect_pos(wall_step({30, 33}, 0, 1), 30.5, 33.5);   // straight down into the door frame
+  expect_pos(wall_step({10, 5}, 0, -1), 10.5, 4.5);    // straight up into the top border
+  expect_pos(wall_step({10, 30}, -4, 0), 4.5, 30.5);
+}
+
+TEST(WallStep, NeverCrossesTheWallExceptThroughTheDoor) {
+  std::mt19937_64 gen(7);
+  std::normal_distribution<double> n(0.0, 1.5);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  int64_t crossings = 0;
+  WallPos p{15, 30};
+  for (int64_t t = 0; t < 400000; ++t) {
+    if (t % 2000 == 0) p = wall_sample_init_goal(static_cast<uint32_t>(t)).start;
+    // Mostly random-walk steps, sometimes aimed at the door to get many crossings.
+    double ax = n(gen), ay = n(gen);
+    if (u(gen) < 0.3) {
+      ax = (32 - p.x) / 4 + 0.3 * n(gen);
+      ay = (30 - p.y) / 4 + 0.3 * n(gen);
+    }
+    const WallPos q = wall_step(p, ax, ay);
+    ASSERT_TRUE(std::isfinite(q.x) && std::isfinite(q.y)) << t;
+    ASSERT_FALSE(wall_in_solid(q.x, q.y)) << "step " << t << ": (" << p.x << "," << p.y << ") + 2(" << ax << ","
+                                          << ay << ") -> (" << q.x << "," << q.y << ")";
+    if ((p.x - kWallX) * (q.x - kWallX) < 0) {
+      const double yc = p.y + (kWallX - p.x) * (q.y - p.y) / (q.x - p.x);
+      ASSERT_GE(yc, kWallDoorLo) << t;
+      ASSERT_LE(yc, kWallDoorHi) << t;
+      ++crossings;
+    }
+    p = q;
+  }
+  EXPECT_GT(crossings, 100);  // the property was actually exercised
+}
+
+// --- rendering -------------------------------------------------------------------------------------
+
+TEST(WallRender, LayoutAndDotCentroid) {
+  std::vector<uint8_t> img(65 * 65 * 3);
+  const WallPos p{15.3, 40.7};
+  wall_render_native(img.data(), p);
+  auto at = [&](int x, int y, int c) { return img[(y * 65 + x) * 3 + c]; };
+  EXPECT_EQ(at(32, 10, 0), 0);   // wall body
+  EXPECT_EQ(at(29, 50, 1), 0);   // wall face column
+  EXPECT_EQ(at(32, 30, 0), 255); // door is free
+  EXPECT_EQ(at(32, 30, 1), 255);
+  EXPECT_EQ(at(4, 30, 0), 0);    // border lines at 4 and 60
+  EXPECT_EQ(at(30, 60, 2), 0);
+  EXPECT_EQ(at(50, 50, 1), 255); // background white
+  // Brightest pixel is pure red at the nearest grid point; red weight = 255 - G.
+  EXPECT_EQ(at(15, 41, 0), 255);
+  EXPECT_EQ(at(15, 41, 1), 0);
+  double sw = 0, sx = 0, sy = 0;
+  for (int y = 0; y < 65; ++y)
+    for (int x = 0; x < 65; ++x) {
+      const double wgt = 255 - at(x, y, 1);
+      if (at(x, y, 0) == 0) continue;
+      sw += wgt;
+      sx += wgt * x;
+      sy += wgt * y;
+    }
+  EXPECT_NEAR(sx / sw, p.x, 0.05);
+  EXPECT_NEAR(sy / sw, p.y, 0.05);
+
+  // Upsampled 224 render keeps the dot at the half-pixel-mapped position.
+  std::vector<uint8_t> big(224 * 224 * 3);
+  wall_render(big.data(), p, 224, 224);
+  sw = sx = sy = 0;
+  for (int y = 0; y < 224; ++y)
+    for (int x = 0; x < 224; ++x) {
+      const uint8_t* px = &big[(y * 224 + x) * 3];
+      if (px[0] < 250) continue;  // skip walls and their blurred edges
+      const double wgt = 255 - px[1];
+      sw += wgt;
+      sx += wgt * x;
+      sy += wgt * y;
+    }
+  const double s = 224.0 / 65;
+  EXPECT_NEAR(sx / sw, (p.x + 0.5) * s - 0.5, 0.25);
+  EXPECT_NEAR(sy / sw, (p.y + 0.5) * s - 0.5, 0.25);
+}
+
+TEST(WallRender, DotHiddenBehindWall) {
+  std::vector<uint8_t> img(65 * 65 * 3);
+  wall_render_native(img.data(), {30, 15});  // dot centred inside the solid wall
+  for (int y = 0; y < 65; ++y)
+    for (int x = 26; x < 39; ++x) {
+      const uint8_t* px = &img[(y * 65 + x) * 3];
+      const bool wall = x >= 29 && x <= 35 && (y < 26 || y > 34);
+      if (wall) {
+        EXPECT_EQ(px[0] + px[1] + px[2], 0);
+      }
+    }
+  EXPECT_LT(img[(15 * 65 + 28) * 3 + 1], 200);  // the dot's tail is visible just left of the wall
+}
+
+TEST(ImageResize, BilinearHalfPixelCentres) {
+  // 1x2 → 1x4 upsampling: source coords (j+0.5)/2-0.5 = -0.25→0, 0.25, 0.75, 1.25→clamped.
+  const uint8_t src[2] = {0, 100};
+  uint8_t dst[4];
+  image_resize_bilinear(dst, src, 1, 2, 1, 4, 1);
+  EXPECT_EQ(dst[0], 0);
+  EXPECT_EQ(dst[1], 25);
+  EXPECT_EQ(dst[2], 75);
+  EXPECT_EQ(dst[3], 100);
+  const uint8_t src2[2] = {0, 2};  // 0.5 and 1.5 round half to even
+  image_resize_bilinear(dst, src2, 1, 2, 1, 4, 1);
+  EXPECT_EQ(dst[1], 0);
+  EXPECT_EQ(dst[2], 2);
+}
+
+// --- Env interface ---------------------------------------------------------------------------------
+
+TEST(WallEnv, StateRoundTripSuccessAndShapeChecks) {
+  auto env = env_make("wall");
+  EXPECT_EQ(env->spec().name, "wall");
+  EXPECT_EQ(env->spec().render_size, 65);
+  const double s[2] = {12.25, 44.125};
+  env->set_state(s);
+  EXPECT_EQ(env->state(), (std::vector<double>{12.25, 44.125}));
+  EXPECT_EQ(env->proprio(), env->state());
+  const double g_in[2] = {12.25 + 4.49, 44.125};
+  const double g_out[2] = {12.25 + 3.2, 44.125 + 3.2};  // 4.525 away
+  EXPECT_TRUE(env->success(g_in));
+  EXPECT_FALSE(env->success(g_out));
+  const double bad[3] = {1, 2, 3};
+  EXPECT_THROW(env->step(bad), std::exception);
+  EXPECT_THROW(env->set_state(bad), std::exception);
+  const double nan_a[2] = {NAN, 0};
+  EXPECT_THROW(env->step(nan_a), std::exception);
+}
+
+TEST(WallEnv, DeterministicBySeedAndDataPolicyStatistics) {
+  DatagenOptions o;
+  o.env = "wall";
+  auto roll = [&](uint64_t seed) {
+    auto env = env_make("wall");
+    auto pol = datagen_policy_wall(o);
+    env->reset(seed % 1000);
+    pol->begin_episode(*env, seed);
+    std::vector<double> xs;
+    for (int t = 0; t < pol->episode_steps(); ++t) {
+      const auto a = pol->act(*env);
+      xs.insert(xs.end(), a.begin(), a.end());
+      env->step(a);
+      const auto st = env->state();
+      xs.insert(xs.end(), st.begin(), st.end());
+    }
+    return xs;
+  };
+  EXPECT_EQ(roll(123456789), roll(123456789));
+  EXPECT_NE(roll(1), roll(2));
+  EXPECT_EQ(datagen_policy_wall(o)->episode_steps(), 50);
+
+  // Action process: per-dim std ≈ sqrt(E[s²]/2) ≈ 0.75 (the released data's 0.752/0.747), lengths in [0.2, 1.8].
+  auto env = env_make("wall");
+  auto pol = datagen_policy_wall(o);
+  double s1[2] = {0, 0}, s2[2] = {0, 0};
+  int64_t n = 0;
+  for (uint64_t ep = 0; ep < 400; ++ep) {
+    pol->begin_episode(*env, ep * 7919 + 3);
+    const auto st = env->state();
+    ASSERT_FALSE(wall_in_solid(st[0], st[1]));
+    for (int t = 0; t < 50; ++t) {
+      const auto a = pol->act(*env);
+      const double len = std::hypot(a[0], a[1]);
+      ASSERT_GE(len, 0.2 - 1e-12);
+      ASSERT_LE(len, 1.8 + 1e-12);
+      for (int d = 0; d < 2; ++d) {
+        s1[d] += a[d];
+        s2[d] += a[d] * a[d];
+      }
+      ++n;
+    }
+  }
+  for (int d = 0; d < 2; ++d) {
+    const double mean = s1[d] / n, sd = std::sqrt(s2[d] / n - mean * mean);
+    EXPECT_NEAR(sd, 0.75, 0.03) << d;
+  }
+}
+
+}  // namespace
+}  // namespace jwm
