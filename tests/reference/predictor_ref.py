@@ -161,9 +161,11 @@ def frame_causal_mask(T, S):
 def attention_core(q, k, v, mask):
     """q, k, v (B, H, L, Dh), mask (L, L) bool or None → out (B, L, H·Dh), heads merged [b, l, h·Dh + j]."""
     B, H, L, Dh = q.shape
-    s = (q @ k.transpose(-2, -1)) * (Dh ** -0.5)  # (B, H, L, L)
+    # in place on the fresh matmul output (its backward needs q, k only): one (B, H, L, L) tensor alive
+    # besides the saved probabilities, which matters at paper shapes (L = 1024).
+    s = (q @ k.transpose(-2, -1)).mul_(Dh ** -0.5)  # (B, H, L, L)
     if mask is not None:
-        s = s.masked_fill(~mask, float("-inf"))
+        s.masked_fill_(~mask, float("-inf"))
     p = s.softmax(dim=-1)
     o = p @ v  # (B, H, L, Dh)
     return o.transpose(1, 2).reshape(B, L, H * Dh)
