@@ -5,6 +5,7 @@
 #include <fmt/ranges.h>
 
 #include "model/check.h"
+#include "model/encoder_dino.h"
 #include "model/encoder_pyramid.h"
 
 namespace jwm {
@@ -15,16 +16,27 @@ std::string EncoderIdentity::describe() const {
                      grid_w, width);
 }
 
-std::vector<std::string> encoder_names() { return {"pyramid"}; }
+std::vector<std::string> encoder_names() {
+  std::vector<std::string> n = {"pyramid", "random_vit"};
+  for (const std::string& d : dino_arch_names()) n.push_back(d);
+  return n;
+}
 
 std::unique_ptr<FrameEncoder> encoder_make(const EncoderOptions& o) {
-  if (o.name == "pyramid") {
-    JWM_CHECK(o.weights.empty(), "encoder 'pyramid' is built in and takes no weight file, got '{}'", o.weights);
-    PyramidConfig c;
+  if (o.name == "pyramid" || o.name == "random_vit") {
+    JWM_CHECK(o.weights.empty(), "encoder '{}' is built in and takes no weight file, got '{}'", o.name, o.weights);
+    if (o.name == "pyramid") {
+      PyramidConfig c;
+      if (o.resolution > 0) c.resolution = o.resolution;
+      return pyramid_encoder_make(c);
+    }
+    RandomVitConfig c;
     if (o.resolution > 0) c.resolution = o.resolution;
-    return pyramid_encoder_make(c);
+    return random_vit_encoder_make(c);
   }
-  JWM_FAIL("unknown encoder '{}': expected one of {}", o.name, fmt::join(encoder_names(), ", "));
+  if (o.name.rfind("dino", 0) == 0) return dino_encoder_make(dino_arch(o.name), o.weights, o.resolution);
+  JWM_FAIL("unknown encoder '{}': expected one of {} (DINOv2 names may end in @hub_offset, @size or @size_antialias)",
+           o.name, fmt::join(encoder_names(), ", "));
 }
 
 }  // namespace jwm
