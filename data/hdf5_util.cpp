@@ -192,7 +192,10 @@ bool exists(const Loc& loc, const std::string& name) {
 }
 
 Loc group_create(const Loc& parent, const std::string& name) {
-  Handle g(H5Gcreate2(parent.id(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT));
+  // No modification times in object headers: the same writes give the same bytes (reproducible caches).
+  Handle gcpl(H5Pcreate(H5P_GROUP_CREATE));
+  H5Pset_obj_track_times(gcpl.get(), 0);
+  Handle g(H5Gcreate2(parent.id(), name.c_str(), H5P_DEFAULT, gcpl.get(), H5P_DEFAULT));
   JWM_CHECK(g.valid(), "{}: key {}: cannot create group", parent.file, parent.child_key(name));
   return Loc{std::move(g), parent.file, parent.child_key(name)};
 }
@@ -328,7 +331,8 @@ std::vector<float> attr_read_f32_vec(const Loc& loc, const std::string& name, st
   return v;
 }
 
-void dset_write(const Loc& parent, const std::string& name, const DsetSpec& spec, const void* data) {
+namespace {
+Handle dset_create(const Loc& parent, const std::string& name, const DsetSpec& spec, bool* any_zero_out) {
   const std::string key = parent.child_key(name);
   Handle sp(H5Screate_simple(static_cast<int>(spec.dims.size()), spec.dims.data(), nullptr));
   JWM_CHECK(sp.valid(), "{}: key {}: bad dataspace {}", parent.file, key, dims_str(spec.dims));
@@ -344,12 +348,42 @@ void dset_write(const Loc& parent, const std::string& name, const DsetSpec& spec
   }
   // Never fill then overwrite: we always write every element, and the fill pass costs a full write.
   H5Pset_fill_time(dcpl.get(), H5D_FILL_TIME_NEVER);
+  H5Pset_obj_track_times(dcpl.get(), 0);
   Handle d(H5Dcreate2(parent.id(), name.c_str(), file_type(spec.dtype), sp.get(), H5P_DEFAULT, dcpl.get(),
                       H5P_DEFAULT));
   JWM_CHECK(d.valid(), "{}: key {}: cannot create dataset (exists already?)", parent.file, key);
+  *any_zero_out = any_zero;
+  return d;
+}
+}  // namespace
+
+void dset_write(const Loc& parent, const std::string& name, const DsetSpec& spec, const void* data) {
+  bool any_zero = false;
+  Handle d = dset_create(parent, name, spec, &any_zero);
   if (!any_zero)
     JWM_CHECK(H5Dwrite(d.get(), mem_type(spec.dtype), H5S_ALL, H5S_ALL, H5P_DEFAULT, data) >= 0,
-              "{}: key {}: write failed (disk full?)", parent.file, key);
+              "{}: key {}: write failed (disk full?)", parent.file, parent.child_key(name));
+}
+
+DsetWriter::DsetWriter(const Loc& parent, const std::string& name, const DsetSpec& spec)
+    : file_(parent.file), key_(parent.child_key(name)), spec_(spec) {
+  JWM_CHECK(!spec.dims.empty(), "{}: key {}: row writer needs an array", file_, key_);
+  bool any_zero = false;
+  d_ = dset_create(parent, name, spec, &any_zero);
+}
+
+void DsetWriter::write_rows(int64_t row0, int64_t n, const void* data) {
+  JWM_CHECK(row0 >= 0 && n >= 0 && row0 + n <= static_cast<int64_t>(spec_.dims[0]),
+            "{}: key {}: rows [{}, {}) out of range [0, {})", file_, key_, row0, row0 + n, spec_.dims[0]);
+  if (n == 0) return;
+  std::vector<hsize_t> start(spec_.dims.size(), 0), count = spec_.dims;
+  start[0] = static_cast<hsize_t>(row0);
+  count[0] = static_cast<hsize_t>(n);
+  Handle fsp(H5Dget_space(d_.get()));
+  H5Sselect_hyperslab(fsp.get(), H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr);
+  Handle msp(H5Screate_simple(static_cast<int>(count.size()), count.data(), nullptr));
+  JWM_CHECK(H5Dwrite(d_.get(), mem_type(spec_.dtype), msp.get(), fsp.get(), H5P_DEFAULT, data) >= 0,
+            "{}: key {}: write failed (disk full?)", file_, key_);
 }
 
 DsetInfo dset_info(const Loc& parent, const std::string& name) {
@@ -420,6 +454,13 @@ void dset_read_rows(const Loc& parent, const std::string& name, Dtype dtype, con
     dst += row_bytes * (j - i);
     i = j;
   }
+}
+
+void object_copy(const Loc& src, const std::string& src_name, const Loc& dst, const std::string& dst_name) {
+  JWM_CHECK(exists(src, src_name), "{}: key {}: missing object", src.file, src.child_key(src_name));
+  JWM_CHECK(H5Ocopy(src.id(), src_name.c_str(), dst.id(), dst_name.c_str(), H5P_DEFAULT, H5P_DEFAULT) >= 0,
+            "{}: key {}: cannot copy to {} key {}", src.file, src.child_key(src_name), dst.file,
+            dst.child_key(dst_name));
 }
 
 std::vector<uint8_t> dset_read_bytes(const Loc& parent, const std::string& name) {

@@ -85,6 +85,19 @@ struct DsetSpec {
 // Creates and writes a whole dataset from data (layout = dims, C order, element type = spec.dtype).
 void dset_write(const Loc& parent, const std::string& name, const DsetSpec& spec, const void* data);
 
+// An open dataset written a block of rows at a time (for data too large to hold whole).
+class DsetWriter {
+ public:
+  DsetWriter(const Loc& parent, const std::string& name, const DsetSpec& spec);
+  // Writes rows [row0, row0 + n) from data (C order, n · row elements of spec.dtype).
+  void write_rows(int64_t row0, int64_t n, const void* data);
+
+ private:
+  Handle d_;
+  std::string file_, key_;
+  DsetSpec spec_;
+};
+
 struct DsetInfo {
   Dtype dtype;
   std::vector<hsize_t> dims;
@@ -99,6 +112,8 @@ void dset_read(const Loc& parent, const std::string& name, Dtype dtype, void* ou
 // Reads rows[i] (indices along dim 0) into out, row_elems elements each, no conversion.
 void dset_read_rows(const Loc& parent, const std::string& name, Dtype dtype, const std::vector<int64_t>& rows,
                     void* out);
+// Copies a group/dataset with its attributes (H5Ocopy: raw chunks, no recompression) to dst/dst_name.
+void object_copy(const Loc& src, const std::string& src_name, const Loc& dst, const std::string& dst_name);
 // Reads raw storage bytes of the dataset as it would appear in memory (dims + type), for comparisons.
 std::vector<uint8_t> dset_read_bytes(const Loc& parent, const std::string& name);
 

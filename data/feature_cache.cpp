@@ -1,0 +1,699 @@
+// feature_cache.cpp — building (`jwm cache`) and reading the HDF5 feature cache (see feature_cache.h).
+#include "data/feature_cache.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <array>
+#include <bit>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "data/hdf5_util.h"
+#include "data/trajectory.h"
+#include "model/check.h"
+#include "model/safetensors.h"
+
+namespace fs = std::filesystem;
+
+namespace jwm {
+namespace {
+
+constexpr int64_t kCacheVersion = 1;
+constexpr const char* kCacheFormat = "jwm-feature-cache";
+
+// ---- SHA-256 (FIPS 180-4), for the source dataset's content hash ---------------------------------------
+class Sha256 {
+ public:
+  Sha256() { h_ = {0x6a09e667, 0xbb67ae85, 0x3c6ef372, 0xa54ff53a, 0x510e527f, 0x9b05688c, 0x1f83d9ab, 0x5be0cd19}; }
+  void update(const void* data, std::size_t n) {
+    const auto* p = static_cast<const uint8_t*>(data);
+    total_ += n;
+    if (fill_) {
+      std::size_t k = std::min(n, 64 - fill_);
+      std::memcpy(buf_ + fill_, p, k);
+      fill_ += k, p += k, n -= k;
+      if (fill_ == 64) block(buf_), fill_ = 0;
+    }
+    for (; n >= 64; p += 64, n -= 64) block(p);
+    if (n) std::memcpy(buf_, p, n), fill_ = n;
+  }
+  std::array<uint8_t, 32> digest() {
+    uint64_t bits = total_ * 8;
+    uint8_t pad = 0x80, zero = 0;
+    update(&pad, 1);
+    while (fill_ != 56) update(&zero, 1);
+    uint8_t len[8];
+    for (int i = 0; i < 8; ++i) len[i] = uint8_t(bits >> (56 - 8 * i));
+    update(len, 8);
+    std::array<uint8_t, 32> out;
+    for (int i = 0; i < 8; ++i)
+      for (int j = 0; j < 4; ++j) out[4 * i + j] = uint8_t(h_[i] >> (24 - 8 * j));
+    return out;
+  }
+
+ private:
+  static uint32_t rotr(uint32_t x, int n) { return (x >> n) | (x << (32 - n)); }
+  void block(const uint8_t* p) {
+    static constexpr uint32_t K[64] = {
+        0x428a2f98, 0x71374491, 0xb5c0fbcf, 0xe9b5dba5, 0x3956c25b, 0x59f111f1, 0x923f82a4, 0xab1c5ed5, 0xd807aa98,
+        0x12835b01, 0x243185be, 0x550c7dc3, 0x72be5d74, 0x80deb1fe, 0x9bdc06a7, 0xc19bf174, 0xe49b69c1, 0xefbe4786,
+        0x0fc19dc6, 0x240ca1cc, 0x2de92c6f, 0x4a7484aa, 0x5cb0a9dc, 0x76f988da, 0x983e5152, 0xa831c66d, 0xb00327c8,
+        0xbf597fc7, 0xc6e00bf3, 0xd5a79147, 0x06ca6351, 0x14292967, 0x27b70a85, 0x2e1b2138, 0x4d2c6dfc, 0x53380d13,
+        0x650a7354, 0x766a0abb, 0x81c2c92e, 0x92722c85, 0xa2bfe8a1, 0xa81a664b, 0xc24b8b70, 0xc76c51a3, 0xd192e819,
+        0xd6990624, 0xf40e3585, 0x106aa070, 0x19a4c116, 0x1e376c08, 0x2748774c, 0x34b0bcb5, 0x391c0cb3, 0x4ed8aa4a,
+        0x5b9cca4f, 0x682e6ff3, 0x748f82ee, 0x78a5636f, 0x84c87814, 0x8cc70208, 0x90befffa, 0xa4506ceb, 0xbef9a3f7,
+        0xc67178f2};
+    uint32_t w[64];
+    for (int i = 0; i < 16; ++i)
+      w[i] = uint32_t(p[4 * i]) << 24 | uint32_t(p[4 * i + 1]) << 16 | uint32_t(p[4 * i + 2]) << 8 | p[4 * i + 3];
+    for (int i = 16; i < 64; ++i) {
+      uint32_t s0 = rotr(w[i - 15], 7) ^ rotr(w[i - 15], 18) ^ (w[i - 15] >> 3);
+      uint32_t s1 = rotr(w[i - 2], 17) ^ rotr(w[i - 2], 19) ^ (w[i - 2] >> 10);
+      w[i] = w[i - 16] + s0 + w[i - 7] + s1;
+    }
+    uint32_t a = h_[0], b = h_[1], c = h_[2], d = h_[3], e = h_[4], f = h_[5], g = h_[6], h = h_[7];
+    for (int i = 0; i < 64; ++i) {
+      uint32_t t1 = h + (rotr(e, 6) ^ rotr(e, 11) ^ rotr(e, 25)) + ((e & f) ^ (~e & g)) + K[i] + w[i];
+      uint32_t t2 = (rotr(a, 2) ^ rotr(a, 13) ^ rotr(a, 22)) + ((a & b) ^ (a & c) ^ (b & c));
+      h = g, g = f, f = e, e = d + t1, d = c, c = b, b = a, a = t1 + t2;
+    }
+    h_[0] += a, h_[1] += b, h_[2] += c, h_[3] += d, h_[4] += e, h_[5] += f, h_[6] += g, h_[7] += h;
+  }
+  std::array<uint32_t, 8> h_;
+  uint8_t buf_[64];
+  std::size_t fill_ = 0;
+  uint64_t total_ = 0;
+};
+
+std::string hex(const std::array<uint8_t, 32>& d) {
+  std::string s;
+  for (uint8_t b : d) s += fmt::format("{:02x}", b);
+  return s;
+}
+
+template <class T>
+void hash_pod(Sha256& h, const T& v) {
+  h.update(&v, sizeof v);
+}
+
+void hash_str(Sha256& h, const std::string& s) {
+  hash_pod(h, static_cast<uint64_t>(s.size()));
+  h.update(s.data(), s.size());
+}
+
+std::array<uint8_t, 32> hash_schema(const TrajectoryInfo& in) {
+  Sha256 h;
+  hash_str(h, "jwm-trajectory-content-v1");
+  hash_str(h, in.env);
+  hash_pod(h, in.control_hz);
+  for (int64_t v : {in.n_episodes, int64_t(in.action_dim), int64_t(in.proprio_dim), int64_t(in.state_dim),
+                    int64_t(in.height), int64_t(in.width)})
+    hash_pod(h, v);
+  return h.digest();
+}
+
+std::array<uint8_t, 32> hash_episode(const Episode& ep) {
+  Sha256 h;
+  hash_pod(h, ep.T);
+  h.update(ep.frames.data(), ep.frames.size());
+  h.update(ep.actions.data(), ep.actions.size() * sizeof(float));
+  h.update(ep.proprio.data(), ep.proprio.size() * sizeof(float));
+  h.update(ep.state.data(), ep.state.size() * sizeof(float));
+  return h.digest();
+}
+
+std::string combine_hashes(const std::array<uint8_t, 32>& schema, const std::vector<std::array<uint8_t, 32>>& eps) {
+  Sha256 h;
+  h.update(schema.data(), 32);
+  for (const auto& d : eps) h.update(d.data(), 32);
+  return hex(h.digest());
+}
+
+// ---- fp32 → fp16 (IEEE binary16, round to nearest even, subnormals, inf/nan) --------------------------
+uint16_t f32_to_f16(float f) {
+  uint32_t x = std::bit_cast<uint32_t>(f);
+  uint16_t sign = uint16_t((x >> 16) & 0x8000u);
+  uint32_t ax = x & 0x7fffffffu;
+  if (ax > 0x7f800000u) return uint16_t(sign | 0x7e00u);  // nan
+  if (ax >= 0x477ff000u) return uint16_t(sign | 0x7c00u);  // rounds to ≥ 65520 → inf
+  if (ax < 0x38800000u) {                                   // below 2^-14: subnormal half (or zero)
+    // value = ax_float; half subnormal unit = 2^-24, so the result is round(value · 2^24).
+    float v = std::bit_cast<float>(ax) * 16777216.0f;  // exact (power-of-two scale, no overflow)
+    float r = std::nearbyint(v);                         // default rounding mode: nearest even
+    return uint16_t(sign | uint16_t(r));
+  }
+  uint32_t e = ((ax >> 23) - 112u) << 10;  // rebias 127 → 15
+  uint32_t m = ax & 0x7fffffu;
+  uint32_t h = e | (m >> 13);
+  uint32_t rest = m & 0x1fffu;
+  if (rest > 0x1000u || (rest == 0x1000u && (h & 1u))) ++h;  // carries into the exponent correctly
+  return uint16_t(sign | h);
+}
+
+// out (n) float32 from stored elements of type d.
+void to_f32(float* out, const void* src, int64_t n, FeatureDtype d) {
+  if (d == FeatureDtype::f32) {
+    std::memcpy(out, src, static_cast<std::size_t>(n) * 4);
+    return;
+  }
+  const auto* s = static_cast<const uint16_t*>(src);
+  if (d == FeatureDtype::f16)
+    for (int64_t i = 0; i < n; ++i) out[i] = f16_to_f32(s[i]);
+  else
+    for (int64_t i = 0; i < n; ++i) out[i] = std::bit_cast<float>(uint32_t(s[i]) << 16);
+}
+
+h5::Dtype storage_dtype(FeatureDtype d) {
+  return d == FeatureDtype::f32 ? h5::Dtype::f32 : d == FeatureDtype::f16 ? h5::Dtype::f16 : h5::Dtype::u16;
+}
+std::size_t storage_size(FeatureDtype d) { return d == FeatureDtype::f32 ? 4 : 2; }
+
+std::string episode_name(int64_t i) { return fmt::format("{:06d}", i); }
+
+// ---- identity attributes -------------------------------------------------------------------------------
+void write_identity(const h5::Loc& f, const EncoderIdentity& id) {
+  h5::attr_write_str(f, "encoder_name", id.name);
+  h5::attr_write_str(f, "encoder_weights_hash", id.weights_hash);
+  h5::attr_write_i64(f, "encoder_resolution", id.resolution);
+  h5::attr_write_f32_vec(f, "encoder_mean", {id.mean[0], id.mean[1], id.mean[2]});
+  h5::attr_write_f32_vec(f, "encoder_std", {id.std[0], id.std[1], id.std[2]});
+  h5::attr_write_i64(f, "grid_h", id.grid_h);
+  h5::attr_write_i64(f, "grid_w", id.grid_w);
+  h5::attr_write_i64(f, "n_tokens", int64_t(id.grid_h) * id.grid_w);
+  h5::attr_write_i64(f, "width", id.width);
+}
+
+EncoderIdentity read_identity(const h5::Loc& f) {
+  EncoderIdentity id;
+  id.name = h5::attr_read_str(f, "encoder_name");
+  id.weights_hash = h5::attr_read_str(f, "encoder_weights_hash");
+  id.resolution = static_cast<int>(h5::attr_read_i64(f, "encoder_resolution"));
+  auto m = h5::attr_read_f32_vec(f, "encoder_mean", 3), s = h5::attr_read_f32_vec(f, "encoder_std", 3);
+  for (int c = 0; c < 3; ++c) id.mean[c] = m[c], id.std[c] = s[c];
+  id.grid_h = static_cast<int>(h5::attr_read_i64(f, "grid_h"));
+  id.grid_w = static_cast<int>(h5::attr_read_i64(f, "grid_w"));
+  id.width = static_cast<int>(h5::attr_read_i64(f, "width"));
+  return id;
+}
+
+// Every differing identity field as "field X (expected Y)"; empty when identical.
+std::vector<std::string> identity_diff(const EncoderIdentity& got, const EncoderIdentity& want) {
+  std::vector<std::string> d;
+  if (got.name != want.name) d.push_back(fmt::format("name '{}' (expected '{}')", got.name, want.name));
+  if (got.weights_hash != want.weights_hash)
+    d.push_back(fmt::format("weights_hash '{}' (expected '{}')", got.weights_hash, want.weights_hash));
+  if (got.resolution != want.resolution)
+    d.push_back(fmt::format("resolution {} (expected {})", got.resolution, want.resolution));
+  auto v3 = [](const float* v) { return fmt::format("({}, {}, {})", v[0], v[1], v[2]); };
+  if (!std::equal(got.mean, got.mean + 3, want.mean))
+    d.push_back(fmt::format("mean {} (expected {})", v3(got.mean), v3(want.mean)));
+  if (!std::equal(got.std, got.std + 3, want.std))
+    d.push_back(fmt::format("std {} (expected {})", v3(got.std), v3(want.std)));
+  if (got.grid_h != want.grid_h || got.grid_w != want.grid_w)
+    d.push_back(fmt::format("token grid {}x{} (expected {}x{})", got.grid_h, got.grid_w, want.grid_h, want.grid_w));
+  if (got.width != want.width) d.push_back(fmt::format("width {} (expected {})", got.width, want.width));
+  return d;
+}
+
+// ---- progress bar (rank 0, stderr) ---------------------------------------------------------------------
+class Progress {
+ public:
+  Progress(bool on, std::string label, int64_t total) : on_(on), label_(std::move(label)), total_(total) {
+    t0_ = last_ = std::chrono::steady_clock::now();
+  }
+  void add(int64_t n) {
+    done_ += n;
+    if (!on_) return;
+    auto now = std::chrono::steady_clock::now();
+    if (done_ < total_ && now - last_ < std::chrono::milliseconds(200)) return;
+    last_ = now;
+    double s = std::chrono::duration<double>(now - t0_).count();
+    double rate = s > 0 ? done_ / s : 0;
+    double eta = rate > 0 ? (total_ - done_) / rate : 0;
+    int w = 30, fill = total_ > 0 ? static_cast<int>(w * done_ / total_) : w;
+    std::fprintf(stderr, "\r%s [%s%s] %lld/%lld frames  %.1f frames/s  ETA %d:%02d ", label_.c_str(),
+                 std::string(fill, '#').c_str(), std::string(w - fill, '.').c_str(), (long long)done_,
+                 (long long)total_, rate, int(eta) / 60, int(eta) % 60);
+    if (done_ >= total_) std::fprintf(stderr, "\n");
+    std::fflush(stderr);
+  }
+  double seconds() const {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count();
+  }
+
+ private:
+  bool on_;
+  std::string label_;
+  int64_t total_, done_ = 0;
+  std::chrono::steady_clock::time_point t0_, last_;
+};
+
+// Runs f; returns "" or the error's message (so every rank reaches the next collective).
+template <class F>
+std::string capture(F&& f) {
+  try {
+    f();
+  } catch (const std::exception& e) {
+    return e.what();
+  }
+  return "";
+}
+
+// After a phase in which any rank may have failed: every rank throws the first failure.
+void rethrow_any(const Comm& comm, const std::string& mine) {
+  std::vector<std::string> all = comm.allgather(mine);
+  for (std::size_t r = 0; r < all.size(); ++r) {
+    if (all[r].empty()) continue;
+    if (static_cast<int>(r) == comm.rank()) throw Error(all[r]);
+    throw Error(comm.size() > 1 ? fmt::format("rank {}: {}", r, all[r]) : all[r]);
+  }
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------------------
+FeatureDtype feature_dtype_parse(const std::string& s) {
+  if (s == "fp32" || s == "float32" || s == "f32") return FeatureDtype::f32;
+  if (s == "fp16" || s == "float16" || s == "f16") return FeatureDtype::f16;
+  if (s == "bf16" || s == "bfloat16") return FeatureDtype::bf16;
+  JWM_FAIL("feature dtype '{}': expected fp32, fp16 or bf16", s);
+}
+
+const char* feature_dtype_name(FeatureDtype d) {
+  return d == FeatureDtype::f32 ? "float32" : d == FeatureDtype::f16 ? "float16" : "bfloat16";
+}
+
+std::string trajectory_content_hash(const std::string& path) {
+  TrajectoryReader r(path);
+  std::vector<std::array<uint8_t, 32>> eps;
+  for (int64_t i = 0; i < r.n_episodes(); ++i) eps.push_back(hash_episode(r.read_episode(i)));
+  return combine_hashes(hash_schema(r.info()), eps);
+}
+
+// ---- reader --------------------------------------------------------------------------------------------
+struct FeatureCacheReader::Impl {
+  FeatureCacheInfo info;
+  h5::Loc file, episodes;
+  std::vector<int64_t> lengths;
+};
+
+FeatureCacheReader::FeatureCacheReader(const std::string& path) : impl_(new Impl) {
+  Impl& m = *impl_;
+  FeatureCacheInfo& in = m.info;
+  in.path = path;
+  m.file = h5::file_open(path, false);
+  const h5::Loc& f = m.file;
+  JWM_CHECK(h5::attr_exists(f, "format") && h5::attr_read_str(f, "format") == kCacheFormat,
+            "{}: key /: attribute 'format': expected '{}' (not a jwm feature cache)", path, kCacheFormat);
+  JWM_CHECK(h5::attr_read_i64(f, "complete") == 1,
+            "{}: key /: attribute 'complete' is not 1 (an interrupted `jwm cache`; rerun the same command to resume)",
+            path);
+  int64_t ver = h5::attr_read_i64(f, "format_version");
+  JWM_CHECK(ver == kCacheVersion, "{}: key /: format_version: expected {}, got {}", path, kCacheVersion, ver);
+  in.n_episodes = h5::attr_read_i64(f, "n_episodes");
+  in.n_frames = h5::attr_read_i64(f, "n_frames");
+  in.encoder = read_identity(f);
+  in.grid_h = in.encoder.grid_h, in.grid_w = in.encoder.grid_w, in.width = in.encoder.width;
+  in.n_tokens = static_cast<int>(h5::attr_read_i64(f, "n_tokens"));
+  JWM_CHECK(in.n_tokens == in.grid_h * in.grid_w && in.n_tokens > 0 && in.width > 0,
+            "{}: key /: n_tokens {} / grid {}x{} / width {}: expected n_tokens = grid_h·grid_w > 0 and width > 0", path,
+            in.n_tokens, in.grid_h, in.grid_w, in.width);
+  std::string dt = h5::attr_read_str(f, "dtype");
+  JWM_CHECK(dt == "float32" || dt == "float16" || dt == "bfloat16",
+            "{}: key /: attribute 'dtype': expected float32, float16 or bfloat16, got '{}'", path, dt);
+  in.dtype = feature_dtype_parse(dt);
+  in.action_dim = static_cast<int>(h5::attr_read_i64(f, "action_dim"));
+  in.proprio_dim = static_cast<int>(h5::attr_read_i64(f, "proprio_dim"));
+  in.state_dim = static_cast<int>(h5::attr_read_i64(f, "state_dim"));
+  in.source_path = h5::attr_read_str(f, "source_path");
+  in.source_hash = h5::attr_read_str(f, "source_hash");
+  in.env = h5::attr_read_str(f, "env");
+  in.control_hz = h5::attr_read_f64(f, "control_hz");
+  in.provenance = h5::attr_read_str(f, "provenance");
+  JWM_CHECK(in.n_episodes > 0, "{}: key /: attribute 'n_episodes': expected > 0, got {}", path, in.n_episodes);
+  m.episodes = h5::group_open(f, "episodes");
+  m.lengths.resize(static_cast<std::size_t>(in.n_episodes));
+  int64_t frames = 0;
+  for (int64_t i = 0; i < in.n_episodes; ++i) {
+    h5::Loc g = h5::group_open(m.episodes, episode_name(i));
+    int64_t T = h5::attr_read_i64(g, "length");
+    JWM_CHECK(T > 0, "{}: key {}: attribute 'length': expected > 0, got {}", path, g.key, T);
+    h5::dset_expect(g, "features", storage_dtype(in.dtype), {T, in.n_tokens, in.width});
+    h5::dset_expect(g, "actions", h5::Dtype::f32, {T, in.action_dim});
+    h5::dset_expect(g, "proprio", h5::Dtype::f32, {T, in.proprio_dim});
+    h5::dset_expect(g, "state", h5::Dtype::f32, {T, in.state_dim});
+    m.lengths[static_cast<std::size_t>(i)] = T;
+    frames += T;
+  }
+  JWM_CHECK(frames == in.n_frames, "{}: key /: attribute 'n_frames' = {}, but the episodes hold {} frames", path,
+            in.n_frames, frames);
+}
+
+FeatureCacheReader::~FeatureCacheReader() = default;
+const FeatureCacheInfo& FeatureCacheReader::info() const { return impl_->info; }
+int64_t FeatureCacheReader::n_episodes() const { return impl_->info.n_episodes; }
+
+int64_t FeatureCacheReader::episode_length(int64_t ep) const {
+  JWM_CHECK(ep >= 0 && ep < n_episodes(), "{}: episode {} out of range [0, {})", impl_->info.path, ep, n_episodes());
+  return impl_->lengths[static_cast<std::size_t>(ep)];
+}
+
+void FeatureCacheReader::read_features(float* out, int64_t ep, const std::vector<int64_t>& frames) const {
+  const FeatureCacheInfo& in = impl_->info;
+  const int64_t T = episode_length(ep);
+  for (int64_t t : frames)
+    JWM_CHECK(t >= 0 && t < T, "{}: episode {}: frame {} out of range [0, {})", in.path, ep, t, T);
+  h5::Loc g = h5::group_open(impl_->episodes, episode_name(ep));
+  const int64_t n = static_cast<int64_t>(frames.size()) * in.n_tokens * in.width;
+  if (in.dtype == FeatureDtype::f32) {
+    h5::dset_read_rows(g, "features", h5::Dtype::f32, frames, out);
+    return;
+  }
+  std::vector<uint16_t> raw(static_cast<std::size_t>(n));  // (B, N, E) stored bits
+  h5::dset_read_rows(g, "features", storage_dtype(in.dtype), frames, raw.data());
+  to_f32(out, raw.data(), n, in.dtype);
+}
+
+void FeatureCacheReader::read_episode_features(float* out, int64_t ep) const {
+  std::vector<int64_t> all(static_cast<std::size_t>(episode_length(ep)));
+  for (std::size_t t = 0; t < all.size(); ++t) all[t] = static_cast<int64_t>(t);
+  read_features(out, ep, all);
+}
+
+namespace {
+std::vector<float> read_matrix(const h5::Loc& episodes, int64_t ep, int64_t T, int cols, const char* key) {
+  std::vector<float> v(static_cast<std::size_t>(T * cols));
+  h5::Loc g = h5::group_open(episodes, episode_name(ep));
+  h5::dset_read(g, key, h5::Dtype::f32, v.data());
+  return v;
+}
+}  // namespace
+
+std::vector<float> FeatureCacheReader::read_actions(int64_t ep) const {
+  return read_matrix(impl_->episodes, ep, episode_length(ep), impl_->info.action_dim, "actions");
+}
+std::vector<float> FeatureCacheReader::read_proprio(int64_t ep) const {
+  return read_matrix(impl_->episodes, ep, episode_length(ep), impl_->info.proprio_dim, "proprio");
+}
+std::vector<float> FeatureCacheReader::read_state(int64_t ep) const {
+  return read_matrix(impl_->episodes, ep, episode_length(ep), impl_->info.state_dim, "state");
+}
+
+void feature_cache_check_matches(const FeatureCacheReader& cache, const EncoderIdentity& expected) {
+  std::vector<std::string> d = identity_diff(cache.info().encoder, expected);
+  JWM_CHECK(d.empty(), "{}: built with a different encoder: {}", cache.info().path, fmt::join(d, ", "));
+}
+
+// ---- building ------------------------------------------------------------------------------------------
+namespace {
+
+// What makes two cache runs "the same command": a resumed run must agree on all of it.
+nlohmann::json build_manifest(const EncoderIdentity& id, const FeatureCacheOptions& o, const std::string& source_hash,
+                              int64_t n_episodes) {
+  nlohmann::json j;
+  j["format_version"] = kCacheVersion;
+  j["source_hash"] = source_hash;
+  j["n_episodes"] = n_episodes;
+  j["dtype"] = feature_dtype_name(o.dtype);
+  j["compress"] = o.compress;
+  j["encoder"] = id.describe();
+  j["encoder_name"] = id.name;
+  j["encoder_weights_hash"] = id.weights_hash;
+  j["encoder_resolution"] = id.resolution;
+  j["encoder_grid"] = {id.grid_h, id.grid_w};
+  j["encoder_width"] = id.width;
+  j["encoder_mean"] = {id.mean[0], id.mean[1], id.mean[2]};
+  j["encoder_std"] = {id.std[0], id.std[1], id.std[2]};
+  return j;
+}
+
+void write_text_atomic(const std::string& path, const std::string& text) {
+  std::string tmp = path + ".partial";
+  {
+    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
+    JWM_CHECK(f.good(), "{}: cannot write", tmp);
+    f << text;
+    f.flush();
+    JWM_CHECK(f.good(), "{}: write failed (disk full?)", tmp);
+  }
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  JWM_CHECK(!ec, "{}: cannot rename from {}: {}", path, tmp, ec.message());
+}
+
+// Creates <out>.parts/ with a manifest, or checks that an existing one is from the same command.
+void parts_prepare(const std::string& dir, const nlohmann::json& manifest) {
+  const std::string mpath = dir + "/manifest.json";
+  if (fs::exists(mpath)) {
+    nlohmann::json old;
+    try {
+      std::ifstream f(mpath);
+      old = nlohmann::json::parse(f);
+    } catch (const std::exception& e) {
+      JWM_FAIL("{}: unreadable resume manifest ({}); remove {} to start over", mpath, e.what(), dir);
+    }
+    std::vector<std::string> diff;
+    for (auto it = manifest.begin(); it != manifest.end(); ++it)
+      if (!old.contains(it.key()) || old[it.key()] != it.value())
+        diff.push_back(fmt::format("{} {} (this run: {})", it.key(), old.contains(it.key()) ? old[it.key()].dump() : "missing",
+                                   it.value().dump()));
+    JWM_CHECK(diff.empty(), "{}: parts of an interrupted run with different settings: {}; remove {} to start over",
+              mpath, fmt::join(diff, ", "), dir);
+    return;
+  }
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  JWM_CHECK(!ec, "{}: cannot create directory: {}", dir, ec.message());
+  write_text_atomic(mpath, manifest.dump(2) + "\n");
+}
+
+std::string part_path(const std::string& dir, int64_t ep) { return fmt::format("{}/ep_{:06d}.h5", dir, ep); }
+
+// A part counts as finished only if it opens and carries complete=1 and this run's source hash.
+bool part_done(const std::string& p, const std::string& source_hash) {
+  if (!fs::exists(p)) return false;
+  try {
+    h5::Loc f = h5::file_open(p, false);
+    return h5::attr_read_i64(f, "complete") == 1 && h5::attr_read_str(f, "source_hash") == source_hash &&
+           h5::exists(f, "episode");
+  } catch (const Error&) {
+    return false;
+  }
+}
+
+// Encodes one episode into a part file (written as .partial, renamed when whole).
+void part_write(const std::string& p, FrameEncoder& enc, const FeatureCacheOptions& o, const TrajectoryInfo& src,
+                const Episode& ep, const std::string& source_hash, Progress& prog) {
+  const EncoderIdentity& id = enc.identity();
+  const int64_t N = int64_t(id.grid_h) * id.grid_w, E = id.width, T = ep.T;
+  const std::string tmp = p + ".partial";
+  {
+    h5::Loc f = h5::file_create(tmp);
+    h5::attr_write_i64(f, "complete", 0);
+    h5::attr_write_str(f, "source_hash", source_hash);
+    h5::Loc g = h5::group_create(f, "episode");
+    h5::DsetSpec fs;
+    fs.dtype = storage_dtype(o.dtype);
+    fs.dims = {hsize_t(T), hsize_t(N), hsize_t(E)};
+    fs.chunk = {1, hsize_t(N), hsize_t(E)};  // one frame per chunk: the loader reads scattered frames
+    fs.deflate = o.compress;
+    h5::DsetWriter w(g, "features", fs);
+    const int64_t B = std::max(1, o.batch);
+    const std::size_t frame_bytes = std::size_t(src.height) * src.width * 3;
+    std::vector<float> feat(static_cast<std::size_t>(B * N * E));      // (B, N, E)
+    std::vector<uint16_t> half(o.dtype == FeatureDtype::f32 ? 0 : feat.size());  // (B, N, E) stored bits
+    for (int64_t t0 = 0; t0 < T; t0 += B) {
+      const int64_t b = std::min(B, T - t0);
+      enc.encode(feat.data(), ep.frames.data() + t0 * frame_bytes, b, src.height, src.width);
+      const int64_t n = b * N * E;
+      for (int64_t k = 0; k < n; ++k)
+        JWM_CHECK(std::isfinite(feat[k]), "{}: encoder {} produced a non-finite feature at frame {}", o.data, id.name,
+                  t0 + k / (N * E));
+      if (o.dtype == FeatureDtype::f32) {
+        w.write_rows(t0, b, feat.data());
+      } else {
+        if (o.dtype == FeatureDtype::f16)
+          for (int64_t k = 0; k < n; ++k) half[k] = f32_to_f16(feat[k]);
+        else
+          for (int64_t k = 0; k < n; ++k) half[k] = f32_to_bf16(feat[k]);
+        w.write_rows(t0, b, half.data());
+      }
+      prog.add(b);
+    }
+    auto mat = [&](const char* key, const std::vector<float>& v, int cols) {
+      h5::DsetSpec s{h5::Dtype::f32, {hsize_t(T), hsize_t(cols)}, {}, 0};
+      if (cols > 0) s.chunk = s.dims;
+      h5::dset_write(g, key, s, v.data());
+    };
+    mat("actions", ep.actions, src.action_dim);  // (T, A)
+    mat("proprio", ep.proprio, src.proprio_dim);  // (T, Q)
+    mat("state", ep.state, src.state_dim);  // (T, S)
+    h5::attr_write_i64(g, "length", T);
+    h5::attr_write_i64(f, "complete", 1);
+    h5::file_flush(f);
+  }
+  std::error_code ec;
+  fs::rename(tmp, p, ec);
+  JWM_CHECK(!ec, "{}: cannot rename from {}: {}", p, tmp, ec.message());
+}
+
+// Rank 0: parts in episode order → <out>.partial → <out>. Raw chunks are copied (no re-encoding).
+void parts_merge(const std::string& dir, const FeatureCacheOptions& o, const TrajectoryReader& src,
+                 const EncoderIdentity& id, const std::string& source_hash) {
+  const TrajectoryInfo& in = src.info();
+  const std::string tmp = o.out + ".partial";
+  int64_t n_frames = 0;
+  {
+    h5::Loc f = h5::file_create(tmp);
+    h5::attr_write_str(f, "format", kCacheFormat);
+    h5::attr_write_i64(f, "format_version", kCacheVersion);
+    h5::attr_write_i64(f, "complete", 0);
+    h5::attr_write_i64(f, "n_episodes", in.n_episodes);
+    write_identity(f, id);
+    h5::attr_write_str(f, "dtype", feature_dtype_name(o.dtype));
+    h5::attr_write_i64(f, "action_dim", in.action_dim);
+    h5::attr_write_i64(f, "proprio_dim", in.proprio_dim);
+    h5::attr_write_i64(f, "state_dim", in.state_dim);
+    h5::attr_write_str(f, "source_path", o.data);
+    h5::attr_write_str(f, "source_hash", source_hash);
+    h5::attr_write_str(f, "env", in.env);
+    h5::attr_write_f64(f, "control_hz", in.control_hz);
+    h5::attr_write_str(f, "provenance", fmt::format("{} | cache: {}", in.provenance, o.command));
+    h5::Loc eps = h5::group_create(f, "episodes");
+    for (int64_t i = 0; i < in.n_episodes; ++i) {
+      const std::string p = part_path(dir, i);
+      JWM_CHECK(part_done(p, source_hash), "{}: part of episode {} missing or incomplete after encoding", p, i);
+      h5::Loc pf = h5::file_open(p, false);
+      h5::object_copy(pf, "episode", eps, episode_name(i));
+      n_frames += src.episode_length(i);
+    }
+    h5::attr_write_i64(f, "n_frames", n_frames);
+    h5::attr_write_i64(f, "complete", 1);
+    h5::file_flush(f);
+  }
+  std::error_code ec;
+  fs::rename(tmp, o.out, ec);
+  JWM_CHECK(!ec, "{}: cannot rename from {}: {}", o.out, tmp, ec.message());
+}
+
+}  // namespace
+
+void feature_cache_build(Comm& comm, FrameEncoder& enc, const FeatureCacheOptions& o) {
+  JWM_CHECK(o.compress >= 0 && o.compress <= 9, "--compress {}: expected 0..9", o.compress);
+  JWM_CHECK(o.batch >= 1, "--batch {}: expected >= 1", o.batch);
+  JWM_CHECK(!o.out.empty() && o.out != o.data, "--out '{}': expected a path different from --data", o.out);
+  const EncoderIdentity id = enc.identity();
+  JWM_CHECK(id.grid_h > 0 && id.grid_w > 0 && id.width > 0, "encoder {}: token grid {}x{} and width {} must be > 0",
+            id.name, id.grid_h, id.grid_w, id.width);
+  const bool show = o.progress && comm.is_root();
+  TrajectoryReader src(o.data);
+  const TrajectoryInfo& in = src.info();
+  const int64_t n_ep = in.n_episodes;
+  auto mine = [&](int64_t i) { return i % comm.size() == comm.rank(); };
+
+  // 1. Source content hash: each rank hashes its episodes, then all digests are shared.
+  std::vector<std::array<uint8_t, 32>> digests(static_cast<std::size_t>(n_ep));
+  int64_t my_frames = 0;
+  for (int64_t i = 0; i < n_ep; ++i)
+    if (mine(i)) my_frames += src.episode_length(i);
+  std::string err = capture([&] {
+    Progress hp(show, "cache: hashing ", my_frames);
+    for (int64_t i = 0; i < n_ep; ++i)
+      if (mine(i)) {
+        Episode ep = src.read_episode(i);
+        digests[static_cast<std::size_t>(i)] = hash_episode(ep);
+        hp.add(ep.T);
+      }
+  });
+  rethrow_any(comm, err);
+  std::string blob(reinterpret_cast<const char*>(digests.data()), digests.size() * 32);
+  std::vector<std::string> blobs = comm.allgather(blob);
+  for (int64_t i = 0; i < n_ep; ++i) {
+    const std::string& b = blobs[static_cast<std::size_t>(i % comm.size())];
+    std::memcpy(digests[static_cast<std::size_t>(i)].data(), b.data() + i * 32, 32);
+  }
+  const std::string source_hash = combine_hashes(hash_schema(in), digests);
+
+  // 2. Up to date already? Else prepare (or validate, when resuming) the parts directory.
+  const std::string dir = o.out + ".parts";
+  const nlohmann::json manifest = build_manifest(id, o, source_hash, n_ep);
+  int64_t up_to_date = 0;
+  err = "";
+  if (comm.is_root()) {
+    err = capture([&] {
+      if (fs::exists(o.out) && !fs::exists(dir)) {
+        try {
+          FeatureCacheReader old(o.out);
+          up_to_date = old.info().source_hash == source_hash && identity_diff(old.info().encoder, id).empty() &&
+                       old.info().dtype == o.dtype;
+        } catch (const Error&) {
+          up_to_date = 0;  // unreadable or different: rebuilt below
+        }
+      }
+      if (!up_to_date) parts_prepare(dir, manifest);
+    });
+  }
+  rethrow_any(comm, err);
+  comm.bcast(&up_to_date, sizeof up_to_date);
+  if (up_to_date) {
+    if (show) std::fprintf(stderr, "cache: %s is up to date (same source and encoder); nothing to do\n", o.out.c_str());
+    return;
+  }
+
+  // 3. Encode this rank's unfinished episodes.
+  std::vector<int64_t> todo;
+  int64_t todo_frames = 0, skipped = 0;
+  for (int64_t i = 0; i < n_ep; ++i)
+    if (mine(i)) {
+      if (part_done(part_path(dir, i), source_hash)) {
+        ++skipped;
+      } else {
+        todo.push_back(i);
+        todo_frames += src.episode_length(i);
+      }
+    }
+  const int64_t skipped_all = static_cast<int64_t>(comm.allreduce_sum(double(skipped)));
+  if (show && skipped_all > 0)
+    std::fprintf(stderr, "cache: resuming: %lld of %lld episodes already encoded\n", (long long)skipped_all,
+                 (long long)n_ep);
+  Progress prog(show, comm.size() > 1 ? fmt::format("cache: rank 0 of {}", comm.size()) : "cache:", todo_frames);
+  err = capture([&] {
+    int64_t encoded = 0;
+    for (int64_t i : todo) {
+      JWM_CHECK(o.stop_after < 0 || encoded < o.stop_after,
+                "cache: stopped after {} episodes as requested (--stop-after); rerun without it to resume", encoded);
+      part_write(part_path(dir, i), enc, o, in, src.read_episode(i), source_hash, prog);
+      ++encoded;
+    }
+  });
+  rethrow_any(comm, err);
+  const double enc_seconds = prog.seconds();
+  const double all_frames = comm.allreduce_sum(double(todo_frames));
+
+  // 4. Rank 0 merges; everyone learns whether it worked.
+  err = "";
+  if (comm.is_root()) err = capture([&] { parts_merge(dir, o, src, id, source_hash); });
+  rethrow_any(comm, err);
+  if (comm.is_root()) {
+    std::error_code ec;
+    fs::remove_all(dir, ec);  // best effort: the cache is complete either way
+    if (o.progress) {
+      auto bytes = fs::file_size(o.out);
+      std::fprintf(stderr,
+                   "cache: wrote %s: %lld episodes, %lld frames encoded this run (%.1f frames/s over %d rank%s), "
+                   "%s %dx%dx%d, %.1f MiB (%lld bytes)\n",
+                   o.out.c_str(), (long long)n_ep, (long long)all_frames, enc_seconds > 0 ? all_frames / enc_seconds : 0.0,
+                   comm.size(), comm.size() > 1 ? "s" : "", feature_dtype_name(o.dtype), id.grid_h, id.grid_w, id.width,
+                   bytes / 1048576.0, (long long)bytes);
+    }
+  }
+  comm.barrier();
+}
+
+}  // namespace jwm
