@@ -1,5 +1,277 @@
-// bench_loader.cpp — `jwm bench loader` (registered once it exists).
+// bench_loader.cpp — `jwm bench loader`: throughput of the prefetching training loader at paper shapes
+// (batch 8, 4 frames × 256 tokens × 384 width fp32, frameskip 5) and its ratio to the predictor's
+// consumption rate (loader batches/s × predictor step seconds; the issue requires ≥ 10).
+//
+// Cases (one JSON line each with --json):
+//   memory  — MemorySliceSource: the assembly cost alone (gather + normalize + concatenate).
+//   hdf5    — a synthetic HDF5 file written to a temp dir with the feature cache's per-episode layout
+//             (/episodes/<i:06d>/features (T, N, E) float32, chunk = one frame), read frame by frame.
+//             Just written, so it sits in the page cache: this is HDF5 overhead + memcpy, not disk speed.
+//   cache   — only with --cache PATH: a real feature cache through FeatureCacheSliceSource.
+// Reference measured in the same run: memcpy bandwidth of one batch-sized buffer (mb_per_s_memcpy).
+#include <hdf5.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstring>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <nlohmann/json.hpp>
+
+#include "data/feature_cache.h"
+#include "data/loader.h"
+#include "model/check.h"
 #include "tools/cli.h"
+
 namespace jwm {
-void bench_loader_register(CLI::App&) {}
+
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+struct BenchLoaderOpts {
+  bool json = false;
+  double step_ms = 4000;
+  int batches = 40;
+  int batch = 8, frames = 4, tokens = 256, width = 384, frameskip = 5;
+  int episodes = 8;
+  int64_t episode_len = 50;  // Wall trajectories
+  int prefetch = 4;
+  std::string cache;
+};
+
+float synth_value(int64_t i) { return static_cast<float>((i * 2654435761ull) % 65521) * (1.0f / 65521.0f) - 0.5f; }
+
+void synth_episode(MemorySliceSource::Ep& e, int64_t ep, int64_t T, int N, int E, int A, int Q) {
+  e.T = T;
+  e.z.resize(static_cast<size_t>(T) * N * E);
+  for (size_t i = 0; i < e.z.size(); ++i) e.z[i] = synth_value(static_cast<int64_t>(i) + ep * 7919);
+  e.actions.resize(static_cast<size_t>(T) * A);
+  for (size_t i = 0; i < e.actions.size(); ++i) e.actions[i] = synth_value(static_cast<int64_t>(i) * 31 + ep);
+  e.proprio.resize(static_cast<size_t>(T) * Q);
+  for (size_t i = 0; i < e.proprio.size(); ++i) e.proprio[i] = 30.0f * synth_value(static_cast<int64_t>(i) * 17 + ep);
+}
+
+#define H5_OK(call, what)                                         \
+  do {                                                            \
+    if ((call) < 0) JWM_FAIL("bench loader: HDF5 {} failed", what); \
+  } while (0)
+
+// The synthetic feature file: features from HDF5, actions/proprio kept in RAM (they are read once).
+class Hdf5SynthSource final : public SliceSource {
+ public:
+  Hdf5SynthSource(const std::string& path, const MemorySliceSource& mem) : path_(path), mem_(mem) {
+    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+    const int N = mem.tokens(), E = mem.width();
+    {
+      hid_t f = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+      JWM_CHECK(f >= 0, "{}: cannot create", path);
+      hid_t g = H5Gcreate2(f, "episodes", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+      std::vector<float> z;
+      for (int64_t ep = 0; ep < mem.n_episodes(); ++ep) {
+        const int64_t T = mem.length(ep);
+        z.resize(static_cast<size_t>(T) * N * E);
+        std::vector<int64_t> all(T);
+        for (int64_t t = 0; t < T; ++t) all[t] = t;
+        mem.read_features(z.data(), ep, all.data(), static_cast<int>(T));
+        char name[32];
+        std::snprintf(name, sizeof name, "%06lld", static_cast<long long>(ep));
+        hid_t eg = H5Gcreate2(g, name, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+        const hsize_t dims[3] = {static_cast<hsize_t>(T), static_cast<hsize_t>(N), static_cast<hsize_t>(E)};
+        const hsize_t chunk[3] = {1, dims[1], dims[2]};
+        hid_t sp = H5Screate_simple(3, dims, nullptr);
+        hid_t pl = H5Pcreate(H5P_DATASET_CREATE);
+        H5_OK(H5Pset_chunk(pl, 3, chunk), "set_chunk");
+        hid_t ds = H5Dcreate2(eg, "features", H5T_IEEE_F32LE, sp, H5P_DEFAULT, pl, H5P_DEFAULT);
+        JWM_CHECK(ds >= 0, "{}: cannot create /episodes/{}/features", path, name);
+        H5_OK(H5Dwrite(ds, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, z.data()), "write");
+        H5Dclose(ds);
+        H5Pclose(pl);
+        H5Sclose(sp);
+        H5Gclose(eg);
+      }
+      H5Gclose(g);
+      H5_OK(H5Fclose(f), "close");
+    }
+    file_ = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+    JWM_CHECK(file_ >= 0, "{}: cannot open", path);
+    for (int64_t ep = 0; ep < mem.n_episodes(); ++ep) {
+      char key[48];
+      std::snprintf(key, sizeof key, "/episodes/%06lld/features", static_cast<long long>(ep));
+      hid_t ds = H5Dopen2(file_, key, H5P_DEFAULT);
+      JWM_CHECK(ds >= 0, "{}: missing key {}", path, key);
+      dsets_.push_back(ds);
+    }
+  }
+  ~Hdf5SynthSource() override {
+    for (hid_t d : dsets_) H5Dclose(d);
+    if (file_ >= 0) H5Fclose(file_);
+  }
+  int64_t n_episodes() const override { return mem_.n_episodes(); }
+  int64_t length(int64_t ep) const override { return mem_.length(ep); }
+  int tokens() const override { return mem_.tokens(); }
+  int width() const override { return mem_.width(); }
+  int action_dim() const override { return mem_.action_dim(); }
+  int proprio_dim() const override { return mem_.proprio_dim(); }
+  void read_features(float* out, int64_t ep, const int64_t* frames, int n) const override {
+    const hid_t ds = dsets_.at(static_cast<size_t>(ep));
+    const hsize_t N = static_cast<hsize_t>(tokens()), E = static_cast<hsize_t>(width());
+    hid_t fs = H5Dget_space(ds);
+    const hsize_t mdims[3] = {1, N, E};
+    hid_t ms = H5Screate_simple(3, mdims, nullptr);
+    for (int i = 0; i < n; ++i) {
+      const hsize_t start[3] = {static_cast<hsize_t>(frames[i]), 0, 0}, count[3] = {1, N, E};
+      H5_OK(H5Sselect_hyperslab(fs, H5S_SELECT_SET, start, nullptr, count, nullptr), "select");
+      H5_OK(H5Dread(ds, H5T_NATIVE_FLOAT, ms, fs, H5P_DEFAULT, out + static_cast<size_t>(i) * N * E), "read");
+    }
+    H5Sclose(ms);
+    H5Sclose(fs);
+  }
+  void read_actions(float* out, int64_t ep) const override { mem_.read_actions(out, ep); }
+  void read_proprio(float* out, int64_t ep) const override { mem_.read_proprio(out, ep); }
+
+ private:
+  std::string path_;
+  const MemorySliceSource& mem_;
+  hid_t file_ = -1;
+  std::vector<hid_t> dsets_;
+};
+
+struct CaseResult {
+  double batches_per_s = 0, mb_per_s = 0;
+  size_t batch_bytes = 0;
+};
+
+// Consumer does nothing but take batches, so this is the loader's ceiling (its thread is the bottleneck).
+CaseResult bench_case(const SliceSource& src, const BenchLoaderOpts& o) {
+  std::vector<int64_t> eps(static_cast<size_t>(src.n_episodes())), lens(eps.size());
+  for (size_t i = 0; i < eps.size(); ++i) {
+    eps[i] = static_cast<int64_t>(i);
+    lens[i] = src.length(eps[i]);
+  }
+  const NormStats stats = norm_stats_compute(src, eps);
+  SliceIndex idx(SliceMode::every_offset, SliceSpec{o.frames, o.frameskip}, eps, lens, 234);
+  LoaderConfig cfg;
+  cfg.sampler.global_batch = o.batch;
+  cfg.sampler.seed = 234;
+  cfg.prefetch = o.prefetch;
+  Loader loader(src, idx, stats, cfg);
+  for (int i = 0; i < 3; ++i) loader.recycle(loader.next());  // warm-up: buffers allocated, pages touched
+  CaseResult r;
+  const auto t0 = Clock::now();
+  for (int i = 0; i < o.batches; ++i) {
+    Batch b = loader.next();
+    r.batch_bytes = b.bytes();
+    loader.recycle(std::move(b));
+  }
+  const double s = std::chrono::duration<double>(Clock::now() - t0).count();
+  r.batches_per_s = o.batches / s;
+  r.mb_per_s = r.batches_per_s * static_cast<double>(r.batch_bytes) / 1e6;
+  return r;
+}
+
+double bench_memcpy_mb_per_s(size_t bytes) {
+  std::vector<char> a(bytes, 1), b(bytes, 0);
+  const int reps = 20;
+  std::memcpy(b.data(), a.data(), bytes);
+  const auto t0 = Clock::now();
+  for (int i = 0; i < reps; ++i) {
+    a[i] = static_cast<char>(i);
+    std::memcpy(b.data(), a.data(), bytes);
+  }
+  const double s = std::chrono::duration<double>(Clock::now() - t0).count();
+  volatile char sink = b[bytes / 2];
+  (void)sink;
+  return reps * static_cast<double>(bytes) / 1e6 / s;
+}
+
+void bench_loader_run(const BenchLoaderOpts& o) {
+  JWM_CHECK(o.step_ms > 0, "bench loader: --step-ms must be > 0, got {}", o.step_ms);
+  JWM_CHECK(o.batches >= 1, "bench loader: --batches must be >= 1");
+  const int A = 2, Q = 2;  // Wall env dims (model action dim = 2·frameskip)
+  MemorySliceSource mem(o.tokens, o.width, A, Q);
+  for (int ep = 0; ep < o.episodes; ++ep) {
+    MemorySliceSource::Ep e;
+    synth_episode(e, ep, o.episode_len, o.tokens, o.width, A, Q);
+    mem.add(std::move(e));
+  }
+  const double step_s = o.step_ms / 1000.0;
+  const size_t batch_bytes = static_cast<size_t>(o.batch) * o.frames *
+                             (static_cast<size_t>(o.tokens) * o.width + A * o.frameskip + Q) * sizeof(float);
+  const double memcpy_mb_s = bench_memcpy_mb_per_s(batch_bytes);
+
+  auto report = [&](const char* name, const CaseResult& r) {
+    const double ratio = r.batches_per_s * step_s;
+    if (o.json) {
+      nlohmann::json j;
+      j["case"] = name;
+      j["batches_per_s"] = r.batches_per_s;
+      j["mb_per_s"] = r.mb_per_s;
+      j["ratio_vs_predictor"] = ratio;
+      j["step_ms"] = o.step_ms;
+      j["batch_mb"] = r.batch_bytes / 1e6;
+      j["mb_per_s_memcpy"] = memcpy_mb_s;
+      j["fraction_of_memcpy"] = r.mb_per_s / memcpy_mb_s;
+      j["shape"] = fmt::format("B={} T={} N={} E={} f={}", o.batch, o.frames, o.tokens, o.width, o.frameskip);
+      std::printf("%s\n", j.dump().c_str());
+    } else {
+      std::printf("%-8s %10.1f batches/s %9.0f MB/s  (%.2f of memcpy %.0f MB/s)  ratio vs %.0f ms/step: %.0f%s\n", name,
+                  r.batches_per_s, r.mb_per_s, r.mb_per_s / memcpy_mb_s, memcpy_mb_s, o.step_ms, ratio,
+                  ratio >= 10 ? "" : "  (< 10: the trainer would wait on data)");
+    }
+    std::fflush(stdout);
+  };
+
+  if (!o.json)
+    std::printf("loader at B=%d T=%d N=%d E=%d f=%d (%.1f MB/batch), %d episodes x %lld steps, prefetch %d\n", o.batch,
+                o.frames, o.tokens, o.width, o.frameskip, batch_bytes / 1e6, o.episodes,
+                static_cast<long long>(o.episode_len), o.prefetch);
+  report("memory", bench_case(mem, o));
+
+  const fs::path dir = fs::temp_directory_path() / fmt::format("jwm_bench_loader_{}", ::getpid());
+  fs::create_directories(dir);
+  try {
+    std::fprintf(stderr, "bench loader: writing a %.0f MB synthetic HDF5 feature file to %s\n",
+                 o.episodes * o.episode_len * o.tokens * static_cast<double>(o.width) * 4 / 1e6, dir.c_str());
+    CaseResult r;
+    {
+      Hdf5SynthSource h5src((dir / "features.h5").string(), mem);
+      r = bench_case(h5src, o);
+    }
+    fs::remove_all(dir);
+    report("hdf5", r);
+  } catch (...) {
+    fs::remove_all(dir);
+    throw;
+  }
+
+  if (!o.cache.empty()) {
+    FeatureCacheReader reader(o.cache);
+    FeatureCacheSliceSource src(reader);
+    report("cache", bench_case(src, o));
+  }
+}
+
+}  // namespace
+
+void bench_loader_register(CLI::App& bench) {
+  auto o = std::make_shared<BenchLoaderOpts>();
+  CLI::App* c = bench.add_subcommand("loader", "Training loader throughput at paper shapes vs the predictor's step time");
+  c->add_flag("--json", o->json, "One JSON object per case on stdout");
+  c->add_option("--step-ms", o->step_ms, "Predictor training step time to compare against (ms)")->capture_default_str();
+  c->add_option("--batches", o->batches, "Timed batches per case")->capture_default_str();
+  c->add_option("--batch", o->batch, "Batch size (per rank)")->capture_default_str();
+  c->add_option("--frames", o->frames, "Frames per slice (W+1)")->capture_default_str();
+  c->add_option("--tokens", o->tokens, "Tokens per frame (N)")->capture_default_str();
+  c->add_option("--width", o->width, "Feature width (E)")->capture_default_str();
+  c->add_option("--frameskip", o->frameskip, "Frameskip f")->capture_default_str();
+  c->add_option("--episodes", o->episodes, "Synthetic episodes")->capture_default_str();
+  c->add_option("--episode-len", o->episode_len, "Synthetic episode length")->capture_default_str();
+  c->add_option("--prefetch", o->prefetch, "Batches prefetched ahead")->capture_default_str();
+  c->add_option("--cache", o->cache, "Also bench this feature cache (jwm cache output)");
+  c->callback([o] { bench_loader_run(*o); });
+}
+
 }  // namespace jwm

@@ -1,11 +1,39 @@
 // loader.cpp — batch assembly (normalize, then frameskip-concatenate) and the prefetch thread.
 #include "data/loader.h"
 
+#include <algorithm>
 #include <cstring>
 
+#include "data/feature_cache.h"
 #include "model/check.h"
 
 namespace jwm {
+
+// ---- FeatureCacheSliceSource -----------------------------------------------------------------------
+
+FeatureCacheSliceSource::FeatureCacheSliceSource(const FeatureCacheReader& cache) : cache_(cache) {}
+int64_t FeatureCacheSliceSource::n_episodes() const { return cache_.n_episodes(); }
+int64_t FeatureCacheSliceSource::length(int64_t ep) const { return cache_.episode_length(ep); }
+int FeatureCacheSliceSource::tokens() const { return cache_.info().n_tokens; }
+int FeatureCacheSliceSource::width() const { return cache_.info().width; }
+int FeatureCacheSliceSource::action_dim() const { return cache_.info().action_dim; }
+int FeatureCacheSliceSource::proprio_dim() const { return cache_.info().proprio_dim; }
+
+void FeatureCacheSliceSource::read_features(float* out, int64_t ep, const int64_t* frames, int n) const {
+  cache_.read_features(out, ep, std::vector<int64_t>(frames, frames + n));
+}
+
+void FeatureCacheSliceSource::read_actions(float* out, int64_t ep) const {
+  const std::vector<float> a = cache_.read_actions(ep);  // (T, A)
+  std::copy(a.begin(), a.end(), out);
+}
+
+void FeatureCacheSliceSource::read_proprio(float* out, int64_t ep) const {
+  const std::vector<float> q = cache_.read_proprio(ep);  // (T, Q)
+  std::copy(q.begin(), q.end(), out);
+}
+
+// ---- SliceAssembler --------------------------------------------------------------------------------
 
 SliceAssembler::SliceAssembler(const SliceSource& src, const SliceSpec& spec, const NormStats& stats,
                                const std::vector<int64_t>& episodes)

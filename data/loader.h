@@ -1,5 +1,5 @@
 // loader.h — batch assembly and the prefetching training loader.
-// defines: Batch, SliceAssembler, loader_make_batch, LoaderConfig, Loader
+// defines: FeatureCacheSliceSource, Batch, SliceAssembler, loader_make_batch, LoaderConfig, Loader
 //
 // A batch follows the predictor's input convention (docs/predictor.md "Forward"), T = W+1 frames:
 //   z (B, T, N, E) frozen features, a (B, T, A) model actions with A = f·A_env (frameskip-concatenated,
@@ -26,6 +26,27 @@
 #include "data/slices.h"
 
 namespace jwm {
+
+class FeatureCacheReader;  // data/feature_cache.h
+
+// The training source: a feature cache (features + the actions/proprio copied from the trajectory dataset).
+// The reader must outlive it.
+class FeatureCacheSliceSource final : public SliceSource {
+ public:
+  explicit FeatureCacheSliceSource(const FeatureCacheReader& cache);
+  int64_t n_episodes() const override;
+  int64_t length(int64_t ep) const override;
+  int tokens() const override;
+  int width() const override;
+  int action_dim() const override;
+  int proprio_dim() const override;
+  void read_features(float* out, int64_t ep, const int64_t* frames, int n) const override;
+  void read_actions(float* out, int64_t ep) const override;
+  void read_proprio(float* out, int64_t ep) const override;
+
+ private:
+  const FeatureCacheReader& cache_;
+};
 
 struct Batch {
   int64_t epoch = 0, step = 0;
