@@ -317,7 +317,7 @@ static void rope_apply(T* x, int64_t B, int64_t H, int64_t T_, int64_t C, int64_
   const int64_t d = 2 * ((Dh / 3) / 2);
   if (d == 0) return;
   const int64_t L = T_ * (C + GH * GW);
-  thread_local std::vector<T> cs, sn;
+  std::vector<T> cs, sn;  // (L, 3, d) each; small, rebuilt per call
   rope_tables(cs, sn, T_, C, GH, GW, d);
 #pragma omp parallel for collapse(2) schedule(static)
   for (int64_t bh = 0; bh < B * H; ++bh)

@@ -155,7 +155,8 @@ template <class T>
 void matmul_ref(T* C, int64_t sCb, int64_t ldc, const T* A, int64_t sAb, int64_t sAm, int64_t sAk, const T* B,
                 int64_t sBb, int64_t sBk, int64_t sBn, const T* bias, int64_t batch, int64_t M, int64_t N, int64_t K,
                 T alpha, bool accumulate) {
-#pragma omp parallel for collapse(2) schedule(static)
+  // threads only pay off above a few thousand multiply-adds (finite-difference tests call this a lot)
+#pragma omp parallel for collapse(2) schedule(static) if (batch * M * N * K > (1 << 15))
   for (int64_t b = 0; b < batch; ++b)
     for (int64_t m = 0; m < M; ++m)
       for (int64_t n = 0; n < N; ++n) {

@@ -1,0 +1,416 @@
+// predictor.cpp — predictor arenas, forward (training and inference), backward, and the TF loss.
+#include "model/predictor.h"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <cstring>
+
+#include "model/check.h"
+#include "model/layers.h"
+
+namespace jwm {
+
+template <class T>
+static void zero(T* p, int64_t n) {
+  std::memset(p, 0, sizeof(T) * std::size_t(n));
+}
+
+template <class T>
+PredictorWeights<T> predictor_weights_make(const PredictorConfig& c, bool with_grads, uint64_t seed) {
+  PredictorWeights<T> w;
+  w.cfg = c;
+  w.table = predictor_param_table(c);
+  std::vector<float> init(std::size_t(w.table.total));
+  predictor_init_params(c, w.table, init.data(), seed);
+  w.params.assign(init.begin(), init.end());
+  w.p = predictor_point_params<T>(c, w.table, w.params.data());
+  if (with_grads) {
+    w.grads.assign(std::size_t(w.table.total), T(0));
+    w.g = predictor_point_params<T>(c, w.table, w.grads.data());
+  }
+  return w;
+}
+
+// 3D sin-cos table (T·S, D) for patch tokens, docs/predictor.md step 3 (uniform power, [t, r, c] order).
+template <class T>
+static void sincos_fill(T* pos, const PredictorConfig& c, int64_t T_) {
+  const int64_t D = c.D, ds = 2 * ((D + 5) / 6), h = ds / 2;
+  std::vector<double> row(std::size_t(3 * ds));
+  for (int64_t t = 0; t < T_; ++t)
+    for (int64_t n = 0; n < c.N; ++n) {
+      const double p3[3] = {double(t), double(n / c.grid_w), double(n % c.grid_w)};
+      for (int s = 0; s < 3; ++s)
+        for (int64_t i = 0; i < h; ++i) {
+          const double om = 1.0 / std::pow(10000.0, double(i) / double(h));
+          row[std::size_t(s * ds + i)] = std::sin(p3[s] * om);
+          row[std::size_t(s * ds + h + i)] = std::cos(p3[s] * om);
+        }
+      T* dst = pos + (t * c.S + c.C + n) * D;
+      for (int64_t k = 0; k < D; ++k) dst[k] = T(row[std::size_t(k)]);
+    }
+}
+
+template <class T>
+PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_t T_, bool train) {
+  JWM_CHECK(B > 0 && T_ > 0 && T_ <= c.frames, "predictor activations: B={} T={}: expected B > 0 and 0 < T <= frames={}",
+            B, T_, c.frames);
+  PredictorActs<T> a;
+  a.B = B, a.Tf = T_, a.train = train;
+  const int64_t D = c.D, F = c.F, L = T_ * c.S, M = B * L, BT = B * T_, BTN = BT * c.N, Dh = c.Dh;
+  const bool adaln = c.cond == Cond::adaln;
+  const int64_t nblk = train ? c.depth : 1;
+  const int64_t prob = train ? attention_prob_size(B, c.heads, T_, c.S, true) : attention_scratch_size(c.heads, T_, c.S);
+  (void)Dh;
+
+  struct Req {
+    T** p;
+    const char* name;
+    int64_t n;
+  };
+  std::vector<Req> reqs;
+  auto take = [&](T** p, const char* name, int64_t n) { reqs.push_back({p, name, n}); };
+  if (train) {
+    take(&a.z, "inputs z", BTN * c.encoder_dim);
+    take(&a.a, "inputs a", BT * c.action_dim);
+    take(&a.q, "inputs q", BT * std::max<int64_t>(c.proprio_dim, 1));
+  }
+  take(&a.xe, "embed out", BTN * c.embed_dim);
+  take(&a.ae, "action emb", BT * c.Aout);
+  take(&a.sae, "silu(action emb)", adaln ? BT * D : 0);
+  take(&a.qe, "proprio emb", c.proprio != ProprioMode::none ? BT * c.proprio_embed_dim : 0);
+  take(&a.mods, "adaln modulation", adaln ? nblk * BT * 6 * D : 0);
+  take(&a.pos, "sincos table", c.pos == Pos::sincos ? L * D : 0);
+  take(&a.x, "residual", M * D);
+  take(&a.xn, "final norm", M * D);
+  take(&a.meanf, "final norm stats", M);
+  take(&a.rstdf, "final norm stats", M);
+  take(&a.xv, "visual slice", BTN * c.embed_dim);
+  take(&a.vis, "visual out", BTN * c.encoder_dim);
+  take(&a.prop, "proprio out",
+       c.proprio == ProprioMode::feature ? BTN * c.proprio_embed_dim : c.proprio == ProprioMode::token ? BT * D : 0);
+
+  a.blocks.resize(std::size_t(nblk));
+  T* shared_qkv = nullptr;
+  T* shared_po = nullptr;
+  T* shared_f2 = nullptr;
+  take(&shared_qkv, "block qkv (shared)", M * 3 * D);
+  if (train && !adaln) {
+    take(&shared_po, "block proj out (shared)", M * D);
+    take(&shared_f2, "block fc2 out (shared)", M * D);
+  }
+  for (int64_t l = 0; l < nblk; ++l) {
+    auto& b = a.blocks[std::size_t(l)];
+    if (train) {
+      take(&b.x_in, "block caches", M * D);
+      take(&b.mean1, "block caches", M);
+      take(&b.rstd1, "block caches", M);
+      take(&b.ln1, "block caches", M * D);
+      take(&b.h1, "block caches", adaln ? M * D : 0);
+      take(&b.q, "block caches", M * D);
+      take(&b.k, "block caches", M * D);
+      take(&b.v, "block caches", M * D);
+      take(&b.prob, "attention probabilities", prob);
+      take(&b.ao, "block caches", M * D);
+      take(&b.po, "block caches", adaln ? M * D : 0);
+      take(&b.xa, "block caches", M * D);
+      take(&b.mean2, "block caches", M);
+      take(&b.rstd2, "block caches", M);
+      take(&b.ln2, "block caches", M * D);
+      take(&b.h2, "block caches", adaln ? M * D : 0);
+      take(&b.f1, "block caches", M * F);
+      take(&b.g1, "block caches", M * F);
+      take(&b.f2, "block caches", adaln ? M * D : 0);
+    } else {
+      take(&b.ln1, "block scratch", M * D);
+      take(&b.q, "block scratch", M * D);
+      take(&b.k, "block scratch", M * D);
+      take(&b.v, "block scratch", M * D);
+      take(&b.prob, "attention scores scratch", prob);
+      take(&b.ao, "block scratch", M * D);
+      take(&b.f1, "block scratch", M * F);
+    }
+  }
+  if (train) {
+    take(&a.dx, "backward scratch", M * D);
+    take(&a.dxn, "backward scratch", M * D);
+    take(&a.dxv, "backward scratch", BTN * c.embed_dim);
+    take(&a.dxe, "backward scratch", BTN * c.embed_dim);
+    take(&a.dmod, "backward scratch", adaln ? BT * 6 * D : 0);
+    take(&a.dsae, "backward scratch", adaln ? BT * D : 0);
+    take(&a.dae, "backward scratch", BT * c.Aout);
+    take(&a.dqe, "backward scratch", c.proprio != ProprioMode::none ? BT * c.proprio_embed_dim : 0);
+    take(&a.gs.dh, "backward scratch", M * D);
+    take(&a.gs.dpo, "backward scratch", M * D);
+    take(&a.gs.dq, "backward scratch", M * D);
+    take(&a.gs.dk, "backward scratch", M * D);
+    take(&a.gs.dv, "backward scratch", M * D);
+    take(&a.gs.dqkv, "backward scratch", M * 3 * D);
+    take(&a.gs.dg, "backward scratch", M * F);
+    take(&a.gs.df, "backward scratch", M * F);
+    take(&a.gs.attn, "backward scratch", attention_scratch_size(c.heads, T_, c.S));
+  }
+  int64_t total = 0;
+  for (auto& r : reqs) total += r.n;
+  a.arena.assign(std::size_t(total), T(0));
+  int64_t off = 0;
+  for (auto& r : reqs) {
+    *r.p = r.n ? a.arena.data() + off : nullptr;
+    off += r.n;
+    if (r.n) {
+      if (!a.slots.empty() && a.slots.back().name == r.name) a.slots.back().floats += r.n;
+      else a.slots.push_back({r.name, r.n});
+    }
+  }
+  for (auto& b : a.blocks) {
+    b.qkv = shared_qkv;
+    if (train) {
+      if (!adaln) {
+        b.h1 = b.ln1, b.h2 = b.ln2, b.po = shared_po, b.f2 = shared_f2;
+      }
+    } else {
+      // inference: one (M, D) buffer serves every (M, D) stage in turn, one (M, F) buffer fc1 and GELU
+      b.h1 = b.po = b.ln2 = b.h2 = b.f2 = b.ln1;
+      b.g1 = b.f1;
+      b.x_in = b.xa = nullptr;
+    }
+  }
+  if (c.pos == Pos::sincos) sincos_fill(a.pos, c, T_);
+  return a;
+}
+
+template <class T>
+void predictor_forward(MatmulCtx& mm, PredictorActs<T>& acts, const PredictorWeights<T>& w, const T* z, const T* a,
+                       const T* q, int64_t B, int64_t T_) {
+  const PredictorConfig& c = w.cfg;
+  JWM_CHECK(B > 0 && B <= acts.B && T_ > 0 && T_ <= acts.Tf,
+            "predictor forward: B={} T={} does not fit the activations sized at init for B={} T={} (sizes are fixed "
+            "at init; build the predictor with the largest shape you need)",
+            B, T_, acts.B, acts.Tf);
+  const int64_t D = c.D, P = c.embed_dim, E = c.encoder_dim, N = c.N, S = c.S, L = T_ * S, M = B * L, BT = B * T_,
+                BTN = BT * N;
+  const bool adaln = c.cond == Cond::adaln, train = acts.train;
+  const auto& p = w.p;
+  if (train) {
+    std::memcpy(acts.z, z, sizeof(T) * std::size_t(BTN * E));
+    std::memcpy(acts.a, a, sizeof(T) * std::size_t(BT * c.action_dim));
+    if (c.proprio != ProprioMode::none) std::memcpy(acts.q, q, sizeof(T) * std::size_t(BT * c.proprio_dim));
+    z = acts.z, a = acts.a, q = acts.q;
+  }
+  linear_forward(mm, acts.xe, z, p.embed_w, p.embed_b, BTN, E, P);
+  linear_forward(mm, acts.ae, a, p.act_w, p.act_b, BT, c.action_dim, c.Aout);
+  if (c.proprio != ProprioMode::none)
+    linear_forward(mm, acts.qe, q, p.prop_w, p.prop_b, BT, c.proprio_dim, c.proprio_embed_dim);
+
+  // tokens of frame t: [cond…, patches…]; patch channels [xe | qe (feature) | ae (feature cond)]
+  const int64_t qoff = P, aoff = P + (c.proprio == ProprioMode::feature ? c.proprio_embed_dim : 0);
+  const int64_t ptok = c.cond == Cond::sequence ? 1 : 0;  // index of the proprio token within the frame
+#pragma omp parallel for schedule(static)
+  for (int64_t bt = 0; bt < BT; ++bt) {
+    T* fr = acts.x + bt * S * D;
+    if (c.cond == Cond::sequence) std::memcpy(fr, acts.ae + bt * D, sizeof(T) * std::size_t(D));
+    if (c.proprio == ProprioMode::token) std::memcpy(fr + ptok * D, acts.qe + bt * D, sizeof(T) * std::size_t(D));
+    for (int64_t n = 0; n < N; ++n) {
+      T* row = fr + (c.C + n) * D;
+      std::memcpy(row, acts.xe + (bt * N + n) * P, sizeof(T) * std::size_t(P));
+      if (c.proprio == ProprioMode::feature)
+        std::memcpy(row + qoff, acts.qe + bt * c.proprio_embed_dim, sizeof(T) * std::size_t(c.proprio_embed_dim));
+      if (c.cond == Cond::feature)
+        std::memcpy(row + aoff, acts.ae + bt * c.action_embed_dim, sizeof(T) * std::size_t(c.action_embed_dim));
+    }
+  }
+  if (c.pos == Pos::sincos) {
+#pragma omp parallel for schedule(static)
+    for (int64_t r = 0; r < M; ++r)
+      for (int64_t k = 0; k < D; ++k) acts.x[r * D + k] += acts.pos[(r % L) * D + k];
+  }
+  if (adaln) silu_forward(acts.sae, acts.ae, BT * D);
+
+  BlockDims d{B, T_, S, D, c.heads, c.F, c.ln_eps, true, c.pos == Pos::rope, c.C, c.grid_h, c.grid_w};
+  for (int64_t l = 0; l < c.depth; ++l) {
+    auto& cache = acts.blocks[train ? std::size_t(l) : 0];
+    T* mod = nullptr;
+    if (adaln) {
+      mod = acts.mods + (train ? l : 0) * BT * 6 * D;
+      linear_forward(mm, mod, acts.sae, p.blocks[std::size_t(l)].mod_w, p.blocks[std::size_t(l)].mod_b, BT, D, 6 * D);
+    }
+    block_forward(mm, cache, acts.x, p.blocks[std::size_t(l)], (const T*)mod, (const T*)nullptr, (const T*)nullptr, d,
+                  train);
+  }
+  layernorm_forward(acts.xn, acts.meanf, acts.rstdf, acts.x, p.norm_w, p.norm_b, M, D, c.ln_eps);
+#pragma omp parallel for schedule(static)
+  for (int64_t bt = 0; bt < BT; ++bt)
+    for (int64_t n = 0; n < N; ++n) {
+      const T* row = acts.xn + (bt * S + c.C + n) * D;
+      std::memcpy(acts.xv + (bt * N + n) * P, row, sizeof(T) * std::size_t(P));
+      if (c.proprio == ProprioMode::feature)
+        std::memcpy(acts.prop + (bt * N + n) * c.proprio_embed_dim, row + qoff,
+                    sizeof(T) * std::size_t(c.proprio_embed_dim));
+    }
+  if (c.proprio == ProprioMode::token)
+    for (int64_t bt = 0; bt < BT; ++bt)
+      std::memcpy(acts.prop + bt * D, acts.xn + (bt * S + ptok) * D, sizeof(T) * std::size_t(D));
+  linear_forward(mm, acts.vis, acts.xv, p.proj_w, p.proj_b, BTN, P, E);
+}
+
+template <class T>
+void predictor_backward(MatmulCtx& mm, PredictorActs<T>& acts, PredictorWeights<T>& w, const T* dvis, const T* dprop,
+                        const T* dqe_extra, T* dz, T* da, T* dq, int64_t B, int64_t T_) {
+  const PredictorConfig& c = w.cfg;
+  JWM_CHECK(acts.train, "predictor backward: these activations were made for inference (train=false)");
+  JWM_CHECK(!w.grads.empty(), "predictor backward: weights were made without gradients");
+  JWM_CHECK(B > 0 && B <= acts.B && T_ > 0 && T_ <= acts.Tf, "predictor backward: B={} T={} exceeds B={} T={}", B, T_,
+            acts.B, acts.Tf);
+  const int64_t D = c.D, P = c.embed_dim, E = c.encoder_dim, N = c.N, S = c.S, L = T_ * S, M = B * L, BT = B * T_,
+                BTN = BT * N, Qe = c.proprio_embed_dim;
+  const bool adaln = c.cond == Cond::adaln;
+  const auto& p = w.p;
+  auto& g = w.g;
+  const int64_t qoff = P, aoff = P + (c.proprio == ProprioMode::feature ? Qe : 0);
+  const int64_t ptok = c.cond == Cond::sequence ? 1 : 0;
+
+  // head: vis = proj(xv); xv, prop are slices of xn
+  zero(acts.dxv, BTN * P);
+  if (dvis) linear_backward(mm, acts.dxv, g.proj_w, g.proj_b, dvis, acts.xv, p.proj_w, BTN, P, E);
+  zero(acts.dxn, M * D);
+#pragma omp parallel for schedule(static)
+  for (int64_t bt = 0; bt < BT; ++bt)
+    for (int64_t n = 0; n < N; ++n) {
+      T* row = acts.dxn + (bt * S + c.C + n) * D;
+      const T* src = acts.dxv + (bt * N + n) * P;
+      for (int64_t k = 0; k < P; ++k) row[k] += src[k];
+      if (dprop && c.proprio == ProprioMode::feature) {
+        const T* dp = dprop + (bt * N + n) * Qe;
+        for (int64_t k = 0; k < Qe; ++k) row[qoff + k] += dp[k];
+      }
+    }
+  if (dprop && c.proprio == ProprioMode::token)
+    for (int64_t bt = 0; bt < BT; ++bt)
+      for (int64_t k = 0; k < D; ++k) acts.dxn[(bt * S + ptok) * D + k] += dprop[bt * D + k];
+  zero(acts.dx, M * D);
+  layernorm_backward(acts.dx, g.norm_w, g.norm_b, acts.dxn, acts.x, p.norm_w, acts.meanf, acts.rstdf, M, D);
+
+  BlockDims d{B, T_, S, D, c.heads, c.F, c.ln_eps, true, c.pos == Pos::rope, c.C, c.grid_h, c.grid_w};
+  if (adaln) zero(acts.dsae, BT * D);
+  for (int64_t l = c.depth - 1; l >= 0; --l) {
+    const T* mod = adaln ? acts.mods + l * BT * 6 * D : nullptr;
+    if (adaln) zero(acts.dmod, BT * 6 * D);
+    block_backward(mm, acts.dx, acts.dmod, g.blocks[std::size_t(l)], acts.gs, acts.blocks[std::size_t(l)],
+                   p.blocks[std::size_t(l)], mod, d);
+    if (adaln)
+      linear_backward(mm, acts.dsae, g.blocks[std::size_t(l)].mod_w, g.blocks[std::size_t(l)].mod_b, acts.dmod,
+                      acts.sae, p.blocks[std::size_t(l)].mod_w, BT, D, 6 * D);
+  }
+
+  // token assembly, reversed
+  zero(acts.dae, BT * c.Aout);
+  if (c.proprio != ProprioMode::none) {
+    zero(acts.dqe, BT * Qe);
+    if (dqe_extra)
+      for (int64_t i = 0; i < BT * Qe; ++i) acts.dqe[i] += dqe_extra[i];
+  }
+  if (adaln) silu_backward(acts.dae, acts.dsae, acts.ae, BT * D);
+#pragma omp parallel for schedule(static)
+  for (int64_t bt = 0; bt < BT; ++bt) {
+    const T* fr = acts.dx + bt * S * D;
+    if (c.cond == Cond::sequence)
+      for (int64_t k = 0; k < D; ++k) acts.dae[bt * D + k] += fr[k];
+    if (c.proprio == ProprioMode::token)
+      for (int64_t k = 0; k < D; ++k) acts.dqe[bt * D + k] += fr[ptok * D + k];
+    for (int64_t n = 0; n < N; ++n) {
+      const T* row = fr + (c.C + n) * D;
+      std::memcpy(acts.dxe + (bt * N + n) * P, row, sizeof(T) * std::size_t(P));
+      if (c.proprio == ProprioMode::feature)
+        for (int64_t k = 0; k < Qe; ++k) acts.dqe[bt * Qe + k] += row[qoff + k];
+      if (c.cond == Cond::feature)
+        for (int64_t k = 0; k < c.action_embed_dim; ++k) acts.dae[bt * c.action_embed_dim + k] += row[aoff + k];
+    }
+  }
+  linear_backward(mm, dz, g.embed_w, g.embed_b, acts.dxe, acts.z, p.embed_w, BTN, E, P);
+  linear_backward(mm, da, g.act_w, g.act_b, acts.dae, acts.a, p.act_w, BT, c.action_dim, c.Aout);
+  if (c.proprio != ProprioMode::none)
+    linear_backward(mm, dq, g.prop_w, g.prop_b, acts.dqe, acts.q, p.prop_w, BT, c.proprio_dim, Qe);
+}
+
+template <class T>
+LossParts predictor_loss_tf(const PredictorConfig& c, const T* vis, const T* z, const T* prop, const T* qe, T* dvis,
+                            T* dprop, T* dqe, int64_t B, int64_t T_, double weight) {
+  JWM_CHECK(T_ >= 2, "teacher-forcing loss needs at least 2 frames, got {}", T_);
+  const int64_t N = c.N, E = c.encoder_dim, fr = N * E;
+  LossParts out;
+  const double nv = double(B * (T_ - 1) * N * E);
+  double sv = 0;
+  for (int64_t b = 0; b < B; ++b)
+    for (int64_t t = 0; t < T_; ++t) {
+      const T* pv = vis + (b * T_ + t) * fr;
+      T* dv = dvis ? dvis + (b * T_ + t) * fr : nullptr;
+      if (t == T_ - 1) {
+        if (dv) zero(dv, fr);
+        continue;
+      }
+      const T* tz = z + (b * T_ + t + 1) * fr;
+      double s = 0;
+#pragma omp parallel for reduction(+ : s) schedule(static)
+      for (int64_t i = 0; i < fr; ++i) {
+        const double e = double(pv[i]) - double(tz[i]);
+        s += e * e;
+        if (dv) dv[i] = T(2.0 * weight * e / nv);
+      }
+      sv += s;
+    }
+  out.visual = sv / nv;
+  if (c.proprio != ProprioMode::none) {
+    const int64_t Qe = c.proprio_embed_dim;
+    const int64_t per = c.proprio == ProprioMode::feature ? N : 1;  // prediction rows per frame
+    const double np_ = double(B * (T_ - 1) * per * Qe);
+    if (dqe) zero(dqe, B * T_ * Qe);
+    double sp = 0;
+    for (int64_t b = 0; b < B; ++b)
+      for (int64_t t = 0; t < T_; ++t) {
+        for (int64_t n = 0; n < per; ++n) {
+          const int64_t r = (b * T_ + t) * per + n;
+          if (t == T_ - 1) {
+            if (dprop) zero(dprop + r * Qe, Qe);
+            continue;
+          }
+          const T* tq = qe + (b * T_ + t + 1) * Qe;
+          for (int64_t k = 0; k < Qe; ++k) {
+            const double e = double(prop[r * Qe + k]) - double(tq[k]);
+            sp += e * e;
+            if (dprop) dprop[r * Qe + k] = T(2.0 * weight * e / np_);
+            if (dqe) dqe[(b * T_ + t + 1) * Qe + k] -= T(2.0 * weight * e / np_);
+          }
+        }
+      }
+    out.proprio = sp / np_;
+  } else if (dprop) {
+    // nothing to write: no proprio output
+  }
+  out.total = weight * (out.visual + out.proprio);
+  return out;
+}
+
+std::string predictor_arena_summary(const PredictorConfig& c, int64_t param_floats, bool with_grads, bool with_adam,
+                                    int64_t act_floats, const char* act_name) {
+  const double mib = 4.0 / (1024.0 * 1024.0);
+  double total = double(param_floats) * mib * (1 + (with_grads ? 1 : 0) + (with_adam ? 2 : 0)) + double(act_floats) * mib;
+  return fmt::format("params {:.1f} MiB ({} floats){}{}; {} activations {:.1f} MiB; total {:.1f} MiB",
+                     double(param_floats) * mib, param_floats,
+                     with_grads ? fmt::format(", grads {:.1f} MiB", double(param_floats) * mib) : "",
+                     with_adam ? fmt::format(", AdamW m+v {:.1f} MiB", 2 * double(param_floats) * mib) : "", act_name,
+                     double(act_floats) * mib, total);
+}
+
+#define JWM_PRED_INSTANTIATE(T)                                                                                    \
+  template PredictorWeights<T> predictor_weights_make<T>(const PredictorConfig&, bool, uint64_t);                  \
+  template PredictorActs<T> predictor_acts_make<T>(const PredictorConfig&, int64_t, int64_t, bool);                \
+  template void predictor_forward<T>(MatmulCtx&, PredictorActs<T>&, const PredictorWeights<T>&, const T*, const T*, \
+                                     const T*, int64_t, int64_t);                                                  \
+  template void predictor_backward<T>(MatmulCtx&, PredictorActs<T>&, PredictorWeights<T>&, const T*, const T*,      \
+                                      const T*, T*, T*, T*, int64_t, int64_t);                                     \
+  template LossParts predictor_loss_tf<T>(const PredictorConfig&, const T*, const T*, const T*, const T*, T*, T*, T*, \
+                                          int64_t, int64_t, double);
+JWM_PRED_INSTANTIATE(float)
+JWM_PRED_INSTANTIATE(double)
+
+}  // namespace jwm

@@ -1,0 +1,94 @@
+// predictor.h — the action-conditioned ViT predictor: arenas, training forward/backward, inference forward,
+// and the teacher-forcing loss (docs/predictor.md).
+// defines: PredictorWeights, PredictorActs, predictor_weights_make, predictor_acts_make, predictor_forward,
+//          predictor_backward, predictor_loss_tf, predictor_arena_summary
+//
+// Arenas (Note [Flat arenas]) are sized from the config at construction and never grow: a forward call with
+// more samples or frames than the activations were sized for is an error, not a reallocation.
+#pragma once
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "model/block.h"
+#include "model/config.h"
+#include "model/matmul.h"
+#include "model/params.h"
+
+namespace jwm {
+
+template <class T>
+struct PredictorWeights {
+  PredictorConfig cfg;
+  ParamTable table;
+  std::vector<T> params;  // (table.total)
+  std::vector<T> grads;   // (table.total); empty for inference-only weights
+  PredictorParams<T> p, g;
+};
+
+// with_grads=false for planning-only weights. Parameters are initialized from seed (reference init).
+template <class T>
+PredictorWeights<T> predictor_weights_make(const PredictorConfig& c, bool with_grads, uint64_t seed);
+
+template <class T>
+struct PredictorActs {
+  int64_t B = 0, Tf = 0;  // capacity: samples and frames
+  bool train = false;
+  std::vector<T> arena;  // every buffer below points into it
+  struct Slot {
+    std::string name;
+    int64_t floats;
+  };
+  std::vector<Slot> slots;  // what the arena holds, for the size report
+
+  // inputs (train keeps copies: the caller may reuse its buffers before backward)
+  T *z, *a, *q;          // (B, T, N, E), (B, T, A), (B, T, Q)
+  T* xe;                 // (B·T·N, P) predictor_embed output
+  T* ae;                 // (B·T, Aout) action embedding
+  T* sae;                // (B·T, D) silu(ae), AdaLN input
+  T* qe;                 // (B·T, Qe) proprio embedding
+  T* mods;               // (depth, B·T, 6D) AdaLN modulation (train: per block; infer: one reused)
+  T* pos;                // (T·S, D) sincos table
+  T* x;                  // (B·L, D) residual stream (after forward: the final residual)
+  T *xn, *meanf, *rstdf;  // (B·L, D), (B·L), (B·L) predictor_norm output and cache
+  T* xv;                 // (B·T·N, P) visual channels of xn, predictor_proj input
+  T* vis;                // (B, T, N, E) output
+  T* prop;               // (B, T, N, Qe) [feature] or (B, T, D) [token]
+  std::vector<BlockCache<T>> blocks;  // train: one per block; infer: one aliased set
+  // backward (train only)
+  T *dx, *dxn, *dxv, *dxe, *dmod, *dsae, *dae, *dqe;
+  BlockGradScratch<T> gs;
+};
+
+template <class T>
+PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_t T_, bool train);
+
+// Forward for B ≤ acts.B samples of T ≤ acts.T frames (T ≥ 1). Inference (acts.train = false) keeps no caches.
+// z (B, T, N, E), a (B, T, A), q (B, T, Q) (q ignored when proprio = none). Outputs in acts.vis / acts.prop.
+template <class T>
+void predictor_forward(MatmulCtx& mm, PredictorActs<T>& acts, const PredictorWeights<T>& w, const T* z, const T* a,
+                       const T* q, int64_t B, int64_t T_);
+
+// Backward of the last training forward. dvis (B, T, N, E), dprop (shape of acts.prop) may be null;
+// dqe_extra (B, T, Qe): gradient reaching the proprio embedding from outside (the loss target), may be null.
+// Accumulates into w.grads, and into dz (B, T, N, E), da (B, T, A), dq (B, T, Q) when non-null.
+template <class T>
+void predictor_backward(MatmulCtx& mm, PredictorActs<T>& acts, PredictorWeights<T>& w, const T* dvis, const T* dprop,
+                        const T* dqe_extra, T* dz, T* da, T* dq, int64_t B, int64_t T_);
+
+struct LossParts {
+  double total = 0, visual = 0, proprio = 0;
+};
+
+// Teacher-forcing MSE (docs/predictor.md "Loss"): predictions at frames t < T−1 against targets at t+1.
+// vis (B,T,N,E) vs z (B,T,N,E); prop vs qe (B·T, Qe). Writes (overwrites) dvis, dprop (same shapes, scaled by
+// `weight`), and dqe (B·T, Qe): the gradient into the proprio target embedding (not detached). Any d* may be null.
+template <class T>
+LossParts predictor_loss_tf(const PredictorConfig& c, const T* vis, const T* z, const T* prop, const T* qe, T* dvis,
+                            T* dprop, T* dqe, int64_t B, int64_t T_, double weight = 1.0);
+
+// One line per arena with MiB, and the total.
+std::string predictor_arena_summary(const PredictorConfig& c, int64_t param_floats, bool with_grads,
+                                    bool with_adam, int64_t act_floats, const char* act_name);
+
+}  // namespace jwm
