@@ -4,8 +4,13 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <filesystem>
+#include <unistd.h>
 
+#include "comm/comm.h"
+#include "data/feature_cache.h"
 #include "data/loader.h"
+#include "data/trajectory.h"
 #include "model/check.h"
 
 using namespace jwm;
@@ -260,4 +265,110 @@ TEST(Loader, NoFullBatchIsAnError) {
   LoaderConfig c;
   c.sampler.global_batch = 8;
   EXPECT_THROW(Loader(src, idx, norm_stats_identity(2, 3), c), Error);
+}
+
+// ---- the feature-cache-backed source ---------------------------------------------------------------
+
+namespace {
+
+class MpiEnv : public ::testing::Environment {
+ public:
+  void SetUp() override { session_ = std::make_unique<MpiSession>(nullptr, nullptr); }
+  void TearDown() override { session_.reset(); }
+
+ private:
+  std::unique_ptr<MpiSession> session_;
+};
+const auto* const kMpiEnv = ::testing::AddGlobalTestEnvironment(new MpiEnv);
+
+// Token k of a 2×2 frame = the RGB values of pixel k, so expected features are read off the frames.
+class PixelEncoder final : public FrameEncoder {
+ public:
+  PixelEncoder() {
+    id_.name = "test_pixels";
+    id_.weights_hash = "builtin:pixels";
+    id_.resolution = 2;
+    id_.grid_h = 2;
+    id_.grid_w = 2;
+    id_.width = 3;
+  }
+  const EncoderIdentity& identity() const override { return id_; }
+  void encode(float* out, const uint8_t* rgb, int64_t B, int H, int W) override {
+    for (int64_t i = 0; i < B * H * W * 3; ++i) out[i] = static_cast<float>(rgb[i]);  // (B, 4, 3)
+  }
+
+ private:
+  EncoderIdentity id_;
+};
+
+}  // namespace
+
+TEST(Loader, FeatureCacheSourceGivesTheSameBatchesAsTheRawData) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / ("jwm_test_loader_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const std::string data = (dir / "traj.h5").string(), cache = (dir / "cache.h5").string();
+  const std::vector<int64_t> lens = {12, 8, 15};
+  TrajectoryInfo info;
+  info.env = "wall";
+  info.control_hz = 10;
+  info.provenance = "test_loader";
+  info.n_episodes = 3;
+  info.action_dim = 2;
+  info.proprio_dim = 3;
+  info.state_dim = 1;
+  info.height = 2;
+  info.width = 2;
+  MemorySliceSource mem(4, 3, 2, 3);
+  {
+    TrajectoryWriter w(data, info);
+    uint32_t lcg = 7;
+    for (int64_t i = 0; i < 3; ++i) {
+      Episode ep;
+      ep.T = lens[i];
+      ep.frames.resize(ep.T * 12);
+      for (auto& v : ep.frames) v = static_cast<uint8_t>((lcg = lcg * 1664525u + 1013904223u) >> 24);
+      for (int64_t t = 0; t < ep.T; ++t) {
+        for (int d = 0; d < 2; ++d) ep.actions.push_back(aval(i, t, d));
+        for (int d = 0; d < 3; ++d) ep.proprio.push_back(qval(i, t, d) * 0.1f);
+        ep.state.push_back(static_cast<float>(t));
+      }
+      MemorySliceSource::Ep m;
+      m.T = ep.T;
+      m.z.assign(ep.frames.begin(), ep.frames.end());  // PixelEncoder's output, (T, 4, 3)
+      m.actions = ep.actions;
+      m.proprio = ep.proprio;
+      mem.add(std::move(m));
+      w.write_episode(i, ep);
+    }
+    w.finalize();
+  }
+  Comm comm;
+  PixelEncoder enc;
+  FeatureCacheOptions o;
+  o.data = data;
+  o.out = cache;
+  o.progress = false;
+  o.command = "test_loader";
+  feature_cache_build(comm, enc, o);
+
+  FeatureCacheReader reader(cache);
+  FeatureCacheSliceSource src(reader);
+  ASSERT_EQ(src.n_episodes(), 3);
+  ASSERT_EQ(src.tokens(), 4);
+  ASSERT_EQ(src.width(), 3);
+  ASSERT_EQ(src.action_dim(), 2);
+  ASSERT_EQ(src.proprio_dim(), 3);
+  const NormStats s_cache = norm_stats_compute(src, {0, 2});
+  const NormStats s_mem = norm_stats_compute(mem, {0, 2});
+  EXPECT_EQ(s_cache.action_mean, s_mem.action_mean);
+  EXPECT_EQ(s_cache.proprio_std, s_mem.proprio_std);
+  SliceIndex idx(SliceMode::every_offset, SliceSpec{3, 2}, {0, 1, 2}, lens, 5);  // 7 + 3 + 10 slices
+  ASSERT_EQ(idx.size(), 20);
+  LoaderConfig c;
+  c.sampler.global_batch = 4;
+  c.sampler.seed = 11;
+  Loader from_cache(src, idx, s_mem, c), from_mem(mem, idx, s_mem, c);
+  for (int k = 0; k < 2 * from_cache.steps_per_epoch(); ++k) expect_batches_equal(from_cache.next(), from_mem.next());
+  fs::remove_all(dir);
 }
