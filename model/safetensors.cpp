@@ -230,6 +230,7 @@ const StTensor& SafetensorsFile::checked(const std::string& name, const std::vec
 namespace {
 template <class Dst>
 void convert(Dst* dst, const uint8_t* src, const std::string& dtype, int64_t n) {
+  if (n == 0) return;  // dst may be null for an empty tensor
   // memcpy per element: the buffer need not be aligned for the element type.
   if (dtype == "F32") {
     if constexpr (std::is_same_v<Dst, float>) {
