@@ -7,20 +7,26 @@
 //   hdf5    — a synthetic HDF5 file written to a temp dir with the feature cache's per-episode layout
 //             (/episodes/<i:06d>/features (T, N, E) float32, chunk = one frame), read frame by frame.
 //             Just written, so it sits in the page cache: this is HDF5 overhead + memcpy, not disk speed.
-//   cache   — only with --cache PATH: a real feature cache through FeatureCacheSliceSource.
+//   cache   — a real feature cache (jwm cache's format, written by feature_cache_build from a synthetic
+//             trajectory dataset and a synthetic encoder of the paper's token shape) through
+//             FeatureCacheSliceSource; also page-cache resident.
+//   file    — only with --cache PATH: an existing feature cache.
 // Reference measured in the same run: memcpy bandwidth of one batch-sized buffer (mb_per_s_memcpy).
 #include <hdf5.h>
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstring>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
 
+#include "comm/comm.h"
 #include "data/feature_cache.h"
 #include "data/loader.h"
+#include "data/trajectory.h"
 #include "model/check.h"
 #include "tools/cli.h"
 
@@ -139,6 +145,69 @@ class Hdf5SynthSource final : public SliceSource {
   std::vector<hid_t> dsets_;
 };
 
+// Deterministic features of the requested token grid and width from an 8×8 frame (cheap: the bench measures
+// reading, not encoding).
+class SynthEncoder final : public FrameEncoder {
+ public:
+  SynthEncoder(int grid, int width) {
+    id_.name = "bench_synth";
+    id_.weights_hash = fmt::format("builtin:grid={},width={}", grid, width);
+    id_.resolution = 8;
+    id_.grid_h = id_.grid_w = grid;
+    id_.width = width;
+  }
+  const EncoderIdentity& identity() const override { return id_; }
+  void encode(float* out, const uint8_t* rgb, int64_t B, int H, int W) override {
+    const int64_t per = static_cast<int64_t>(id_.grid_h) * id_.grid_w * id_.width;  // (N, E) floats
+    for (int64_t b = 0; b < B; ++b) {
+      const int64_t seed = rgb[b * H * W * 3] + 256 * rgb[b * H * W * 3 + 1];
+      for (int64_t i = 0; i < per; ++i) out[b * per + i] = synth_value(i + seed * 104729);
+    }
+  }
+
+ private:
+  EncoderIdentity id_;
+};
+
+std::string build_synth_cache(const std::string& dir, const BenchLoaderOpts& o, int grid) {
+  const std::string data = dir + "/traj.h5", cache = dir + "/cache.h5";
+  TrajectoryInfo info;
+  info.env = "bench";
+  info.control_hz = 10;
+  info.provenance = "jwm bench loader (synthetic)";
+  info.n_episodes = o.episodes;
+  info.action_dim = 2;
+  info.proprio_dim = 2;
+  info.state_dim = 2;
+  info.height = 8;
+  info.width = 8;
+  {
+    TrajectoryWriter w(data, info);
+    for (int64_t i = 0; i < o.episodes; ++i) {
+      Episode ep;
+      ep.T = o.episode_len;
+      ep.frames.resize(static_cast<size_t>(ep.T) * 8 * 8 * 3);
+      for (size_t k = 0; k < ep.frames.size(); ++k) ep.frames[k] = static_cast<uint8_t>((k * 7 + i * 13 + k / 192) & 255);
+      ep.actions.resize(static_cast<size_t>(ep.T) * 2);
+      ep.proprio.resize(static_cast<size_t>(ep.T) * 2);
+      ep.state.resize(static_cast<size_t>(ep.T) * 2);
+      for (size_t k = 0; k < ep.actions.size(); ++k) ep.actions[k] = synth_value(static_cast<int64_t>(k) + i);
+      for (size_t k = 0; k < ep.proprio.size(); ++k) ep.proprio[k] = ep.state[k] = 30 * synth_value(static_cast<int64_t>(k) * 3 + i);
+      w.write_episode(i, ep);
+    }
+    w.finalize();
+  }
+  Comm comm(MPI_COMM_SELF);  // a private cache in this process's temp dir, whatever mpirun started
+  SynthEncoder enc(grid, o.width);
+  FeatureCacheOptions fo;
+  fo.data = data;
+  fo.out = cache;
+  fo.progress = false;
+  fo.command = "jwm bench loader";
+  feature_cache_build(comm, enc, fo);
+  return cache;
+}
+
 struct CaseResult {
   double batches_per_s = 0, mb_per_s = 0;
   size_t batch_bytes = 0;
@@ -240,8 +309,18 @@ void bench_loader_run(const BenchLoaderOpts& o) {
       Hdf5SynthSource h5src((dir / "features.h5").string(), mem);
       r = bench_case(h5src, o);
     }
-    fs::remove_all(dir);
     report("hdf5", r);
+    const int grid = static_cast<int>(std::lround(std::sqrt(static_cast<double>(o.tokens))));
+    if (grid * grid == o.tokens) {
+      std::fprintf(stderr, "bench loader: building a feature cache of the same shape with feature_cache_build\n");
+      const std::string cache = build_synth_cache(dir.string(), o, grid);
+      FeatureCacheReader reader(cache);
+      FeatureCacheSliceSource src(reader);
+      report("cache", bench_case(src, o));
+    } else {
+      std::fprintf(stderr, "bench loader: --tokens %d is not a square grid, skipping the cache case\n", o.tokens);
+    }
+    fs::remove_all(dir);
   } catch (...) {
     fs::remove_all(dir);
     throw;
@@ -250,7 +329,7 @@ void bench_loader_run(const BenchLoaderOpts& o) {
   if (!o.cache.empty()) {
     FeatureCacheReader reader(o.cache);
     FeatureCacheSliceSource src(reader);
-    report("cache", bench_case(src, o));
+    report("file", bench_case(src, o));
   }
 }
 
@@ -271,7 +350,11 @@ void bench_loader_register(CLI::App& bench) {
   c->add_option("--episode-len", o->episode_len, "Synthetic episode length")->capture_default_str();
   c->add_option("--prefetch", o->prefetch, "Batches prefetched ahead")->capture_default_str();
   c->add_option("--cache", o->cache, "Also bench this feature cache (jwm cache output)");
-  c->callback([o] { bench_loader_run(*o); });
+  c->callback([o] {
+    MpiSession mpi(nullptr, nullptr);  // feature_cache_build takes a Comm; works with and without mpirun
+    Comm world;
+    if (world.rank() == 0) bench_loader_run(*o);  // a single-process measurement: other ranks idle
+  });
 }
 
 }  // namespace jwm
