@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <filesystem>
 
 #include "data/feature_cache.h"
 #include "model/check.h"
@@ -184,6 +185,42 @@ Batch Loader::next() {
 void Loader::recycle(Batch&& b) {
   std::lock_guard<std::mutex> lk(mu_);
   if (static_cast<int>(free_.size()) < cfg_.prefetch + 1) free_.push_back(std::move(b));
+}
+
+// ---- training_data_prepare -------------------------------------------------------------------------
+
+std::vector<int64_t> source_lengths(const SliceSource& src, const std::vector<int64_t>& episodes) {
+  std::vector<int64_t> out(episodes.size());
+  for (size_t i = 0; i < episodes.size(); ++i) out[i] = src.length(episodes[i]);
+  return out;
+}
+
+TrainingData training_data_prepare(const SliceSource& src, const DataConfig& cfg, const std::string& stats_path) {
+  TrainingData d;
+  d.split = split_train_val(src.n_episodes(), cfg.split_ratio, cfg.seed);
+  JWM_CHECK(!d.split.train.empty(), "data: no train episode ({} episodes, split ratio {})", src.n_episodes(),
+            cfg.split_ratio);
+  if (!stats_path.empty() && std::filesystem::exists(stats_path)) {
+    d.stats = norm_stats_read(stats_path);
+    JWM_CHECK(static_cast<int>(d.stats.action_mean.size()) == src.action_dim() &&
+                  static_cast<int>(d.stats.proprio_mean.size()) == src.proprio_dim(),
+              "{}: statistics for action dim {} / proprio dim {}, but the data has {} / {}", stats_path,
+              d.stats.action_mean.size(), d.stats.proprio_mean.size(), src.action_dim(), src.proprio_dim());
+  } else {
+    d.stats = cfg.normalize ? norm_stats_compute(src, d.split.train)
+                            : norm_stats_identity(src.action_dim(), src.proprio_dim());
+    d.stats.note = fmt::format("{}train split: {} of {} episodes, ratio {}, seed {}",
+                               cfg.normalize ? "" : "identity, ", d.split.train.size(), src.n_episodes(),
+                               cfg.split_ratio, cfg.seed);
+    if (!stats_path.empty()) norm_stats_write(stats_path, d.stats);
+  }
+  d.train = std::make_unique<SliceIndex>(cfg.mode, cfg.train, d.split.train, source_lengths(src, d.split.train),
+                                         cfg.seed, cfg.max_attempts);
+  const SliceSpec val_spec{cfg.val_frames, cfg.train.frameskip};
+  // The val stream is decorrelated from train's (a different seed), still a pure function of cfg.seed.
+  d.val = std::make_unique<SliceIndex>(cfg.mode, val_spec, d.split.val, source_lengths(src, d.split.val),
+                                       rng_key(cfg.seed, 0x56414cull /* "VAL" */), cfg.max_attempts);
+  return d;
 }
 
 }  // namespace jwm

@@ -1,5 +1,6 @@
 // loader.h — batch assembly and the prefetching training loader.
-// defines: FeatureCacheSliceSource, Batch, SliceAssembler, loader_make_batch, LoaderConfig, Loader
+// defines: FeatureCacheSliceSource, Batch, SliceAssembler, loader_make_batch, LoaderConfig, Loader,
+//          DataConfig, TrainingData, training_data_prepare, source_lengths
 //
 // A batch follows the predictor's input convention (docs/predictor.md "Forward"), T = W+1 frames:
 //   z (B, T, N, E) frozen features, a (B, T, A) model actions with A = f·A_env (frameskip-concatenated,
@@ -17,6 +18,8 @@
 #include <cstdint>
 #include <deque>
 #include <exception>
+#include <memory>
+#include <string>
 #include <mutex>
 #include <thread>
 #include <vector>
@@ -118,5 +121,31 @@ class Loader {
   std::exception_ptr error_;
   std::thread thread_;
 };
+
+// ---- one-call setup for the trainer --------------------------------------------------------------
+
+struct DataConfig {
+  SliceMode mode = SliceMode::every_offset;  // droid_random for DROID
+  SliceSpec train{4, 5};                     // W+1 = 4 frames at frameskip 5 (paper sims)
+  int val_frames = 8;                        // num_frames_val of the reference configs (same frameskip)
+  double split_ratio = 0.9;
+  uint64_t seed = 234;                       // data.seed: split, slice draws, epoch shuffles
+  bool normalize = true;                     // false: identity stats (the reference's DROID/Franka)
+  int max_attempts = 100;                    // droid_random retries
+};
+
+struct TrainingData {
+  DataSplit split;
+  NormStats stats;
+  std::unique_ptr<SliceIndex> train, val;  // val uses val_frames; empty index if no val episode is long enough
+};
+
+// Splits by trajectory, then the statistics: if stats_path exists they are read from it (a resumed run keeps
+// the stats it trained with; dims are checked against the source), otherwise computed on the train split
+// and written there (stats_path empty: computed, not written).
+TrainingData training_data_prepare(const SliceSource& src, const DataConfig& cfg, const std::string& stats_path);
+
+// out (episodes.size()): src.length of each.
+std::vector<int64_t> source_lengths(const SliceSource& src, const std::vector<int64_t>& episodes);
 
 }  // namespace jwm

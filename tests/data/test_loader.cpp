@@ -372,3 +372,48 @@ TEST(Loader, FeatureCacheSourceGivesTheSameBatchesAsTheRawData) {
   for (int k = 0; k < 2 * from_cache.steps_per_epoch(); ++k) expect_batches_equal(from_cache.next(), from_mem.next());
   fs::remove_all(dir);
 }
+
+TEST(TrainingData, SplitStatsFileAndIndices) {
+  namespace fs = std::filesystem;
+  std::vector<int64_t> lens;
+  for (int i = 0; i < 20; ++i) lens.push_back(18 + 2 * i);  // 18..56
+  MemorySliceSource src = make_source(lens, 1, 2, 2, 3);
+  const std::string path = (fs::temp_directory_path() / ("jwm_test_td_" + std::to_string(::getpid()) + ".json")).string();
+  fs::remove(path);
+  DataConfig cfg;  // 4 frames, frameskip 5, val 8 frames, 0.9, seed 234
+  TrainingData d = training_data_prepare(src, cfg, path);
+  ASSERT_TRUE(fs::exists(path));
+  EXPECT_EQ(d.split.train.size(), 18u);
+  EXPECT_EQ(d.split.val.size(), 2u);
+  const DataSplit again = split_train_val(20, 0.9, 234);
+  EXPECT_EQ(d.split.train, again.train);
+  // Stats are the train split's, and what was written is what is used.
+  const NormStats want = norm_stats_compute(src, d.split.train);
+  EXPECT_EQ(d.stats.action_mean, want.action_mean);
+  EXPECT_EQ(d.stats.proprio_std, want.proprio_std);
+  EXPECT_EQ(norm_stats_read(path).action_std, want.action_std);
+  // Train index: every offset, max(0, T − 20 + 1) per train episode (T = 18 has none); val at 8 frames: T − 40 + 1.
+  int64_t n_train = 0, n_val = 0;
+  for (int64_t e : d.split.train) n_train += std::max<int64_t>(0, lens[e] - 20 + 1);
+  for (int64_t e : d.split.val) n_val += std::max<int64_t>(0, lens[e] - 40 + 1);
+  EXPECT_EQ(d.train->size(), n_train);
+  EXPECT_EQ(d.val->size(), n_val);
+  EXPECT_EQ(d.val->spec().frames, 8);
+  for (int64_t i = 0; i < d.train->size(); ++i) {
+    const int64_t ep = d.train->resolve(i, 0, 0).episode;
+    ASSERT_TRUE(std::binary_search(d.split.train.begin(), d.split.train.end(), ep)) << "val episode in train slices";
+  }
+  // A resumed run reads the stored stats instead of recomputing them.
+  NormStats stored = norm_stats_identity(2, 3);
+  stored.action_mean = {0.25f, -0.5f};
+  norm_stats_write(path, stored);
+  EXPECT_EQ(training_data_prepare(src, cfg, path).stats.action_mean, stored.action_mean);
+  norm_stats_write(path, norm_stats_identity(4, 3));  // dims of another dataset
+  EXPECT_THROW(training_data_prepare(src, cfg, path), Error);
+  fs::remove(path);
+  cfg.normalize = false;
+  const TrainingData raw = training_data_prepare(src, cfg, "");
+  EXPECT_EQ(raw.stats.action_std, std::vector<float>(2, 1.0f));
+  EXPECT_EQ(raw.stats.proprio_mean, std::vector<float>(3, 0.0f));
+  EXPECT_FALSE(fs::exists(path));
+}
