@@ -195,7 +195,8 @@ std::vector<int64_t> source_lengths(const SliceSource& src, const std::vector<in
   return out;
 }
 
-TrainingData training_data_prepare(const SliceSource& src, const DataConfig& cfg, const std::string& stats_path) {
+TrainingData training_data_prepare(const SliceSource& src, const DataConfig& cfg, const std::string& stats_path,
+                                   bool write_stats) {
   TrainingData d;
   d.split = split_train_val(src.n_episodes(), cfg.split_ratio, cfg.seed);
   JWM_CHECK(!d.split.train.empty(), "data: no train episode ({} episodes, split ratio {})", src.n_episodes(),
@@ -212,7 +213,7 @@ TrainingData training_data_prepare(const SliceSource& src, const DataConfig& cfg
     d.stats.note = fmt::format("{}train split: {} of {} episodes, ratio {}, seed {}",
                                cfg.normalize ? "" : "identity, ", d.split.train.size(), src.n_episodes(),
                                cfg.split_ratio, cfg.seed);
-    if (!stats_path.empty()) norm_stats_write(stats_path, d.stats);
+    if (!stats_path.empty() && write_stats) norm_stats_write(stats_path, d.stats);
   }
   d.train = std::make_unique<SliceIndex>(cfg.mode, cfg.train, d.split.train, source_lengths(src, d.split.train),
                                          cfg.seed, cfg.max_attempts);

@@ -142,8 +142,11 @@ struct TrainingData {
 
 // Splits by trajectory, then the statistics: if stats_path exists they are read from it (a resumed run keeps
 // the stats it trained with; dims are checked against the source), otherwise computed on the train split
-// and written there (stats_path empty: computed, not written).
-TrainingData training_data_prepare(const SliceSource& src, const DataConfig& cfg, const std::string& stats_path);
+// and, when write_stats, written there (stats_path empty: computed, not written). Under MPI every rank calls
+// it and only the root writes (write_stats = comm.is_root()): the computation is deterministic, so ranks
+// that compute instead of reading get the same numbers.
+TrainingData training_data_prepare(const SliceSource& src, const DataConfig& cfg, const std::string& stats_path,
+                                   bool write_stats = true);
 
 // out (episodes.size()): src.length of each.
 std::vector<int64_t> source_lengths(const SliceSource& src, const std::vector<int64_t>& episodes);

@@ -411,6 +411,9 @@ TEST(TrainingData, SplitStatsFileAndIndices) {
   norm_stats_write(path, norm_stats_identity(4, 3));  // dims of another dataset
   EXPECT_THROW(training_data_prepare(src, cfg, path), Error);
   fs::remove(path);
+  const TrainingData non_root = training_data_prepare(src, cfg, path, /*write_stats=*/false);
+  EXPECT_FALSE(fs::exists(path));
+  EXPECT_EQ(non_root.stats.action_mean, want.action_mean);
   cfg.normalize = false;
   const TrainingData raw = training_data_prepare(src, cfg, "");
   EXPECT_EQ(raw.stats.action_std, std::vector<float>(2, 1.0f));
