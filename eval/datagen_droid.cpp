@@ -1,0 +1,141 @@
+// datagen_droid.cpp — `jwm gen-data --env tabletop --format droid`: scripted reach/grasp/lift episodes of
+// the tabletop arm at 4 fps, written in the DROID raw layout (droid_writer.h) for the offline
+// action-score protocol.
+//
+// Episode i is generated from droid_episode_seed(seed, i) alone by rank i % W, and each rank writes its
+// own episode directories, so the output is the same for any rank count. Everything goes to
+// <out>.partial/ first; rank 0 writes episodes.csv and renames it to <out> only after every rank succeeded.
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "eval/datagen.h"
+#include "eval/droid_writer.h"
+#include "eval/envs/tabletop_env.h"
+#include "model/check.h"
+
+namespace fs = std::filesystem;
+
+namespace jwm {
+namespace {
+
+uint64_t splitmix(uint64_t x) {
+  x += 0x9e3779b97f4a7c15ull;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
+  return x ^ (x >> 31);
+}
+uint64_t droid_episode_seed(uint64_t seed, int64_t i) { return splitmix(splitmix(seed ^ 0x64726f6964ull) ^ uint64_t(i)); }
+
+// Serial numbers are the MP4 file stems and the extrinsics keys; DROID's are 8-digit ZED serials.
+const std::vector<DroidCamera> kCams = {{"ext1", "11000001"}, {"ext2", "12000002"}, {"wrist", "13000003"}};
+const char* kCamNames[3] = {"ext1", "ext2", "wrist"};
+
+std::string episode_name(int64_t i) { return fmt::format("episode_{:06d}", i); }
+
+void droid_write_episode(TabletopEnv& env, const fs::path& dir, uint64_t seed, int64_t i, const DatagenOptions& o,
+                         int R, int64_t T) {
+  const uint64_t es = droid_episode_seed(seed, i);
+  env.reset(es & 0xffffffffull);
+  uint64_t r = es;
+  const double levels[4] = {0, 0.003, 0.006, 0.01};
+  const double noise = o.noise >= 0 ? o.noise : levels[splitmix(r++) % 4];
+  TabletopGraspScript script(env, splitmix(r++), noise);
+  const std::string uuid = fmt::format("jwm_tabletop_s{}_e{:06d}", seed, i);
+  DroidEpisodeWriter w((dir / episode_name(i)).string(), uuid, kCams, R, R, 4.0);
+  std::vector<std::vector<uint8_t>> frames(3, std::vector<uint8_t>(static_cast<size_t>(R) * R * 3));  // (R, R, 3)
+  std::vector<const uint8_t*> fp = {frames[0].data(), frames[1].data(), frames[2].data()};
+  std::vector<std::array<double, 6>> extr(3);
+  for (int64_t t = 0; t < T; ++t) {
+    const auto pose = env.proprio();  // (7)
+    for (int c = 0; c < 3; ++c) {
+      env.render_camera(frames[c].data(), kCamNames[c], R, R);
+      extr[c] = env.camera_pose(kCamNames[c]);
+    }
+    const auto a = script.act(env);
+    const auto target = pose_apply_delta(pose, a);  // the commanded absolute pose (DROID's action/*)
+    w.add_step(std::span(pose).first(6), pose[6], std::span(target).first(6), target[6], fp, extr);
+    env.step(a);
+  }
+  w.finish(fmt::format(R"({{"generator": "jwm gen-data --env tabletop --format droid", "seed": {}, "episode": {},
+ "episode_seed": {}, "noise_m": {}, "fps": 4, "task": "reach-grasp-lift"}})",
+                       seed, i, es, noise));
+}
+
+}  // namespace
+
+void datagen_droid_run(Comm& comm, const DatagenOptions& o) {
+  JWM_CHECK(o.env == "tabletop", "gen-data: --format droid is only for --env tabletop (got '{}')", o.env);
+  JWM_CHECK(!o.out.empty(), "gen-data: --out (the DROID root directory) is required");
+  JWM_CHECK(o.episodes == -1 || o.episodes > 0, "gen-data: --episodes {}: expected a positive count", o.episodes);
+  JWM_CHECK(o.steps == -1 || o.steps >= 5, "gen-data: --steps {}: DROID clips need at least 5 frames", o.steps);
+  const int64_t N = o.episodes > 0 ? o.episodes : datagen_default_episodes("tabletop");
+  const int64_t T = o.steps > 0 ? o.steps : 48;
+  const int R = o.render_size > 0 ? o.render_size : 224;
+  JWM_CHECK(R >= 16 && R <= 1024, "gen-data: --render-size {}: expected 16..1024 for DROID videos", R);
+  const fs::path out(o.out), partial(o.out + ".partial");
+  const int W = comm.size(), me = comm.rank();
+
+  int64_t bad = 0;
+  std::string why;
+  if (me == 0) {
+    try {
+      JWM_CHECK(!fs::exists(out), "gen-data: --out {} already exists; remove it or choose another path", out.string());
+      std::error_code ec;
+      fs::remove_all(partial, ec);
+      fs::create_directories(partial);
+    } catch (const std::exception& e) {
+      bad = 1, why = e.what();
+    }
+  }
+  bad = comm.allreduce_max(bad);
+  JWM_CHECK(bad == 0 || me != 0, "{}", why);
+  if (bad) JWM_FAIL("gen-data: rank 0 could not prepare {}", partial.string());
+
+  try {
+    auto env = tabletop_make(TabletopTask::reach);
+    const auto t0 = std::chrono::steady_clock::now();
+    auto last = t0;
+    for (int64_t i = me; i < N; i += W) {
+      droid_write_episode(*env, partial, o.seed, i, o, R, T);
+      if (me == 0 && o.progress) {
+        const auto now = std::chrono::steady_clock::now();
+        const int64_t done = std::min<int64_t>(N, (i / W + 1) * W);  // rank 0's view of the whole job
+        if (now - last > std::chrono::milliseconds(200) || done >= N) {
+          last = now;
+          const double el = std::chrono::duration<double>(now - t0).count(), rate = done / std::max(el, 1e-9);
+          const int fill = static_cast<int>(30 * done / N);
+          std::fprintf(stderr, "\rgen-data droid [%.*s%*s] %lld/%lld episodes  %.2f ep/s  ETA %.0fs ", fill,
+                       "##############################", 30 - fill, "", static_cast<long long>(done),
+                       static_cast<long long>(N), rate, (N - done) / rate);
+          std::fflush(stderr);
+        }
+      }
+    }
+  } catch (const std::exception& e) {
+    bad = 1, why = e.what();
+  }
+  if (me == 0 && o.progress) std::fprintf(stderr, "\n");
+  const int64_t any_bad = comm.allreduce_max(bad);
+  if (any_bad) {
+    comm.barrier();
+    if (me == 0) {
+      std::error_code ec;
+      fs::remove_all(partial, ec);
+    }
+    if (bad) JWM_FAIL("{}", why);
+    JWM_FAIL("gen-data: another rank failed while writing DROID episodes");
+  }
+  if (me == 0) {
+    // The episode list the official loader reads (it builds it with `find … -name trajectory.h5`).
+    std::ofstream csv(partial / "episodes.csv");
+    for (int64_t i = 0; i < N; ++i) csv << fs::absolute(out / episode_name(i)).string() << "\n";
+    csv.close();
+    JWM_CHECK(csv.good(), "gen-data: cannot write {}", (partial / "episodes.csv").string());
+    fs::rename(partial, out);
+  }
+  comm.barrier();
+}
+
+}  // namespace jwm
