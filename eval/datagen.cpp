@@ -1,0 +1,239 @@
+// datagen.cpp — `jwm gen-data`: random-policy / scripted-expert trajectory datasets (data/trajectory.h).
+//
+// Note [Rank-count-independent datasets]: episode i is generated from datagen_episode_seed(seed, i) only,
+// by rank i % W. Rank 0 owns the writer and writes episodes strictly in index order: its own episodes it
+// generates in place, the others it receives (MPI point-to-point, one message per episode) from their
+// rank. The file therefore holds the same episodes for any rank count W, and rank 0 never holds more than
+// one episode in memory. Workers that fail send an error record instead of an episode so rank 0 can
+// report it rather than wait forever.
+#include "eval/datagen.h"
+
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+
+#include <fmt/ranges.h>
+
+#include "data/trajectory.h"
+#include "model/check.h"
+
+namespace jwm {
+namespace {
+
+uint64_t splitmix64(uint64_t x) {
+  x += 0x9e3779b97f4a7c15ull;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
+  return x ^ (x >> 31);
+}
+
+std::unique_ptr<DataPolicy> datagen_policy_make(const DatagenOptions& o) {
+  if (o.env == "wall") return datagen_policy_wall(o);
+  if (o.env == "pointmaze") return datagen_policy_pointmaze(o);
+  if (o.env == "pusht") return datagen_policy_pusht(o);
+  if (o.env == "tabletop") return datagen_policy_tabletop(o);
+  JWM_FAIL("gen-data: unknown environment '{}'", o.env);
+}
+
+// Progress bar on stderr with rate and ETA; redraws at most 5 times a second.
+class ProgressBar {
+ public:
+  ProgressBar(int64_t total, bool on) : total_(total), on_(on), t0_(clock::now()), last_(t0_) {}
+  void update(int64_t done) {
+    if (!on_) return;
+    const auto now = clock::now();
+    if (done < total_ && now - last_ < std::chrono::milliseconds(200)) return;
+    last_ = now;
+    const double el = std::chrono::duration<double>(now - t0_).count();
+    const double rate = el > 0 ? done / el : 0;
+    const double eta = rate > 0 ? (total_ - done) / rate : 0;
+    const int width = 30, fill = static_cast<int>(width * done / std::max<int64_t>(total_, 1));
+    std::fprintf(stderr, "\rgen-data [%.*s%*s] %lld/%lld episodes  %.1f ep/s  ETA %.0fs ", fill,
+                 "##############################", width - fill, "", static_cast<long long>(done),
+                 static_cast<long long>(total_), rate, eta);
+    if (done >= total_) std::fprintf(stderr, "(%.1fs)\n", el);
+    std::fflush(stderr);
+  }
+
+ private:
+  using clock = std::chrono::steady_clock;
+  int64_t total_;
+  bool on_;
+  clock::time_point t0_, last_;
+};
+
+// Rolls one episode: frame/state/proprio at every step t, then the policy's action moves state t → t+1.
+// The last action row is zero padding (trajectory.h).
+Episode datagen_episode(Env& env, DataPolicy& policy, uint64_t episode_seed, int render_size) {
+  const EnvSpec& sp = env.spec();
+  env.reset(episode_seed & 0xffffffffull);
+  policy.begin_episode(env, episode_seed);
+  const int64_t T = policy.episode_steps();
+  JWM_CHECK(T > 0, "gen-data: {} policy asked for an episode of {} steps", sp.name, T);
+  const size_t A = sp.action_dim, Q = sp.proprio_dim, S = sp.state_dim;
+  const size_t frame = static_cast<size_t>(render_size) * render_size * 3;
+  Episode ep;
+  ep.T = T;
+  ep.frames.resize(T * frame);  // (T, R, R, 3)
+  ep.actions.assign(T * A, 0.f);  // (T, A)
+  ep.proprio.resize(T * Q);     // (T, Q)
+  ep.state.resize(T * S);       // (T, S)
+  for (int64_t t = 0; t < T; ++t) {
+    env.render(ep.frames.data() + t * frame, render_size, render_size);
+    const auto s = env.state(), q = env.proprio();
+    JWM_CHECK(s.size() == S && q.size() == Q, "gen-data: {} returned a state/proprio of the wrong size", sp.name);
+    for (size_t k = 0; k < S; ++k) ep.state[t * S + k] = static_cast<float>(s[k]);
+    for (size_t k = 0; k < Q; ++k) ep.proprio[t * Q + k] = static_cast<float>(q[k]);
+    if (t + 1 < T) {
+      const auto a = policy.act(env);
+      JWM_CHECK(a.size() == A, "gen-data: {} policy returned {} action values, expected {}", sp.name, a.size(), A);
+      for (size_t k = 0; k < A; ++k) ep.actions[t * A + k] = static_cast<float>(a[k]);
+      env.step(a);
+    }
+  }
+  return ep;
+}
+
+// Wire format of one episode message: int64 header {status, T}, then frames, actions, proprio, state.
+// status 1 = error: the rest of the message is the error text.
+std::string episode_pack(const Episode& ep) {
+  const int64_t hdr[2] = {0, ep.T};
+  std::string b(sizeof(hdr), '\0');
+  std::memcpy(b.data(), hdr, sizeof(hdr));
+  b.append(reinterpret_cast<const char*>(ep.frames.data()), ep.frames.size());
+  for (const auto* v : {&ep.actions, &ep.proprio, &ep.state})
+    b.append(reinterpret_cast<const char*>(v->data()), v->size() * sizeof(float));
+  return b;
+}
+
+std::string error_pack(const std::string& msg) {
+  const int64_t hdr[2] = {1, 0};
+  std::string b(sizeof(hdr), '\0');
+  std::memcpy(b.data(), hdr, sizeof(hdr));
+  return b + msg;
+}
+
+Episode episode_unpack(const std::string& b, const TrajectoryInfo& in, int64_t index) {
+  int64_t hdr[2];
+  JWM_CHECK(b.size() >= sizeof(hdr), "gen-data: truncated message for episode {}", index);
+  std::memcpy(hdr, b.data(), sizeof(hdr));
+  if (hdr[0] != 0) JWM_FAIL("gen-data: episode {} failed on its rank: {}", index, b.substr(sizeof(hdr)));
+  Episode ep;
+  ep.T = hdr[1];
+  const size_t T = ep.T, frame = static_cast<size_t>(in.height) * in.width * 3;
+  const size_t want = sizeof(hdr) + T * frame + T * (in.action_dim + in.proprio_dim + in.state_dim) * sizeof(float);
+  JWM_CHECK(b.size() == want, "gen-data: episode {} message has {} bytes, expected {}", index, b.size(), want);
+  const char* p = b.data() + sizeof(hdr);
+  ep.frames.assign(reinterpret_cast<const uint8_t*>(p), reinterpret_cast<const uint8_t*>(p) + T * frame);
+  p += T * frame;
+  for (auto [v, n] : {std::pair{&ep.actions, in.action_dim}, {&ep.proprio, in.proprio_dim}, {&ep.state, in.state_dim}}) {
+    v->resize(T * n);
+    std::memcpy(v->data(), p, T * n * sizeof(float));
+    p += T * n * sizeof(float);
+  }
+  return ep;
+}
+
+uint64_t datagen_episode_seed(uint64_t seed, int64_t episode) {
+  return splitmix64(splitmix64(seed) ^ static_cast<uint64_t>(episode));
+}
+
+}  // namespace
+
+int64_t datagen_default_episodes(const std::string& env) {
+  // Reference dataset sizes (environments.md §1.6, §2.6, §3.6); tabletop is ours.
+  if (env == "wall") return 1920;
+  if (env == "pointmaze") return 2000;
+  if (env == "pusht") return 18500;
+  if (env == "tabletop") return 200;
+  JWM_FAIL("gen-data: unknown environment '{}'", env);
+}
+
+void datagen_run(Comm& comm, const DatagenOptions& o) {
+  bool known = false;
+  for (const auto& n : env_names()) known |= n == o.env;
+  JWM_CHECK(known, "gen-data: --env '{}': expected one of {}", o.env, fmt::join(env_names(), ", "));
+  if (o.format == "droid") {
+    datagen_droid_run(comm, o);
+    return;
+  }
+  JWM_CHECK(o.format == "h5", "gen-data: --format '{}': expected h5 or droid", o.format);
+  JWM_CHECK(!o.out.empty(), "gen-data: --out is required");
+  JWM_CHECK(o.episodes == -1 || o.episodes > 0, "gen-data: --episodes {}: expected a positive count", o.episodes);
+  JWM_CHECK(o.steps == -1 || o.steps >= 2, "gen-data: --steps {}: expected at least 2 frames per episode", o.steps);
+
+  // Every rank builds its env and policy first, so a configuration error is raised identically on all
+  // ranks before any message is exchanged.
+  auto env = env_make(o.env);
+  auto policy = datagen_policy_make(o);
+  const EnvSpec sp = env->spec();
+  const int R = o.render_size > 0 ? o.render_size : sp.render_size;
+  JWM_CHECK(R > 0 && R <= 2048, "gen-data: --render-size {}: expected 1..2048", R);
+  const int64_t N = o.episodes > 0 ? o.episodes : datagen_default_episodes(o.env);
+  const int W = comm.size(), me = comm.rank();
+
+  TrajectoryInfo info;
+  info.env = sp.name;
+  info.control_hz = sp.control_hz;
+  info.n_episodes = N;
+  info.action_dim = sp.action_dim;
+  info.proprio_dim = sp.proprio_dim;
+  info.state_dim = sp.state_dim;
+  info.height = info.width = R;
+  // No rank count or time in here: the file must not depend on how it was generated in parallel.
+  info.provenance = fmt::format("jwm gen-data --env {} --episodes {} --steps {} --seed {} --render-size {} --noise {}",
+                                o.env, N, o.steps, o.seed, R, o.noise);
+
+  const int kTag = 4242;
+  if (me != 0) {
+    for (int64_t i = me; i < N; i += W) {
+      std::string msg;
+      try {
+        msg = episode_pack(datagen_episode(*env, *policy, datagen_episode_seed(o.seed, i), R));
+      } catch (const std::exception& e) {
+        msg = error_pack(e.what());
+      }
+      JWM_CHECK(msg.size() < static_cast<size_t>(INT32_MAX), "gen-data: episode {} is too large to send ({} bytes)", i,
+                msg.size());
+      MPI_CHECK(MPI_Send(msg.data(), static_cast<int>(msg.size()), MPI_BYTE, 0, kTag, comm.raw()));
+      if (msg[0] != 0) return;  // rank 0 reports it
+    }
+    comm.barrier();
+    return;
+  }
+
+  try {
+    TrajectoryWriter writer(o.out, info);
+    ProgressBar bar(N, o.progress);
+    std::string buf;
+    for (int64_t i = 0; i < N; ++i) {
+      const int src = static_cast<int>(i % W);
+      if (src == 0) {
+        writer.write_episode(i, datagen_episode(*env, *policy, datagen_episode_seed(o.seed, i), R));
+      } else {
+        MPI_Status st;
+        MPI_CHECK(MPI_Probe(src, kTag, comm.raw(), &st));
+        int count = 0;
+        MPI_CHECK(MPI_Get_count(&st, MPI_BYTE, &count));
+        buf.resize(count);
+        MPI_CHECK(MPI_Recv(buf.data(), count, MPI_BYTE, src, kTag, comm.raw(), MPI_STATUS_IGNORE));
+        writer.write_episode(i, episode_unpack(buf, info, i));
+      }
+      bar.update(i + 1);
+    }
+    writer.finalize();
+  } catch (const std::exception& e) {
+    std::error_code ec;
+    std::filesystem::remove(o.out + ".partial", ec);  // the writer is gone; drop its unfinished file
+    // Workers may be blocked sending to us: end the whole job instead of leaving them waiting.
+    if (W > 1) {
+      std::fprintf(stderr, "jwm: error: %s\n", e.what());
+      MPI_Abort(comm.raw(), 1);
+    }
+    throw;
+  }
+  comm.barrier();
+}
+
+}  // namespace jwm

@@ -1,0 +1,192 @@
+// replay.cpp — `jwm env-replay` (see replay.h). Frames keep each env's render orientation (e.g. PointMaze
+// frames are bottom-row-first like the reference datasets), so videos show exactly what datasets store.
+#include "eval/replay.h"
+
+#include <fmt/format.h>
+
+#include <cerrno>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+#include <sstream>
+
+#include "model/check.h"
+
+namespace fs = std::filesystem;
+
+namespace jwm {
+namespace {
+
+bool parse_number(const std::string& cell, double& v) {
+  size_t b = cell.find_first_not_of(" \t\r");
+  size_t e = cell.find_last_not_of(" \t\r");
+  if (b == std::string::npos) return false;
+  const std::string s = cell.substr(b, e - b + 1);
+  char* end = nullptr;
+  errno = 0;
+  v = std::strtod(s.c_str(), &end);
+  return end == s.c_str() + s.size() && errno == 0;
+}
+
+std::vector<std::string> split(const std::string& line) {
+  std::vector<std::string> out;
+  std::string cell;
+  std::istringstream ss(line);
+  while (std::getline(ss, cell, ',')) out.push_back(cell);
+  if (!line.empty() && line.back() == ',') out.push_back("");
+  return out;
+}
+
+// Removes a temporary output if replay_run leaves early.
+struct TempPath {
+  fs::path p;
+  bool keep = false;
+  ~TempPath() {
+    if (!keep && !p.empty()) {
+      std::error_code ec;
+      fs::remove_all(p, ec);
+    }
+  }
+};
+
+}  // namespace
+
+std::vector<double> replay_parse_list(const std::string& text, const std::string& what) {
+  std::vector<double> v;
+  for (const auto& cell : split(text)) {
+    double x;
+    JWM_CHECK(parse_number(cell, x), "{} '{}': '{}' is not a number", what, text, cell);
+    v.push_back(x);
+  }
+  JWM_CHECK(!v.empty(), "{}: empty list", what);
+  return v;
+}
+
+std::vector<double> replay_read_actions(const std::string& path, int width, int64_t& rows) {
+  std::ifstream f(path);
+  JWM_CHECK(f.good(), "{}: cannot open the actions CSV", path);
+  std::vector<double> out;
+  std::string line;
+  int64_t lineno = 0;
+  rows = 0;
+  while (std::getline(f, line)) {
+    ++lineno;
+    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+    const auto cells = split(line);
+    std::vector<double> vals;
+    bool numeric = true;
+    for (const auto& c : cells) {
+      double x;
+      if (!parse_number(c, x)) {
+        numeric = false;
+        break;
+      }
+      vals.push_back(x);
+    }
+    if (!numeric) {
+      JWM_CHECK(rows == 0 && out.empty() && lineno == 1, "{}:{}: expected {} numbers per row, got '{}'", path, lineno,
+                width, line);
+      continue;  // header
+    }
+    JWM_CHECK(static_cast<int>(vals.size()) == width,
+              "{}:{}: expected {} action values per row (the env's action dim), got {}", path, lineno, width,
+              vals.size());
+    out.insert(out.end(), vals.begin(), vals.end());
+    ++rows;
+  }
+  JWM_CHECK(rows > 0, "{}: no action rows (expected rows of {} numbers)", path, width);
+  return out;
+}
+
+void replay_run(const ReplayOptions& o) {
+  auto env = env_make(o.env);
+  const EnvSpec sp = env->spec();
+  JWM_CHECK(!o.out_csv.empty(), "env-replay: --out is required");
+  JWM_CHECK(!o.init_state.empty() || o.seed.has_value(), "env-replay: give --init-state or --seed");
+  if (!o.init_state.empty())
+    JWM_CHECK(static_cast<int>(o.init_state.size()) == sp.state_dim,
+              "env-replay: --init-state has {} values, expected {} (the {} state dim)", o.init_state.size(),
+              sp.state_dim, sp.name);
+  int64_t T = 0;
+  const std::vector<double> actions = replay_read_actions(o.actions_csv, sp.action_dim, T);  // (T, A)
+  const int R = o.render_size > 0 ? o.render_size : sp.render_size;
+  JWM_CHECK(R > 0 && R <= 2048, "env-replay: --render-size {}: expected 1..2048", R);
+  const bool frames = !o.frames_mp4.empty() || !o.frames_dir.empty();
+  if (!o.frames_dir.empty()) {
+    std::error_code ec;
+    JWM_CHECK(!fs::exists(o.frames_dir) || (fs::is_directory(o.frames_dir) && fs::is_empty(o.frames_dir, ec)),
+              "env-replay: --frames-dir {}: exists and is not an empty directory", o.frames_dir);
+  }
+
+  if (!o.init_state.empty()) {
+    env->reset(0);  // clean simulator data, then the requested state
+    env->set_state(o.init_state);
+  } else {
+    env->reset(*o.seed);
+  }
+
+  TempPath csv_tmp{fs::path(o.out_csv + ".partial")};
+  // VideoWriter picks the container from the extension, so the temporary name keeps ".mp4".
+  TempPath mp4_tmp{o.frames_mp4.empty() ? fs::path() : fs::path(o.frames_mp4 + ".partial.mp4")};
+  TempPath dir_tmp{o.frames_dir.empty() ? fs::path() : fs::path(o.frames_dir + ".partial")};
+  std::ofstream out(csv_tmp.p);
+  JWM_CHECK(out.good(), "{}: cannot create the states CSV", csv_tmp.p.string());
+  out << "t";
+  for (int k = 0; k < sp.state_dim; ++k) out << ",s" << k;
+  out << "\n";
+
+  cv::VideoWriter video;
+  if (!o.frames_mp4.empty()) {
+    video.open(mp4_tmp.p.string(), cv::VideoWriter::fourcc('m', 'p', '4', 'v'), std::max(1.0, sp.control_hz),
+               cv::Size(R, R));
+    JWM_CHECK(video.isOpened(), "{}: OpenCV cannot open an mp4v video writer", o.frames_mp4);
+  }
+  if (!o.frames_dir.empty()) {
+    std::error_code ec;
+    fs::remove_all(dir_tmp.p, ec);
+    fs::create_directories(dir_tmp.p, ec);
+    JWM_CHECK(!ec, "{}: cannot create directory: {}", dir_tmp.p.string(), ec.message());
+  }
+  std::vector<uint8_t> rgb(static_cast<size_t>(R) * R * 3);  // (R, R, 3)
+  cv::Mat bgr(R, R, CV_8UC3);
+  for (int64_t t = 0; t <= T; ++t) {
+    const auto s = env->state();
+    out << t;
+    for (double v : s) out << "," << fmt::format("{:.17g}", v);
+    out << "\n";
+    if (frames) {
+      env->render(rgb.data(), R, R);
+      cv::cvtColor(cv::Mat(R, R, CV_8UC3, rgb.data()), bgr, cv::COLOR_RGB2BGR);
+      if (video.isOpened()) video.write(bgr);
+      if (!o.frames_dir.empty()) {
+        const fs::path png = dir_tmp.p / fmt::format("frame_{:06d}.png", t);
+        JWM_CHECK(cv::imwrite(png.string(), bgr), "{}: cannot write PNG", png.string());
+      }
+    }
+    if (t < T) env->step(std::span<const double>(actions.data() + t * sp.action_dim, sp.action_dim));
+  }
+  out.close();
+  JWM_CHECK(out.good(), "{}: write failed", csv_tmp.p.string());
+  if (video.isOpened()) video.release();
+
+  std::error_code ec;
+  if (!o.frames_mp4.empty()) {
+    fs::rename(mp4_tmp.p, o.frames_mp4, ec);
+    JWM_CHECK(!ec, "{}: cannot rename {} to it: {}", o.frames_mp4, mp4_tmp.p.string(), ec.message());
+    mp4_tmp.keep = true;
+  }
+  if (!o.frames_dir.empty()) {
+    if (fs::exists(o.frames_dir)) fs::remove(o.frames_dir, ec);  // checked empty above
+    fs::rename(dir_tmp.p, o.frames_dir, ec);
+    JWM_CHECK(!ec, "{}: cannot rename {} to it: {}", o.frames_dir, dir_tmp.p.string(), ec.message());
+    dir_tmp.keep = true;
+  }
+  fs::rename(csv_tmp.p, o.out_csv, ec);
+  JWM_CHECK(!ec, "{}: cannot rename {} to it: {}", o.out_csv, csv_tmp.p.string(), ec.message());
+  csv_tmp.keep = true;
+}
+
+}  // namespace jwm
