@@ -303,9 +303,10 @@ class PredictorRef(nn.Module):
         return vis, prop, qe
 
     def loss(self, z, a, q=None):
-        """Teacher-forcing L2 loss (docs/predictor.md "Loss"); the proprio target qe is NOT detached."""
+        """Teacher-forcing L2 loss (docs/predictor.md "Loss"); the proprio target qe is NOT detached (quirk Q6),
+        the visual target is (it comes from the frozen encoder), so d loss / d z is the predictor-input path only."""
         vis, prop, qe = self.forward(z, a, q)
-        loss = ((vis[:, :-1] - z[:, 1:]) ** 2).mean()
+        loss = ((vis[:, :-1] - z[:, 1:].detach()) ** 2).mean()
         if self.cfg.proprio == "feature":
             loss = loss + ((prop[:, :-1] - qe[:, 1:, None, :]) ** 2).mean()
         elif self.cfg.proprio == "token":
