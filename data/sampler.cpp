@@ -19,7 +19,9 @@ DistributedSampler::DistributedSampler(int64_t n_items, const SamplerConfig& cfg
             "sampler: global batch {} is not divisible by the rank count {} (expected a multiple)", cfg_.global_batch,
             cfg_.world);
   local_ = cfg_.global_batch / cfg_.world;
+  JWM_CHECK(cfg_.steps_per_epoch >= 0, "sampler: steps_per_epoch must be >= 0, got {}", cfg_.steps_per_epoch);
   steps_ = cfg_.drop_last ? n_ / cfg_.global_batch : (n_ + cfg_.global_batch - 1) / cfg_.global_batch;
+  if (cfg_.steps_per_epoch > 0 && n_ > 0) steps_ = cfg_.steps_per_epoch;
 }
 
 void DistributedSampler::epoch_order(std::vector<int64_t>& out, int64_t epoch) const {
@@ -35,7 +37,7 @@ void DistributedSampler::local_draws(std::vector<Draw>& out, const std::vector<i
   const int64_t base = step * cfg_.global_batch + cfg_.rank * local_;
   for (int64_t j = 0; j < local_; ++j) {
     const int64_t pos = base + j;
-    out[j] = {order[static_cast<size_t>(pos % n_)], pos};  // pos ≥ n only when drop_last = false (wrap)
+    out[j] = {order[static_cast<size_t>(pos % n_)], pos};  // pos ≥ n: drop_last = false or steps_per_epoch (wrap)
   }
 }
 

@@ -24,6 +24,9 @@ struct SamplerConfig {
   uint64_t seed = 0;
   bool shuffle = true;
   bool drop_last = true;
+  // > 0: a fixed number of steps per epoch (the reference's iterations_per_epoch, 300 for DROID) instead of
+  // the one drop_last implies; positions past n wrap to the start of π_e as for drop_last = false.
+  int64_t steps_per_epoch = 0;
 };
 
 class DistributedSampler {

@@ -129,3 +129,22 @@ TEST(Sampler, NoDropLastWrapsTheLastBatch) {
   EXPECT_EQ(d[7].position, 23);
   EXPECT_THROW(s.global_draws(d, order, 3), Error);
 }
+
+TEST(Sampler, FixedStepsPerEpochWrapsOverTheOrder) {
+  SamplerConfig c = cfg_of(4, 1, 2, 5);
+  c.steps_per_epoch = 5;  // 20 draws over 12 items
+  DistributedSampler s(12, c);
+  EXPECT_EQ(s.steps_per_epoch(), 5);
+  std::vector<int64_t> order;
+  s.epoch_order(order, 2);
+  std::vector<DistributedSampler::Draw> d;
+  s.local_draws(d, order, 4);  // global positions 16..19, rank 1 takes 18, 19
+  ASSERT_EQ(d.size(), 2u);
+  EXPECT_EQ(d[0].position, 18);
+  EXPECT_EQ(d[0].item, order[6]);
+  EXPECT_EQ(d[1].item, order[7]);
+  c.steps_per_epoch = 1;  // shorter than the data: a prefix of the order
+  DistributedSampler p(12, c);
+  EXPECT_EQ(p.steps_per_epoch(), 1);
+  EXPECT_THROW(p.local_draws(d, order, 1), Error);
+}
