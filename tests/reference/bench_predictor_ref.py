@@ -79,10 +79,13 @@ def main(argv=None):
 
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
-    cfg = Config(variant=args.variant, encoder_dim=args.E, embed_dim=args.P, depth=args.depth, heads=args.heads,
-                 mlp_hidden=args.mlp_hidden, frames=args.T, grid_h=args.grid[0], grid_w=args.grid[1],
-                 action_dim=args.A, action_embed_dim=args.Ae, proprio=args.proprio, proprio_dim=args.Q,
-                 proprio_embed_dim=args.Qe, ln_eps=args.ln_eps)
+    try:
+        cfg = Config(variant=args.variant, encoder_dim=args.E, embed_dim=args.P, depth=args.depth, heads=args.heads,
+                     mlp_hidden=args.mlp_hidden, frames=args.T, grid_h=args.grid[0], grid_w=args.grid[1],
+                     action_dim=args.A, action_embed_dim=args.Ae, proprio=args.proprio, proprio_dim=args.Q,
+                     proprio_embed_dim=args.Qe, ln_eps=args.ln_eps)
+    except ValueError as e:
+        sys.exit(f"bench_predictor_ref: bad shape: {e}")
     model = init_official(PredictorRef(cfg).float())
     z = torch.randn(args.B, args.T, cfg.N, cfg.E)
     a = torch.randn(args.B, args.T, args.A)
