@@ -17,13 +17,18 @@ struct CacheArgs {
   bool quiet = false;
 };
 
-std::string join_argv(const CLI::App& app) {
+// The settings that shape the cache's content, as a command line. --out, --quiet and --stop-after are left
+// out: they do not change the content, and a cache must be byte-identical however it was named or resumed.
+std::string content_command(const CLI::App& app) {
   std::string s = "jwm " + app.get_name();
-  for (const auto& o : app.get_options())
-    if (o->count() > 0 && !o->get_lnames().empty()) {
-      s += " --" + o->get_lnames()[0];
+  for (const auto& o : app.get_options()) {
+    if (o->count() == 0 || o->get_lnames().empty()) continue;
+    const std::string name = o->get_lnames()[0];
+    if (name == "out" || name == "quiet" || name == "stop-after" || name == "help") continue;
+    s += " --" + name;
+    if (o->get_expected_min() > 0)
       for (const auto& r : o->results()) s += " " + r;
-    }
+  }
   return s;
 }
 
@@ -56,7 +61,7 @@ void register_cache(CLI::App& app) {
     o.stop_after = a->stop_after;
     if (o.stop_after < 0)
       if (const char* s = std::getenv("JWM_CACHE_STOP_AFTER"); s && *s) o.stop_after = std::atoll(s);
-    o.command = join_argv(*c);
+    o.command = content_command(*c);
     EncoderOptions eo;
     eo.name = a->encoder;
     eo.weights = a->weights;

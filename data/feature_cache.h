@@ -78,7 +78,7 @@ struct FeatureCacheOptions {
   int batch = 32;     // frames per encoder call
   bool progress = true;
   int64_t stop_after = -1;  // testing: each rank stops (throws) after encoding this many episodes
-  std::string command;      // command line, recorded in the provenance
+  std::string command;      // content-shaping options (never --out), recorded in the provenance
 };
 
 // MPI-parallel over episodes (episode i on rank i % size). Each finished episode is an atomically renamed
