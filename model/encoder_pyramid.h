@@ -4,7 +4,7 @@
 // A frame is taken to [0,1], resized to resolution × resolution (torch bilinear, antialiased when
 // shrinking), blurred with an isotropic Gaussian of each σ (pixels of that resolution, replicate border)
 // and averaged over each cell of a grid × grid lattice. Token (gy, gx) holds E = |σ|·3 channels,
-// channel e = s·3 + c (scale-major), multiplied by gain_s = (σ_s/σ_0)^gain_power so the coarse scales,
+// channel e = s·3 + c (scale-major), multiplied by gain_s = (σ_s/σ_0)^gain_power (default 2) so the coarse scales,
 // whose amplitude falls like 1/σ² for a small object, still move the distance when the object is far
 // from the goal (docs/encoders.md has the measurement behind the defaults).
 //
@@ -22,7 +22,7 @@ struct PyramidConfig {
   int resolution = 64;                     // working resolution (Wall renders at 65)
   int grid = 8;                            // token grid is grid × grid
   std::vector<float> sigmas = {2, 4, 8, 16};  // px at `resolution`
-  float gain_power = 1.0f;                 // gain_s = (σ_s/σ_0)^gain_power; 0 = plain blur
+  float gain_power = 2.0f;                 // gain_s = (σ_s/σ_0)^gain_power; 0 = plain blur (2: measured)
 };
 
 EncoderIdentity pyramid_identity(const PyramidConfig& c);
