@@ -1,5 +1,281 @@
-// bench_predictor.cpp — `jwm bench predictor` (registered once it exists).
+// bench_predictor.cpp — `jwm bench predictor`: one training step (forward + TF loss + backward + AdamW) and
+// one inference forward at the paper's Wall shapes and at the CPU-scale default, against
+//   * this machine's GEMM peak, measured in the same run with a large oneDNN matmul per precision, and
+//   * the PyTorch reference of the same architecture (tests/reference/bench_predictor_ref.py), same threads.
+// FLOPs are counted, not estimated: MatmulCtx sums 2·M·N·K over every matmul the step executes (attention
+// blocks above the frame-causal diagonal are never executed, so never counted). Elementwise work (LayerNorm,
+// GELU, softmax, AdamW) is not counted as FLOPs but is inside the measured time.
+#include <fmt/format.h>
+#include <omp.h>
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "model/adamw.h"
+#include "model/check.h"
+#include "model/predictor.h"
 #include "tools/cli.h"
+
 namespace jwm {
-void bench_predictor_register(CLI::App&) {}
+namespace {
+
+struct BenchCase {
+  std::string name;
+  PredictorConfig cfg;
+  int64_t B, T;
+  std::string why;
+};
+
+PredictorConfig paper_config(const std::string& variant) {
+  PredictorConfig c;  // defaults are the paper's Wall JEPA-WM
+  c.variant = variant;
+  predictor_config_finalize(c, "bench paper config");
+  return c;
+}
+
+// CPU-scale default: the built-in encoder's 8×8 token grid (4× fewer tokens than 16×16) and a 256-wide
+// predictor, so one training step of batch 8 is well under a second on 2 cores while keeping depth 6, the
+// frame-causal window of 4 frames and the same conditioning.
+PredictorConfig cpu_config(const std::string& variant) {
+  PredictorConfig c;
+  c.variant = variant;
+  c.grid_h = c.grid_w = 8;
+  c.embed_dim = 240;
+  c.proprio_embed_dim = 16;
+  c.heads = 8;
+  predictor_config_finalize(c, "bench cpu config");
+  return c;
+}
+
+double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
+
+int64_t rss_peak_kib() {
+  std::ifstream f("/proc/self/status");
+  std::string line;
+  while (std::getline(f, line))
+    if (line.rfind("VmHWM:", 0) == 0) return std::stoll(line.substr(6));
+  return 0;
+}
+
+std::vector<float> randu(std::size_t n, uint64_t seed, float scale) {
+  std::mt19937_64 g(seed);
+  std::normal_distribution<float> d(0.0f, scale);
+  std::vector<float> v(n);
+  for (auto& x : v) x = d(g);
+  return v;
+}
+
+struct Measured {
+  double ms = 0, gflops = 0, flops_per_iter = 0;
+  double rss_mib = 0, analytic_mib = 0;
+};
+
+Measured run_train(const BenchCase& bc, Precision prec, int iters) {
+  const auto& c = bc.cfg;
+  const int64_t B = bc.B, T = bc.T;
+  MatmulCtx mm(prec);
+  auto w = predictor_weights_make<float>(c, true, 1);
+  auto acts = predictor_acts_make<float>(c, B, T, true);
+  auto opt = adamw_init(w.table);
+  auto z = randu(std::size_t(B * T * c.N * c.encoder_dim), 2, 1.0f), a = randu(std::size_t(B * T * c.action_dim), 3, 1.0f),
+       q = randu(std::size_t(B * T * c.proprio_dim), 4, 1.0f);
+  std::vector<float> dvis(std::size_t(B * T * c.N * c.encoder_dim));
+  const int64_t nprop = c.proprio == ProprioMode::feature ? B * T * c.N * c.proprio_embed_dim
+                        : c.proprio == ProprioMode::token ? B * T * c.D
+                                                          : 0;
+  std::vector<float> dprop(std::size_t(std::max<int64_t>(nprop, 1))), dqe(std::size_t(B * T * std::max<int64_t>(c.proprio_embed_dim, 1)));
+  auto step = [&] {
+    std::memset(w.grads.data(), 0, w.grads.size() * sizeof(float));
+    predictor_forward(mm, acts, w, z.data(), a.data(), q.data(), B, T);
+    predictor_loss_tf<float>(c, acts.vis, z.data(), acts.prop, acts.qe, dvis.data(), nprop ? dprop.data() : nullptr,
+                             c.proprio != ProprioMode::none ? dqe.data() : nullptr, B, T);
+    predictor_backward(mm, acts, w, dvis.data(), nprop ? dprop.data() : nullptr,
+                       c.proprio != ProprioMode::none ? dqe.data() : nullptr, (float*)nullptr, (float*)nullptr, (float*)nullptr, B,
+                       T);
+    grad_clip_global_norm(w.grads.data(), w.table.total, 1.0);
+    adamw_step(w.params.data(), w.grads.data(), opt, w.table, AdamWConfig{}, 5e-4, 1e-7);
+  };
+  step();  // warm-up: creates every primitive
+  const double f0 = mm.stats.flops;
+  std::vector<double> times;
+  for (int i = 0; i < iters; ++i) {
+    const double t0 = now_s();
+    step();
+    times.push_back(now_s() - t0);
+  }
+  std::sort(times.begin(), times.end());
+  Measured m;
+  m.ms = times[times.size() / 2] * 1e3;
+  m.flops_per_iter = (mm.stats.flops - f0) / iters;
+  m.gflops = m.flops_per_iter / (m.ms * 1e-3) / 1e9;
+  m.rss_mib = double(rss_peak_kib()) / 1024.0;
+  m.analytic_mib = (double(w.table.total) * 4 + double(acts.arena.size())) * 4.0 / (1024.0 * 1024.0);
+  return m;
+}
+
+Measured run_infer(const BenchCase& bc, Precision prec, int iters) {
+  const auto& c = bc.cfg;
+  const int64_t B = bc.B, T = bc.T;
+  MatmulCtx mm(prec);
+  auto w = predictor_weights_make<float>(c, false, 1);
+  auto acts = predictor_acts_make<float>(c, B, T, false);
+  auto z = randu(std::size_t(B * T * c.N * c.encoder_dim), 2, 1.0f), a = randu(std::size_t(B * T * c.action_dim), 3, 1.0f),
+       q = randu(std::size_t(B * T * c.proprio_dim), 4, 1.0f);
+  predictor_forward(mm, acts, w, z.data(), a.data(), q.data(), B, T);
+  const double f0 = mm.stats.flops;
+  std::vector<double> times;
+  for (int i = 0; i < iters; ++i) {
+    const double t0 = now_s();
+    predictor_forward(mm, acts, w, z.data(), a.data(), q.data(), B, T);
+    times.push_back(now_s() - t0);
+  }
+  std::sort(times.begin(), times.end());
+  Measured m;
+  m.ms = times[times.size() / 2] * 1e3;
+  m.flops_per_iter = (mm.stats.flops - f0) / iters;
+  m.gflops = m.flops_per_iter / (m.ms * 1e-3) / 1e9;
+  m.analytic_mib = (double(w.table.total) + double(acts.arena.size())) * 4.0 / (1024.0 * 1024.0);
+  return m;
+}
+
+// Runs the PyTorch reference in a child process; returns its median ms or a negative value with a reason.
+double run_pytorch(const BenchCase& bc, const std::string& mode, int iters, int threads, std::string& note) {
+  const char* src = std::getenv("JWM_SOURCE_DIR");
+  std::string root = src ? src : JWM_SOURCE_DIR_DEFAULT;
+  std::string script = root + "/tests/reference/bench_predictor_ref.py";
+  if (!std::ifstream(script)) {
+    note = "no " + script;
+    return -1;
+  }
+  const auto& c = bc.cfg;
+  const char* proprio = c.proprio == ProprioMode::none ? "none" : c.proprio == ProprioMode::feature ? "feature" : "token";
+  // Debian's torch uses the system BLAS: an honest baseline runs it with OpenBLAS's own kernel choice
+  std::string cmd = fmt::format(
+      "env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE OMP_NUM_THREADS={} /usr/bin/python3 {} --variant {} --B {} --T {} "
+      "--grid {} {} --E {} --P {} --depth {} --heads {} --mlp-hidden {} --A {} --Q {} --Qe {} --proprio {} --mode {} "
+      "--iters {} --warmup {} --threads {} 2>/dev/null",
+      threads, script, c.variant, bc.B, bc.T, c.grid_h, c.grid_w, c.encoder_dim, c.embed_dim, c.depth, c.heads, c.F,
+      c.action_dim, c.proprio_dim, c.proprio_embed_dim, proprio, mode, iters, iters > 1 ? 1 : 0, threads);
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) {
+    note = "popen failed";
+    return -1;
+  }
+  std::string out;
+  char buf[4096];
+  while (fgets(buf, sizeof buf, p)) out += buf;
+  const int rc = pclose(p);
+  if (rc != 0) {
+    note = fmt::format("reference exited with status {}", rc);
+    return -1;
+  }
+  try {
+    auto pos = out.rfind('{');
+    auto j = nlohmann::json::parse(out.substr(pos));
+    note = j.value("blas", std::string(""));
+    return j.at("ms").get<double>();
+  } catch (const std::exception& e) {
+    note = std::string("unparsable reference output: ") + e.what();
+    return -1;
+  }
+}
+
+struct Opts {
+  std::string cases = "all", precisions = "fp32,bf16", variant = "adaln";
+  int iters = 3, torch_iters = 1;
+  bool json = false, no_pytorch = false;
+};
+
+void bench_predictor_run(const Opts& o) {
+  const int threads = omp_get_max_threads();
+  std::vector<BenchCase> cases;
+  if (o.cases == "all" || o.cases == "paper")
+    cases.push_back({"paper", paper_config(o.variant), 8, 4, "Wall JEPA-WM per-rank shapes"});
+  if (o.cases == "all" || o.cases == "cpu") cases.push_back({"cpu", cpu_config(o.variant), 8, 4, "CPU-scale default"});
+  JWM_CHECK(!cases.empty(), "--case '{}': expected paper, cpu or all", o.cases);
+  std::vector<Precision> precs;
+  for (const char* p : {"fp32", "bf16"})
+    if (o.precisions.find(p) != std::string::npos) precs.push_back(precision_parse(p));
+  JWM_CHECK(!precs.empty(), "--precision '{}': expected fp32, bf16 or fp32,bf16", o.precisions);
+
+  auto log = [&](const std::string& s) {
+    if (!o.json) std::fprintf(stdout, "%s\n", s.c_str());
+    else std::fprintf(stderr, "%s\n", s.c_str());
+    std::fflush(o.json ? stderr : stdout);
+  };
+  log(fmt::format("jwm bench predictor: variant {}, {} threads, median of {} iterations", o.variant, threads, o.iters));
+  double peak[2];
+  for (Precision p : precs) {
+    peak[int(p)] = matmul_measure_peak_gflops(p, 2048, 5);
+    log(fmt::format("GEMM peak ({}): {:.1f} GFLOP/s  [2048^3 oneDNN matmul, best of 5]", precision_name(p), peak[int(p)]));
+  }
+  log(fmt::format("{:<6} {:<6} {:<5} {:>10} {:>10} {:>8} {:>12} {:>9} {:>10}", "case", "mode", "prec", "ms", "GFLOP/s",
+                  "of peak", "pytorch ms", "speedup", "GFLOP/iter"));
+  for (const auto& bc : cases) {
+    log(fmt::format("# {}: {} (B={}, T={}; {})", bc.name, predictor_config_describe(bc.cfg), bc.B, bc.T, bc.why));
+    for (const char* mode : {"train", "infer"}) {
+      std::string note;
+      double torch_ms = -1;
+      if (!o.no_pytorch) torch_ms = run_pytorch(bc, mode, o.torch_iters, threads, note);
+      for (Precision p : precs) {
+        Measured m = std::string(mode) == "train" ? run_train(bc, p, o.iters) : run_infer(bc, p, o.iters);
+        const double frac = m.gflops / peak[int(p)];
+        const double speedup = torch_ms > 0 ? torch_ms / m.ms : -1;
+        log(fmt::format("{:<6} {:<6} {:<5} {:>10.1f} {:>10.1f} {:>7.1f}% {:>12} {:>9} {:>10.2f}", bc.name, mode,
+                        precision_name(p), m.ms, m.gflops, 100 * frac,
+                        torch_ms > 0 ? fmt::format("{:.0f}", torch_ms) : std::string("n/a"),
+                        speedup > 0 ? fmt::format("{:.1f}x", speedup) : std::string("n/a"), m.flops_per_iter / 1e9));
+        if (std::string(mode) == "train")
+          log(fmt::format("       memory: peak RSS so far {:.0f} MiB; analytic arenas (params+grads+AdamW m,v + "
+                          "training activations) {:.0f} MiB; ratio {:.2f}",
+                          m.rss_mib, m.analytic_mib, m.rss_mib / m.analytic_mib));
+        if (o.json) {
+          nlohmann::json j{{"case", bc.name},
+                           {"mode", mode},
+                           {"precision", precision_name(p)},
+                           {"variant", o.variant},
+                           {"threads", threads},
+                           {"ms", m.ms},
+                           {"gflops", m.gflops},
+                           {"gflop_per_iter", m.flops_per_iter / 1e9},
+                           {"peak_gflops", peak[int(p)]},
+                           {"fraction_of_peak", frac},
+                           {"pytorch_ms", torch_ms > 0 ? nlohmann::json(torch_ms) : nlohmann::json(nullptr)},
+                           {"speedup_vs_pytorch", speedup > 0 ? nlohmann::json(speedup) : nlohmann::json(nullptr)},
+                           {"analytic_mib", m.analytic_mib}};
+          if (std::string(mode) == "train") j["peak_rss_mib"] = m.rss_mib;
+          if (torch_ms <= 0 && !o.no_pytorch) j["pytorch_note"] = note;
+          std::printf("%s\n", j.dump().c_str());
+          std::fflush(stdout);
+        }
+      }
+      if (torch_ms <= 0 && !o.no_pytorch) log("       pytorch reference unavailable: " + note);
+    }
+  }
+}
+
+}  // namespace
+
+void bench_predictor_register(CLI::App& bench) {
+  auto o = std::make_shared<Opts>();
+  CLI::App* s = bench.add_subcommand("predictor", "Predictor training step and inference forward vs GEMM peak and PyTorch");
+  s->add_option("--case", o->cases, "paper, cpu or all")->capture_default_str();
+  s->add_option("--precision", o->precisions, "fp32, bf16 or fp32,bf16")->capture_default_str();
+  s->add_option("--variant", o->variant, "predictor variant")->capture_default_str();
+  s->add_option("--iters", o->iters, "timed iterations per case (median reported)")->capture_default_str();
+  s->add_option("--torch-iters", o->torch_iters, "timed iterations of the PyTorch reference")->capture_default_str();
+  s->add_flag("--no-pytorch", o->no_pytorch, "skip the PyTorch reference");
+  s->add_flag("--json", o->json, "one JSON object per measured case on stdout (table goes to stderr)");
+  s->callback([o] { bench_predictor_run(*o); });
+}
+
 }  // namespace jwm

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "model/check.h"
+#include "model/fastmath.h"
 #include "model/matmul.h"
 
 namespace jwm {
@@ -133,12 +134,12 @@ void layernorm_backward(T* dinp, T* dw, T* db, const T* dout, const T* inp, cons
 // erf for float: Abramowitz & Stegun 7.1.26 (|error| < 1.5e-7, below fp32 resolution of 1 + erf), written
 // branch-free so the loop vectorizes; double uses std::erf (the finite-difference oracle).
 static inline float erf_fast(float x) {
-  const float ax = std::fabs(x);
+  const float ax = x < 0 ? -x : x;
   const float t = 1.0f / (1.0f + 0.3275911f * ax);
   const float poly =
       t * (0.254829592f + t * (-0.284496736f + t * (1.421413741f + t * (-1.453152027f + t * 1.061405429f))));
-  const float r = 1.0f - poly * std::exp(-ax * ax);
-  return std::copysign(r, x);
+  const float r = 1.0f - poly * exp_fast(-ax * ax);
+  return x < 0 ? -r : r;
 }
 static inline double erf_any(double x) { return std::erf(x); }
 static inline float erf_any(float x) { return erf_fast(x); }
@@ -160,7 +161,7 @@ void gelu_backward(T* dinp, const T* dout, const T* inp, int64_t n) {
   for (int64_t i = 0; i < n; ++i) {
     const T x = inp[i];
     const T cdf = T(0.5) * (T(1) + erf_any(x * r2));
-    const T pdf = c * std::exp(T(-0.5) * x * x);
+    const T pdf = c * exp_any(T(-0.5) * x * x);
     dinp[i] += dout[i] * (cdf + x * pdf);
   }
 }
@@ -168,14 +169,14 @@ void gelu_backward(T* dinp, const T* dout, const T* inp, int64_t n) {
 template <class T>
 void silu_forward(T* out, const T* inp, int64_t n) {
 #pragma omp parallel for simd schedule(static)
-  for (int64_t i = 0; i < n; ++i) out[i] = inp[i] / (T(1) + std::exp(-inp[i]));
+  for (int64_t i = 0; i < n; ++i) out[i] = inp[i] / (T(1) + exp_any(-inp[i]));
 }
 
 template <class T>
 void silu_backward(T* dinp, const T* dout, const T* inp, int64_t n) {
 #pragma omp parallel for simd schedule(static)
   for (int64_t i = 0; i < n; ++i) {
-    const T s = T(1) / (T(1) + std::exp(-inp[i]));
+    const T s = T(1) / (T(1) + exp_any(-inp[i]));
     dinp[i] += dout[i] * s * (T(1) + inp[i] * (T(1) - s));
   }
 }
@@ -200,7 +201,7 @@ static void softmax_rows(T* p, int64_t R, int64_t Cn) {
     T s = 0;
 #pragma omp simd reduction(+ : s)
     for (int64_t c = 0; c < Cn; ++c) {
-      x[c] = std::exp(x[c] - mx);
+      x[c] = exp_any(x[c] - mx);
       s += x[c];
     }
     const T inv = T(1) / s;

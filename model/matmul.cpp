@@ -95,6 +95,7 @@ void matmul_strided(MatmulCtx& mm, float* C, int64_t sCb, int64_t ldc, const flo
   JWM_CHECK(batch > 0 && M > 0 && N > 0 && K > 0, "matmul: empty dims batch={} M={} N={} K={}", batch, M, N, K);
   JWM_CHECK(!(bias && alpha != 1.0f), "matmul: bias with alpha != 1 is not supported");
   auto& I = *mm.impl;
+  const auto t_start = std::chrono::steady_clock::now();
   const bool bf = mm.precision == Precision::bf16;
   const void* Ap = A;
   const void* Bp = B;
@@ -147,6 +148,7 @@ void matmul_strided(MatmulCtx& mm, float* C, int64_t sCb, int64_t ldc, const flo
   }
   e.prim.execute(I.strm, args);
   I.strm.wait();
+  mm.stats.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   mm.stats.calls += 1;
   mm.stats.flops += 2.0 * double(batch) * double(M) * double(N) * double(K);
 }

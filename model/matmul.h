@@ -26,6 +26,7 @@ struct MatmulStats {
   int64_t calls = 0;
   double flops = 0;  // 2·M·N·K per call, summed over every matmul executed (batched: ×batch)
   int64_t primitives = 0;
+  double seconds = 0;  // wall time inside matmul calls (bf16 packing included)
 };
 
 struct MatmulCtx {

@@ -1,0 +1,69 @@
+// adamw.cpp — AdamW and clipping over flat arenas (Note [Flat arenas]).
+#include "model/adamw.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace jwm {
+
+AdamWState adamw_init(const ParamTable& t) {
+  AdamWState s;
+  s.m.assign(std::size_t(t.total), 0.0f);
+  s.v.assign(std::size_t(t.total), 0.0f);
+  return s;
+}
+
+void adamw_step(float* params, const float* grads, AdamWState& s, const ParamTable& t, const AdamWConfig& c, double lr,
+                double wd) {
+  s.step += 1;
+  const double bc1 = 1.0 - std::pow(c.beta1, double(s.step));
+  const double bc2 = 1.0 - std::pow(c.beta2, double(s.step));
+  const float step_size = float(lr / bc1);
+  const float inv_sqrt_bc2 = float(1.0 / std::sqrt(bc2));
+  const float b1 = float(c.beta1), b2 = float(c.beta2), eps = float(c.eps);
+  float* m = s.m.data();
+  float* v = s.v.data();
+  for (const auto& e : t.entries) {
+    const float decay = e.decay ? float(1.0 - lr * wd) : 1.0f;
+    const int64_t o = e.offset, n = e.numel;
+#pragma omp parallel for simd schedule(static)
+    for (int64_t i = o; i < o + n; ++i) {
+      const float g = grads[i];
+      float p = params[i] * decay;
+      m[i] = b1 * m[i] + (1.0f - b1) * g;
+      v[i] = b2 * v[i] + (1.0f - b2) * g * g;
+      p -= step_size * m[i] / (std::sqrt(v[i]) * inv_sqrt_bc2 + eps);
+      params[i] = p;
+    }
+  }
+}
+
+double grad_global_norm(const float* g, int64_t n) {
+  double s = 0;
+#pragma omp parallel for reduction(+ : s) schedule(static)
+  for (int64_t i = 0; i < n; ++i) s += double(g[i]) * double(g[i]);
+  return std::sqrt(s);
+}
+
+double grad_clip_global_norm(float* g, int64_t n, double max_norm) {
+  const double norm = grad_global_norm(g, n);
+  const double coef = max_norm / (norm + 1e-6);  // torch adds 1e-6 the same way
+  if (coef < 1.0) {
+    const float cf = float(coef);
+#pragma omp parallel for simd schedule(static)
+    for (int64_t i = 0; i < n; ++i) g[i] *= cf;
+  }
+  return norm;
+}
+
+double cosine_wd_schedule(int64_t step, int64_t t_max, double ref_wd, double final_wd) {
+  if (t_max <= 0) return ref_wd;
+  const double progress = double(step) / double(t_max);
+  double wd = final_wd + (ref_wd - final_wd) * 0.5 * (1.0 + std::cos(M_PI * progress));
+  // torch's schedule clamps toward the final value whichever side it lies on
+  if (final_wd <= ref_wd) wd = std::max(final_wd, wd);
+  else wd = std::min(final_wd, wd);
+  return wd;
+}
+
+}  // namespace jwm
