@@ -168,6 +168,8 @@ void datagen_run(Comm& comm, const DatagenOptions& o) {
   auto env = env_make(o.env);
   auto policy = datagen_policy_make(o);
   const EnvSpec sp = env->spec();
+  JWM_CHECK(o.render_size == -1 || o.render_size > 0, "gen-data: --render-size {}: expected a positive size (or -1: native)",
+            o.render_size);
   const int R = o.render_size > 0 ? o.render_size : sp.render_size;
   JWM_CHECK(R > 0 && R <= 2048, "gen-data: --render-size {}: expected 1..2048", R);
   const int64_t N = o.episodes > 0 ? o.episodes : datagen_default_episodes(o.env);

@@ -112,6 +112,8 @@ void replay_run(const ReplayOptions& o) {
               sp.state_dim, sp.name);
   int64_t T = 0;
   const std::vector<double> actions = replay_read_actions(o.actions_csv, sp.action_dim, T);  // (T, A)
+  JWM_CHECK(o.render_size == -1 || o.render_size > 0,
+            "env-replay: --render-size {}: expected a positive size (or -1: native)", o.render_size);
   const int R = o.render_size > 0 ? o.render_size : sp.render_size;
   JWM_CHECK(R > 0 && R <= 2048, "env-replay: --render-size {}: expected 1..2048", R);
   const bool frames = !o.frames_mp4.empty() || !o.frames_dir.empty();
