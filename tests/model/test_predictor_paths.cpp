@@ -1,0 +1,254 @@
+// test_predictor_paths.cpp — duplicated paths must agree, sizes are fixed at init, weights round-trip by name.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <cstring>
+#include <random>
+
+#include "model/check.h"
+#include "model/matmul.h"
+#include "model/params.h"
+#include "model/predictor.h"
+#include "model/predictor_io.h"
+#include "model/safetensors.h"
+
+using namespace jwm;
+
+namespace {
+PredictorConfig small(const std::string& variant, ProprioMode pm = ProprioMode::feature) {
+  PredictorConfig c;
+  c.variant = variant;
+  c.encoder_dim = 32, c.embed_dim = 48, c.depth = 2, c.heads = 4, c.frames = 4, c.grid_h = 3, c.grid_w = 4;
+  c.action_dim = 6, c.action_embed_dim = 16, c.proprio = pm, c.proprio_dim = 2, c.proprio_embed_dim = pm == ProprioMode::token ? 48 : 16;
+  predictor_config_finalize(c);
+  return c;
+}
+std::vector<float> rnd(std::size_t n, uint64_t s) {
+  std::mt19937_64 g(s);
+  std::normal_distribution<float> d(0, 1);
+  std::vector<float> v(n);
+  for (auto& x : v) x = d(g);
+  return v;
+}
+double max_abs_diff(const float* a, const float* b, int64_t n) {
+  double m = 0;
+  for (int64_t i = 0; i < n; ++i) m = std::max(m, double(std::fabs(a[i] - b[i])));
+  return m;
+}
+}  // namespace
+
+TEST(PredictorPaths, PaperParameterCount) {
+  PredictorConfig c;  // paper Wall defaults
+  predictor_config_finalize(c);
+  const ParamTable t = predictor_param_table(c);
+  // jepa-wms-code.md §1.8: 17,626,480 for the predictor + 48 for the proprio Conv1d(2→16)
+  EXPECT_EQ(t.total, 17626480 + 48);
+  EXPECT_EQ(c.D, 400);
+  EXPECT_EQ(t.at("predictor_blocks.3.attn.qkv.weight").shape, (std::vector<int64_t>{1200, 400}));
+  EXPECT_TRUE(t.at("predictor_blocks.3.attn.qkv.weight").decay);
+  EXPECT_FALSE(t.at("predictor_blocks.3.attn.qkv.bias").decay);
+  EXPECT_FALSE(t.at("predictor_norm.weight").decay);
+  // block-major: block i's tensors lie in [block_begin[i], block_begin[i+1])
+  for (int64_t i = 0; i < c.depth; ++i) {
+    const auto& e = t.at("predictor_blocks." + std::to_string(i) + ".mlp.fc2.weight");
+    EXPECT_GE(e.offset, t.block_begin[std::size_t(i)]);
+    EXPECT_LE(e.offset + e.numel, t.block_begin[std::size_t(i) + 1]);
+  }
+}
+
+TEST(PredictorPaths, InitFollowsReference) {
+  PredictorConfig c;
+  predictor_config_finalize(c);
+  const ParamTable t = predictor_param_table(c);
+  std::vector<float> p(std::size_t(t.total));
+  predictor_init_params(c, t, p.data(), 3);
+  auto stdev = [&](const std::string& n) {
+    const auto& e = t.at(n);
+    double s = 0;
+    for (int64_t i = 0; i < e.numel; ++i) s += double(p[std::size_t(e.offset + i)]) * p[std::size_t(e.offset + i)];
+    return std::sqrt(s / double(e.numel));
+  };
+  EXPECT_NEAR(stdev("predictor_blocks.0.attn.qkv.weight"), 0.02, 0.0005);
+  EXPECT_NEAR(stdev("predictor_blocks.0.attn.proj.weight"), 0.02 / std::sqrt(2.0), 0.0005);
+  EXPECT_NEAR(stdev("predictor_blocks.5.mlp.fc2.weight"), 0.02 / std::sqrt(12.0), 0.0003);
+  EXPECT_NEAR(stdev("predictor_blocks.2.adaLN_modulation.1.weight"), 0.2, 0.002);
+  EXPECT_EQ(stdev("predictor_blocks.2.adaLN_modulation.1.bias"), 0.0);
+  EXPECT_EQ(p[std::size_t(t.at("predictor_norm.weight").offset)], 1.0f);
+  PredictorConfig z = c;
+  z.variant = "adaln_zero";
+  predictor_config_finalize(z);
+  predictor_init_params(z, t, p.data(), 3);
+  EXPECT_EQ(stdev("predictor_blocks.2.adaLN_modulation.1.weight"), 0.0);
+}
+
+class PathsByVariant : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(PathsByVariant, TrainForwardEqualsInferenceForward) {
+  const auto c = small(GetParam(), GetParam() == "sequence_rope" ? ProprioMode::token : ProprioMode::feature);
+  const int64_t B = 3, T = 4;
+  auto w = predictor_weights_make<float>(c, true, 5);
+  auto tr = predictor_acts_make<float>(c, B, T, true);
+  auto inf = predictor_acts_make<float>(c, B + 2, T, false);  // larger capacity, smaller call: still exact
+  auto z = rnd(std::size_t(B * T * c.N * c.encoder_dim), 1), a = rnd(std::size_t(B * T * c.action_dim), 2),
+       q = rnd(std::size_t(B * T * c.proprio_dim), 3);
+  MatmulCtx mm;
+  predictor_forward(mm, tr, w, z.data(), a.data(), q.data(), B, T);
+  predictor_forward(mm, inf, w, z.data(), a.data(), q.data(), B, T);
+  EXPECT_EQ(max_abs_diff(tr.vis, inf.vis, B * T * c.N * c.encoder_dim), 0.0);
+  EXPECT_LT(inf.arena.size(), tr.arena.size());
+  // a shorter window (planning: 2 frames) through the same arena equals a fresh forward on those frames
+  predictor_forward(mm, inf, w, z.data(), a.data(), q.data(), 1, 2);
+  auto inf2 = predictor_acts_make<float>(c, 1, 2, false);
+  predictor_forward(mm, inf2, w, z.data(), a.data(), q.data(), 1, 2);
+  EXPECT_EQ(max_abs_diff(inf.vis, inf2.vis, 2 * c.N * c.encoder_dim), 0.0);
+}
+
+TEST_P(PathsByVariant, FrameCausal) {
+  // predictions for frames < t do not depend on inputs at frames ≥ t
+  const auto c = small(GetParam());
+  const int64_t B = 1, T = 4;
+  auto w = predictor_weights_make<float>(c, false, 5);
+  auto acts = predictor_acts_make<float>(c, B, T, false);
+  auto z = rnd(std::size_t(B * T * c.N * c.encoder_dim), 1), a = rnd(std::size_t(B * T * c.action_dim), 2),
+       q = rnd(std::size_t(B * T * c.proprio_dim), 3);
+  MatmulCtx mm;
+  predictor_forward(mm, acts, w, z.data(), a.data(), q.data(), B, T);
+  std::vector<float> v0(acts.vis, acts.vis + B * T * c.N * c.encoder_dim);
+  for (int64_t i = 2 * c.N * c.encoder_dim; i < int64_t(z.size()); ++i) z[std::size_t(i)] += 1.0f;
+  a[std::size_t(3 * c.action_dim)] += 1.0f;
+  predictor_forward(mm, acts, w, z.data(), a.data(), q.data(), B, T);
+  const int64_t fr = c.N * c.encoder_dim;
+  EXPECT_EQ(max_abs_diff(v0.data(), acts.vis, 2 * fr), 0.0);
+  EXPECT_GT(max_abs_diff(v0.data() + 2 * fr, acts.vis + 2 * fr, fr), 1e-4);
+}
+
+TEST_P(PathsByVariant, Bf16CloseToFp32) {
+  const auto c = small(GetParam());
+  const int64_t B = 2, T = 4, n = B * T * c.N * c.encoder_dim;
+  auto w = predictor_weights_make<float>(c, false, 5);
+  auto a32 = predictor_acts_make<float>(c, B, T, false);
+  auto a16 = predictor_acts_make<float>(c, B, T, false);
+  auto z = rnd(std::size_t(n), 1), a = rnd(std::size_t(B * T * c.action_dim), 2), q = rnd(std::size_t(B * T * c.proprio_dim), 3);
+  MatmulCtx m32(Precision::fp32), m16(Precision::bf16);
+  predictor_forward(m32, a32, w, z.data(), a.data(), q.data(), B, T);
+  predictor_forward(m16, a16, w, z.data(), a.data(), q.data(), B, T);
+  double num = 0, den = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    num += double(a32.vis[i] - a16.vis[i]) * (a32.vis[i] - a16.vis[i]);
+    den += double(a32.vis[i]) * a32.vis[i];
+  }
+  const double rel = std::sqrt(num / den);
+  EXPECT_LT(rel, 2e-2);  // bf16 input rounding 2^-9 per element over ~10 chained matmuls
+  EXPECT_GT(rel, 1e-5);  // and it did round
+}
+
+INSTANTIATE_TEST_SUITE_P(Variants, PathsByVariant,
+                         ::testing::Values("adaln", "adaln_zero", "feature_sincos", "feature_rope", "sequence_rope"));
+
+TEST(PredictorPaths, SizesFixedAtInit) {
+  const auto c = small("adaln");
+  auto w = predictor_weights_make<float>(c, true, 5);
+  auto acts = predictor_acts_make<float>(c, 2, 3, true);
+  std::vector<float> z(std::size_t(4 * 4 * c.N * c.encoder_dim)), a(64), q(64);
+  MatmulCtx mm;
+  EXPECT_THROW(predictor_forward(mm, acts, w, z.data(), a.data(), q.data(), 3, 3), Error);
+  EXPECT_THROW(predictor_forward(mm, acts, w, z.data(), a.data(), q.data(), 2, 4), Error);
+  EXPECT_THROW(predictor_acts_make<float>(c, 2, 5, true), Error);  // more frames than the config's window
+}
+
+TEST(PredictorPaths, PrimitivesCreatedOncePerShape) {
+  const auto c = small("adaln");
+  auto w = predictor_weights_make<float>(c, true, 5);
+  auto acts = predictor_acts_make<float>(c, 2, 4, true);
+  auto z = rnd(std::size_t(2 * 4 * c.N * c.encoder_dim), 1), a = rnd(64, 2), q = rnd(64, 3);
+  std::vector<float> dvis(z.size());
+  MatmulCtx mm;
+  auto step = [&] {
+    predictor_forward(mm, acts, w, z.data(), a.data(), q.data(), 2, 4);
+    for (std::size_t i = 0; i < dvis.size(); ++i) dvis[i] = acts.vis[i];
+    predictor_backward(mm, acts, w, dvis.data(), (float*)nullptr, (float*)nullptr, (float*)nullptr, (float*)nullptr,
+                       (float*)nullptr, 2, 4);
+  };
+  step();
+  const int64_t after_first = mm.stats.primitives;
+  EXPECT_GT(after_first, 5);
+  step();
+  step();
+  EXPECT_EQ(mm.stats.primitives, after_first);
+}
+
+TEST(PredictorPaths, CheckpointRoundTripAndMismatch) {
+  const auto c = small("adaln");
+  auto w = predictor_weights_make<float>(c, false, 5);
+  const std::string path = ::testing::TempDir() + "/pred.safetensors";
+  predictor_save(path, w);
+  auto w2 = predictor_weights_make<float>(c, false, 6);
+  EXPECT_NE(w2.params, w.params);
+  EXPECT_EQ(predictor_load(path, w2, true), 0);
+  EXPECT_EQ(w2.params, w.params);
+  // another depth: the stored config names the differing key
+  auto c3 = c;
+  c3.depth = 3;
+  predictor_config_finalize(c3);
+  auto w3 = predictor_weights_make<float>(c3, false, 5);
+  try {
+    predictor_load(path, w3, true);
+    FAIL() << "loading a depth-2 checkpoint into a depth-3 model must fail";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("depth"), std::string::npos) << e.what();
+  }
+  // a converted file without our metadata but with a wrong shape: the first mismatching tensor and both shapes
+  std::vector<StWrite> ts;
+  std::vector<float> junk(1000, 0.f);
+  for (const auto& e : w.table.entries) {
+    auto shape = e.shape;
+    if (e.name == "predictor_embed.weight") shape = {48, 31};
+    int64_t n = 1;
+    for (auto s : shape) n *= s;
+    ts.push_back({e.name, "F32", shape, n <= 1000 ? (const void*)junk.data() : (const void*)(w.params.data() + e.offset),
+                  n * 4});
+  }
+  safetensors_write(path, ts);
+  try {
+    predictor_load(path, w2);
+    FAIL() << "shape mismatch must fail";
+  } catch (const Error& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("predictor_embed.weight"), std::string::npos) << m;
+    EXPECT_NE(m.find("[48, 31]"), std::string::npos) << m;
+    EXPECT_NE(m.find("[48, 32]"), std::string::npos) << m;
+  }
+  std::remove(path.c_str());
+}
+
+TEST(Matmul, OneDnnMatchesReferenceForStridedLayouts) {
+  MatmulCtx mm;
+  const int64_t batch = 3, M = 17, N = 13, K = 29;
+  auto A = rnd(std::size_t(batch * M * K + 64), 1), Bm = rnd(std::size_t(batch * K * N + 64), 2);
+  for (bool ta : {false, true})
+    for (bool tb : {false, true})
+      for (bool acc : {false, true})
+        for (float alpha : {1.0f, 0.5f}) {
+          const int64_t sAm = ta ? 1 : K, sAk = ta ? M : 1, sBk = tb ? 1 : N, sBn = tb ? K : 1;
+          std::vector<float> C1 = rnd(std::size_t(batch * M * N), 3), C2 = C1;
+          matmul_strided(mm, C1.data(), M * N, N, A.data(), M * K, sAm, sAk, Bm.data(), K * N, sBk, sBn, nullptr, batch,
+                         M, N, K, alpha, acc);
+          matmul_ref<float>(C2.data(), M * N, N, A.data(), M * K, sAm, sAk, Bm.data(), K * N, sBk, sBn, nullptr, batch,
+                            M, N, K, alpha, acc);
+          EXPECT_LT(max_abs_diff(C1.data(), C2.data(), batch * M * N), 1e-4)
+              << "ta=" << ta << " tb=" << tb << " acc=" << acc << " alpha=" << alpha;
+        }
+  // bias path
+  std::vector<float> bias = rnd(std::size_t(N), 4), C1(std::size_t(M * N)), C2(std::size_t(M * N));
+  matmul_strided(mm, C1.data(), 0, N, A.data(), 0, K, 1, Bm.data(), 0, N, 1, bias.data(), 1, M, N, K, 1.0f, false);
+  matmul_ref<float>(C2.data(), 0, N, A.data(), 0, K, 1, Bm.data(), 0, N, 1, bias.data(), 1, M, N, K, 1.0f, false);
+  EXPECT_LT(max_abs_diff(C1.data(), C2.data(), M * N), 1e-4);
+  // bf16: equal to the reference on bf16-rounded inputs
+  MatmulCtx mb(Precision::bf16);
+  std::vector<float> Ar(A), Br(Bm);
+  bf16_round_inplace(Ar.data(), int64_t(Ar.size()));
+  bf16_round_inplace(Br.data(), int64_t(Br.size()));
+  matmul_strided(mb, C1.data(), 0, N, A.data(), 0, 1, M, Bm.data(), 0, N, 1, nullptr, 1, M, N, K, 1.0f, false);
+  matmul_ref<float>(C2.data(), 0, N, Ar.data(), 0, 1, M, Br.data(), 0, N, 1, nullptr, 1, M, N, K, 1.0f, false);
+  EXPECT_LT(max_abs_diff(C1.data(), C2.data(), M * N), 1e-4);
+}
