@@ -5,6 +5,7 @@
 #include "eval/envs/mt19937_numpy.h"
 
 #include <cmath>
+#include <numbers>
 
 namespace jwm {
 
@@ -55,6 +56,25 @@ double NumpyRandomState::standard_normal() {
   gauss_ = f * x1;
   has_gauss_ = true;
   return f * x2;
+}
+
+double NumpyRandomState::vonmises(double kappa) {
+  const double pi = std::numbers::pi;
+  const double r = 1 + std::sqrt(1 + 4 * kappa * kappa);
+  const double rho = (r - std::sqrt(2 * r)) / (2 * kappa);
+  const double s = (1 + rho * rho) / (2 * rho);
+  double W;
+  while (true) {
+    const double U = random_sample();
+    const double Z = std::cos(pi * U);
+    W = (1 + s * Z) / (s + Z);
+    const double Y = kappa * (s - W);
+    const double V = random_sample();
+    if (Y * (2 - Y) - V >= 0 || std::log(Y / V) + 1 - Y >= 0) break;
+  }
+  const double U = random_sample();
+  const double result = std::acos(W);
+  return U < 0.5 ? -result : result;
 }
 
 }  // namespace jwm

@@ -22,6 +22,8 @@ class NumpyRandomState {
   double random_sample();
   double uniform(double lo, double hi);
   double standard_normal();
+  // vonmises(mu=0, kappa) by numpy's Best–Fisher rejection sampler (kappa ≥ 1e-5), result in [-π, π].
+  double vonmises(double kappa);
 
  private:
   std::array<uint32_t, 624> mt_{};

@@ -65,27 +65,6 @@ class WallEnv final : public Env {
   WallPos p_{16, 30};
 };
 
-// numpy's von Mises sampler (Best & Fisher 1979, as in numpy's random_vonmises), mu = 0.
-double sample_vonmises(NumpyRandomState& rs, double kappa) {
-  const double pi = std::numbers::pi;
-  const double r = 1 + std::sqrt(1 + 4 * kappa * kappa);
-  const double rho = (r - std::sqrt(2 * r)) / (2 * kappa);
-  const double s = (1 + rho * rho) / (2 * rho);
-  double W;
-  while (true) {
-    const double U = rs.random_sample();
-    const double Z = std::cos(pi * U);
-    W = (1 + s * Z) / (s + Z);
-    const double Y = kappa * (s - W);
-    const double V = rs.random_sample();
-    if (Y * (2 - Y) - V >= 0 || std::log(Y / V) + 1 - Y >= 0) break;
-  }
-  const double U = rs.random_sample();
-  double result = std::acos(W);
-  if (U < 0.5) result = -result;
-  return result;  // already in [-pi, pi]
-}
-
 // PLDM's action generator (env/wall/data/single.py::generate_actions), which matches the released
 // data's action std ≈ 0.75: a heading doing a von Mises random walk (κ = 1/0.2) and i.i.d. step lengths
 // from N(1, 0.4²) truncated to [0.2, 1.8]. Starts are uniform over the free area of both rooms.
@@ -108,7 +87,7 @@ class WallDataPolicy final : public DataPolicy {
       len = 1.0 + 0.4 * rs_.standard_normal();
     } while (len < 0.2 || len > 1.8);
     std::vector<double> a{len * std::cos(heading_), len * std::sin(heading_)};
-    heading_ += sample_vonmises(rs_, 1.0 / 0.2);
+    heading_ += rs_.vonmises(1.0 / 0.2);
     return a;
   }
   int64_t episode_steps() const override { return steps_; }

@@ -52,6 +52,11 @@ TEST(NumpyRandomState, MatchesNumpyFixture) {
   EXPECT_NEAR(g.standard_normal(), 1.690525703800356, 1e-15);
   EXPECT_NEAR(g.standard_normal(), -0.46593737054083278, 1e-15);
   EXPECT_NEAR(g.standard_normal(), 0.032820163678584403, 1e-15);
+  // np.random.RandomState(7).vonmises(0, 5, 3) (libm cos/acos/log may differ in the last bits)
+  NumpyRandomState v(7);
+  EXPECT_NEAR(v.vonmises(5), -0.053783363956271035, 1e-13);
+  EXPECT_NEAR(v.vonmises(5), -0.49393305943551269, 1e-13);
+  EXPECT_NEAR(v.vonmises(5), 0.19969009574331054, 1e-13);
 }
 
 // --- sampler ---------------------------------------------------------------------------------------
