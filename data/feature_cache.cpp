@@ -2,6 +2,9 @@
 #include "data/feature_cache.h"
 
 #include <unistd.h>
+#if defined(__F16C__) && defined(__AVX__)
+#include <immintrin.h>
+#endif
 
 #include <algorithm>
 #include <array>
@@ -163,8 +166,15 @@ void to_f32(float* out, const void* src, int64_t n, FeatureDtype d) {
     return;
   }
   const auto* s = static_cast<const uint16_t*>(src);
-  if (d == FeatureDtype::f16)
-    for (int64_t i = 0; i < n; ++i) out[i] = f16_to_f32(s[i]);
+  if (d == FeatureDtype::f16) {
+    int64_t i = 0;
+#if defined(__F16C__) && defined(__AVX__)
+    // vcvtph2ps is exact (subnormals, inf, nan); 4x the scalar loop, which dominated loader reads.
+    for (; i + 8 <= n; i += 8)
+      _mm256_storeu_ps(out + i, _mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(s + i))));
+#endif
+    for (; i < n; ++i) out[i] = f16_to_f32(s[i]);
+  }
   else
     for (int64_t i = 0; i < n; ++i) out[i] = std::bit_cast<float>(uint32_t(s[i]) << 16);
 }

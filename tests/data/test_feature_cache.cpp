@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <bit>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -14,6 +15,7 @@
 #include "data/hdf5_util.h"
 #include "data/trajectory.h"
 #include "model/check.h"
+#include "model/safetensors.h"
 
 namespace fs = std::filesystem;
 using namespace jwm;
@@ -431,6 +433,23 @@ TEST(FeatureCache, HalfBitsMatchNumpyAndTorch) {
     FeatureCacheOptions o = opts(data, out);
     o.dtype = feature_dtype_parse(dt);
     feature_cache_build(comm, enc, o);
+    {
+      // Our reader's decoding equals the scalar reference decoders (model/safetensors.h) on every value.
+      FeatureCacheReader r(out);
+      std::vector<float> got(enc.vals_.size());
+      r.read_features(got.data(), 1, {3});
+      std::vector<uint16_t> bits(enc.vals_.size());
+      h5::Loc f = h5::file_open(out, false);
+      h5::dset_read_rows(h5::group_open(h5::group_open(f, "episodes"), "000001"), "features",
+                         std::string(dt) == "fp16" ? h5::Dtype::f16 : h5::Dtype::u16, {3}, bits.data());
+      int subnormal = 0;
+      for (std::size_t k = 0; k < bits.size(); ++k) {
+        const float want = std::string(dt) == "fp16" ? f16_to_f32(bits[k]) : bf16_to_f32(bits[k]);
+        EXPECT_EQ(std::bit_cast<uint32_t>(got[k]), std::bit_cast<uint32_t>(want)) << dt << " value " << k;
+        subnormal += std::string(dt) == "fp16" && (bits[k] & 0x7c00) == 0 && (bits[k] & 0x3ff) != 0;
+      }
+      if (std::string(dt) == "fp16") EXPECT_GT(subnormal, 0) << "the value list must exercise fp16 subnormals";
+    }
     std::string py = std::string(dt) == "fp16"
                          ? "want=r.astype(np.float16).view(np.uint16)"
                          : "import torch; want=torch.from_numpy(r).to(torch.bfloat16).view(torch.int16).numpy().view(np.uint16)";
