@@ -30,20 +30,31 @@ struct DroidEpisodeWriter::Impl {
 
 namespace {
 
-// Writes a float64 dataset at a slash path, creating the intermediate groups.
+// Writes a float64 dataset at a slash path, creating the intermediate groups. Object modification times
+// are not recorded, so the same episode gives a byte-identical file.
 void h5_write_f64(hid_t file, const std::string& fname, const std::string& key, const std::vector<double>& v,
                   std::vector<hsize_t> dims) {
   hsize_t n = 1;
   for (hsize_t d : dims) n *= d;
   JWM_CHECK(n == v.size(), "{}: key {}: {} values for shape of {} elements", fname, key, v.size(), n);
-  const hid_t lcpl = H5Pcreate(H5P_LINK_CREATE);
-  H5Pset_create_intermediate_group(lcpl, 1);
+  for (size_t pos = key.find('/'); pos != std::string::npos; pos = key.find('/', pos + 1)) {
+    const std::string g = key.substr(0, pos);
+    if (H5Lexists(file, g.c_str(), H5P_DEFAULT) > 0) continue;
+    const hid_t gcpl = H5Pcreate(H5P_GROUP_CREATE);
+    H5Pset_obj_track_times(gcpl, 0);
+    const hid_t gid = H5Gcreate2(file, g.c_str(), H5P_DEFAULT, gcpl, H5P_DEFAULT);
+    H5Pclose(gcpl);
+    JWM_CHECK(gid >= 0, "{}: cannot create group {}", fname, g);
+    H5Gclose(gid);
+  }
+  const hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
+  H5Pset_obj_track_times(dcpl, 0);
   const hid_t space = H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr);
-  const hid_t ds = H5Dcreate2(file, key.c_str(), H5T_IEEE_F64LE, space, lcpl, H5P_DEFAULT, H5P_DEFAULT);
+  const hid_t ds = H5Dcreate2(file, key.c_str(), H5T_IEEE_F64LE, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
   const bool ok = ds >= 0 && H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()) >= 0;
   if (ds >= 0) H5Dclose(ds);
   H5Sclose(space);
-  H5Pclose(lcpl);
+  H5Pclose(dcpl);
   JWM_CHECK(ok, "{}: cannot write key {}", fname, key);
 }
 
@@ -110,7 +121,10 @@ void DroidEpisodeWriter::finish(const std::string& extra_json) {
   for (auto& v : m.videos) v.release();
 
   const std::string h5path = (m.partial / "trajectory.h5").string();
-  const hid_t f = H5Fcreate(h5path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  const hid_t fcpl = H5Pcreate(H5P_FILE_CREATE);
+  H5Pset_obj_track_times(fcpl, 0);  // root group too
+  const hid_t f = H5Fcreate(h5path.c_str(), H5F_ACC_TRUNC, fcpl, H5P_DEFAULT);
+  H5Pclose(fcpl);
   JWM_CHECK(f >= 0, "droid writer: cannot create {}", h5path);
   try {
     h5_write_f64(f, h5path, "observation/robot_state/cartesian_position", m.cart, {T, 6});

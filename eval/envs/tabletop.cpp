@@ -70,7 +70,7 @@ std::string tabletop_xml() {
   <visual>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5" specular="0.1 0.1 0.1"/>
     <map znear="0.01"/>
-    <quality shadowsize="1024"/>
+    <quality shadowsize="0" offsamples="0"/>
   </visual>
   <asset>
     <texture name="wood" type="2d" builtin="checker" rgb1="0.58 0.44 0.30" rgb2="0.52 0.39 0.27" width="64" height="64"/>
@@ -79,9 +79,9 @@ std::string tabletop_xml() {
     <material name="floor" texture="floor" texrepeat="10 10"/>
   </asset>
   <worldbody>
-    <light pos="0.6 0.3 1.6" dir="-0.1 -0.2 -1" directional="true" diffuse="0.55 0.55 0.55" castshadow="true"/>
-    <geom name="floor" type="plane" size="3 3 0.1" pos="0 0 -0.76" material="floor"/>
-    <geom name="table" type="box" size="0.45 0.55 0.02" pos="0.5 0 -0.02" material="table"/>
+    <light pos="0.6 0.3 1.6" dir="-0.1 -0.2 -1" directional="true" diffuse="0.55 0.55 0.55" castshadow="false"/>
+    <geom name="floor" type="plane" size="3 3 0.1" pos="0 0 -0.76" rgba="0.25 0.25 0.28 1"/>
+    <geom name="table" type="box" size="0.45 0.55 0.02" pos="0.5 0 -0.02" rgba="0.56 0.42 0.29 1"/>
     <geom name="robot_base" type="cylinder" size="0.07 0.09" pos="0.0 0 0.09" rgba="0.2 0.2 0.22 1" contype="0" conaffinity="0"/>
     <geom name="wall" type="box" size="0.2 {} {}" pos="0.5 0 {}" rgba="0.72 0.74 0.80 1"/>
     <body name="hand" pos="0 0 0">

@@ -179,6 +179,12 @@ std::vector<double> ep_cart(const fs::path& out, int64_t i) {
                   &dims);
 }
 
+std::string file_bytes(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  EXPECT_TRUE(in.good()) << p;
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
 TEST(DatagenDroid, DeterministicBySeedAndEpisodeIndexOnly) {
   const fs::path root = tmp_root();
   run(root / "a", 2, 6, 3, 24);
@@ -186,6 +192,9 @@ TEST(DatagenDroid, DeterministicBySeedAndEpisodeIndexOnly) {
   run(root / "c", 2, 6, 4, 24);
   EXPECT_EQ(ep_cart(root / "a", 0), ep_cart(root / "b", 0));
   EXPECT_EQ(ep_cart(root / "a", 1), ep_cart(root / "b", 1));
+  // Byte-identical files (no HDF5 timestamps, deterministic encoder input).
+  for (const char* f : {"trajectory.h5", "recordings/MP4/11000001.mp4"})
+    EXPECT_EQ(file_bytes(root / "a" / "episode_000001" / f), file_bytes(root / "b" / "episode_000001" / f)) << f;
   EXPECT_NE(ep_cart(root / "a", 0), ep_cart(root / "c", 0));
   EXPECT_NE(ep_cart(root / "a", 0), ep_cart(root / "a", 1));
   fs::remove_all(root);
