@@ -108,10 +108,16 @@ void MujocoRenderer::render_camera(uint8_t* rgb, mjData* d, const std::string& c
                                    bool flip_vertical) {
   const int id = mj_name2id(m_, mjOBJ_CAMERA, camera_name.c_str());
   JWM_CHECK(id >= 0, "MujocoRenderer: the model has no camera named '{}'", camera_name);
+  render_camera(rgb, d, id, h, w, flip_vertical);
+}
+
+void MujocoRenderer::render_camera(uint8_t* rgb, mjData* d, int camera_id, int h, int w, bool flip_vertical) {
+  JWM_CHECK(camera_id >= 0 && camera_id < m_->ncam, "MujocoRenderer: camera id {} out of range [0, {})", camera_id,
+            m_->ncam);
   mjvCamera cam;
   mjv_defaultCamera(&cam);
   cam.type = mjCAMERA_FIXED;
-  cam.fixedcamid = id;
+  cam.fixedcamid = camera_id;
   render(rgb, d, cam, h, w, flip_vertical);
 }
 

@@ -43,6 +43,8 @@ class MujocoRenderer {
   void render(uint8_t* rgb, mjData* d, const mjvCamera& cam, int h, int w, bool flip_vertical);
   // Same from a fixed camera of the model, by name (throws naming the camera if absent).
   void render_camera(uint8_t* rgb, mjData* d, const std::string& camera_name, int h, int w, bool flip_vertical);
+  // Same by camera id (0 ≤ id < m->ncam).
+  void render_camera(uint8_t* rgb, mjData* d, int camera_id, int h, int w, bool flip_vertical);
 
   int max_h() const { return max_h_; }
   int max_w() const { return max_w_; }

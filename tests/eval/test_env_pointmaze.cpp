@@ -271,5 +271,34 @@ TEST(PointMazeRender, TopDownBallPositionAndTwoContexts) {
   EXPECT_GT(px[0], px[2] + 60);
 }
 
+TEST(MujocoRenderer, FixedCameraByNameAndIdAndFlip) {
+  // A minimal scene with one fixed camera looking down at a red box on the +y side of the image.
+  MujocoModelPtr m(mujoco_model_from_xml(R"(<mujoco><worldbody>
+      <camera name="top" pos="0 0 5" xyaxes="1 0 0 0 1 0"/>
+      <geom type="box" pos="0 1 0" size="0.4 0.4 0.1" rgba="1 0 0 1"/>
+    </worldbody></mujoco>)"));
+  MujocoDataPtr d(mj_makeData(m.get()));
+  mj_forward(m.get(), d.get());
+  MujocoRenderer r(m.get(), 48, 64);
+  std::vector<uint8_t> a(48 * 64 * 3), b(48 * 64 * 3), f(48 * 64 * 3);
+  r.render_camera(a.data(), d.get(), "top", 48, 64, false);
+  r.render_camera(b.data(), d.get(), 0, 48, 64, false);
+  r.render_camera(f.data(), d.get(), 0, 48, 64, true);
+  EXPECT_EQ(a, b);
+  for (int row = 0; row < 48; ++row)
+    for (int k = 0; k < 64 * 3; ++k) ASSERT_EQ(f[row * 64 * 3 + k], a[(47 - row) * 64 * 3 + k]);
+  // Red pixels sit in the framebuffer's upper half (world +y = image up = higher GL rows).
+  double n = 0, rows = 0;
+  for (int row = 0; row < 48; ++row)
+    for (int c = 0; c < 64; ++c) {
+      const uint8_t* p = &a[(row * 64 + c) * 3];
+      if (p[0] > 100 && p[1] < 60 && p[2] < 60) n += 1, rows += row;
+    }
+  ASSERT_GT(n, 20);
+  EXPECT_GT(rows / n, 24);
+  EXPECT_THROW(r.render_camera(a.data(), d.get(), "nope", 48, 64, false), std::exception);
+  EXPECT_THROW(r.render_camera(a.data(), d.get(), 0, 96, 64, false), std::exception);  // larger than created for
+}
+
 }  // namespace
 }  // namespace jwm
