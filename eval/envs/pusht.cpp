@@ -472,7 +472,7 @@ std::array<double, 2> PushTExpert::act(std::span<const double> s) {
   }
   double ox = tgt[0] - ax, oy = tgt[1] - ay;
   const double on = std::hypot(ox, oy);
-  if (on > 60) ox *= 60 / on, oy *= 60 / on;  // bounded speed
+  if (on > 45) ox *= 45 / on, oy *= 45 / on;  // bounded speed (≈ the reference data's action spread)
   if (noise_px_ > 0) ox += noise_px_ * rng_normal(rng_), oy += noise_px_ * rng_normal(rng_);
   return {ox / 100.0, oy / 100.0};
 }
