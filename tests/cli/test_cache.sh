@@ -93,6 +93,30 @@ a = h5py.File(sys.argv[1].replace("c1.h5", "traj.h5"), "r")["episodes/000002/act
 assert (f["episodes/000002/actions"][()] == a).all()
 EOF
 
+# DROID pipeline end to end: tabletop recorded in the DROID raw layout → import-droid → cache.
+if "$JWM" gen-data --env tabletop --format droid --out "$T/droid_raw" --episodes 1 --steps 12 --no-progress \
+     2> "$T/gd.err" && "$JWM" import-droid --in "$T/droid_raw" --out "$T/droid.h5" --camera right --quiet 2> "$T/imp.err"; then
+  $PY - "$T" <<'EOF2' && ok "import-droid of a tabletop DROID recording" || fail "import-droid contents"
+import sys, glob, h5py, numpy as np
+d = sys.argv[1]
+f = h5py.File(d + "/droid.h5", "r")
+assert f.attrs["env"] == "droid" and f.attrs["action_dim"] == 7 and f.attrs["n_episodes"] == 1
+e = f["episodes/000000"]
+raw = h5py.File(glob.glob(d + "/droid_raw/*/trajectory.h5")[0], "r")["observation/robot_state"]
+cart, grip = raw["cartesian_position"][()], raw["gripper_position"][()].reshape(-1)
+T = e.attrs["length"]
+assert T == len(cart), (T, len(cart))  # recorded at 4 fps already: step 1
+a, p = e["actions"][()], e["proprio"][()]
+assert np.allclose(p[:, :6], cart, atol=1e-6) and np.allclose(p[:, 6], grip, atol=1e-6)
+assert np.allclose(a[:-1, :3], np.diff(cart[:, :3], axis=0), atol=1e-6)
+assert np.allclose(a[:-1, 6], np.diff(grip), atol=1e-6) and (a[-1] == 0).all()
+EOF2
+  "$JWM" cache --data "$T/droid.h5" --out "$T/droid_cache.h5" --quiet 2> "$T/dc.err" && ok "cache of the DROID import" \
+    || fail "cache of the DROID import: $(cat "$T/dc.err")"
+else
+  fail "tabletop DROID recording / import: $(cat "$T/gd.err" "$T/imp.err" 2>/dev/null)"
+fi
+
 # Bad input: one line naming file and key, nonzero exit, no output file.
 expect_error() {  # name, pattern..., -- command...
   local name=$1; shift

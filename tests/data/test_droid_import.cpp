@@ -228,3 +228,11 @@ TEST(DroidImport, BadInputsFailInOneLine) {
   droid_import(o);
   EXPECT_EQ(TrajectoryReader(out).n_episodes(), 1);
 }
+
+namespace {
+// Removes this process's scratch directory after all tests.
+struct ScratchCleanup : ::testing::Environment {
+  void TearDown() override { std::error_code ec; fs::remove_all(fs::temp_directory_path() / fmt::format("jwm_test_droid_{}", ::getpid()), ec); }
+};
+const auto* const kScratchCleanup = ::testing::AddGlobalTestEnvironment(new ScratchCleanup);
+}  // namespace

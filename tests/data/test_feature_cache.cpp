@@ -448,7 +448,9 @@ TEST(FeatureCache, HalfBitsMatchNumpyAndTorch) {
         EXPECT_EQ(std::bit_cast<uint32_t>(got[k]), std::bit_cast<uint32_t>(want)) << dt << " value " << k;
         subnormal += std::string(dt) == "fp16" && (bits[k] & 0x7c00) == 0 && (bits[k] & 0x3ff) != 0;
       }
-      if (std::string(dt) == "fp16") EXPECT_GT(subnormal, 0) << "the value list must exercise fp16 subnormals";
+      if (std::string(dt) == "fp16") {
+        EXPECT_GT(subnormal, 0) << "the value list must exercise fp16 subnormals";
+      }
     }
     std::string py = std::string(dt) == "fp16"
                          ? "want=r.astype(np.float16).view(np.uint16)"
@@ -466,3 +468,11 @@ TEST(FeatureCache, HalfBitsMatchNumpyAndTorch) {
     EXPECT_EQ(s, "ok\n") << dt;
   }
 }
+
+namespace {
+// Removes this process's scratch directory after all tests.
+struct ScratchCleanup : ::testing::Environment {
+  void TearDown() override { std::error_code ec; fs::remove_all(fs::temp_directory_path() / fmt::format("jwm_test_fcache_{}", ::getpid()), ec); }
+};
+const auto* const kScratchCleanup = ::testing::AddGlobalTestEnvironment(new ScratchCleanup);
+}  // namespace

@@ -255,3 +255,11 @@ TEST(Trajectory, RefusesNonHdf5AndMissingFile) {
   e = error_of([&] { TrajectoryReader r(tmp_path("does_not_exist.h5")); });
   EXPECT_NE(e.find("not found"), std::string::npos) << e;
 }
+
+namespace {
+// Removes this process's scratch directory after all tests.
+struct ScratchCleanup : ::testing::Environment {
+  void TearDown() override { std::error_code ec; fs::remove_all(fs::temp_directory_path() / fmt::format("jwm_test_traj_{}", ::getpid()), ec); }
+};
+const auto* const kScratchCleanup = ::testing::AddGlobalTestEnvironment(new ScratchCleanup);
+}  // namespace
