@@ -437,25 +437,47 @@ std::vector<double> TabletopGraspScript::act(const TabletopEnv& env) {
 }
 
 namespace {
-// `jwm gen-data --env tabletop` (trajectory format): the same scripted grasp-lift episodes as the DROID
-// recorder, stepped at 4 Hz.
+// `jwm gen-data --env tabletop` (trajectory format). Scenes without the wall get the grasp-lift script of the
+// DROID recorder; scenes with the wall (half of the mixed env's resets) get reach episodes that go back and
+// forth over it between random goals, so models trained on the data have seen the reach-wall task's motion.
 class TabletopDataPolicy final : public DataPolicy {
  public:
   explicit TabletopDataPolicy(const DatagenOptions& o) : o_(o) {}
   void begin_episode(Env& env, uint64_t episode_seed) override {
     auto* t = dynamic_cast<TabletopEnv*>(&env);
     JWM_CHECK(t != nullptr, "tabletop data policy: env '{}' is not the tabletop arm", env.spec().name);
-    uint64_t r = episode_seed ^ 0x6772617370ull;
+    rng_ = episode_seed ^ 0x6772617370ull;
     const double levels[4] = {0, 0.003, 0.006, 0.01};
-    const double noise = o_.noise >= 0 ? o_.noise : levels[rng_next(r) % 4];
-    script_ = std::make_unique<TabletopGraspScript>(*t, rng_next(r), noise);
+    noise_ = o_.noise >= 0 ? o_.noise : levels[rng_next(rng_) % 4];
+    wall_ = env.state()[kNq + kNv] > 0.5;
+    script_.reset();
+    if (wall_)
+      next_goal(env.proprio()[1]);
+    else
+      script_ = std::make_unique<TabletopGraspScript>(*t, rng_next(rng_), noise_);
   }
-  std::vector<double> act(Env& env) override { return script_->act(static_cast<TabletopEnv&>(env)); }
+  std::vector<double> act(Env& env) override {
+    auto& t = static_cast<TabletopEnv&>(env);
+    if (script_) return script_->act(t);
+    const auto p = t.proprio();
+    if (std::hypot(p[0] - goal_[0], p[1] - goal_[1], p[2] - goal_[2]) < 0.02) next_goal(p[1]);
+    auto a = TabletopReachExpert(goal_).act(t);
+    for (int i = 0; i < 3; ++i) a[i] += noise_ * rng_normal(rng_);
+    return a;
+  }
   int64_t episode_steps() const override { return o_.steps > 0 ? o_.steps : 48; }
 
  private:
+  void next_goal(double hand_y) {  // a low goal on the other side of the wall
+    const double side = hand_y >= 0 ? -1.0 : 1.0;
+    goal_ = {rng_range(rng_, 0.35, 0.65), side * rng_range(rng_, 0.1, 0.25), rng_range(rng_, 0.04, 0.14)};
+  }
   DatagenOptions o_;
   std::unique_ptr<TabletopGraspScript> script_;
+  uint64_t rng_ = 0;
+  double noise_ = 0;
+  bool wall_ = false;
+  std::array<double, 3> goal_{};
 };
 }  // namespace
 

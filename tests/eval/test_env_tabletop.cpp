@@ -220,5 +220,41 @@ TEST(Tabletop, GraspScriptLiftsTheCube) {
   EXPECT_GE(lifted, 3);
 }
 
+// gen-data's policy: wall scenes cross the wall (both sides visited), free scenes grasp; deterministic.
+TEST(Tabletop, DataPolicyCoversWallCrossingsAndGrasps) {
+  DatagenOptions o;
+  o.env = "tabletop";
+  auto env = env_make("tabletop");
+  int wall_eps = 0, crossing_eps = 0, free_eps = 0;
+  std::vector<double> first;
+  for (uint64_t ep = 0; ep < 6; ++ep) {
+    auto pol = datagen_policy_tabletop(o);
+    env->reset(ep);
+    pol->begin_episode(*env, ep);
+    EXPECT_EQ(pol->episode_steps(), 48);
+    const bool wall = env->state()[29] > 0.5;
+    const double y0 = env->proprio()[1];
+    bool crossed = false;
+    for (int t = 0; t < 48; ++t) {
+      env->step(pol->act(*env));
+      crossed |= env->proprio()[1] * y0 < 0;
+    }
+    if (ep == 0) first = env->state();
+    wall_eps += wall;
+    free_eps += !wall;
+    crossing_eps += wall && crossed;
+  }
+  auto pol = datagen_policy_tabletop(o);
+  env->reset(0);
+  pol->begin_episode(*env, 0);
+  for (int t = 0; t < 48; ++t) env->step(pol->act(*env));
+  EXPECT_EQ(env->state(), first);
+  std::printf("tabletop data policy: %d wall episodes (%d crossed), %d grasp episodes\n", wall_eps, crossing_eps,
+              free_eps);
+  EXPECT_GT(wall_eps, 0);
+  EXPECT_GT(free_eps, 0);
+  EXPECT_EQ(crossing_eps, wall_eps);
+}
+
 }  // namespace
 }  // namespace jwm
