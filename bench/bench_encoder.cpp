@@ -56,7 +56,7 @@ std::string source_dir_default() {
 
 struct BenchEncOpts {
   bool json = false, no_pytorch = false;
-  int batch = 16, reps = 3, threads = 2;
+  int batch = 8, reps = 3, threads = 2;
   std::string source_dir = source_dir_default();
 };
 
@@ -148,20 +148,25 @@ void bench_encoder_run(const BenchEncOpts& o) {
     pt_gf = pt_fps * flops / 1e9;
   }
   const double speedup = pt_fps > 0 ? fps / pt_fps : 0.0;
+  // libgomp reads this at start-up only; on a shared machine "passive" avoids spinning threads stealing
+  // the cores (measured 2.3x on this box under load), so the figure depends on it: record it.
+  const char* wp = std::getenv("OMP_WAIT_POLICY");
+  const std::string wait_policy = wp ? wp : "unset";
   if (o.json) {
     nlohmann::json j = {{"case", "dinov2_vits14_224"}, {"frames_per_s", fps}, {"gflops", gf},
                         {"fraction_of_peak", gf / peak}, {"speedup_vs_pytorch", speedup}, {"peak_gflops", peak},
-                        {"batch", B}, {"threads", o.threads}, {"flops_per_frame", flops}};
+                        {"batch", B}, {"threads", o.threads}, {"flops_per_frame", flops},
+                        {"omp_wait_policy", wait_policy}};
     std::printf("%s\n", j.dump().c_str());
     if (!o.no_pytorch) {
       nlohmann::json p = {{"case", "dinov2_vits14_224_pytorch"}, {"frames_per_s", pt_fps}, {"gflops", pt_gf},
                           {"fraction_of_peak", pt_gf / peak}, {"speedup_vs_pytorch", 1.0}, {"peak_gflops", peak},
-                          {"batch", B}, {"threads", o.threads}};
+                          {"batch", B}, {"threads", o.threads}, {"omp_wait_policy", wait_policy}};
       std::printf("%s\n", p.dump().c_str());
     }
   } else {
-    std::printf("DINOv2 ViT-S/14 @224, batch %d, %d threads, %.2f GFLOP/frame (2·M·N·K over executed matmuls)\n", B,
-                o.threads, flops / 1e9);
+    std::printf("DINOv2 ViT-S/14 @224, batch %d, %d threads, OMP_WAIT_POLICY %s, %.2f GFLOP/frame (2·M·N·K over executed matmuls)\n",
+                B, o.threads, wait_policy.c_str(), flops / 1e9);
     std::printf("  oneDNN fp32 GEMM peak   %8.1f GFLOP/s\n", peak);
     std::printf("  jwm                     %8.2f frames/s  %8.1f GFLOP/s  %5.1f%% of peak\n", fps, gf, 100 * gf / peak);
     if (!o.no_pytorch)

@@ -137,8 +137,6 @@ class DinoEncoder final : public FrameEncoder {
     }
   }
 
-  MatmulCtx& matmul_ctx() { return mm_; }
-
  private:
   void rope_tables() {
     // HF DINOv3ViTRopePositionEmbedding: inv_freq_j = θ^(−4j/Dh), j < Dh/4; patch centre coords in [−1, 1]
