@@ -215,3 +215,23 @@ TEST(EncoderDino, RandomVitIsDeterministicAndNormalized) {
   other->encode(ec.data(), f.data(), 2, 65, 65);
   EXPECT_NE(ec, ea);
 }
+
+// The feature cache splits frames over ranks and calls encode() with varying batch sizes: a frame's tokens
+// must not depend on which other frames share its call (bitwise, so caches are identical for any split).
+TEST(EncoderDino, FrameResultIndependentOfBatchComposition) {
+  for (DinoFamily fam : {DinoFamily::dinov2, DinoFamily::dinov3}) {
+    const bool v2 = fam == DinoFamily::dinov2;
+    auto enc = dino_encoder_make(tiny(fam, v2 ? 0 : 4, PosInterp::hub_offset),
+                                 golden(v2 ? "dino_v2_tiny.safetensors" : "dino_v3_tiny.safetensors"), v2 ? 56 : 64);
+    const int64_t n = enc->identity().grid_h * enc->identity().grid_w * enc->identity().width;
+    const int B = 11, H = 40, W = 30;  // 11 frames: one full internal chunk of 8 plus a tail of 3
+    std::vector<uint8_t> f(static_cast<size_t>(B) * H * W * 3);
+    for (size_t i = 0; i < f.size(); ++i) f[i] = static_cast<uint8_t>((i * 2654435761u) >> 23);
+    std::vector<float> all(B * n), one(n);
+    enc->encode(all.data(), f.data(), B, H, W);
+    for (int b = 0; b < B; ++b) {
+      enc->encode(one.data(), f.data() + static_cast<size_t>(b) * H * W * 3, 1, H, W);
+      for (int64_t i = 0; i < n; ++i) ASSERT_EQ(one[i], all[b * n + i]) << (v2 ? "v2" : "v3") << " frame " << b;
+    }
+  }
+}
