@@ -187,6 +187,28 @@ void datagen_run(Comm& comm, const DatagenOptions& o) {
   info.provenance = fmt::format("jwm gen-data --env {} --episodes {} --steps {} --seed {} --render-size {} --noise {}",
                                 o.env, N, o.steps, o.seed, R, o.noise);
 
+  // Rank 0 opens the output before any episode is exchanged and tells everyone whether that worked, so a
+  // bad --out is one clean error on every rank instead of an abort.
+  std::unique_ptr<TrajectoryWriter> writer;
+  std::string open_error;
+  if (me == 0) {
+    try {
+      writer = std::make_unique<TrajectoryWriter>(o.out, info);
+    } catch (const std::exception& e) {
+      open_error = e.what();
+      if (open_error.empty()) open_error = "cannot create the output";
+    }
+  }
+  if (W > 1) comm.bcast(open_error);
+  if (!open_error.empty()) {
+    if (me == 0) {
+      std::error_code ec;
+      std::filesystem::remove(o.out + ".partial", ec);
+      throw Error(open_error);
+    }
+    JWM_FAIL("gen-data: rank 0 could not create {}", o.out);
+  }
+
   const int kTag = 4242;
   if (me != 0) {
     for (int64_t i = me; i < N; i += W) {
@@ -206,13 +228,12 @@ void datagen_run(Comm& comm, const DatagenOptions& o) {
   }
 
   try {
-    TrajectoryWriter writer(o.out, info);
     ProgressBar bar(N, o.progress);
     std::string buf;
     for (int64_t i = 0; i < N; ++i) {
       const int src = static_cast<int>(i % W);
       if (src == 0) {
-        writer.write_episode(i, datagen_episode(*env, *policy, datagen_episode_seed(o.seed, i), R));
+        writer->write_episode(i, datagen_episode(*env, *policy, datagen_episode_seed(o.seed, i), R));
       } else {
         MPI_Status st;
         MPI_CHECK(MPI_Probe(src, kTag, comm.raw(), &st));
@@ -220,12 +241,13 @@ void datagen_run(Comm& comm, const DatagenOptions& o) {
         MPI_CHECK(MPI_Get_count(&st, MPI_BYTE, &count));
         buf.resize(count);
         MPI_CHECK(MPI_Recv(buf.data(), count, MPI_BYTE, src, kTag, comm.raw(), MPI_STATUS_IGNORE));
-        writer.write_episode(i, episode_unpack(buf, info, i));
+        writer->write_episode(i, episode_unpack(buf, info, i));
       }
       bar.update(i + 1);
     }
-    writer.finalize();
+    writer->finalize();
   } catch (const std::exception& e) {
+    writer.reset();  // closes the unfinished file before it is removed
     std::error_code ec;
     std::filesystem::remove(o.out + ".partial", ec);  // the writer is gone; drop its unfinished file
     // Workers may be blocked sending to us: end the whole job instead of leaving them waiting.
