@@ -182,7 +182,6 @@ void to_f32(float* out, const void* src, int64_t n, FeatureDtype d) {
 h5::Dtype storage_dtype(FeatureDtype d) {
   return d == FeatureDtype::f32 ? h5::Dtype::f32 : d == FeatureDtype::f16 ? h5::Dtype::f16 : h5::Dtype::u16;
 }
-std::size_t storage_size(FeatureDtype d) { return d == FeatureDtype::f32 ? 4 : 2; }
 
 std::string episode_name(int64_t i) { return fmt::format("{:06d}", i); }
 
@@ -338,6 +337,7 @@ FeatureCacheReader::FeatureCacheReader(const std::string& path) : impl_(new Impl
   JWM_CHECK(dt == "float32" || dt == "float16" || dt == "bfloat16",
             "{}: key /: attribute 'dtype': expected float32, float16 or bfloat16, got '{}'", path, dt);
   in.dtype = feature_dtype_parse(dt);
+  in.compress = static_cast<int>(h5::attr_read_i64(f, "compress"));
   in.action_dim = static_cast<int>(h5::attr_read_i64(f, "action_dim"));
   in.proprio_dim = static_cast<int>(h5::attr_read_i64(f, "proprio_dim"));
   in.state_dim = static_cast<int>(h5::attr_read_i64(f, "state_dim"));
@@ -567,6 +567,7 @@ void parts_merge(const std::string& dir, const FeatureCacheOptions& o, const Tra
     h5::attr_write_i64(f, "n_episodes", in.n_episodes);
     write_identity(f, id);
     h5::attr_write_str(f, "dtype", feature_dtype_name(o.dtype));
+    h5::attr_write_i64(f, "compress", o.compress);
     h5::attr_write_i64(f, "action_dim", in.action_dim);
     h5::attr_write_i64(f, "proprio_dim", in.proprio_dim);
     h5::attr_write_i64(f, "state_dim", in.state_dim);
@@ -602,7 +603,10 @@ void feature_cache_build(Comm& comm, FrameEncoder& enc, const FeatureCacheOption
   JWM_CHECK(id.grid_h > 0 && id.grid_w > 0 && id.width > 0, "encoder {}: token grid {}x{} and width {} must be > 0",
             id.name, id.grid_h, id.grid_w, id.width);
   const bool show = o.progress && comm.is_root();
-  TrajectoryReader src(o.data);
+  // Opened under capture: a file visible on some ranks only must fail everywhere, not hang the others.
+  std::unique_ptr<TrajectoryReader> src_ptr;
+  rethrow_any(comm, capture([&] { src_ptr = std::make_unique<TrajectoryReader>(o.data); }));
+  const TrajectoryReader& src = *src_ptr;
   const TrajectoryInfo& in = src.info();
   const int64_t n_ep = in.n_episodes;
   auto mine = [&](int64_t i) { return i % comm.size() == comm.rank(); };
@@ -641,7 +645,7 @@ void feature_cache_build(Comm& comm, FrameEncoder& enc, const FeatureCacheOption
         try {
           FeatureCacheReader old(o.out);
           up_to_date = old.info().source_hash == source_hash && identity_diff(old.info().encoder, id).empty() &&
-                       old.info().dtype == o.dtype;
+                       old.info().dtype == o.dtype && old.info().compress == o.compress;
         } catch (const Error&) {
           up_to_date = 0;  // unreadable or different: rebuilt below
         }

@@ -5,7 +5,7 @@
 //
 // File layout (docs/data-formats.md): root attributes format="jwm-feature-cache", format_version,
 // complete (1 only once every episode is in), n_episodes, n_frames, grid_h, grid_w, n_tokens, width,
-// dtype ("float32" | "float16" | "bfloat16"), action_dim, proprio_dim, state_dim, encoder_* (identity),
+// dtype ("float32" | "float16" | "bfloat16"), compress, action_dim, proprio_dim, state_dim, encoder_* (identity),
 // source_path, source_hash, env, control_hz, provenance; per episode /episodes/<i:06d>:
 //   features (T, N, E)  float32 | IEEE float16 | bfloat16 stored as uint16 bits; chunk = one frame
 //   actions (T, A), proprio (T, Q), state (T, S) float32, copied from the source dataset
@@ -35,6 +35,7 @@ struct FeatureCacheInfo {
   int64_t n_frames = 0;  // Σ_episodes T
   int grid_h = 0, grid_w = 0, n_tokens = 0, width = 0;  // N = grid_h · grid_w, E = width
   FeatureDtype dtype = FeatureDtype::f32;                // storage type; reads always return float32
+  int compress = 0;                                      // deflate level of the feature datasets
   int action_dim = 0, proprio_dim = 0, state_dim = 0;
   EncoderIdentity encoder;   // as recorded at build time
   std::string source_path;   // the trajectory dataset it was built from (as given on the command line)

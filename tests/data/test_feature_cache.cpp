@@ -286,6 +286,13 @@ TEST(FeatureCache, InterruptedRunResumesToIdenticalFile) {
   QuadrantEncoder enc3;
   feature_cache_build(comm, enc3, opts(data, out));
   EXPECT_EQ(enc3.calls, 0);
+  // ... but other settings rebuild it.
+  FeatureCacheOptions o4 = opts(data, out);
+  o4.compress = 3;
+  QuadrantEncoder enc4;
+  feature_cache_build(comm, enc4, o4);
+  EXPECT_EQ(enc4.calls, 2 + 3 + 1 + 2);
+  EXPECT_EQ(FeatureCacheReader(out).info().compress, 3);
 }
 
 TEST(FeatureCache, CheckMatchesNamesEveryDifference) {
