@@ -303,8 +303,8 @@ class PushTEnv final : public Env {
  private:
   EnvSpec spec_;
   PushTSim sim_;
-  std::vector<double> state_;
-  cv::Mat canvas_;
+  std::vector<double> state_;  // (7) as last set or stepped
+  cv::Mat canvas_;  // (512, 512, 3) RGB drawing canvas, resized to the requested size
 };
 
 // ---- expert ----

@@ -181,7 +181,7 @@ class TabletopEnvImpl final : public TabletopEnv {
   }
 
   std::vector<double> state() const override {
-    std::vector<double> s(kTabletopStateDim);
+    std::vector<double> s(kTabletopStateDim);  // (30) qpos, qvel, wall flag
     std::copy(d_->qpos, d_->qpos + kNq, s.begin());
     std::copy(d_->qvel, d_->qvel + kNv, s.begin() + kNq);
     s[kNq + kNv] = wall_ ? 1.0 : 0.0;

@@ -131,17 +131,24 @@ TEST(PushT, DeterministicBySeedAndRoundTrip) {
   EXPECT_EQ(a->state(), b->state());
 }
 
-// The reference's goal sampler replays 30 env steps: the goal must be reachable, i.e. replaying the same
-// expert from the init gives it — here we only check it is a valid, different, in-arena state.
-TEST(PushT, InitGoalAreValidAndDistinct) {
+// Goals imitate the reference's 30-step dataset replays: the goal is 30 expert steps after the start, so the
+// agent cannot have travelled farther than 30 bounded steps, and the expert must actually move the block in
+// a good share of episodes (otherwise the goals would only test agent motion).
+TEST(PushT, InitGoalAre30ExpertStepsApart) {
   auto env = env_make("pusht");
-  for (uint64_t seed = 0; seed < 5; ++seed) {
+  int block_moved = 0;
+  for (uint64_t seed = 0; seed < 12; ++seed) {
     const auto e = env->sample_init_goal(seed);
     ASSERT_EQ(e.init_state.size(), 7u);
     ASSERT_EQ(e.goal_state.size(), 7u);
     EXPECT_NE(e.init_state, e.goal_state);
     for (double v : e.goal_state) EXPECT_TRUE(std::isfinite(v));
+    const double agent = std::hypot(e.goal_state[0] - e.init_state[0], e.goal_state[1] - e.init_state[1]);
+    EXPECT_LT(agent, 30 * 80.0);  // 45 px offsets + noise per step, PD-tracked
+    const auto err = pusht_block_error(e.goal_state, pusht_block_pose(e.init_state));
+    block_moved += err[0] > 5 || err[1] > 0.05;
   }
+  EXPECT_GE(block_moved, 4);
 }
 
 TEST(PushT, SuccessRuleOnConstructedStates) {
