@@ -217,6 +217,38 @@ TEST(WallRender, LayoutAndDotCentroid) {
   EXPECT_NEAR(sy / sw, (p.y + 0.5) * s - 0.5, 0.25);
 }
 
+// Checksums (byte sum, and Σ (i+1)·byte mod 2³²) of frames rendered by a PyTorch transcription of DINO-WM's
+// DotWall._render_walls/_render_dot/channels_to_img (float64 dot position) and, for 224, of
+// F.interpolate(bilinear, align_corners=False) + round() on that uint8 image — computed with torch 1.13
+// (/usr/bin/python3). Exact equality means every pixel agrees with the reference formulas.
+std::pair<uint64_t, uint64_t> image_checksum(const std::vector<uint8_t>& a) {
+  uint64_t sum = 0, weighted = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    sum += a[i];
+    weighted = (weighted + (static_cast<uint64_t>(a[i]) * (i + 1)) % (1ull << 32)) % (1ull << 32);
+  }
+  return {sum, weighted};
+}
+
+TEST(WallRender, MatchesTorchTranscriptionPixelForPixel) {
+  struct Row {
+    double x, y;
+    uint64_t s65, w65, s224, w224;
+  };
+  const Row rows[] = {
+      {15.3, 40.7, 2737695, 137326502, 32467642, 3521163241u},
+      {28.77, 26.2, 2739595, 172837278, 32490216, 4273686428u},
+      {50.123456, 12.987654, 2737965, 187982909, 32470826, 2171162811u},
+  };
+  for (const Row& r : rows) {
+    std::vector<uint8_t> a(65 * 65 * 3), b(224 * 224 * 3);
+    wall_render(a.data(), {r.x, r.y}, 65, 65);
+    wall_render(b.data(), {r.x, r.y}, 224, 224);
+    EXPECT_EQ(image_checksum(a), std::make_pair(r.s65, r.w65)) << r.x << "," << r.y;
+    EXPECT_EQ(image_checksum(b), std::make_pair(r.s224, r.w224)) << r.x << "," << r.y;
+  }
+}
+
 TEST(WallRender, DotHiddenBehindWall) {
   std::vector<uint8_t> img(65 * 65 * 3);
   wall_render_native(img.data(), {30, 15});  // dot centred inside the solid wall
