@@ -77,6 +77,7 @@ std::vector<float> randu(std::size_t n, uint64_t seed, float scale) {
 struct Measured {
   double ms = 0, gflops = 0, flops_per_iter = 0;
   double rss_mib = 0, analytic_mib = 0;
+  std::string arenas;
 };
 
 Measured run_train(const BenchCase& bc, Precision prec, int iters) {
@@ -119,6 +120,7 @@ Measured run_train(const BenchCase& bc, Precision prec, int iters) {
   m.gflops = m.flops_per_iter / (m.ms * 1e-3) / 1e9;
   m.rss_mib = double(rss_peak_kib()) / 1024.0;
   m.analytic_mib = (double(w.table.total) * 4 + double(acts.arena.size())) * 4.0 / (1024.0 * 1024.0);
+  m.arenas = predictor_arena_summary(c, w.table.total, true, true, int64_t(acts.arena.size()), "training");
   return m;
 }
 
@@ -144,6 +146,8 @@ Measured run_infer(const BenchCase& bc, Precision prec, int iters) {
   m.flops_per_iter = (mm.stats.flops - f0) / iters;
   m.gflops = m.flops_per_iter / (m.ms * 1e-3) / 1e9;
   m.analytic_mib = (double(w.table.total) + double(acts.arena.size())) * 4.0 / (1024.0 * 1024.0);
+  m.arenas = predictor_arena_summary(c, w.table.total, false, false, int64_t(acts.arena.size()),
+                                     fmt::format("inference (B={})", B).c_str());
   return m;
 }
 
@@ -190,7 +194,8 @@ double run_pytorch(const BenchCase& bc, const std::string& mode, int iters, int 
 }
 
 struct Opts {
-  std::string cases = "all", precisions = "fp32,bf16", variant = "adaln";
+  std::string cases = "all", precisions = "fp32,bf16", variant = "adaln", config;
+  int64_t batch = 8;
   int iters = 3, torch_iters = 1;
   bool json = false, no_pytorch = false;
 };
@@ -201,6 +206,17 @@ void bench_predictor_run(const Opts& o) {
   if (o.cases == "all" || o.cases == "paper")
     cases.push_back({"paper", paper_config(o.variant), 8, 4, "Wall JEPA-WM per-rank shapes"});
   if (o.cases == "all" || o.cases == "cpu") cases.push_back({"cpu", cpu_config(o.variant), 8, 4, "CPU-scale default"});
+  if (!o.config.empty()) {
+    YAML::Node root;
+    try {
+      root = YAML::LoadFile(o.config);
+    } catch (const YAML::Exception& e) {
+      JWM_FAIL("{}: cannot parse YAML: {}", o.config, e.what());
+    }
+    JWM_CHECK(root["predictor"], "{}: missing section 'predictor'", o.config);
+    PredictorConfig c = predictor_config_from_yaml(root["predictor"], o.config + ": predictor");
+    cases.assign(1, {"config", c, o.batch, c.frames, o.config});
+  }
   JWM_CHECK(!cases.empty(), "--case '{}': expected paper, cpu or all", o.cases);
   std::vector<Precision> precs;
   for (const char* p : {"fp32", "bf16"})
@@ -234,6 +250,7 @@ void bench_predictor_run(const Opts& o) {
                         precision_name(p), m.ms, m.gflops, 100 * frac,
                         torch_ms > 0 ? fmt::format("{:.0f}", torch_ms) : std::string("n/a"),
                         speedup > 0 ? fmt::format("{:.1f}x", speedup) : std::string("n/a"), m.flops_per_iter / 1e9));
+        log("       arenas: " + m.arenas);
         if (std::string(mode) == "train")
           log(fmt::format("       memory: peak RSS so far {:.0f} MiB; analytic arenas (params+grads+AdamW m,v + "
                           "training activations) {:.0f} MiB; ratio {:.2f}",
@@ -271,6 +288,8 @@ void bench_predictor_register(CLI::App& bench) {
   s->add_option("--case", o->cases, "paper, cpu or all")->capture_default_str();
   s->add_option("--precision", o->precisions, "fp32, bf16 or fp32,bf16")->capture_default_str();
   s->add_option("--variant", o->variant, "predictor variant")->capture_default_str();
+  s->add_option("--config", o->config, "benchmark the 'predictor' section of this YAML config instead (case 'config')");
+  s->add_option("--batch", o->batch, "batch for --config")->capture_default_str();
   s->add_option("--iters", o->iters, "timed iterations per case (median reported)")->capture_default_str();
   s->add_option("--torch-iters", o->torch_iters, "timed iterations of the PyTorch reference")->capture_default_str();
   s->add_flag("--no-pytorch", o->no_pytorch, "skip the PyTorch reference");
