@@ -96,8 +96,10 @@ TEST(PointMazeEnv, InnerWallStopsTheBall) {
     env->step(push);
     xmax = std::max(xmax, env->state()[0]);
   }
-  EXPECT_GT(env->state()[0], 1.18);  // reached the wall ...
-  EXPECT_LT(xmax, 1.21);             // ... and stays at it (soft contact: ~1.5 mm penetration)
+  // Rests in the soft contact at the value environments.md §7 measured with MuJoCo 2.2.2 (0.0015 penetration).
+  EXPECT_NEAR(env->state()[0], 1.1985, 1e-4);
+  EXPECT_NEAR(env->state()[2], 0.0, 1e-6);
+  EXPECT_LT(xmax, 1.21);  // never beyond a few mm even on impact
 }
 
 // Free region in qpos coordinates, widened by a soft-contact tolerance.
