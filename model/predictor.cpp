@@ -51,8 +51,20 @@ static void sincos_fill(T* pos, const PredictorConfig& c, int64_t T_) {
     }
 }
 
+// Aggregates the size report by buffer kind (per-block caches add up under one name).
+template <class Slot>
+static void slot_add(std::vector<Slot>& slots, const char* name, int64_t n) {
+  if (!n) return;
+  for (auto& s : slots)
+    if (s.name == name) {
+      s.floats += n;
+      return;
+    }
+  slots.push_back({name, n});
+}
+
 template <class T>
-PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_t T_, bool train) {
+PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_t T_, bool train, bool allocate) {
   JWM_CHECK(B > 0 && T_ > 0 && T_ <= c.frames, "predictor activations: B={} T={}: expected B > 0 and 0 < T <= frames={}",
             B, T_, c.frames);
   PredictorActs<T> a;
@@ -152,15 +164,17 @@ PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_
   }
   int64_t total = 0;
   for (auto& r : reqs) total += r.n;
+  a.floats = total;
+  if (!allocate) {
+    for (auto& r : reqs) slot_add(a.slots, r.name, r.n);
+    return a;  // sizes only (jwm model-info): no pointer is valid
+  }
   a.arena.assign(std::size_t(total), T(0));
   int64_t off = 0;
   for (auto& r : reqs) {
     *r.p = r.n ? a.arena.data() + off : nullptr;
     off += r.n;
-    if (r.n) {
-      if (!a.slots.empty() && a.slots.back().name == r.name) a.slots.back().floats += r.n;
-      else a.slots.push_back({r.name, r.n});
-    }
+    slot_add(a.slots, r.name, r.n);
   }
   for (auto& b : a.blocks) {
     b.qkv = shared_qkv;
@@ -403,7 +417,7 @@ std::string predictor_arena_summary(const PredictorConfig& c, int64_t param_floa
 
 #define JWM_PRED_INSTANTIATE(T)                                                                                    \
   template PredictorWeights<T> predictor_weights_make<T>(const PredictorConfig&, bool, uint64_t);                  \
-  template PredictorActs<T> predictor_acts_make<T>(const PredictorConfig&, int64_t, int64_t, bool);                \
+  template PredictorActs<T> predictor_acts_make<T>(const PredictorConfig&, int64_t, int64_t, bool, bool);                \
   template void predictor_forward<T>(MatmulCtx&, PredictorActs<T>&, const PredictorWeights<T>&, const T*, const T*, \
                                      const T*, int64_t, int64_t);                                                  \
   template void predictor_backward<T>(MatmulCtx&, PredictorActs<T>&, PredictorWeights<T>&, const T*, const T*,      \

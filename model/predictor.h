@@ -35,6 +35,7 @@ struct PredictorActs {
   int64_t B = 0, Tf = 0;  // capacity: samples and frames
   bool train = false;
   std::vector<T> arena;  // every buffer below points into it
+  int64_t floats = 0;    // arena size (also when sized without allocating)
   struct Slot {
     std::string name;
     int64_t floats;
@@ -60,8 +61,9 @@ struct PredictorActs {
   BlockGradScratch<T> gs;
 };
 
+// allocate=false only computes the sizes (floats, slots), for reports; no buffer pointer is valid then.
 template <class T>
-PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_t T_, bool train);
+PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_t T_, bool train, bool allocate = true);
 
 // Forward for B ≤ acts.B samples of T ≤ acts.T frames (T ≥ 1). Inference (acts.train = false) keeps no caches.
 // z (B, T, N, E), a (B, T, A), q (B, T, Q) (q ignored when proprio = none). Outputs in acts.vis / acts.prop.

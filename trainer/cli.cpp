@@ -41,15 +41,14 @@ void model_info_run(const ModelInfoOpts& o) {
                   (long long)e.offset);
     }
   // sizes only: build the activation tables without touching the predictor weights
-  auto tr = predictor_acts_make<float>(c, o.batch, c.frames, true);
+  auto tr = predictor_acts_make<float>(c, o.batch, c.frames, true, /*allocate=*/false);
   std::printf("training   (B=%lld, T=%lld): %s\n", (long long)o.batch, (long long)c.frames,
-              predictor_arena_summary(c, t.total, true, true, int64_t(tr.arena.size()), "training").c_str());
+              predictor_arena_summary(c, t.total, true, true, tr.floats, "training").c_str());
   for (const auto& s : tr.slots)
     std::printf("    %-28s %10.1f MiB\n", s.name.c_str(), double(s.floats) * 4 / (1024.0 * 1024.0));
-  tr = PredictorActs<float>{};
-  auto pl = predictor_acts_make<float>(c, o.candidates, o.window, false);
+  auto pl = predictor_acts_make<float>(c, o.candidates, o.window, false, /*allocate=*/false);
   std::printf("planning   (K=%lld, window=%lld): %s\n", (long long)o.candidates, (long long)o.window,
-              predictor_arena_summary(c, t.total, false, false, int64_t(pl.arena.size()), "planning").c_str());
+              predictor_arena_summary(c, t.total, false, false, pl.floats, "planning").c_str());
 }
 }  // namespace
 
