@@ -11,6 +11,8 @@
 #include <chrono>
 #include <cstdio>
 #include <cstring>
+#include <deque>
+#include <thread>
 #include <filesystem>
 
 #include <fmt/ranges.h>
@@ -139,6 +141,10 @@ uint64_t datagen_episode_seed(uint64_t seed, int64_t episode) {
   return splitmix64(splitmix64(seed) ^ static_cast<uint64_t>(episode));
 }
 
+// Waiting ranks sleep between polls instead of spinning inside MPI: on a machine with as many cores as
+// ranks, a spinning rank 0 would take CPU from the workers it waits for.
+void mpi_idle() { std::this_thread::sleep_for(std::chrono::microseconds(200)); }
+
 }  // namespace
 
 int64_t datagen_default_episodes(const std::string& env) {
@@ -211,18 +217,38 @@ void datagen_run(Comm& comm, const DatagenOptions& o) {
 
   const int kTag = 4242;
   if (me != 0) {
+    // Non-blocking sends with a bounded window: the worker keeps generating while rank 0 is busy with its
+    // own episodes or the disk, instead of stepping in lockstep with it (a blocking send of a large
+    // message waits for the matching receive).
+    constexpr size_t kWindow = 8;
+    std::deque<std::pair<std::string, MPI_Request>> inflight;
+    auto wait_oldest = [&] {
+      int done = 0;
+      while (true) {
+        MPI_CHECK(MPI_Test(&inflight.front().second, &done, MPI_STATUS_IGNORE));
+        if (done) break;
+        mpi_idle();
+      }
+      inflight.pop_front();
+    };
     for (int64_t i = me; i < N; i += W) {
       std::string msg;
+      bool failed = false;
       try {
         msg = episode_pack(datagen_episode(*env, *policy, datagen_episode_seed(o.seed, i), R));
       } catch (const std::exception& e) {
         msg = error_pack(e.what());
+        failed = true;
       }
       JWM_CHECK(msg.size() < static_cast<size_t>(INT32_MAX), "gen-data: episode {} is too large to send ({} bytes)", i,
                 msg.size());
-      MPI_CHECK(MPI_Send(msg.data(), static_cast<int>(msg.size()), MPI_BYTE, 0, kTag, comm.raw()));
-      if (msg[0] != 0) return;  // rank 0 reports it
+      if (inflight.size() >= kWindow) wait_oldest();
+      inflight.emplace_back(std::move(msg), MPI_REQUEST_NULL);
+      auto& [buf, req] = inflight.back();
+      MPI_CHECK(MPI_Isend(buf.data(), static_cast<int>(buf.size()), MPI_BYTE, 0, kTag, comm.raw(), &req));
+      if (failed) break;  // rank 0 reports it
     }
+    while (!inflight.empty()) wait_oldest();
     comm.barrier();
     return;
   }
@@ -236,7 +262,12 @@ void datagen_run(Comm& comm, const DatagenOptions& o) {
         writer->write_episode(i, datagen_episode(*env, *policy, datagen_episode_seed(o.seed, i), R));
       } else {
         MPI_Status st;
-        MPI_CHECK(MPI_Probe(src, kTag, comm.raw(), &st));
+        int ready = 0;
+        while (true) {
+          MPI_CHECK(MPI_Iprobe(src, kTag, comm.raw(), &ready, &st));
+          if (ready) break;
+          mpi_idle();
+        }
         int count = 0;
         MPI_CHECK(MPI_Get_count(&st, MPI_BYTE, &count));
         buf.resize(count);

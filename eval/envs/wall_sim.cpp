@@ -106,10 +106,22 @@ void wall_render_native(uint8_t* rgb, WallPos p) {
   constexpr int S = kWallImg;
   // Dot in the reference's op order: exp(-|c-p|^2 / (2σσ)) / (2πσσ), then divided by the grid max.
   const double sd = kWallDotStd;
-  std::vector<double> dot(S * S);  // (S, S) row = y, col = x
+  // When the dot lies on the grid the brightest pixel is within 0.71 px of it, so any pixel more than 7 px
+  // away has D/max < exp(-(49 - 0.5)/(2σ²)) ≈ 2e-4 and truncates to 0 exactly: evaluate only the 15×15 box
+  // around the dot (15× fewer exponentials, same bytes). Off-grid dots take the full grid.
+  std::vector<double> dot(S * S, 0.0);  // (S, S) row = y, col = x
+  int x0 = 0, x1 = S - 1, y0 = 0, y1 = S - 1;
+  if (p.x >= -0.5 && p.x <= S - 0.5 && p.y >= -0.5 && p.y <= S - 0.5) {
+    constexpr int kBox = 7;
+    const int cx = static_cast<int>(std::lround(p.x)), cy = static_cast<int>(std::lround(p.y));
+    x0 = std::max(0, cx - kBox);
+    x1 = std::min(S - 1, cx + kBox);
+    y0 = std::max(0, cy - kBox);
+    y1 = std::min(S - 1, cy + kBox);
+  }
   double mx = 0;
-  for (int y = 0; y < S; ++y)
-    for (int x = 0; x < S; ++x) {
+  for (int y = y0; y <= y1; ++y)
+    for (int x = x0; x <= x1; ++x) {
       const double dx = x - p.x, dy = y - p.y;
       const double n = std::sqrt(dx * dx + dy * dy);
       const double g = std::exp(-(n * n) / (2 * sd * sd)) / (2 * std::numbers::pi * sd * sd);

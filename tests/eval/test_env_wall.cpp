@@ -2,6 +2,7 @@
 // no-crossing property over long random rollouts, rendering, success rule, state round trip.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <vector>
@@ -299,6 +300,33 @@ TEST(WallRender, MatchesTorchTranscriptionPixelForPixel) {
     wall_render(b.data(), {r.x, r.y}, 224, 224);
     EXPECT_EQ(image_checksum(a), std::make_pair(r.s65, r.w65)) << r.x << "," << r.y;
     EXPECT_EQ(image_checksum(b), std::make_pair(r.s224, r.w224)) << r.x << "," << r.y;
+  }
+}
+
+TEST(WallRender, WindowedDotEqualsFullGridEvaluation) {
+  // The renderer evaluates the Gaussian only near the dot; a full-grid evaluation written out here must give
+  // the same bytes, for dots inside, on the edge of, and outside the 65×65 grid.
+  std::mt19937_64 gen(5);
+  std::uniform_real_distribution<double> u(-4, 69);
+  std::vector<uint8_t> img(65 * 65 * 3);
+  for (int k = 0; k < 300; ++k) {
+    const WallPos p{k < 4 ? -0.5 + 65.0 * (k % 2) : u(gen), k < 4 ? 64.5 * (k / 2) : u(gen)};
+    wall_render_native(img.data(), p);
+    std::vector<double> g(65 * 65);
+    double mx = 0;
+    for (int y = 0; y < 65; ++y)
+      for (int x = 0; x < 65; ++x) {
+        const double n = std::sqrt((x - p.x) * (x - p.x) + (y - p.y) * (y - p.y));
+        g[y * 65 + x] = std::exp(-(n * n) / (2 * 1.7 * 1.7)) / (2 * M_PI * 1.7 * 1.7);
+        mx = std::max(mx, g[y * 65 + x]);
+      }
+    for (int y = 0; y < 65; ++y)
+      for (int x = 0; x < 65; ++x) {
+        const uint8_t* px = &img[(y * 65 + x) * 3];
+        if (px[0] == 0) continue;  // wall
+        const auto v = static_cast<uint8_t>(std::clamp(g[y * 65 + x] / mx * 255.0, 0.0, 255.0));
+        ASSERT_EQ(px[1], 255 - v) << "dot (" << p.x << "," << p.y << ") pixel " << x << "," << y;
+      }
   }
 }
 
