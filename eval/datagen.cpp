@@ -10,6 +10,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <deque>
 #include <thread>
@@ -168,6 +169,15 @@ void datagen_run(Comm& comm, const DatagenOptions& o) {
   JWM_CHECK(!o.out.empty(), "gen-data: --out is required");
   JWM_CHECK(o.episodes == -1 || o.episodes > 0, "gen-data: --episodes {}: expected a positive count", o.episodes);
   JWM_CHECK(o.steps == -1 || o.steps >= 2, "gen-data: --steps {}: expected at least 2 frames per episode", o.steps);
+
+  // Mesa's llvmpipe (OSMesa) renders with one thread per core in every process; with several ranks per
+  // machine that oversubscribes the cores. Unless the user chose, give each rank its share (read by Mesa
+  // when the first GL context of the process is created, which happens after this point).
+  if (comm.size() > 1 && std::getenv("LP_NUM_THREADS") == nullptr) {
+    const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
+    const std::string n = std::to_string(std::max(1u, hw / static_cast<unsigned>(comm.size())));
+    setenv("LP_NUM_THREADS", n.c_str(), 0);
+  }
 
   // Every rank builds its env and policy first, so a configuration error is raised identically on all
   // ranks before any message is exchanged.
