@@ -38,6 +38,19 @@ assert a["episodes/000000/frames"].shape == (6, 20, 20, 3)
 assert not np.array_equal(a["episodes/000000/state"][()], c["episodes/000000/state"][()])
 print("np=1 and np=2 datasets identical:", len(names), "episodes")
 PYEOF
+  # PointMaze renders through OSMesa; under MPI each rank uses fewer Mesa threads — the pixels must not change.
+  "$JWM" gen-data --env pointmaze --out "$T/pm1.h5" --episodes 3 --steps 4 --seed 2 --render-size 32 --no-progress \
+    || fail "pointmaze np=1 failed"
+  mpirun --oversubscribe -n 2 "$JWM" gen-data --env pointmaze --out "$T/pm2.h5" --episodes 3 --steps 4 --seed 2 \
+    --render-size 32 --no-progress > "$T/mpi2.txt" 2>&1 || fail "pointmaze np=2 failed: $(cat "$T/mpi2.txt")"
+  "$PY" - "$T/pm1.h5" "$T/pm2.h5" <<'PYEOF' || fail "pointmaze datasets differ between np=1 and np=2"
+import sys, h5py, numpy as np
+a, b = (h5py.File(p, "r") for p in sys.argv[1:3])
+for n in a["episodes"]:
+    for k in ("frames", "actions", "proprio", "state"):
+        assert np.array_equal(a["episodes"][n][k][()], b["episodes"][n][k][()]), (n, k)
+assert a["episodes/000002/frames"][()].std() > 0
+PYEOF
 fi
 
 # Bad input: unknown env, zero episodes, bad render size.
