@@ -8,6 +8,7 @@
 #include <fmt/format.h>
 #include <omp.h>
 #include <sys/resource.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
@@ -77,6 +78,7 @@ std::vector<float> randu(std::size_t n, uint64_t seed, float scale) {
 struct Measured {
   double ms = 0, gflops = 0, flops_per_iter = 0;
   double rss_mib = 0, analytic_mib = 0;
+  double matmul_ms = 0;  // of ms, time inside matmul calls
   std::string arenas;
 };
 
@@ -106,7 +108,7 @@ Measured run_train(const BenchCase& bc, Precision prec, int iters) {
     adamw_step(w.params.data(), w.grads.data(), opt, w.table, AdamWConfig{}, 5e-4, 1e-7);
   };
   step();  // warm-up: creates every primitive
-  const double f0 = mm.stats.flops;
+  const double f0 = mm.stats.flops, s0 = mm.stats.seconds;
   std::vector<double> times;
   for (int i = 0; i < iters; ++i) {
     const double t0 = now_s();
@@ -118,6 +120,7 @@ Measured run_train(const BenchCase& bc, Precision prec, int iters) {
   m.ms = times[times.size() / 2] * 1e3;
   m.flops_per_iter = (mm.stats.flops - f0) / iters;
   m.gflops = m.flops_per_iter / (m.ms * 1e-3) / 1e9;
+  m.matmul_ms = (mm.stats.seconds - s0) / iters * 1e3;
   m.rss_mib = double(rss_peak_kib()) / 1024.0;
   m.analytic_mib = (double(w.table.total) * 4 + double(acts.arena.size())) * 4.0 / (1024.0 * 1024.0);
   m.arenas = predictor_arena_summary(c, w.table.total, true, true, int64_t(acts.arena.size()), "training");
@@ -133,7 +136,7 @@ Measured run_infer(const BenchCase& bc, Precision prec, int iters) {
   auto z = randu(std::size_t(B * T * c.N * c.encoder_dim), 2, 1.0f), a = randu(std::size_t(B * T * c.action_dim), 3, 1.0f),
        q = randu(std::size_t(B * T * c.proprio_dim), 4, 1.0f);
   predictor_forward(mm, acts, w, z.data(), a.data(), q.data(), B, T);
-  const double f0 = mm.stats.flops;
+  const double f0 = mm.stats.flops, s0 = mm.stats.seconds;
   std::vector<double> times;
   for (int i = 0; i < iters; ++i) {
     const double t0 = now_s();
@@ -145,6 +148,7 @@ Measured run_infer(const BenchCase& bc, Precision prec, int iters) {
   m.ms = times[times.size() / 2] * 1e3;
   m.flops_per_iter = (mm.stats.flops - f0) / iters;
   m.gflops = m.flops_per_iter / (m.ms * 1e-3) / 1e9;
+  m.matmul_ms = (mm.stats.seconds - s0) / iters * 1e3;
   m.analytic_mib = (double(w.table.total) + double(acts.arena.size())) * 4.0 / (1024.0 * 1024.0);
   m.arenas = predictor_arena_summary(c, w.table.total, false, false, int64_t(acts.arena.size()),
                                      fmt::format("inference (B={})", B).c_str());
@@ -198,7 +202,27 @@ struct Opts {
   int64_t batch = 8;
   int iters = 3, torch_iters = 1;
   bool json = false, no_pytorch = false;
+  bool mem_probe = false;  // internal: one training step in this fresh process, print peak RSS (KiB)
 };
+
+// Peak RSS of one training step, measured in a fresh child process so earlier cases cannot inflate it.
+double probe_train_rss_mib(const std::string& case_name, const std::string& variant, Precision p, const std::string& config,
+                           int64_t batch) {
+  std::string cmd = fmt::format("/proc/{}/exe bench predictor --mem-probe --case {} --variant {} --precision {} --batch {}{}",
+                                getpid(), case_name == "config" ? "all" : case_name, variant, precision_name(p), batch,
+                                config.empty() ? "" : " --config " + config);
+  FILE* f = popen(cmd.c_str(), "r");
+  if (!f) return -1;
+  char buf[256] = {0};
+  std::string out;
+  while (fgets(buf, sizeof buf, f)) out += buf;
+  if (pclose(f) != 0) return -1;
+  try {
+    return std::stod(out) / 1024.0;
+  } catch (...) {
+    return -1;
+  }
+}
 
 void bench_predictor_run(const Opts& o) {
   const int threads = omp_get_max_threads();
@@ -223,6 +247,12 @@ void bench_predictor_run(const Opts& o) {
     if (o.precisions.find(p) != std::string::npos) precs.push_back(precision_parse(p));
   JWM_CHECK(!precs.empty(), "--precision '{}': expected fp32, bf16 or fp32,bf16", o.precisions);
 
+  if (o.mem_probe) {
+    JWM_CHECK(cases.size() >= 1, "--mem-probe needs one case");
+    run_train(cases[0], precs.at(0), 1);
+    std::printf("%lld\n", (long long)rss_peak_kib());
+    return;
+  }
   auto log = [&](const std::string& s) {
     if (!o.json) std::fprintf(stdout, "%s\n", s.c_str());
     else std::fprintf(stderr, "%s\n", s.c_str());
@@ -234,6 +264,7 @@ void bench_predictor_run(const Opts& o) {
     peak[int(p)] = matmul_measure_peak_gflops(p, 2048, 5);
     log(fmt::format("GEMM peak ({}): {:.1f} GFLOP/s  [2048^3 oneDNN matmul, best of 5]", precision_name(p), peak[int(p)]));
   }
+  log("(fraction of peak uses the best peak measured so far; the peak is re-measured before every case)");
   log(fmt::format("{:<6} {:<6} {:<5} {:>10} {:>10} {:>8} {:>12} {:>9} {:>10}", "case", "mode", "prec", "ms", "GFLOP/s",
                   "of peak", "pytorch ms", "speedup", "GFLOP/iter"));
   for (const auto& bc : cases) {
@@ -243,16 +274,22 @@ void bench_predictor_run(const Opts& o) {
       double torch_ms = -1;
       if (!o.no_pytorch) torch_ms = run_pytorch(bc, mode, o.torch_iters, threads, note);
       for (Precision p : precs) {
+        // the peak is re-measured next to every case and the best seen is used: a transient load on a
+        // shared machine must not make a case look closer to the peak than it is
+        peak[int(p)] = std::max(peak[int(p)], matmul_measure_peak_gflops(p, 2048, 3));
         Measured m = std::string(mode) == "train" ? run_train(bc, p, o.iters) : run_infer(bc, p, o.iters);
+        if (std::string(mode) == "train") m.rss_mib = probe_train_rss_mib(bc.name, o.variant, p, o.config, o.batch);
         const double frac = m.gflops / peak[int(p)];
         const double speedup = torch_ms > 0 ? torch_ms / m.ms : -1;
         log(fmt::format("{:<6} {:<6} {:<5} {:>10.1f} {:>10.1f} {:>7.1f}% {:>12} {:>9} {:>10.2f}", bc.name, mode,
                         precision_name(p), m.ms, m.gflops, 100 * frac,
                         torch_ms > 0 ? fmt::format("{:.0f}", torch_ms) : std::string("n/a"),
                         speedup > 0 ? fmt::format("{:.1f}x", speedup) : std::string("n/a"), m.flops_per_iter / 1e9));
+        log(fmt::format("       time in matmuls {:.0f} ms ({:.0f}%), elementwise and copies {:.0f} ms", m.matmul_ms,
+                        100 * m.matmul_ms / m.ms, m.ms - m.matmul_ms));
         log("       arenas: " + m.arenas);
         if (std::string(mode) == "train")
-          log(fmt::format("       memory: peak RSS so far {:.0f} MiB; analytic arenas (params+grads+AdamW m,v + "
+          log(fmt::format("       memory: peak RSS of a training step (fresh process) {:.0f} MiB; analytic arenas (params+grads+AdamW m,v + "
                           "training activations) {:.0f} MiB; ratio {:.2f}",
                           m.rss_mib, m.analytic_mib, m.rss_mib / m.analytic_mib));
         if (o.json) {
@@ -268,7 +305,8 @@ void bench_predictor_run(const Opts& o) {
                            {"fraction_of_peak", frac},
                            {"pytorch_ms", torch_ms > 0 ? nlohmann::json(torch_ms) : nlohmann::json(nullptr)},
                            {"speedup_vs_pytorch", speedup > 0 ? nlohmann::json(speedup) : nlohmann::json(nullptr)},
-                           {"analytic_mib", m.analytic_mib}};
+                           {"analytic_mib", m.analytic_mib},
+                           {"matmul_ms", m.matmul_ms}};
           if (std::string(mode) == "train") j["peak_rss_mib"] = m.rss_mib;
           if (torch_ms <= 0 && !o.no_pytorch) j["pytorch_note"] = note;
           std::printf("%s\n", j.dump().c_str());
@@ -294,6 +332,8 @@ void bench_predictor_register(CLI::App& bench) {
   s->add_option("--torch-iters", o->torch_iters, "timed iterations of the PyTorch reference")->capture_default_str();
   s->add_flag("--no-pytorch", o->no_pytorch, "skip the PyTorch reference");
   s->add_flag("--json", o->json, "one JSON object per measured case on stdout (table goes to stderr)");
+  s->add_flag("--mem-probe", o->mem_probe, "internal: run one training step of the first case and print peak RSS")
+      ->group("");
   s->callback([o] { bench_predictor_run(*o); });
 }
 

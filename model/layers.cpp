@@ -210,6 +210,13 @@ static void softmax_rows(T* p, int64_t R, int64_t Cn) {
   }
 }
 
+// Heads per matmul call: keep one call's score block (hg, S, nk) within ~1 MiB so QK, softmax and PV (and the
+// four backward products) run on cache-resident scores instead of streaming a (H, S, nk) block through DRAM.
+static int64_t attention_head_group(int64_t H, int64_t S, int64_t nk) {
+  const int64_t per_head = S * nk;
+  return std::clamp<int64_t>((int64_t(1) << 18) / std::max<int64_t>(per_head, 1), 1, H);
+}
+
 template <class T>
 void attention_forward(MatmulCtx& mm, T* out, T* prob, const T* q, const T* k, const T* v, int64_t B, int64_t H,
                        int64_t T_, int64_t S, int64_t Dh, bool causal, bool keep) {
@@ -220,22 +227,23 @@ void attention_forward(MatmulCtx& mm, T* out, T* prob, const T* q, const T* k, c
   const int64_t L = T_ * S, D = H * Dh;
   const T scale = T(1.0 / std::sqrt(double(Dh)));
   const int64_t per_b = H * S * S * (T_ * (T_ + 1) / 2);
-  for (int64_t b = 0; b < B; ++b) {
-    const T* qb = q + b * H * L * Dh;
-    const T* kb = k + b * H * L * Dh;
-    const T* vb = v + b * H * L * Dh;
+  for (int64_t b = 0; b < B; ++b)
     for (int64_t t = 0; t < T_; ++t) {
       const int64_t nk = (t + 1) * S;  // keys visible to frame t: frames 0..t
-      T* p = keep ? prob + b * per_b + H * S * S * (t * (t + 1) / 2) : prob;
-      // scores (H, S, nk) = scale · q_t (H, S, Dh) · kᵀ (H, Dh, nk)
-      matmul_strided(mm, p, S * nk, nk, qb + t * S * Dh, L * Dh, Dh, 1, kb, L * Dh, 1, Dh, nullptr, H, S, nk, Dh, scale,
-                     false);
-      softmax_rows(p, H * S, nk);
-      // out rows of frame t, head h at column h·Dh: (H, S, Dh) with batch stride Dh and row stride D
-      matmul_strided(mm, out + b * L * D + t * S * D, Dh, D, p, S * nk, nk, 1, vb, L * Dh, Dh, 1, nullptr, H, S, Dh,
-                     nk, T(1), false);
+      const int64_t hg = attention_head_group(H, S, nk);
+      for (int64_t h0 = 0; h0 < H; h0 += hg) {
+        const int64_t nh = std::min(hg, H - h0);
+        const int64_t hb = (b * H + h0) * L * Dh;  // (b, h0) in (B, H, L, Dh)
+        T* p = keep ? prob + b * per_b + H * S * S * (t * (t + 1) / 2) + h0 * S * nk : prob;
+        // scores (nh, S, nk) = scale · q_t (nh, S, Dh) · kᵀ (nh, Dh, nk)
+        matmul_strided(mm, p, S * nk, nk, q + hb + t * S * Dh, L * Dh, Dh, 1, k + hb, L * Dh, 1, Dh, nullptr, nh, S, nk,
+                       Dh, scale, false);
+        softmax_rows(p, nh * S, nk);
+        // out rows of frame t, head h at column h·Dh: (nh, S, Dh) with batch stride Dh and row stride D
+        matmul_strided(mm, out + b * L * D + t * S * D + h0 * Dh, Dh, D, p, S * nk, nk, 1, v + hb, L * Dh, Dh, 1,
+                       nullptr, nh, S, Dh, nk, T(1), false);
+      }
     }
-  }
 }
 
 template <class T>
@@ -248,36 +256,39 @@ void attention_backward(MatmulCtx& mm, T* dq, T* dk, T* dv, T* scratch, const T*
   const int64_t L = T_ * S, D = H * Dh;
   const T scale = T(1.0 / std::sqrt(double(Dh)));
   const int64_t per_b = H * S * S * (T_ * (T_ + 1) / 2);
-  for (int64_t b = 0; b < B; ++b) {
-    const int64_t hb = b * H * L * Dh;
+  for (int64_t b = 0; b < B; ++b)
     for (int64_t t = 0; t < T_; ++t) {
       const int64_t nk = (t + 1) * S;
-      const T* p = prob + b * per_b + H * S * S * (t * (t + 1) / 2);  // (H, S, nk)
-      const T* dO = dout + b * L * D + t * S * D;                      // (H, S, Dh) strides (Dh, D, 1)
-      T* dp = scratch;                                                 // (H, S, nk)
-      // dP = dO · vᵀ
-      matmul_strided(mm, dp, S * nk, nk, dO, Dh, D, 1, v + hb, L * Dh, 1, Dh, nullptr, H, S, nk, Dh, T(1), false);
-      // dv (H, nk, Dh) += Pᵀ · dO
-      matmul_strided(mm, dv + hb, L * Dh, Dh, p, S * nk, 1, nk, dO, Dh, D, 1, nullptr, H, nk, Dh, S, T(1), true);
-      // dS = P ⊙ (dP − Σ_j dP·P), in place in dp
+      const int64_t hg = attention_head_group(H, S, nk);
+      for (int64_t h0 = 0; h0 < H; h0 += hg) {
+        const int64_t nh = std::min(hg, H - h0);
+        const int64_t hb = (b * H + h0) * L * Dh;
+        const T* p = prob + b * per_b + H * S * S * (t * (t + 1) / 2) + h0 * S * nk;  // (nh, S, nk)
+        const T* dO = dout + b * L * D + t * S * D + h0 * Dh;  // (nh, S, Dh) strides (Dh, D, 1)
+        T* dp = scratch;                                        // (nh, S, nk)
+        // dP = dO · vᵀ
+        matmul_strided(mm, dp, S * nk, nk, dO, Dh, D, 1, v + hb, L * Dh, 1, Dh, nullptr, nh, S, nk, Dh, T(1), false);
+        // dv (nh, nk, Dh) += Pᵀ · dO
+        matmul_strided(mm, dv + hb, L * Dh, Dh, p, S * nk, 1, nk, dO, Dh, D, 1, nullptr, nh, nk, Dh, S, T(1), true);
+        // dS = P ⊙ (dP − Σ_j dP·P), in place in dp
 #pragma omp parallel for schedule(static)
-      for (int64_t r = 0; r < H * S; ++r) {
-        T* g = dp + r * nk;
-        const T* pr = p + r * nk;
-        T s = 0;
+        for (int64_t r = 0; r < nh * S; ++r) {
+          T* g = dp + r * nk;
+          const T* pr = p + r * nk;
+          T s = 0;
 #pragma omp simd reduction(+ : s)
-        for (int64_t c = 0; c < nk; ++c) s += g[c] * pr[c];
+          for (int64_t c = 0; c < nk; ++c) s += g[c] * pr[c];
 #pragma omp simd
-        for (int64_t c = 0; c < nk; ++c) g[c] = pr[c] * (g[c] - s);
+          for (int64_t c = 0; c < nk; ++c) g[c] = pr[c] * (g[c] - s);
+        }
+        // dq_t (nh, S, Dh) += scale · dS · k
+        matmul_strided(mm, dq + hb + t * S * Dh, L * Dh, Dh, dp, S * nk, nk, 1, k + hb, L * Dh, Dh, 1, nullptr, nh, S,
+                       Dh, nk, scale, true);
+        // dk (nh, nk, Dh) += scale · dSᵀ · q_t
+        matmul_strided(mm, dk + hb, L * Dh, Dh, dp, S * nk, 1, nk, q + hb + t * S * Dh, L * Dh, Dh, 1, nullptr, nh, nk,
+                       Dh, S, scale, true);
       }
-      // dq_t (H, S, Dh) += scale · dS · k
-      matmul_strided(mm, dq + hb + t * S * Dh, L * Dh, Dh, dp, S * nk, nk, 1, k + hb, L * Dh, Dh, 1, nullptr, H, S, Dh,
-                     nk, scale, true);
-      // dk (H, nk, Dh) += scale · dSᵀ · q_t
-      matmul_strided(mm, dk + hb, L * Dh, Dh, dp, S * nk, 1, nk, q + hb + t * S * Dh, L * Dh, Dh, 1, nullptr, H, nk, Dh,
-                     S, scale, true);
     }
-  }
 }
 
 // ---------------------------------------------------------------------------------------------------

@@ -105,7 +105,13 @@ void matmul_strided(MatmulCtx& mm, float* C, int64_t sCb, int64_t ldc, const flo
     Ap = I.abuf.data();
     Bp = I.bbuf.data();
   }
-  if (batch == 1) sAb = sBb = sCb = 0;  // strides of a unit dim are irrelevant; keep keys canonical
+  if (batch == 1) {
+    // a unit batch dim must still look outermost, or oneDNN reads the layout as permuted ("bca") and
+    // falls back from brgemm to a slower gemm
+    sAb = std::max(M * sAm, K * sAk);
+    sBb = std::max(K * sBk, N * sBn);
+    sCb = M * ldc;
+  }
   Key key{int64_t(bf), batch, M, N, K, sAb, sAm, sAk, sBb, sBk, sBn, sCb, ldc, bias != nullptr, accumulate};
   int32_t abits;
   std::memcpy(&abits, &alpha, 4);
@@ -114,9 +120,9 @@ void matmul_strided(MatmulCtx& mm, float* C, int64_t sCb, int64_t ldc, const flo
   if (it == I.cache.end()) {
     using dt = dnnl::memory::data_type;
     const dt in_t = bf ? dt::bf16 : dt::f32;
-    dnnl::memory::desc a_md({batch, M, K}, in_t, {std::max<int64_t>(sAb, 1), sAm, sAk});
-    dnnl::memory::desc b_md({batch, K, N}, in_t, {std::max<int64_t>(sBb, 1), sBk, sBn});
-    dnnl::memory::desc c_md({batch, M, N}, dt::f32, {std::max<int64_t>(sCb, 1), ldc, 1});
+    dnnl::memory::desc a_md({batch, M, K}, in_t, {sAb, sAm, sAk});
+    dnnl::memory::desc b_md({batch, K, N}, in_t, {sBb, sBk, sBn});
+    dnnl::memory::desc c_md({batch, M, N}, dt::f32, {sCb, ldc, 1});
     dnnl::memory::desc bias_md({1, 1, N}, dt::f32, {N, N, 1});
     dnnl::primitive_attr attr;
     if (accumulate) {
