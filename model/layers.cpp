@@ -197,7 +197,8 @@ static void softmax_rows(T* p, int64_t R, int64_t Cn) {
   for (int64_t r = 0; r < R; ++r) {
     T* x = p + r * Cn;
     T mx = x[0];
-    for (int64_t c = 1; c < Cn; ++c) mx = std::max(mx, x[c]);
+#pragma omp simd reduction(max : mx)
+    for (int64_t c = 1; c < Cn; ++c) mx = x[c] > mx ? x[c] : mx;
     T s = 0;
 #pragma omp simd reduction(+ : s)
     for (int64_t c = 0; c < Cn; ++c) {
