@@ -218,9 +218,20 @@ static int64_t attention_head_group(int64_t H, int64_t S, int64_t nk) {
   return std::clamp<int64_t>((int64_t(1) << 18) / std::max<int64_t>(per_head, 1), 1, H);
 }
 
+// Note [Attention stays fp32]: the attention products have an inner or outer dimension of Dh (25 at paper
+// shapes); bf16 brgemm pads it to VNNI pairs and the per-call bf16 packing costs more than the narrower
+// multiply saves, so in bf16 mode only the linear layers run in bf16 (as autocast keeps softmax in fp32).
+struct AttentionPrecision {
+  MatmulCtx& mm;
+  Precision saved;
+  explicit AttentionPrecision(MatmulCtx& m) : mm(m), saved(m.precision) { mm.precision = Precision::fp32; }
+  ~AttentionPrecision() { mm.precision = saved; }
+};
+
 template <class T>
 void attention_forward(MatmulCtx& mm, T* out, T* prob, const T* q, const T* k, const T* v, int64_t B, int64_t H,
                        int64_t T_, int64_t S, int64_t Dh, bool causal, bool keep) {
+  AttentionPrecision fp32_attention(mm);  // See Note [Attention stays fp32]
   if (!causal) {
     S = T_ * S;
     T_ = 1;
@@ -250,6 +261,7 @@ void attention_forward(MatmulCtx& mm, T* out, T* prob, const T* q, const T* k, c
 template <class T>
 void attention_backward(MatmulCtx& mm, T* dq, T* dk, T* dv, T* scratch, const T* dout, const T* prob, const T* q,
                         const T* k, const T* v, int64_t B, int64_t H, int64_t T_, int64_t S, int64_t Dh, bool causal) {
+  AttentionPrecision fp32_attention(mm);  // See Note [Attention stays fp32]
   if (!causal) {
     S = T_ * S;
     T_ = 1;
