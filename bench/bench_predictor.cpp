@@ -43,13 +43,14 @@ PredictorConfig paper_config(const std::string& variant) {
   return c;
 }
 
-// CPU-scale default: the built-in encoder's 8×8 token grid (4× fewer tokens than 16×16) and a 256-wide
-// predictor, so one training step of batch 8 is well under a second on 2 cores while keeping depth 6, the
-// frame-causal window of 4 frames and the same conditioning.
+// CPU-scale default: the features of the built-in `pyramid` encoder (8×8 tokens, 4× fewer than 16×16, width 12)
+// and a 256-wide predictor, so one training step of batch 8 is a third of a second on 2 cores while keeping
+// depth 6, the frame-causal window of 4 frames and the same conditioning.
 PredictorConfig cpu_config(const std::string& variant) {
   PredictorConfig c;
   c.variant = variant;
   c.grid_h = c.grid_w = 8;
+  c.encoder_dim = 12;
   c.embed_dim = 240;
   c.proprio_embed_dim = 16;
   c.heads = 8;
