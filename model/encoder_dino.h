@@ -27,6 +27,7 @@
 #include <vector>
 
 #include "model/encoder.h"
+#include "model/sha256.h"  // sha256_file_hex
 #include "model/preprocess.h"
 
 namespace jwm {
@@ -64,6 +65,5 @@ struct RandomVitConfig {
 };
 std::unique_ptr<FrameEncoder> random_vit_encoder_make(const RandomVitConfig& c);
 
-std::string sha256_file_hex(const std::string& path);
 
 }  // namespace jwm
