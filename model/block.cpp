@@ -2,6 +2,7 @@
 #include "model/block.h"
 
 #include <cstring>
+#include <type_traits>
 
 #include "model/check.h"
 #include "model/layers.h"
@@ -79,6 +80,15 @@ void block_forward(MatmulCtx& mm, BlockCache<T>& c, T* x, const BlockParams<T>& 
   if (d.rope) {
     rope_forward(c.q, d.B, d.H, d.T, d.C, d.GH, d.GW, Dh);
     rope_forward(c.k, d.B, d.H, d.T, d.C, d.GH, d.GW, Dh);
+  }
+  if (d.qk_rotate) {
+    JWM_CHECK(!train, "block: a custom q/k rotation is inference-only");
+    if constexpr (std::is_same_v<T, float>) {
+      d.qk_rotate->apply(d.qk_rotate->ctx, c.q, d.B);
+      d.qk_rotate->apply(d.qk_rotate->ctx, c.k, d.B);
+    } else {
+      JWM_FAIL("block: a custom q/k rotation needs float");
+    }
   }
   attention_forward(mm, c.ao, c.prob, c.q, c.k, c.v, d.B, d.H, d.T, d.S, Dh, d.causal, /*keep=*/train);
   linear_forward(mm, c.po, c.ao, p.proj_w, p.proj_b, M, D, D);

@@ -12,12 +12,20 @@
 
 namespace jwm {
 
+// A rotation of q and k that is not the predictor's RoPE (DINOv3's 2-D patch RoPE): applied in place to
+// q and k (B, H, L, Dh) right after the qkv split. Inference only.
+struct QkRotate {
+  void (*apply)(const void* ctx, float* x, int64_t B);
+  const void* ctx;
+};
+
 struct BlockDims {
   int64_t B, T, S, D, H, F;  // L = T·S tokens per sample, M = B·L rows
   double eps;
   bool causal;
   bool rope;
   int64_t C, GH, GW;  // rope grid (rope = true)
+  const QkRotate* qk_rotate = nullptr;
 };
 
 // Per-block activations. train: every pointer distinct and kept for backward.

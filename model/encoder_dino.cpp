@@ -1,6 +1,8 @@
 // encoder_dino.cpp — DINOv2/DINOv3 HF checkpoint loading and forward, and the built-in random ViT.
 #include "model/encoder_dino.h"
 
+#include "model/block.h"
+
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
@@ -123,39 +125,9 @@ class DinoEncoder final : public FrameEncoder {
       }
   }
 
-  // The DINOv3 block: the shared block's stages (model/layers.h) with RoPE of the DINOv3 kind between
-  // the qkv projection and attention — the one thing vit_block_infer's RopeGrid (predictor RoPE)
-  // does not express. Same math as block_forward otherwise: pre-norm, LayerScale, exact GELU.
-  void dinov3_block(float* x, const LayerW& l, int64_t B) {
-    const int64_t D = a_.width, H = a_.heads, Dh = D / H, F = a_.mlp, M = B * L_;
-    float* ln = s3_.data();           // (M, D)
-    float* qkv = ln + M * D;          // (M, 3D)
-    float* q = qkv + M * 3 * D;       // (B, H, L, Dh)
-    float* k = q + M * D;
-    float* v = k + M * D;
-    float* ao = v + M * D;            // (M, D)
-    float* f1 = ao + M * D;           // (M, F)
-    float* sc = f1 + M * F;           // (H, L, L)
-    float* mean = sc + H * L_ * L_;   // (M)
-    float* rstd = mean + M;           // (M)
-    layernorm_forward(ln, mean, rstd, x, l.n1w.data(), l.n1b.data(), M, D, a_.eps);
-    linear_forward(mm_, qkv, ln, l.qkvw.data(), l.qkvb.data(), M, D, 3 * D);
-    qkv_split_forward(q, k, v, qkv, B, L_, H, Dh);
-    rope_apply(q, B);
-    rope_apply(k, B);
-    attention_forward(mm_, ao, sc, q, k, v, B, H, 1, L_, Dh, false, false);
-    linear_forward(mm_, ln, ao, l.projw.data(), l.projb.data(), M, D, D);
-#pragma omp parallel for schedule(static)
-    for (int64_t i = 0; i < M; ++i)
-      for (int64_t j = 0; j < D; ++j) x[i * D + j] += l.ls1[j] * ln[i * D + j];
-    layernorm_forward(ln, mean, rstd, x, l.n2w.data(), l.n2b.data(), M, D, a_.eps);
-    linear_forward(mm_, f1, ln, l.fc1w.data(), l.fc1b.data(), M, D, F);
-    gelu_forward(f1, f1, M * F);
-    linear_forward(mm_, ln, f1, l.fc2w.data(), l.fc2b.data(), M, F, D);
-#pragma omp parallel for schedule(static)
-    for (int64_t i = 0; i < M; ++i)
-      for (int64_t j = 0; j < D; ++j) x[i * D + j] += l.ls2[j] * ln[i * D + j];
-  }
+  // DINOv3 runs the shared block (Note [One transformer block], model/block.h) with its own 2-D patch
+  // RoPE applied to q and k through a QkRotate hook.
+  static void rope_hook(const void* self, float* x, int64_t B) { static_cast<const DinoEncoder*>(self)->rope_apply(x, B); }
 
   void forward(float* out, const uint8_t* rgb, int64_t B, int H, int W) {
     const int64_t D = a_.width, p = a_.patch, R = id_.resolution, K = 3 * p * p, M = B * L_;
@@ -189,17 +161,16 @@ class DinoEncoder final : public FrameEncoder {
       for (int64_t i = 0; i < N_ * D; ++i) xp[i] = e[i] + (v2 ? pos_patch_[i] : 0.0f);
     }
     const int64_t F = a_.mlp, Hh = a_.heads;
-    if (v2) {
-      s3_.resize(vit_block_scratch_floats(B, 1, L_, D, Hh, F, false));
-      for (const LayerW& l : w_.layers) {
-        VitBlockWeights bw{l.n1w.data(), l.n1b.data(), l.qkvw.data(), l.qkvb.data(), l.projw.data(), l.projb.data(),
-                           w_.layerscale ? l.ls1.data() : nullptr, l.n2w.data(), l.n2b.data(), l.fc1w.data(),
-                           l.fc1b.data(), l.fc2w.data(), l.fc2b.data(), w_.layerscale ? l.ls2.data() : nullptr};
-        vit_block_infer(mm_, x_.data(), s3_.data(), bw, B, 1, L_, D, Hh, F, a_.eps, false, nullptr);
-      }
-    } else {
-      s3_.resize(M * (6 * D + 3 * D + F) + Hh * L_ * L_ + 2 * M);
-      for (const LayerW& l : w_.layers) dinov3_block(x_.data(), l, B);
+    s3_.resize(vit_block_scratch_floats(B, 1, L_, D, Hh, F, false));
+    const QkRotate v3_rope{&DinoEncoder::rope_hook, this};
+    for (const LayerW& l : w_.layers) {
+      // DINOv3 always has LayerScale; DINOv2 checkpoints may not
+      const bool ls = !v2 || w_.layerscale;
+      VitBlockWeights bw{l.n1w.data(), l.n1b.data(), l.qkvw.data(), l.qkvb.data(), l.projw.data(), l.projb.data(),
+                         ls ? l.ls1.data() : nullptr, l.n2w.data(), l.n2b.data(), l.fc1w.data(),
+                         l.fc1b.data(), l.fc2w.data(), l.fc2b.data(), ls ? l.ls2.data() : nullptr};
+      vit_block_infer(mm_, x_.data(), s3_.data(), bw, B, 1, L_, D, Hh, F, a_.eps, false, nullptr,
+                      v2 ? nullptr : &v3_rope);
     }
     // Final norm on the patch rows only (LayerNorm is per token, so this equals norm-then-slice).
     std::vector<float> mean(N_), rstd(N_);

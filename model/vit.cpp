@@ -15,7 +15,8 @@ int64_t vit_block_scratch_floats(int64_t B, int64_t T_, int64_t S, int64_t D, in
 }
 
 void vit_block_infer(MatmulCtx& mm, float* x, float* scratch, const VitBlockWeights& w, int64_t B, int64_t T_,
-                     int64_t S, int64_t D, int64_t H, int64_t F, double eps, bool causal, const RopeGrid* rope) {
+                     int64_t S, int64_t D, int64_t H, int64_t F, double eps, bool causal, const RopeGrid* rope,
+                     const QkRotate* qk_rotate) {
   JWM_CHECK(D % H == 0, "vit block: width {} not divisible by heads {}", D, H);
   if (rope)
     JWM_CHECK(rope->C + rope->GH * rope->GW == S, "vit block: rope grid {}+{}x{} != {} tokens per frame", rope->C,
@@ -44,7 +45,7 @@ void vit_block_infer(MatmulCtx& mm, float* x, float* scratch, const VitBlockWeig
   bp.fc1_w = const_cast<float*>(w.fc1_w), bp.fc1_b = const_cast<float*>(w.fc1_b);
   bp.fc2_w = const_cast<float*>(w.fc2_w), bp.fc2_b = const_cast<float*>(w.fc2_b);
   BlockDims d{B, T_, S, D, H, F, eps, causal, rope != nullptr, rope ? rope->C : 0, rope ? rope->GH : 0,
-              rope ? rope->GW : 0};
+              rope ? rope->GW : 0, qk_rotate};
   block_forward(mm, c, x, bp, (const float*)nullptr, w.ls1, w.ls2, d, /*train=*/false);
 }
 

@@ -34,7 +34,10 @@ int64_t vit_block_scratch_floats(int64_t B, int64_t T_, int64_t S, int64_t D, in
 
 // In place on x (B, L, D). T_ frames of S tokens each (L = T_·S); causal selects frame-causal attention,
 // otherwise full attention over all L tokens (encoders: T_ = 1, S = L). scratch: vit_block_scratch_floats.
+// qk_rotate: another rotation of q and k (DINOv3's patch RoPE, model/block.h), or null.
+struct QkRotate;
 void vit_block_infer(MatmulCtx& mm, float* x, float* scratch, const VitBlockWeights& w, int64_t B, int64_t T_,
-                     int64_t S, int64_t D, int64_t H, int64_t F, double eps, bool causal, const RopeGrid* rope);
+                     int64_t S, int64_t D, int64_t H, int64_t F, double eps, bool causal, const RopeGrid* rope,
+                     const QkRotate* qk_rotate = nullptr);
 
 }  // namespace jwm
