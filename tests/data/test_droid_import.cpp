@@ -1,6 +1,7 @@
 // test_droid_import.cpp — DROID raw layout import: the test writes its own small DROID-layout episodes
 // (trajectory.h5 through HDF5, MP4s through cv::VideoWriter) and checks subsampling, camera choice,
 // 7-d states and pose-difference actions against hand-constructed rotations; bad inputs fail in one line.
+#include "tests/test_util.h"
 #include "data/droid_import.h"
 
 #include <gtest/gtest.h>
@@ -13,6 +14,7 @@
 #include "data/hdf5_util.h"
 #include "data/trajectory.h"
 #include "model/check.h"
+using jwm::test::error_of;
 
 namespace fs = std::filesystem;
 using namespace jwm;
@@ -83,14 +85,6 @@ fs::path make_episode(const std::string& name, int video_frames = kT, bool with_
   return d;
 }
 
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
 
 DroidImportOptions opts(const fs::path& in, const std::string& out) {
   DroidImportOptions o;

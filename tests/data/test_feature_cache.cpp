@@ -1,6 +1,7 @@
 // test_feature_cache.cpp — feature cache build/read (single rank): contents against a hand-computed encoder,
 // fp16/bf16 storage, resume after interruption (byte-identical), refusal of mismatched or incomplete caches,
 // and the source content hash against an independent Python/hashlib implementation.
+#include "tests/test_util.h"
 #include "data/feature_cache.h"
 
 #include <gtest/gtest.h>
@@ -17,20 +18,14 @@
 #include "model/check.h"
 #include "model/safetensors.h"
 
+JWM_TEST_MPI_ENVIRONMENT()
+using jwm::test::error_of;
+
 namespace fs = std::filesystem;
 using namespace jwm;
 
 namespace {
 
-class MpiEnv : public ::testing::Environment {
- public:
-  void SetUp() override { session_ = std::make_unique<MpiSession>(nullptr, nullptr); }
-  void TearDown() override { session_.reset(); }
-
- private:
-  std::unique_ptr<MpiSession> session_;
-};
-const auto* const kMpiEnv = ::testing::AddGlobalTestEnvironment(new MpiEnv);
 
 constexpr int kH = 8, kW = 6;
 
@@ -122,14 +117,6 @@ std::string slurp(const std::string& p) {
   return {std::istreambuf_iterator<char>(f), {}};
 }
 
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
 
 }  // namespace
 

@@ -1,6 +1,7 @@
 // test_loader.cpp — batch contents against hand-computed values (frames, action concatenation order,
 // normalization), the prefetch thread against synchronous assembly, rank-count independence, error
 // propagation from the thread, resume, shutdown.
+#include "tests/test_util.h"
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -12,6 +13,8 @@
 #include "data/loader.h"
 #include "data/trajectory.h"
 #include "model/check.h"
+
+JWM_TEST_MPI_ENVIRONMENT()
 
 using namespace jwm;
 
@@ -271,15 +274,6 @@ TEST(Loader, NoFullBatchIsAnError) {
 
 namespace {
 
-class MpiEnv : public ::testing::Environment {
- public:
-  void SetUp() override { session_ = std::make_unique<MpiSession>(nullptr, nullptr); }
-  void TearDown() override { session_.reset(); }
-
- private:
-  std::unique_ptr<MpiSession> session_;
-};
-const auto* const kMpiEnv = ::testing::AddGlobalTestEnvironment(new MpiEnv);
 
 // Token k of a 2×2 frame = the RGB values of pixel k, so expected features are read off the frames.
 class PixelEncoder final : public FrameEncoder {

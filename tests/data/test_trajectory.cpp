@@ -1,4 +1,5 @@
 // test_trajectory.cpp — trajectory HDF5 format: round trip, h5py readability, refusal of bad files.
+#include "tests/test_util.h"
 #include "data/trajectory.h"
 
 #include <gtest/gtest.h>
@@ -9,6 +10,7 @@
 
 #include "data/hdf5_util.h"
 #include "model/check.h"
+using jwm::test::error_of;
 
 namespace fs = std::filesystem;
 using namespace jwm;
@@ -59,14 +61,6 @@ void write_dataset(const std::string& path, int64_t n) {
   w.finalize();
 }
 
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
 
 }  // namespace
 

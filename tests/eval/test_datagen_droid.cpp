@@ -1,6 +1,7 @@
 // test_datagen_droid.cpp — the DROID-layout recorder: trajectory.h5 keys/shapes (HDF5 C API), metadata
 // json, MP4 frame counts (cv::VideoCapture), frame ↔ row alignment, determinism by (seed, episode),
 // commanded-vs-reached poses, and bad-input errors that leave nothing behind.
+#include "tests/test_util.h"
 #include <gtest/gtest.h>
 #include <hdf5.h>
 
@@ -14,20 +15,13 @@
 #include "eval/datagen.h"
 #include "eval/envs/tabletop_env.h"
 
+JWM_TEST_MPI_ENVIRONMENT()
+
 namespace fs = std::filesystem;
 
 namespace jwm {
 namespace {
 
-class MpiEnv : public ::testing::Environment {
- public:
-  void SetUp() override { session_ = std::make_unique<MpiSession>(nullptr, nullptr); }
-  void TearDown() override { session_.reset(); }
-
- private:
-  std::unique_ptr<MpiSession> session_;
-};
-const auto* const kMpiEnv = ::testing::AddGlobalTestEnvironment(new MpiEnv);
 
 fs::path tmp_root() {
   const fs::path p = fs::temp_directory_path() / fmt::format("jwm_test_droid_{}", getpid());

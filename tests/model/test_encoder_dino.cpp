@@ -1,6 +1,7 @@
 // test_encoder_dino.cpp — DINOv2 / DINOv2-with-registers / DINOv3 loading and forward against the PyTorch
 // reference (tests/reference/dino_ref.py: tiny random-weight models in the HF naming), loader errors, the
 // file hash, and the built-in random ViT.
+#include "tests/test_util.h"
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -13,6 +14,7 @@
 #include "model/encoder.h"
 #include "model/encoder_dino.h"
 #include "model/safetensors.h"
+using jwm::test::error_of;
 
 using namespace jwm;
 
@@ -68,14 +70,6 @@ void expect_golden(const DinoArch& a, const std::string& file, int res, const st
   EXPECT_LT(rel_err(got, want), 1e-4) << key;
 }
 
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
 
 }  // namespace
 
