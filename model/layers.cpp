@@ -228,90 +228,102 @@ struct AttentionPrecision {
   ~AttentionPrecision() { mm.precision = saved; }
 };
 
-template <class T>
-void attention_forward(MatmulCtx& mm, T* out, T* prob, const T* q, const T* k, const T* v, int64_t B, int64_t H,
-                       int64_t T_, int64_t S, int64_t Dh, bool causal, bool keep) {
-  AttentionPrecision fp32_attention(mm);  // See Note [Attention stays fp32]
+// Visits every computed attention block: sample b, frame t (queries of frame t see nk = (t+1)·S keys), and a
+// group of nh heads from h0, with the offset of that block's (nh, S, nk) probabilities in the packed training
+// cache. Full attention is one frame of all L tokens.
+template <class F>
+static void attention_for_each_block(int64_t B, int64_t H, int64_t T_, int64_t S, bool causal, F&& f) {
   if (!causal) {
     S = T_ * S;
     T_ = 1;
   }
-  const int64_t L = T_ * S, D = H * Dh;
-  const T scale = T(1.0 / std::sqrt(double(Dh)));
   const int64_t per_b = H * S * S * (T_ * (T_ + 1) / 2);
   for (int64_t b = 0; b < B; ++b)
     for (int64_t t = 0; t < T_; ++t) {
-      const int64_t nk = (t + 1) * S;  // keys visible to frame t: frames 0..t
+      const int64_t nk = (t + 1) * S;
       const int64_t hg = attention_head_group(H, S, nk);
-      for (int64_t h0 = 0; h0 < H; h0 += hg) {
-        const int64_t nh = std::min(hg, H - h0);
-        const int64_t hb = (b * H + h0) * L * Dh;  // (b, h0) in (B, H, L, Dh)
-        T* p = keep ? prob + b * per_b + H * S * S * (t * (t + 1) / 2) + h0 * S * nk : prob;
-        // scores (nh, S, nk) = scale · q_t (nh, S, Dh) · kᵀ (nh, Dh, nk)
-        matmul_strided(mm, p, S * nk, nk, q + hb + t * S * Dh, L * Dh, Dh, 1, k + hb, L * Dh, 1, Dh, nullptr, nh, S, nk,
-                       Dh, scale, false);
-        softmax_rows(p, nh * S, nk);
-        // out rows of frame t, head h at column h·Dh: (nh, S, Dh) with batch stride Dh and row stride D
-        matmul_strided(mm, out + b * L * D + t * S * D + h0 * Dh, Dh, D, p, S * nk, nk, 1, v + hb, L * Dh, Dh, 1,
-                       nullptr, nh, S, Dh, nk, T(1), false);
-      }
+      for (int64_t h0 = 0; h0 < H; h0 += hg)
+        f(b, t, S, T_ * S, h0, std::min(hg, H - h0), nk, b * per_b + H * S * S * (t * (t + 1) / 2) + h0 * S * nk);
     }
+}
+
+template <class T>
+void attention_forward(MatmulCtx& mm, T* out, T* prob, const T* q, const T* k, const T* v, int64_t B, int64_t H,
+                       int64_t T_, int64_t S, int64_t Dh, bool causal, bool keep) {
+  AttentionPrecision fp32_attention(mm);  // See Note [Attention stays fp32]
+  const int64_t D = H * Dh;
+  const T scale = T(1.0 / std::sqrt(double(Dh)));
+  attention_for_each_block(B, H, T_, S, causal, [&](int64_t b, int64_t t, int64_t S, int64_t L, int64_t h0, int64_t nh,
+                                                    int64_t nk, int64_t poff) {
+    const int64_t hb = (b * H + h0) * L * Dh;  // (b, h0) in (B, H, L, Dh)
+    T* p = keep ? prob + poff : prob;          // inference reuses one scratch block
+    // scores (nh, S, nk) = scale · q_t (nh, S, Dh) · kᵀ (nh, Dh, nk)
+    matmul_strided(mm, p, S * nk, nk, q + hb + t * S * Dh, L * Dh, Dh, 1, k + hb, L * Dh, 1, Dh, nullptr, nh, S, nk, Dh,
+                   scale, false);
+    softmax_rows(p, nh * S, nk);
+    // out rows of frame t, head h at column h·Dh: (nh, S, Dh) with batch stride Dh and row stride D
+    matmul_strided(mm, out + b * L * D + t * S * D + h0 * Dh, Dh, D, p, S * nk, nk, 1, v + hb, L * Dh, Dh, 1, nullptr,
+                   nh, S, Dh, nk, T(1), false);
+  });
 }
 
 template <class T>
 void attention_backward(MatmulCtx& mm, T* dq, T* dk, T* dv, T* scratch, const T* dout, const T* prob, const T* q,
                         const T* k, const T* v, int64_t B, int64_t H, int64_t T_, int64_t S, int64_t Dh, bool causal) {
   AttentionPrecision fp32_attention(mm);  // See Note [Attention stays fp32]
-  if (!causal) {
-    S = T_ * S;
-    T_ = 1;
-  }
-  const int64_t L = T_ * S, D = H * Dh;
+  const int64_t D = H * Dh;
   const T scale = T(1.0 / std::sqrt(double(Dh)));
-  const int64_t per_b = H * S * S * (T_ * (T_ + 1) / 2);
-  for (int64_t b = 0; b < B; ++b)
-    for (int64_t t = 0; t < T_; ++t) {
-      const int64_t nk = (t + 1) * S;
-      const int64_t hg = attention_head_group(H, S, nk);
-      for (int64_t h0 = 0; h0 < H; h0 += hg) {
-        const int64_t nh = std::min(hg, H - h0);
-        const int64_t hb = (b * H + h0) * L * Dh;
-        const T* p = prob + b * per_b + H * S * S * (t * (t + 1) / 2) + h0 * S * nk;  // (nh, S, nk)
-        const T* dO = dout + b * L * D + t * S * D + h0 * Dh;  // (nh, S, Dh) strides (Dh, D, 1)
-        T* dp = scratch;                                        // (nh, S, nk)
-        // dP = dO · vᵀ
-        matmul_strided(mm, dp, S * nk, nk, dO, Dh, D, 1, v + hb, L * Dh, 1, Dh, nullptr, nh, S, nk, Dh, T(1), false);
-        // dv (nh, nk, Dh) += Pᵀ · dO
-        matmul_strided(mm, dv + hb, L * Dh, Dh, p, S * nk, 1, nk, dO, Dh, D, 1, nullptr, nh, nk, Dh, S, T(1), true);
-        // dS = P ⊙ (dP − Σ_j dP·P), in place in dp
+  attention_for_each_block(B, H, T_, S, causal, [&](int64_t b, int64_t t, int64_t S, int64_t L, int64_t h0, int64_t nh,
+                                                    int64_t nk, int64_t poff) {
+    const int64_t hb = (b * H + h0) * L * Dh;
+    const T* p = prob + poff;                              // (nh, S, nk)
+    const T* dO = dout + b * L * D + t * S * D + h0 * Dh;  // (nh, S, Dh) strides (Dh, D, 1)
+    T* dp = scratch;                                        // (nh, S, nk)
+    // dP = dO · vᵀ
+    matmul_strided(mm, dp, S * nk, nk, dO, Dh, D, 1, v + hb, L * Dh, 1, Dh, nullptr, nh, S, nk, Dh, T(1), false);
+    // dv (nh, nk, Dh) += Pᵀ · dO
+    matmul_strided(mm, dv + hb, L * Dh, Dh, p, S * nk, 1, nk, dO, Dh, D, 1, nullptr, nh, nk, Dh, S, T(1), true);
+    // dS = P ⊙ (dP − Σ_j dP·P), in place in dp
 #pragma omp parallel for schedule(static)
-        for (int64_t r = 0; r < nh * S; ++r) {
-          T* g = dp + r * nk;
-          const T* pr = p + r * nk;
-          T s = 0;
+    for (int64_t r = 0; r < nh * S; ++r) {
+      T* g = dp + r * nk;
+      const T* pr = p + r * nk;
+      T s = 0;
 #pragma omp simd reduction(+ : s)
-          for (int64_t c = 0; c < nk; ++c) s += g[c] * pr[c];
+      for (int64_t c = 0; c < nk; ++c) s += g[c] * pr[c];
 #pragma omp simd
-          for (int64_t c = 0; c < nk; ++c) g[c] = pr[c] * (g[c] - s);
-        }
-        // dq_t (nh, S, Dh) += scale · dS · k
-        matmul_strided(mm, dq + hb + t * S * Dh, L * Dh, Dh, dp, S * nk, nk, 1, k + hb, L * Dh, Dh, 1, nullptr, nh, S,
-                       Dh, nk, scale, true);
-        // dk (nh, nk, Dh) += scale · dSᵀ · q_t
-        matmul_strided(mm, dk + hb, L * Dh, Dh, dp, S * nk, 1, nk, q + hb + t * S * Dh, L * Dh, Dh, 1, nullptr, nh, nk,
-                       Dh, S, scale, true);
-      }
+      for (int64_t c = 0; c < nk; ++c) g[c] = pr[c] * (g[c] - s);
     }
+    // dq_t (nh, S, Dh) += scale · dS · k
+    matmul_strided(mm, dq + hb + t * S * Dh, L * Dh, Dh, dp, S * nk, nk, 1, k + hb, L * Dh, Dh, 1, nullptr, nh, S, Dh,
+                   nk, scale, true);
+    // dk (nh, nk, Dh) += scale · dSᵀ · q_t
+    matmul_strided(mm, dk + hb, L * Dh, Dh, dp, S * nk, 1, nk, q + hb + t * S * Dh, L * Dh, Dh, 1, nullptr, nh, nk, Dh,
+                   S, scale, true);
+  });
 }
 
 // ---------------------------------------------------------------------------------------------------
 // RoPE
 
-// Fills cs (L, 3, d) cos and sn (L, 3, d) sin for every token's three slices; unused slices (cond tokens'
-// row/col) get cos 1, sin 0 so one loop handles every token.
+// cos (L, 3, d) and sin (L, 3, d) for every token's three slices; unused slices (cond tokens' row/col) hold
+// cos 1, sin 0 so one loop handles every token.
 template <class T>
-static void rope_tables(std::vector<T>& cs, std::vector<T>& sn, int64_t T_, int64_t C, int64_t GH, int64_t GW,
-                        int64_t d) {
+struct RopeTables {
+  int64_t T_ = -1, C = -1, GH = -1, GW = -1, d = -1;
+  std::vector<T> cs, sn;
+};
+
+// The tables depend only on the grid, so they are built once per grid and calling thread (a step rotates q and
+// k of every block, forward and backward, on the same grid). Callers pass the data pointers, never this object,
+// into parallel regions: workers have their own (empty) thread_local instances.
+template <class T>
+static const RopeTables<T>& rope_tables(int64_t T_, int64_t C, int64_t GH, int64_t GW, int64_t d) {
+  thread_local RopeTables<T> tab;
+  if (tab.T_ == T_ && tab.C == C && tab.GH == GH && tab.GW == GW && tab.d == d) return tab;
+  tab.T_ = T_, tab.C = C, tab.GH = GH, tab.GW = GW, tab.d = d;
+  std::vector<T>& cs = tab.cs;
+  std::vector<T>& sn = tab.sn;
   const int64_t S = C + GH * GW, L = T_ * S, h = d / 2;
   cs.assign(std::size_t(L * 3 * d), T(1));
   sn.assign(std::size_t(L * 3 * d), T(0));
@@ -334,6 +346,7 @@ static void rope_tables(std::vector<T>& cs, std::vector<T>& sn, int64_t T_, int6
         sn[std::size_t((l * 3 + s) * d + kk)] = T(std::sin(pos[s] * omega));
       }
   }
+  return tab;
 }
 
 template <class T>
@@ -342,16 +355,17 @@ static void rope_apply(T* x, int64_t B, int64_t H, int64_t T_, int64_t C, int64_
   const int64_t d = 2 * ((Dh / 3) / 2);
   if (d == 0) return;
   const int64_t L = T_ * (C + GH * GW);
-  std::vector<T> cs, sn;  // (L, 3, d) each; small, rebuilt per call
-  rope_tables(cs, sn, T_, C, GH, GW, d);
+  const RopeTables<T>& tab = rope_tables<T>(T_, C, GH, GW, d);
+  const T* cs_all = tab.cs.data();
+  const T* sn_all = tab.sn.data();
 #pragma omp parallel for collapse(2) schedule(static)
   for (int64_t bh = 0; bh < B * H; ++bh)
     for (int64_t l = 0; l < L; ++l) {
       T* r = x + (bh * L + l) * Dh;
       for (int s = 0; s < 3; ++s) {
         T* u = r + s * d;
-        const T* c = cs.data() + (l * 3 + s) * d;
-        const T* sv = sn.data() + (l * 3 + s) * d;
+        const T* c = cs_all + (l * 3 + s) * d;
+        const T* sv = sn_all + (l * 3 + s) * d;
         for (int64_t j = 0; j < d; j += 2) {
           const T a = u[j], bb = u[j + 1];
           if (!transpose) {

@@ -9,6 +9,7 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cstring>
 #include <map>
@@ -31,10 +32,11 @@ namespace {
 struct Entry {
   dnnl::matmul prim;
   dnnl::memory a, b, c, bias;
-  bool has_bias = false;
+  std::unordered_map<int, dnnl::memory> args;  // built once; execution only swaps data handles
 };
 
-using Key = std::vector<int64_t>;
+// (precision, batch, M, N, K, 7 strides, ldc, bias?, accumulate?, alpha bits)
+using Key = std::array<int64_t, 16>;
 
 uint16_t f32_to_bf16_bits(float x) {
   uint32_t u;
@@ -112,10 +114,9 @@ void matmul_strided(MatmulCtx& mm, float* C, int64_t sCb, int64_t ldc, const flo
     sBb = std::max(K * sBk, N * sBn);
     sCb = M * ldc;
   }
-  Key key{int64_t(bf), batch, M, N, K, sAb, sAm, sAk, sBb, sBk, sBn, sCb, ldc, bias != nullptr, accumulate};
   int32_t abits;
   std::memcpy(&abits, &alpha, 4);
-  key.push_back(abits);
+  const Key key{int64_t(bf), batch, M, N, K, sAb, sAm, sAk, sBb, sBk, sBn, sCb, ldc, bias != nullptr, accumulate, abits};
   auto it = I.cache.find(key);
   if (it == I.cache.end()) {
     using dt = dnnl::memory::data_type;
@@ -138,21 +139,20 @@ void matmul_strided(MatmulCtx& mm, float* C, int64_t sCb, int64_t ldc, const flo
     e.a = dnnl::memory(a_md, I.eng, DNNL_MEMORY_NONE);
     e.b = dnnl::memory(b_md, I.eng, DNNL_MEMORY_NONE);
     e.c = dnnl::memory(c_md, I.eng, DNNL_MEMORY_NONE);
-    if (bias) e.bias = dnnl::memory(bias_md, I.eng, DNNL_MEMORY_NONE);
-    e.has_bias = bias != nullptr;
-    it = I.cache.emplace(std::move(key), std::move(e)).first;
+    e.args = {{DNNL_ARG_SRC, e.a}, {DNNL_ARG_WEIGHTS, e.b}, {DNNL_ARG_DST, e.c}};
+    if (bias) {
+      e.bias = dnnl::memory(bias_md, I.eng, DNNL_MEMORY_NONE);
+      e.args.emplace(DNNL_ARG_BIAS, e.bias);
+    }
+    it = I.cache.emplace(key, std::move(e)).first;
     ++mm.stats.primitives;
   }
   Entry& e = it->second;
   e.a.set_data_handle(const_cast<void*>(Ap));
   e.b.set_data_handle(const_cast<void*>(Bp));
   e.c.set_data_handle(C);
-  std::unordered_map<int, dnnl::memory> args{{DNNL_ARG_SRC, e.a}, {DNNL_ARG_WEIGHTS, e.b}, {DNNL_ARG_DST, e.c}};
-  if (e.has_bias) {
-    e.bias.set_data_handle(const_cast<float*>(bias));
-    args.emplace(DNNL_ARG_BIAS, e.bias);
-  }
-  e.prim.execute(I.strm, args);
+  if (bias) e.bias.set_data_handle(const_cast<float*>(bias));
+  e.prim.execute(I.strm, e.args);
   I.strm.wait();
   mm.stats.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   mm.stats.calls += 1;

@@ -69,11 +69,10 @@ PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_
             B, T_, c.frames);
   PredictorActs<T> a;
   a.B = B, a.Tf = T_, a.train = train;
-  const int64_t D = c.D, F = c.F, L = T_ * c.S, M = B * L, BT = B * T_, BTN = BT * c.N, Dh = c.Dh;
+  const int64_t D = c.D, F = c.F, L = T_ * c.S, M = B * L, BT = B * T_, BTN = BT * c.N;
   const bool adaln = c.cond == Cond::adaln;
   const int64_t nblk = train ? c.depth : 1;
   const int64_t prob = train ? attention_prob_size(B, c.heads, T_, c.S, true) : attention_scratch_size(c.heads, T_, c.S);
-  (void)Dh;
 
   struct Req {
     T** p;
@@ -397,8 +396,6 @@ LossParts predictor_loss_tf(const PredictorConfig& c, const T* vis, const T* z, 
         }
       }
     out.proprio = sp / np_;
-  } else if (dprop) {
-    // nothing to write: no proprio output
   }
   out.total = weight * (out.visual + out.proprio);
   return out;
