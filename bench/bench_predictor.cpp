@@ -83,6 +83,45 @@ struct Measured {
   std::string arenas;
 };
 
+// Fixed random predictor inputs for a case: z (B, T, N, E), a (B, T, A), q (B, T, Q).
+struct BenchInputs {
+  std::vector<float> z, a, q;
+  explicit BenchInputs(const BenchCase& bc)
+      : z(randu(std::size_t(bc.B * bc.T * bc.cfg.N * bc.cfg.encoder_dim), 2, 1.0f)),
+        a(randu(std::size_t(bc.B * bc.T * bc.cfg.action_dim), 3, 1.0f)),
+        q(randu(std::size_t(bc.B * bc.T * bc.cfg.proprio_dim), 4, 1.0f)) {}
+};
+
+// One warm-up call (creates every primitive), then `iters` timed calls: median time, counted FLOPs per call
+// and time inside matmuls per call.
+template <class F>
+Measured time_median(MatmulCtx& mm, int iters, F&& call) {
+  call();
+  const double f0 = mm.stats.flops, s0 = mm.stats.seconds;
+  std::vector<double> times;
+  for (int i = 0; i < iters; ++i) {
+    const double t0 = now_s();
+    call();
+    times.push_back(now_s() - t0);
+  }
+  std::sort(times.begin(), times.end());
+  Measured m;
+  m.ms = times[times.size() / 2] * 1e3;
+  m.flops_per_iter = (mm.stats.flops - f0) / iters;
+  m.gflops = m.flops_per_iter / (m.ms * 1e-3) / 1e9;
+  m.matmul_ms = (mm.stats.seconds - s0) / iters * 1e3;
+  return m;
+}
+
+// Runs a shell command and collects its stdout; returns the exit status (−1 if it could not start).
+int run_capture(const std::string& cmd, std::string& out) {
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return -1;
+  char buf[4096];
+  while (fgets(buf, sizeof buf, p)) out += buf;
+  return pclose(p);
+}
+
 Measured run_train(const BenchCase& bc, Precision prec, int iters) {
   const auto& c = bc.cfg;
   const int64_t B = bc.B, T = bc.T;
@@ -90,8 +129,8 @@ Measured run_train(const BenchCase& bc, Precision prec, int iters) {
   auto w = predictor_weights_make<float>(c, true, 1);
   auto acts = predictor_acts_make<float>(c, B, T, true);
   auto opt = adamw_init(w.table);
-  auto z = randu(std::size_t(B * T * c.N * c.encoder_dim), 2, 1.0f), a = randu(std::size_t(B * T * c.action_dim), 3, 1.0f),
-       q = randu(std::size_t(B * T * c.proprio_dim), 4, 1.0f);
+  const BenchInputs in(bc);
+  const auto &z = in.z, &a = in.a, &q = in.q;
   std::vector<float> dvis(std::size_t(B * T * c.N * c.encoder_dim));
   const int64_t nprop = c.proprio == ProprioMode::feature ? B * T * c.N * c.proprio_embed_dim
                         : c.proprio == ProprioMode::token ? B * T * c.D
@@ -108,21 +147,7 @@ Measured run_train(const BenchCase& bc, Precision prec, int iters) {
     grad_clip_global_norm(w.grads.data(), w.table.total, 1.0);
     adamw_step(w.params.data(), w.grads.data(), opt, w.table, AdamWConfig{}, 5e-4, 1e-7);
   };
-  step();  // warm-up: creates every primitive
-  const double f0 = mm.stats.flops, s0 = mm.stats.seconds;
-  std::vector<double> times;
-  for (int i = 0; i < iters; ++i) {
-    const double t0 = now_s();
-    step();
-    times.push_back(now_s() - t0);
-  }
-  std::sort(times.begin(), times.end());
-  Measured m;
-  m.ms = times[times.size() / 2] * 1e3;
-  m.flops_per_iter = (mm.stats.flops - f0) / iters;
-  m.gflops = m.flops_per_iter / (m.ms * 1e-3) / 1e9;
-  m.matmul_ms = (mm.stats.seconds - s0) / iters * 1e3;
-  m.rss_mib = double(rss_peak_kib()) / 1024.0;
+  Measured m = time_median(mm, iters, step);
   m.analytic_mib = (double(w.table.total) * 4 + double(acts.arena.size())) * 4.0 / (1024.0 * 1024.0);
   m.arenas = predictor_arena_summary(c, w.table.total, true, true, int64_t(acts.arena.size()), "training");
   return m;
@@ -134,22 +159,8 @@ Measured run_infer(const BenchCase& bc, Precision prec, int iters) {
   MatmulCtx mm(prec);
   auto w = predictor_weights_make<float>(c, false, 1);
   auto acts = predictor_acts_make<float>(c, B, T, false);
-  auto z = randu(std::size_t(B * T * c.N * c.encoder_dim), 2, 1.0f), a = randu(std::size_t(B * T * c.action_dim), 3, 1.0f),
-       q = randu(std::size_t(B * T * c.proprio_dim), 4, 1.0f);
-  predictor_forward(mm, acts, w, z.data(), a.data(), q.data(), B, T);
-  const double f0 = mm.stats.flops, s0 = mm.stats.seconds;
-  std::vector<double> times;
-  for (int i = 0; i < iters; ++i) {
-    const double t0 = now_s();
-    predictor_forward(mm, acts, w, z.data(), a.data(), q.data(), B, T);
-    times.push_back(now_s() - t0);
-  }
-  std::sort(times.begin(), times.end());
-  Measured m;
-  m.ms = times[times.size() / 2] * 1e3;
-  m.flops_per_iter = (mm.stats.flops - f0) / iters;
-  m.gflops = m.flops_per_iter / (m.ms * 1e-3) / 1e9;
-  m.matmul_ms = (mm.stats.seconds - s0) / iters * 1e3;
+  const BenchInputs in(bc);
+  Measured m = time_median(mm, iters, [&] { predictor_forward(mm, acts, w, in.z.data(), in.a.data(), in.q.data(), B, T); });
   m.analytic_mib = (double(w.table.total) + double(acts.arena.size())) * 4.0 / (1024.0 * 1024.0);
   m.arenas = predictor_arena_summary(c, w.table.total, false, false, int64_t(acts.arena.size()),
                                      fmt::format("inference (B={})", B).c_str());
@@ -174,15 +185,8 @@ double run_pytorch(const BenchCase& bc, const std::string& mode, int iters, int 
       "--iters {} --warmup {} --threads {} 2>/dev/null",
       threads, script, c.variant, bc.B, bc.T, c.grid_h, c.grid_w, c.encoder_dim, c.embed_dim, c.depth, c.heads, c.F,
       c.action_dim, c.proprio_dim, c.proprio_embed_dim, proprio, mode, iters, iters > 1 ? 1 : 0, threads);
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) {
-    note = "popen failed";
-    return -1;
-  }
   std::string out;
-  char buf[4096];
-  while (fgets(buf, sizeof buf, p)) out += buf;
-  const int rc = pclose(p);
+  const int rc = run_capture(cmd, out);
   if (rc != 0) {
     note = fmt::format("reference exited with status {}", rc);
     return -1;
@@ -212,12 +216,8 @@ double probe_train_rss_mib(const std::string& case_name, const std::string& vari
   std::string cmd = fmt::format("/proc/{}/exe bench predictor --mem-probe --case {} --variant {} --precision {} --batch {}{}",
                                 getpid(), case_name == "config" ? "all" : case_name, variant, precision_name(p), batch,
                                 config.empty() ? "" : " --config " + config);
-  FILE* f = popen(cmd.c_str(), "r");
-  if (!f) return -1;
-  char buf[256] = {0};
   std::string out;
-  while (fgets(buf, sizeof buf, f)) out += buf;
-  if (pclose(f) != 0) return -1;
+  if (run_capture(cmd, out) != 0) return -1;
   try {
     return std::stod(out) / 1024.0;
   } catch (...) {
