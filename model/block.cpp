@@ -14,19 +14,6 @@ static void zero(T* p, int64_t n) {
   std::memset(p, 0, sizeof(T) * std::size_t(n));
 }
 
-// out = u ⊙ (1 + scale) + shift, with (shift, scale) taken per frame from mod at column offsets.
-template <class T>
-static void modulate_forward(T* out, const T* u, const T* mod, int64_t shift_off, int64_t scale_off,
-                             const BlockDims& d) {
-  const int64_t L = d.T * d.S, D = d.D;
-#pragma omp parallel for schedule(static)
-  for (int64_t r = 0; r < d.B * L; ++r) {
-    const int64_t bt = (r / L) * d.T + (r % L) / d.S;
-    const T* m = mod + bt * 6 * D;
-    for (int64_t c = 0; c < D; ++c) out[r * D + c] = u[r * D + c] * (T(1) + m[scale_off + c]) + m[shift_off + c];
-  }
-}
-
 // x += gate ⊙ y (gate per frame from mod), or x += ls ⊙ y, or x += y.
 template <class T>
 static void residual_add(T* x, const T* y, const T* mod, int64_t gate_off, const T* ls, const BlockDims& d) {
@@ -55,15 +42,19 @@ static void frame_reduce(T* dmod, int64_t off, const T* a, const T* b, const Blo
   }
 }
 
-// out = u ⊙ m[bt, off + c] per frame (gate or 1 + scale)
+// Per-frame affine map with (B·T, 6D) modulation columns: out = u ⊙ (one_plus ? 1 + m[scale] : m[scale])
+// (+ m[shift] when shift_off ≥ 0). Forward modulation is (1 + scale, shift); backward scales by a gate or 1 + scale.
 template <class T>
-static void frame_scale(T* out, const T* u, const T* mod, int64_t off, bool one_plus, const BlockDims& d) {
+static void frame_affine(T* out, const T* u, const T* mod, int64_t scale_off, bool one_plus, int64_t shift_off,
+                         const BlockDims& d) {
   const int64_t L = d.T * d.S, D = d.D;
 #pragma omp parallel for schedule(static)
   for (int64_t r = 0; r < d.B * L; ++r) {
     const int64_t bt = (r / L) * d.T + (r % L) / d.S;
-    const T* m = mod + bt * 6 * D + off;
-    for (int64_t c = 0; c < D; ++c) out[r * D + c] = u[r * D + c] * (one_plus ? T(1) + m[c] : m[c]);
+    const T* sc = mod + bt * 6 * D + scale_off;
+    const T* sh = shift_off >= 0 ? mod + bt * 6 * D + shift_off : nullptr;
+    for (int64_t c = 0; c < D; ++c)
+      out[r * D + c] = u[r * D + c] * (one_plus ? T(1) + sc[c] : sc[c]) + (sh ? sh[c] : T(0));
   }
 }
 
@@ -73,7 +64,7 @@ void block_forward(MatmulCtx& mm, BlockCache<T>& c, T* x, const BlockParams<T>& 
   const int64_t L = d.T * d.S, M = d.B * L, D = d.D, F = d.F, Dh = D / d.H;
   if (train) std::memcpy(c.x_in, x, sizeof(T) * std::size_t(M * D));
   layernorm_forward(c.ln1, c.mean1, c.rstd1, x, p.norm1_w, p.norm1_b, M, D, d.eps);
-  if (mod) modulate_forward(c.h1, c.ln1, mod, 0, D, d);
+  if (mod) frame_affine(c.h1, c.ln1, mod, /*scale=*/D, true, /*shift=*/0, d);
   const T* h1 = mod ? c.h1 : c.ln1;
   linear_forward(mm, c.qkv, h1, p.qkv_w, p.qkv_b, M, D, 3 * D);
   qkv_split_forward(c.q, c.k, c.v, c.qkv, d.B, L, d.H, Dh);
@@ -95,7 +86,7 @@ void block_forward(MatmulCtx& mm, BlockCache<T>& c, T* x, const BlockParams<T>& 
   residual_add(x, c.po, mod, 2 * D, ls1, d);
   if (train) std::memcpy(c.xa, x, sizeof(T) * std::size_t(M * D));
   layernorm_forward(c.ln2, c.mean2, c.rstd2, x, p.norm2_w, p.norm2_b, M, D, d.eps);
-  if (mod) modulate_forward(c.h2, c.ln2, mod, 3 * D, 4 * D, d);
+  if (mod) frame_affine(c.h2, c.ln2, mod, /*scale=*/4 * D, true, /*shift=*/3 * D, d);
   const T* h2 = mod ? c.h2 : c.ln2;
   linear_forward(mm, c.f1, h2, p.fc1_w, p.fc1_b, M, D, F);
   gelu_forward(c.g1, c.f1, M * F);
@@ -114,7 +105,7 @@ void block_backward(MatmulCtx& mm, T* dx, T* dmod, const BlockParams<T>& g, cons
   const T* df2 = dx;
   if (mod) {
     frame_reduce(dmod, 5 * D, dx, c.f2, d);  // d gate_mlp
-    frame_scale(s.dpo, dx, mod, 5 * D, false, d);
+    frame_affine(s.dpo, dx, mod, 5 * D, false, -1, d);
     df2 = s.dpo;
   }
   zero(s.dg, M * F);
@@ -126,7 +117,7 @@ void block_backward(MatmulCtx& mm, T* dx, T* dmod, const BlockParams<T>& g, cons
   if (mod) {
     frame_reduce(dmod, 4 * D, s.dh, c.ln2, d);                   // d scale_mlp
     frame_reduce(dmod, 3 * D, s.dh, static_cast<const T*>(nullptr), d);  // d shift_mlp
-    frame_scale(s.dh, s.dh, mod, 4 * D, true, d);                // d ln2 = dh ⊙ (1 + scale_mlp)
+    frame_affine(s.dh, s.dh, mod, 4 * D, true, -1, d);               // d ln2 = dh ⊙ (1 + scale_mlp)
   }
   layernorm_backward(dx, g.norm2_w, g.norm2_b, s.dh, c.xa, p.norm2_w, c.mean2, c.rstd2, M, D);  // dx: grad of xa
 
@@ -134,7 +125,7 @@ void block_backward(MatmulCtx& mm, T* dx, T* dmod, const BlockParams<T>& g, cons
   const T* dpo = dx;
   if (mod) {
     frame_reduce(dmod, 2 * D, dx, c.po, d);  // d gate_msa
-    frame_scale(s.dpo, dx, mod, 2 * D, false, d);
+    frame_affine(s.dpo, dx, mod, 2 * D, false, -1, d);
     dpo = s.dpo;
   }
   zero(s.dh, M * D);
@@ -154,7 +145,7 @@ void block_backward(MatmulCtx& mm, T* dx, T* dmod, const BlockParams<T>& g, cons
   if (mod) {
     frame_reduce(dmod, D, s.dh, c.ln1, d);                        // d scale_msa
     frame_reduce(dmod, 0, s.dh, static_cast<const T*>(nullptr), d);  // d shift_msa
-    frame_scale(s.dh, s.dh, mod, D, true, d);
+    frame_affine(s.dh, s.dh, mod, D, true, -1, d);
   }
   layernorm_backward(dx, g.norm1_w, g.norm1_b, s.dh, c.x_in, p.norm1_w, c.mean1, c.rstd1, M, D);  // dx: grad of x_in
 }
