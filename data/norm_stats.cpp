@@ -20,32 +20,27 @@ constexpr int kVersion = 1;
 template <class ReadFn, class RowsFn>
 void stats_two_pass(std::vector<float>& mean_out, std::vector<float>& std_out, int64_t& rows_out,
                     const SliceSource& src, const std::vector<int64_t>& eps, int dim, ReadFn read, RowsFn rows_of) {
+  // The rows are small (T, dim) arrays: read every episode once and keep them, then take both passes in memory.
   std::vector<double> sum(dim, 0.0), ssq(dim, 0.0);
-  std::vector<float> buf;  // (T, dim)
-  int64_t n = 0;
+  std::vector<float> rows;  // (n, dim)
+  std::vector<float> buf;   // (T, dim)
   for (int64_t ep : eps) {
     const int64_t T = src.length(ep);
     buf.resize(static_cast<size_t>(T) * dim);
     read(buf.data(), ep);
-    const int64_t R = rows_of(T);
-    for (int64_t t = 0; t < R; ++t)
-      for (int d = 0; d < dim; ++d) sum[d] += buf[t * dim + d];
-    n += R;
+    rows.insert(rows.end(), buf.begin(), buf.begin() + std::max<int64_t>(0, rows_of(T)) * dim);
   }
+  const int64_t n = static_cast<int64_t>(rows.size()) / dim;
+  for (int64_t t = 0; t < n; ++t)
+    for (int d = 0; d < dim; ++d) sum[d] += rows[t * dim + d];
   JWM_CHECK(n >= 2, "normalization statistics need at least 2 rows over the train split, got {}", n);
   std::vector<double> mean(dim);
   for (int d = 0; d < dim; ++d) mean[d] = sum[d] / static_cast<double>(n);
-  for (int64_t ep : eps) {
-    const int64_t T = src.length(ep);
-    buf.resize(static_cast<size_t>(T) * dim);
-    read(buf.data(), ep);
-    const int64_t R = rows_of(T);
-    for (int64_t t = 0; t < R; ++t)
-      for (int d = 0; d < dim; ++d) {
-        const double c = buf[t * dim + d] - mean[d];
-        ssq[d] += c * c;
-      }
-  }
+  for (int64_t t = 0; t < n; ++t)
+    for (int d = 0; d < dim; ++d) {
+      const double c = rows[t * dim + d] - mean[d];
+      ssq[d] += c * c;
+    }
   mean_out.resize(dim);
   std_out.resize(dim);
   for (int d = 0; d < dim; ++d) {

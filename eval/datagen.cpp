@@ -22,14 +22,16 @@
 #include "model/check.h"
 
 namespace jwm {
-namespace {
 
-uint64_t splitmix64(uint64_t x) {
+uint64_t datagen_splitmix64(uint64_t x) {
   x += 0x9e3779b97f4a7c15ull;
   x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
   x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
   return x ^ (x >> 31);
 }
+
+namespace {
+
 
 std::unique_ptr<DataPolicy> datagen_policy_make(const DatagenOptions& o) {
   if (o.env == "wall") return datagen_policy_wall(o);
@@ -139,7 +141,7 @@ Episode episode_unpack(const std::string& b, const TrajectoryInfo& in, int64_t i
 }
 
 uint64_t datagen_episode_seed(uint64_t seed, int64_t episode) {
-  return splitmix64(splitmix64(seed) ^ static_cast<uint64_t>(episode));
+  return datagen_splitmix64(datagen_splitmix64(seed) ^ static_cast<uint64_t>(episode));
 }
 
 // Waiting ranks sleep between polls instead of spinning inside MPI: on a machine with as many cores as

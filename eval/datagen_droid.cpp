@@ -20,13 +20,7 @@ namespace fs = std::filesystem;
 namespace jwm {
 namespace {
 
-uint64_t splitmix(uint64_t x) {
-  x += 0x9e3779b97f4a7c15ull;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
-  return x ^ (x >> 31);
-}
-uint64_t droid_episode_seed(uint64_t seed, int64_t i) { return splitmix(splitmix(seed ^ 0x64726f6964ull) ^ uint64_t(i)); }
+uint64_t droid_episode_seed(uint64_t seed, int64_t i) { return datagen_splitmix64(datagen_splitmix64(seed ^ 0x64726f6964ull) ^ uint64_t(i)); }
 
 // Serial numbers are the MP4 file stems and the extrinsics keys; DROID's are 8-digit ZED serials.
 const std::vector<DroidCamera> kCams = {{"ext1", "11000001"}, {"ext2", "12000002"}, {"wrist", "13000003"}};
@@ -40,8 +34,8 @@ void droid_write_episode(TabletopEnv& env, const fs::path& dir, uint64_t seed, i
   env.reset(es & 0xffffffffull);
   uint64_t r = es;
   const double levels[4] = {0, 0.003, 0.006, 0.01};
-  const double noise = o.noise >= 0 ? o.noise : levels[splitmix(r++) % 4];
-  TabletopGraspScript script(env, splitmix(r++), noise);
+  const double noise = o.noise >= 0 ? o.noise : levels[datagen_splitmix64(r++) % 4];
+  TabletopGraspScript script(env, datagen_splitmix64(r++), noise);
   const std::string uuid = fmt::format("jwm_tabletop_s{}_e{:06d}", seed, i);
   DroidEpisodeWriter w((dir / episode_name(i)).string(), uuid, kCams, R, R, 4.0);
   std::vector<std::vector<uint8_t>> frames(3, std::vector<uint8_t>(static_cast<size_t>(R) * R * 3));  // (R, R, 3)
