@@ -192,9 +192,11 @@ PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_
   return a;
 }
 
+// One forward for both proprio inputs: raw proprio per frame q (B, T, Q), encoded here and tiled over the
+// tokens, or embeddings per token qe_tok (the shape of acts.prop), used as given. Exactly one is read.
 template <class T>
-void predictor_forward(MatmulCtx& mm, PredictorActs<T>& acts, const PredictorWeights<T>& w, const T* z, const T* a,
-                       const T* q, int64_t B, int64_t T_) {
+static void predictor_forward_any(MatmulCtx& mm, PredictorActs<T>& acts, const PredictorWeights<T>& w, const T* z,
+                                  const T* a, const T* q, const T* qe_tok, int64_t B, int64_t T_) {
   const PredictorConfig& c = w.cfg;
   JWM_CHECK(B > 0 && B <= acts.B && T_ > 0 && T_ <= acts.Tf,
             "predictor forward: B={} T={} does not fit the activations sized at init for B={} T={} (sizes are fixed "
@@ -203,16 +205,21 @@ void predictor_forward(MatmulCtx& mm, PredictorActs<T>& acts, const PredictorWei
   const int64_t D = c.D, P = c.embed_dim, E = c.encoder_dim, N = c.N, S = c.S, L = T_ * S, M = B * L, BT = B * T_,
                 BTN = BT * N;
   const bool adaln = c.cond == Cond::adaln, train = acts.train;
+  const bool per_token = qe_tok != nullptr;
+  JWM_CHECK(c.proprio != ProprioMode::none || !per_token,
+            "predictor forward: proprio embeddings given but the predictor has proprio = none");
+  acts.qe_per_token = per_token;
   const auto& p = w.p;
   if (train) {
     std::memcpy(acts.z, z, sizeof(T) * std::size_t(BTN * E));
     std::memcpy(acts.a, a, sizeof(T) * std::size_t(BT * c.action_dim));
-    if (c.proprio != ProprioMode::none) std::memcpy(acts.q, q, sizeof(T) * std::size_t(BT * c.proprio_dim));
+    if (c.proprio != ProprioMode::none && !per_token)
+      std::memcpy(acts.q, q, sizeof(T) * std::size_t(BT * c.proprio_dim));
     z = acts.z, a = acts.a, q = acts.q;
   }
   linear_forward(mm, acts.xe, z, p.embed_w, p.embed_b, BTN, E, P);
   linear_forward(mm, acts.ae, a, p.act_w, p.act_b, BT, c.action_dim, c.Aout);
-  if (c.proprio != ProprioMode::none)
+  if (c.proprio != ProprioMode::none && !per_token)
     linear_forward(mm, acts.qe, q, p.prop_w, p.prop_b, BT, c.proprio_dim, c.proprio_embed_dim);
 
   // tokens of frame t: [cond…, patches…]; patch channels [xe | qe (feature) | ae (feature cond)]
@@ -222,12 +229,15 @@ void predictor_forward(MatmulCtx& mm, PredictorActs<T>& acts, const PredictorWei
   for (int64_t bt = 0; bt < BT; ++bt) {
     T* fr = acts.x + bt * S * D;
     if (c.cond == Cond::sequence) std::memcpy(fr, acts.ae + bt * D, sizeof(T) * std::size_t(D));
-    if (c.proprio == ProprioMode::token) std::memcpy(fr + ptok * D, acts.qe + bt * D, sizeof(T) * std::size_t(D));
+    if (c.proprio == ProprioMode::token)
+      std::memcpy(fr + ptok * D, (per_token ? qe_tok : acts.qe) + bt * D, sizeof(T) * std::size_t(D));
     for (int64_t n = 0; n < N; ++n) {
       T* row = fr + (c.C + n) * D;
       std::memcpy(row, acts.xe + (bt * N + n) * P, sizeof(T) * std::size_t(P));
       if (c.proprio == ProprioMode::feature)
-        std::memcpy(row + qoff, acts.qe + bt * c.proprio_embed_dim, sizeof(T) * std::size_t(c.proprio_embed_dim));
+        std::memcpy(row + qoff,
+                    per_token ? qe_tok + (bt * N + n) * c.proprio_embed_dim : acts.qe + bt * c.proprio_embed_dim,
+                    sizeof(T) * std::size_t(c.proprio_embed_dim));
       if (c.cond == Cond::feature)
         std::memcpy(row + aoff, acts.ae + bt * c.action_embed_dim, sizeof(T) * std::size_t(c.action_embed_dim));
     }
@@ -267,6 +277,36 @@ void predictor_forward(MatmulCtx& mm, PredictorActs<T>& acts, const PredictorWei
 }
 
 template <class T>
+void predictor_forward(MatmulCtx& mm, PredictorActs<T>& acts, const PredictorWeights<T>& w, const T* z, const T* a,
+                       const T* q, int64_t B, int64_t T_) {
+  predictor_forward_any(mm, acts, w, z, a, q, (const T*)nullptr, B, T_);
+}
+
+template <class T>
+void predictor_forward_qe(MatmulCtx& mm, PredictorActs<T>& acts, const PredictorWeights<T>& w, const T* z, const T* a,
+                          const T* qe_tok, int64_t B, int64_t T_) {
+  JWM_CHECK(qe_tok, "predictor_forward_qe: proprio embeddings are null");
+  predictor_forward_any(mm, acts, w, z, a, (const T*)nullptr, qe_tok, B, T_);
+}
+
+template <class T>
+void predictor_encode_proprio(MatmulCtx& mm, T* qe_tok, const PredictorWeights<T>& w, const T* q, int64_t BT) {
+  const PredictorConfig& c = w.cfg;
+  JWM_CHECK(c.proprio != ProprioMode::none, "predictor_encode_proprio: the predictor has proprio = none");
+  const int64_t Qe = c.proprio_embed_dim;
+  linear_forward(mm, qe_tok, q, w.p.prop_w, w.p.prop_b, BT, c.proprio_dim, Qe);
+  if (c.proprio == ProprioMode::token) return;  // one proprio token per frame: (BT, D) as computed
+  // feature: tile frame bt's embedding over its N tokens, in place from the back (row bt is read before any
+  // write reaches index bt, since bt·N ≥ bt)
+  std::vector<T> row(static_cast<std::size_t>(Qe));
+  for (int64_t bt = BT - 1; bt >= 0; --bt) {
+    std::memcpy(row.data(), qe_tok + bt * Qe, sizeof(T) * std::size_t(Qe));
+    for (int64_t n = c.N - 1; n >= 0; --n)
+      std::memcpy(qe_tok + (bt * c.N + n) * Qe, row.data(), sizeof(T) * std::size_t(Qe));
+  }
+}
+
+template <class T>
 void predictor_backward(MatmulCtx& mm, PredictorActs<T>& acts, PredictorWeights<T>& w, const T* dvis, const T* dprop,
                         const T* dqe_extra, T* dz, T* da, T* dq, int64_t B, int64_t T_) {
   const PredictorConfig& c = w.cfg;
@@ -276,7 +316,9 @@ void predictor_backward(MatmulCtx& mm, PredictorActs<T>& acts, PredictorWeights<
             acts.B, acts.Tf);
   const int64_t D = c.D, P = c.embed_dim, E = c.encoder_dim, N = c.N, S = c.S, L = T_ * S, M = B * L, BT = B * T_,
                 BTN = BT * N, Qe = c.proprio_embed_dim;
-  const bool adaln = c.cond == Cond::adaln;
+  const bool adaln = c.cond == Cond::adaln, per_token = acts.qe_per_token;
+  JWM_CHECK(!per_token || !dqe_extra,
+            "predictor backward: after predictor_forward_qe the proprio embeddings are inputs; dqe_extra must be null");
   const auto& p = w.p;
   auto& g = w.g;
   const int64_t qoff = P, aoff = P + (c.proprio == ProprioMode::feature ? Qe : 0);
@@ -317,7 +359,7 @@ void predictor_backward(MatmulCtx& mm, PredictorActs<T>& acts, PredictorWeights<
 
   // token assembly, reversed
   zero(acts.dae, BT * c.Aout);
-  if (c.proprio != ProprioMode::none) {
+  if (c.proprio != ProprioMode::none && !per_token) {
     zero(acts.dqe, BT * Qe);
     if (dqe_extra)
       for (int64_t i = 0; i < BT * Qe; ++i) acts.dqe[i] += dqe_extra[i];
@@ -328,20 +370,28 @@ void predictor_backward(MatmulCtx& mm, PredictorActs<T>& acts, PredictorWeights<
     const T* fr = acts.dx + bt * S * D;
     if (c.cond == Cond::sequence)
       for (int64_t k = 0; k < D; ++k) acts.dae[bt * D + k] += fr[k];
-    if (c.proprio == ProprioMode::token)
-      for (int64_t k = 0; k < D; ++k) acts.dqe[bt * D + k] += fr[ptok * D + k];
+    if (c.proprio == ProprioMode::token) {
+      if (!per_token)
+        for (int64_t k = 0; k < D; ++k) acts.dqe[bt * D + k] += fr[ptok * D + k];
+      else if (dq)
+        for (int64_t k = 0; k < D; ++k) dq[bt * D + k] += fr[ptok * D + k];
+    }
     for (int64_t n = 0; n < N; ++n) {
       const T* row = fr + (c.C + n) * D;
       std::memcpy(acts.dxe + (bt * N + n) * P, row, sizeof(T) * std::size_t(P));
-      if (c.proprio == ProprioMode::feature)
-        for (int64_t k = 0; k < Qe; ++k) acts.dqe[bt * Qe + k] += row[qoff + k];
+      if (c.proprio == ProprioMode::feature) {
+        if (!per_token)
+          for (int64_t k = 0; k < Qe; ++k) acts.dqe[bt * Qe + k] += row[qoff + k];
+        else if (dq)
+          for (int64_t k = 0; k < Qe; ++k) dq[(bt * N + n) * Qe + k] += row[qoff + k];
+      }
       if (c.cond == Cond::feature)
         for (int64_t k = 0; k < c.action_embed_dim; ++k) acts.dae[bt * c.action_embed_dim + k] += row[aoff + k];
     }
   }
   linear_backward(mm, dz, g.embed_w, g.embed_b, acts.dxe, acts.z, p.embed_w, BTN, E, P);
   linear_backward(mm, da, g.act_w, g.act_b, acts.dae, acts.a, p.act_w, BT, c.action_dim, c.Aout);
-  if (c.proprio != ProprioMode::none)
+  if (c.proprio != ProprioMode::none && !per_token)
     linear_backward(mm, dq, g.prop_w, g.prop_b, acts.dqe, acts.q, p.prop_w, BT, c.proprio_dim, Qe);
 }
 
@@ -417,6 +467,9 @@ std::string predictor_arena_summary(const PredictorConfig& c, int64_t param_floa
   template PredictorActs<T> predictor_acts_make<T>(const PredictorConfig&, int64_t, int64_t, bool, bool);                \
   template void predictor_forward<T>(MatmulCtx&, PredictorActs<T>&, const PredictorWeights<T>&, const T*, const T*, \
                                      const T*, int64_t, int64_t);                                                  \
+  template void predictor_forward_qe<T>(MatmulCtx&, PredictorActs<T>&, const PredictorWeights<T>&, const T*,        \
+                                        const T*, const T*, int64_t, int64_t);                                     \
+  template void predictor_encode_proprio<T>(MatmulCtx&, T*, const PredictorWeights<T>&, const T*, int64_t);        \
   template void predictor_backward<T>(MatmulCtx&, PredictorActs<T>&, PredictorWeights<T>&, const T*, const T*,      \
                                       const T*, T*, T*, T*, int64_t, int64_t);                                     \
   template LossParts predictor_loss_tf<T>(const PredictorConfig&, const T*, const T*, const T*, const T*, T*, T*, T*, \

@@ -1,7 +1,8 @@
 // predictor.h — the action-conditioned ViT predictor: arenas, training forward/backward, inference forward,
 // and the teacher-forcing loss (docs/predictor.md).
 // defines: PredictorWeights, PredictorActs, predictor_weights_make, predictor_acts_make, predictor_forward,
-//          predictor_backward, predictor_loss_tf, predictor_arena_summary
+//          predictor_forward_qe, predictor_encode_proprio, predictor_backward, predictor_loss_tf,
+//          predictor_arena_summary
 //
 // Arenas (Note [Flat arenas]) are sized from the config at construction and never grow: a forward call with
 // more samples or frames than the activations were sized for is an error, not a reallocation.
@@ -34,6 +35,7 @@ template <class T>
 struct PredictorActs {
   int64_t B = 0, Tf = 0;  // capacity: samples and frames
   bool train = false;
+  bool qe_per_token = false;  // the last forward took proprio embeddings per token (predictor_forward_qe)
   std::vector<T> arena;  // every buffer below points into it
   int64_t floats = 0;    // arena size (also when sized without allocating)
   struct Slot {
@@ -71,7 +73,20 @@ template <class T>
 void predictor_forward(MatmulCtx& mm, PredictorActs<T>& acts, const PredictorWeights<T>& w, const T* z, const T* a,
                        const T* q, int64_t B, int64_t T_);
 
-// Backward of the last training forward. dvis (B, T, N, E), dprop (shape of acts.prop) may be null;
+// Forward with the proprio input given as embeddings per token, in the shape of acts.prop: qe_tok (B, T, N, Qe) for
+// proprio = feature, (B, T, D) for proprio = token. The proprio encoder is skipped. Multistep rollouts and the
+// planner's unroll feed back the predictor's own proprio output this way (the reference's predict_proprio mode),
+// which the tiled per-frame path cannot express. For the same embeddings both entries compute the same numbers.
+template <class T>
+void predictor_forward_qe(MatmulCtx& mm, PredictorActs<T>& acts, const PredictorWeights<T>& w, const T* z, const T* a,
+                          const T* qe_tok, int64_t B, int64_t T_);
+
+// Raw proprio q (BT, Q) → qe_tok in the per-token layout above, exactly as predictor_forward embeds and tiles it.
+template <class T>
+void predictor_encode_proprio(MatmulCtx& mm, T* qe_tok, const PredictorWeights<T>& w, const T* q, int64_t BT);
+
+// Backward of the last training forward. After predictor_forward_qe, dq receives the gradient w.r.t. qe_tok (same
+// shape; no proprio-encoder gradient) and dqe_extra must be null. dvis (B, T, N, E), dprop (shape of acts.prop) may be null;
 // dqe_extra (B, T, Qe): gradient reaching the proprio embedding from outside (the loss target), may be null.
 // Accumulates into w.grads, and into dz (B, T, N, E), da (B, T, A), dq (B, T, Q) when non-null.
 template <class T>

@@ -64,3 +64,53 @@ TEST_P(PredictorGrad, FiniteDifferences) {
 
 INSTANTIATE_TEST_SUITE_P(Variants, PredictorGrad,
                          ::testing::Values("adaln", "adaln_zero", "feature_sincos", "feature_rope", "sequence_rope"));
+
+// The per-token proprio entry (predictor_forward_qe): FD check of the gradient w.r.t. the given embeddings and of
+// every weight, in double. The loss uses a fixed proprio target, so qe_tok reaches it only through the predictor.
+class PredictorGradQe : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(PredictorGradQe, FiniteDifferences) {
+  omp_set_num_threads(1);
+  const PredictorConfig c = tiny_config(GetParam());
+  ASSERT_NE(c.proprio, ProprioMode::none);
+  const int64_t B = 2, T = 3, Qe = c.proprio_embed_dim;
+  auto w = predictor_weights_make<double>(c, true, 7);
+  auto rw = randn(w.params.size(), 0.2, 99);
+  for (std::size_t i = 0; i < rw.size(); ++i) w.params[i] = rw[i];
+  auto acts = predictor_acts_make<double>(c, B, T, true);
+  MatmulCtx mm;
+  const std::size_t nprop = c.proprio == ProprioMode::feature ? B * T * c.N * Qe : B * T * c.D;
+  auto z = randn(B * T * c.N * c.encoder_dim, 1, 1), a = randn(B * T * c.action_dim, 1, 2),
+       qtok = randn(nprop, 1, 4), qtarget = randn(B * T * Qe, 1, 5);
+  const auto ztarget = z;
+  std::vector<double> dvis(B * T * c.N * c.encoder_dim), dprop(nprop);
+  auto f = [&] {
+    predictor_forward_qe(mm, acts, w, z.data(), a.data(), qtok.data(), B, T);
+    return predictor_loss_tf<double>(c, acts.vis, ztarget.data(), acts.prop, qtarget.data(), nullptr, nullptr, nullptr,
+                                     B, T)
+        .total;
+  };
+  predictor_forward_qe(mm, acts, w, z.data(), a.data(), qtok.data(), B, T);
+  predictor_loss_tf<double>(c, acts.vis, ztarget.data(), acts.prop, qtarget.data(), dvis.data(), dprop.data(), nullptr,
+                            B, T);
+  std::vector<double> dz(z.size(), 0), da(a.size(), 0), dqt(nprop, 0);
+  predictor_backward(mm, acts, w, dvis.data(), dprop.data(), (const double*)nullptr, dz.data(), da.data(), dqt.data(), B,
+                     T);
+  for (const auto& e : w.table.entries) {
+    if (e.name.rfind("proprio_encoder.", 0) == 0) {  // skipped by this entry: no gradient may appear
+      for (int64_t i = 0; i < e.numel; ++i) ASSERT_EQ(w.grads[std::size_t(e.offset + i)], 0.0) << e.name;
+      continue;
+    }
+    fd_check(e.name, w.params.data() + e.offset, std::size_t(e.numel), w.grads.data() + e.offset, f, 12, 1e-9, 1e-5);
+  }
+  fd_check("input qe_tok", qtok.data(), qtok.size(), dqt.data(), f, 40, 1e-9, 1e-5);
+  fd_check("input z", z.data(), z.size(), dz.data(), f, 20, 1e-9, 1e-5);
+  fd_check("input a", a.data(), a.size(), da.data(), f, 20, 1e-9, 1e-5);
+  // a non-null dqe_extra is a usage error after the per-token entry
+  std::vector<double> dqe(B * T * Qe, 0);
+  EXPECT_THROW(predictor_backward(mm, acts, w, dvis.data(), dprop.data(), dqe.data(), (double*)nullptr, (double*)nullptr,
+                                  (double*)nullptr, B, T),
+               std::exception);
+}
+
+INSTANTIATE_TEST_SUITE_P(Variants, PredictorGradQe, ::testing::Values("adaln", "adaln_zero", "feature_sincos"));

@@ -103,6 +103,58 @@ TEST_P(PathsByVariant, TrainForwardEqualsInferenceForward) {
   EXPECT_EQ(max_abs_diff(inf.vis, inf2.vis, 2 * c.N * c.encoder_dim), 0.0);
 }
 
+TEST_P(PathsByVariant, PerTokenProprioEntryEqualsRawProprioEntry) {
+  // predictor_forward(q) ≡ predictor_forward_qe(predictor_encode_proprio(q)), bitwise, in train and inference,
+  // and the training backward agrees on every weight gradient but the proprio encoder's, which the per-token
+  // entry skips (its input gradient is the per-token one instead).
+  const auto pm = GetParam() == "sequence_rope" ? ProprioMode::token : ProprioMode::feature;
+  const auto c = small(GetParam(), pm);
+  const int64_t B = 3, T = 4, BT = B * T;
+  const int64_t nprop = pm == ProprioMode::feature ? BT * c.N * c.proprio_embed_dim : BT * c.D;
+  auto z = rnd(std::size_t(BT * c.N * c.encoder_dim), 1), a = rnd(std::size_t(BT * c.action_dim), 2),
+       q = rnd(std::size_t(BT * c.proprio_dim), 3);
+  MatmulCtx mm;
+  for (bool train : {false, true}) {
+    auto w1 = predictor_weights_make<float>(c, true, 5), w2 = predictor_weights_make<float>(c, true, 5);
+    auto r1 = predictor_acts_make<float>(c, B, T, train), r2 = predictor_acts_make<float>(c, B, T, train);
+    std::vector<float> qtok(static_cast<std::size_t>(nprop));
+    predictor_encode_proprio(mm, qtok.data(), w2, q.data(), BT);
+    if (pm == ProprioMode::feature)  // tiled: every token of a frame carries the same embedding
+      EXPECT_EQ(max_abs_diff(qtok.data(), qtok.data() + (c.N - 1) * c.proprio_embed_dim, c.proprio_embed_dim), 0.0);
+    predictor_forward(mm, r1, w1, z.data(), a.data(), q.data(), B, T);
+    predictor_forward_qe(mm, r2, w2, z.data(), a.data(), qtok.data(), B, T);
+    EXPECT_EQ(max_abs_diff(r1.vis, r2.vis, BT * c.N * c.encoder_dim), 0.0);
+    EXPECT_EQ(max_abs_diff(r1.prop, r2.prop, nprop), 0.0);
+    if (!train) continue;
+    auto dvis = rnd(std::size_t(BT * c.N * c.encoder_dim), 7), dprop = rnd(std::size_t(nprop), 8);
+    std::vector<float> dz1(z.size(), 0), dz2(z.size(), 0), dq1(q.size(), 0), dqt(std::size_t(nprop), 0);
+    predictor_backward(mm, r1, w1, dvis.data(), dprop.data(), (const float*)nullptr, dz1.data(), (float*)nullptr, dq1.data(), B, T);
+    predictor_backward(mm, r2, w2, dvis.data(), dprop.data(), (const float*)nullptr, dz2.data(), (float*)nullptr, dqt.data(), B, T);
+    EXPECT_EQ(max_abs_diff(dz1.data(), dz2.data(), int64_t(dz1.size())), 0.0);
+    for (const auto& e : w1.table.entries) {
+      const bool enc = e.name.rfind("proprio_encoder.", 0) == 0;
+      const double d = max_abs_diff(w1.grads.data() + e.offset, w2.grads.data() + e.offset, e.numel);
+      if (enc)
+        EXPECT_EQ(max_abs_diff(w2.grads.data() + e.offset, std::vector<float>(std::size_t(e.numel), 0).data(), e.numel),
+                  0.0) << e.name;
+      else
+        EXPECT_EQ(d, 0.0) << e.name;
+    }
+    // chain rule: summing the per-token gradient over a frame's tokens gives the embedding gradient, which the raw
+    // path maps through the (Qe × Q) encoder; check d loss / d q that way
+    const int64_t Qe = c.proprio_embed_dim, Q = c.proprio_dim, per = pm == ProprioMode::feature ? c.N : 1;
+    const auto& we = w1.table.at("proprio_encoder.patch_embed.weight");
+    for (int64_t bt = 0; bt < BT; ++bt)
+      for (int64_t j = 0; j < Q; ++j) {
+        double s = 0;
+        for (int64_t n = 0; n < per; ++n)
+          for (int64_t k = 0; k < Qe; ++k)
+            s += double(dqt[std::size_t((bt * per + n) * Qe + k)]) * double(w1.params[std::size_t(we.offset + k * Q + j)]);
+        EXPECT_NEAR(dq1[std::size_t(bt * Q + j)], s, 1e-4 * (1 + std::fabs(s)));
+      }
+  }
+}
+
 TEST_P(PathsByVariant, FrameCausal) {
   // predictions for frames < t do not depend on inputs at frames ≥ t
   const auto c = small(GetParam());

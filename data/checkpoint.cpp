@@ -1,0 +1,166 @@
+// checkpoint.cpp — model part of a checkpoint directory (see checkpoint.h).
+#include "data/checkpoint.h"
+
+#include <fcntl.h>
+#include <fmt/format.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <fstream>
+
+#include "model/check.h"
+#include "model/predictor_io.h"
+#include "model/safetensors.h"
+
+namespace jwm {
+
+namespace {
+constexpr const char* kFormat = "jwm-model-checkpoint";
+constexpr int kVersion = 1;
+
+void fsync_path(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY);
+  JWM_CHECK(fd >= 0, "{}: cannot open to sync", path);
+  const int rc = ::fsync(fd);
+  ::close(fd);
+  JWM_CHECK(rc == 0, "{}: fsync failed", path);
+}
+
+template <class J>
+auto json_at(const J& j, const std::string& where, const char* key) -> decltype(j.at(key)) {
+  JWM_CHECK(j.is_object() && j.contains(key), "{}: missing key '{}'", where, key);
+  return j.at(key);
+}
+}  // namespace
+
+nlohmann::json encoder_identity_to_json(const EncoderIdentity& id) {
+  nlohmann::json j;
+  j["name"] = id.name;
+  j["weights_hash"] = id.weights_hash;
+  j["resolution"] = id.resolution;
+  j["mean"] = {id.mean[0], id.mean[1], id.mean[2]};
+  j["std"] = {id.std[0], id.std[1], id.std[2]};
+  j["grid"] = {id.grid_h, id.grid_w};
+  j["width"] = id.width;
+  return j;
+}
+
+EncoderIdentity encoder_identity_from_json(const nlohmann::json& j, const std::string& where) {
+  EncoderIdentity id;
+  try {
+    id.name = json_at(j, where, "name").get<std::string>();
+    id.weights_hash = json_at(j, where, "weights_hash").get<std::string>();
+    id.resolution = json_at(j, where, "resolution").get<int>();
+    const auto m = json_at(j, where, "mean").get<std::vector<float>>();
+    const auto s = json_at(j, where, "std").get<std::vector<float>>();
+    const auto g = json_at(j, where, "grid").get<std::vector<int>>();
+    JWM_CHECK(m.size() == 3 && s.size() == 3 && g.size() == 2, "{}: mean/std need 3 values and grid 2", where);
+    for (int c = 0; c < 3; ++c) id.mean[c] = m[std::size_t(c)], id.std[c] = s[std::size_t(c)];
+    id.grid_h = g[0], id.grid_w = g[1];
+    id.width = json_at(j, where, "width").get<int>();
+  } catch (const nlohmann::json::exception& e) {
+    JWM_FAIL("{}: malformed encoder identity: {}", where, e.what());
+  }
+  return id;
+}
+
+void model_checkpoint_write(const std::string& dir, const PredictorWeights<float>& w, const ModelCheckpointMeta& m) {
+  struct stat st {};
+  JWM_CHECK(::stat(dir.c_str(), &st) == 0 && S_ISDIR(st.st_mode), "{}: checkpoint directory does not exist", dir);
+  for (float x : w.params) JWM_CHECK(std::isfinite(x), "{}: refusing to write non-finite predictor weights", dir);
+  const std::string model = dir + "/model.safetensors", stats = dir + "/norm_stats.json", meta = dir + "/model.json";
+  predictor_save(model, w);
+  norm_stats_write(stats, m.stats);
+  nlohmann::json j;
+  j["format"] = kFormat;
+  j["version"] = kVersion;
+  j["encoder"] = encoder_identity_to_json(m.encoder);
+  j["frameskip"] = m.frameskip;
+  j["train_frames"] = m.train_frames;
+  j["epoch"] = m.epoch;
+  j["step"] = m.step;
+  j["run_config"] = m.run_config;
+  {
+    std::ofstream f(meta, std::ios::binary | std::ios::trunc);
+    JWM_CHECK(f, "{}: cannot open for writing", meta);
+    f << j.dump(2) << "\n";
+    f.flush();
+    JWM_CHECK(f, "{}: write failed (disk full?)", meta);
+  }
+  for (const auto* p : {&model, &stats, &meta}) fsync_path(*p);
+}
+
+ModelCheckpoint model_checkpoint_read(const std::string& dir) {
+  const std::string model = dir + "/model.safetensors", stats = dir + "/norm_stats.json", meta = dir + "/model.json";
+  struct stat st {};
+  JWM_CHECK(::stat(dir.c_str(), &st) == 0 && S_ISDIR(st.st_mode), "{}: not a checkpoint directory", dir);
+  for (const auto* p : {&model, &stats, &meta}) {
+    JWM_CHECK(::stat(p->c_str(), &st) == 0, "{}: missing (incomplete or not a jwm checkpoint directory)", *p);
+    JWM_CHECK(S_ISREG(st.st_mode), "{}: not a regular file", *p);
+  }
+  nlohmann::json j;
+  {
+    std::ifstream f(meta);
+    try {
+      j = nlohmann::json::parse(f);
+    } catch (const nlohmann::json::exception& e) {
+      JWM_FAIL("{}: cannot parse JSON: {}", meta, e.what());
+    }
+  }
+  ModelCheckpoint ck;
+  auto& m = ck.meta;
+  try {
+    JWM_CHECK(json_at(j, meta, "format").get<std::string>() == kFormat, "{}: format is not '{}'", meta, kFormat);
+    const int v = json_at(j, meta, "version").get<int>();
+    JWM_CHECK(v == kVersion, "{}: version {} (this jwm reads version {})", meta, v, kVersion);
+    m.encoder = encoder_identity_from_json(json_at(j, meta, "encoder"), meta + ": encoder");
+    m.frameskip = json_at(j, meta, "frameskip").get<int>();
+    m.train_frames = json_at(j, meta, "train_frames").get<int>();
+    m.epoch = json_at(j, meta, "epoch").get<int64_t>();
+    m.step = json_at(j, meta, "step").get<int64_t>();
+    m.run_config = json_at(j, meta, "run_config");
+  } catch (const nlohmann::json::exception& e) {
+    JWM_FAIL("{}: malformed: {}", meta, e.what());
+  }
+  JWM_CHECK(m.frameskip >= 1, "{}: frameskip = {}: expected ≥ 1", meta, m.frameskip);
+  JWM_CHECK(m.epoch >= 0 && m.step >= 0, "{}: negative epoch or step", meta);
+
+  PredictorConfig cfg;
+  {
+    SafetensorsFile f(model);
+    auto it = f.metadata().find("jwm.predictor_config");
+    JWM_CHECK(it != f.metadata().end(), "{}: no jwm.predictor_config in the metadata: not a jwm predictor checkpoint",
+              model);
+    nlohmann::json cj;
+    try {
+      cj = nlohmann::json::parse(it->second);
+    } catch (const nlohmann::json::exception& e) {
+      JWM_FAIL("{}: metadata jwm.predictor_config is not JSON: {}", model, e.what());
+    }
+    cfg = predictor_config_from_json(cj, model + " (metadata jwm.predictor_config)");
+  }
+  JWM_CHECK(m.train_frames >= 2 && m.train_frames <= cfg.frames,
+            "{}: train_frames = {}: expected 2..{} (the predictor's frames)", meta, m.train_frames, cfg.frames);
+  ck.w = predictor_weights_make<float>(cfg, /*with_grads=*/false, 0);
+  predictor_load(model, ck.w, /*require_config=*/true);
+  for (const auto& e : ck.w.table.entries)
+    for (int64_t i = 0; i < e.numel; ++i)
+      JWM_CHECK(std::isfinite(ck.w.params[std::size_t(e.offset + i)]), "{}: tensor '{}' holds a non-finite value",
+                model, e.name);
+  m.stats = norm_stats_read(stats);
+  const int64_t a_env = int64_t(m.stats.action_mean.size());
+  JWM_CHECK(a_env * m.frameskip == cfg.action_dim,
+            "{}: {} action statistics × frameskip {} = {} but the predictor's action_dim is {}", stats, a_env,
+            m.frameskip, a_env * m.frameskip, cfg.action_dim);
+  if (cfg.proprio != ProprioMode::none)
+    JWM_CHECK(int64_t(m.stats.proprio_mean.size()) == cfg.proprio_dim,
+              "{}: {} proprio statistics but the predictor's proprio_dim is {}", stats, m.stats.proprio_mean.size(),
+              cfg.proprio_dim);
+  JWM_CHECK(m.encoder.grid_h == cfg.grid_h && m.encoder.grid_w == cfg.grid_w && m.encoder.width == cfg.encoder_dim,
+            "{}: encoder '{}' gives {}×{} tokens × {} but the predictor expects {}×{} × {}", meta, m.encoder.name,
+            m.encoder.grid_h, m.encoder.grid_w, m.encoder.width, cfg.grid_h, cfg.grid_w, cfg.encoder_dim);
+  return ck;
+}
+
+}  // namespace jwm

@@ -1,0 +1,50 @@
+// checkpoint.h — the model part of a checkpoint directory: what planning and evaluation need to use a trained
+// predictor (weights, dimensions, normalization statistics, encoder identity, data geometry).
+// defines: ModelCheckpointMeta, ModelCheckpoint, model_checkpoint_write, model_checkpoint_read,
+//          encoder_identity_to_json, encoder_identity_from_json
+//
+// A directory holds (docs/data-formats.md "Checkpoints"):
+//   model.safetensors  predictor weights by official state-dict name; metadata jwm.predictor_config (dimensions)
+//   norm_stats.json    data/norm_stats.h (actions and proprio are normalized with these before the predictor)
+//   model.json         {"format": "jwm-model-checkpoint", "version": 1, "encoder": {...}, "frameskip", "train_frames",
+//                       "epoch", "step", "run_config": {...}}
+// The trainer adds its own files (optimizer state, RNG and data position) to the same directory and owns its
+// atomic publication (write to a temporary directory, fsync, rename); this module only writes and reads files.
+#pragma once
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "data/norm_stats.h"
+#include "model/encoder.h"
+#include "model/predictor.h"
+
+namespace jwm {
+
+struct ModelCheckpointMeta {
+  EncoderIdentity encoder;     // the frozen encoder whose features the predictor was trained on
+  NormStats stats;             // train-split action/proprio statistics
+  int frameskip = 1;           // f: env actions per model action
+  int train_frames = 0;        // W+1 frames per training slice (the planner's context window must be ≤ W)
+  int64_t epoch = 0, step = 0; // epochs completed, optimizer steps taken
+  nlohmann::json run_config = nlohmann::json::object();  // the resolved run config it was trained with
+};
+
+struct ModelCheckpoint {
+  PredictorWeights<float> w;  // inference weights (no gradients); w.cfg is the stored predictor config
+  ModelCheckpointMeta meta;
+};
+
+// Writes the three files into the existing directory `dir` and fsyncs each (not the directory: the caller
+// publishes the directory). Errors name the file.
+void model_checkpoint_write(const std::string& dir, const PredictorWeights<float>& w, const ModelCheckpointMeta& m);
+
+// Reads and validates a checkpoint directory: format and version, predictor dimensions, every tensor's name and
+// shape, finite weights, statistics whose lengths match the predictor (A = frameskip · A_env, Q), and an encoder
+// identity whose grid and width match the predictor. One-line errors naming the file and the key.
+ModelCheckpoint model_checkpoint_read(const std::string& dir);
+
+nlohmann::json encoder_identity_to_json(const EncoderIdentity& id);
+EncoderIdentity encoder_identity_from_json(const nlohmann::json& j, const std::string& where);
+
+}  // namespace jwm

@@ -1,0 +1,135 @@
+// test_checkpoint.cpp — the model part of a checkpoint directory: round trip and every validation on read.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include "data/checkpoint.h"
+#include "model/predictor_io.h"
+#include "tests/test_util.h"
+
+using namespace jwm;
+namespace fs = std::filesystem;
+
+namespace {
+PredictorConfig small() {
+  PredictorConfig c;
+  c.encoder_dim = 12, c.embed_dim = 16, c.depth = 1, c.heads = 2, c.frames = 4, c.grid_h = 2, c.grid_w = 2;
+  c.action_dim = 4, c.action_embed_dim = 4, c.proprio_dim = 2, c.proprio_embed_dim = 4;
+  predictor_config_finalize(c);
+  return c;
+}
+ModelCheckpointMeta meta_for(const PredictorConfig& c) {
+  ModelCheckpointMeta m;
+  m.encoder.name = "pyramid";
+  m.encoder.weights_hash = "builtin:test";
+  m.encoder.resolution = 64;
+  m.encoder.grid_h = int(c.grid_h), m.encoder.grid_w = int(c.grid_w), m.encoder.width = int(c.encoder_dim);
+  m.encoder.mean[1] = 0.5f, m.encoder.std[2] = 0.25f;
+  m.stats.action_mean = {0.1f, -0.2f}, m.stats.action_std = {1.5f, 2.0f};  // A_env = 2, frameskip 2 → A = 4
+  m.stats.proprio_mean = {3.0f, 4.0f}, m.stats.proprio_std = {0.5f, 0.25f};
+  m.frameskip = 2, m.train_frames = 4, m.epoch = 3, m.step = 120;
+  m.run_config = {{"training", {{"epochs", 10}}}};
+  return m;
+}
+struct Dir {
+  std::string path;
+  Dir() {
+    path = (fs::temp_directory_path() / ("jwm_test_checkpoint_" + std::to_string(::getpid()))).string();
+    fs::remove_all(path);
+    fs::create_directories(path);
+  }
+  ~Dir() { fs::remove_all(path); }
+};
+void edit_json(const std::string& p, const std::function<void(nlohmann::json&)>& f) {
+  nlohmann::json j;
+  {
+    std::ifstream in(p);
+    j = nlohmann::json::parse(in);
+  }
+  f(j);
+  std::ofstream(p) << j.dump();
+}
+}  // namespace
+
+TEST(Checkpoint, RoundTrip) {
+  Dir d;
+  const auto c = small();
+  auto w = predictor_weights_make<float>(c, true, 11);
+  const auto m = meta_for(c);
+  model_checkpoint_write(d.path, w, m);
+  const auto ck = model_checkpoint_read(d.path);
+  EXPECT_EQ(predictor_config_to_json(ck.w.cfg), predictor_config_to_json(c));
+  EXPECT_EQ(ck.w.params, w.params);
+  EXPECT_TRUE(ck.w.grads.empty());
+  EXPECT_EQ(ck.meta.encoder.describe(), m.encoder.describe());
+  EXPECT_EQ(ck.meta.encoder.mean[1], 0.5f);
+  EXPECT_EQ(ck.meta.stats.action_std, m.stats.action_std);
+  EXPECT_EQ(ck.meta.stats.proprio_mean, m.stats.proprio_mean);
+  EXPECT_EQ(ck.meta.frameskip, 2);
+  EXPECT_EQ(ck.meta.train_frames, 4);
+  EXPECT_EQ(ck.meta.epoch, 3);
+  EXPECT_EQ(ck.meta.step, 120);
+  EXPECT_EQ(ck.meta.run_config, m.run_config);
+}
+
+TEST(Checkpoint, RefusesNonFiniteWeightsOnWriteAndRead) {
+  Dir d;
+  const auto c = small();
+  auto w = predictor_weights_make<float>(c, false, 11);
+  const auto m = meta_for(c);
+  w.params[5] = NAN;
+  EXPECT_NE(test::error_of([&] { model_checkpoint_write(d.path, w, m); }).find("non-finite"), std::string::npos);
+  w.params[5] = 0.f;
+  model_checkpoint_write(d.path, w, m);
+  // a file whose weights were corrupted to inf after writing is refused on read, naming the tensor
+  w.params[std::size_t(w.table.at("predictor_norm.weight").offset)] = INFINITY;
+  predictor_save(d.path + "/model.safetensors", w);
+  const auto e = test::error_of([&] { model_checkpoint_read(d.path); });
+  EXPECT_NE(e.find("predictor_norm.weight"), std::string::npos) << e;
+  EXPECT_NE(e.find("non-finite"), std::string::npos) << e;
+}
+
+TEST(Checkpoint, ValidationErrorsNameFileAndKey) {
+  const auto c = small();
+  auto w = predictor_weights_make<float>(c, false, 11);
+  auto expect_error = [&](const std::function<void(const std::string&)>& spoil, const std::string& needle) {
+    Dir d;
+    model_checkpoint_write(d.path, w, meta_for(c));
+    spoil(d.path);
+    const auto e = test::error_of([&] { model_checkpoint_read(d.path); });
+    EXPECT_NE(e.find(needle), std::string::npos) << "expected '" << needle << "' in: " << e;
+  };
+  expect_error([](const std::string& p) { fs::remove(p + "/model.json"); }, "model.json: missing");
+  expect_error([](const std::string& p) { fs::remove(p + "/norm_stats.json"); }, "norm_stats.json: missing");
+  expect_error([](const std::string& p) { edit_json(p + "/model.json", [](auto& j) { j["version"] = 7; }); },
+               "version 7");
+  expect_error([](const std::string& p) { edit_json(p + "/model.json", [](auto& j) { j.erase("frameskip"); }); },
+               "missing key 'frameskip'");
+  expect_error([](const std::string& p) { edit_json(p + "/model.json", [](auto& j) { j["frameskip"] = 3; }); },
+               "action_dim is 4");
+  expect_error([](const std::string& p) { edit_json(p + "/model.json", [](auto& j) { j["train_frames"] = 9; }); },
+               "train_frames = 9");
+  expect_error([](const std::string& p) { edit_json(p + "/model.json", [](auto& j) { j["encoder"]["width"] = 99; }); },
+               "predictor expects 2×2 × 12");
+  expect_error([](const std::string& p) { std::ofstream(p + "/model.json") << "{ not json"; }, "cannot parse JSON");
+  expect_error(
+      [](const std::string& p) {
+        edit_json(p + "/norm_stats.json", [](auto& j) { j["proprio_mean"] = {1.0}, j["proprio_std"] = {1.0}; });
+      },
+      "proprio_dim is 2");
+  // the dimensions travel with the weights: a deeper model file is read as what it is
+  {
+    Dir d;
+    model_checkpoint_write(d.path, w, meta_for(c));
+    auto c2 = c;
+    c2.depth = 2;
+    predictor_config_finalize(c2);
+    predictor_save(d.path + "/model.safetensors", predictor_weights_make<float>(c2, false, 1));
+    EXPECT_EQ(model_checkpoint_read(d.path).w.cfg.depth, 2);
+  }
+  EXPECT_NE(test::error_of([] { model_checkpoint_read("/nonexistent/ckpt"); }).find("not a checkpoint directory"),
+            std::string::npos);
+}
