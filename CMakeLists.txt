@@ -2,8 +2,13 @@ cmake_minimum_required(VERSION 3.25)
 project(jwm LANGUAGES C CXX)
 
 # jwm: CPU-only JEPA world models (training over MPI, CEM planning).
-# Libraries, one per top-level folder, dependencies point one way:
-#   jwm_model <- jwm_comm <- jwm_data <- jwm_eval, jwm_trainer <- jwm_bench <- jwm (tools/)
+# Libraries, one per top-level folder (eval/envs/ is its own leaf), dependencies point one way:
+#   jwm_base (base/: check macros, SplitMix64/seed mixer, fp32<->bf16/fp16, sha256, progress bar; includes nothing of ours)
+#   <- jwm_model, jwm_comm (independent of each other)  <- jwm_data
+#   <- jwm_envs (eval/envs/: simulators, Env + DataPolicy; no MPI, no data/, no model/ beyond base)
+#   <- jwm_eval (eval/: dataset generation in eval/datagen/, planning in eval/plan/)
+#   <- jwm_trainer (trainer/ may include eval/: evaluation ranks beside training)  <- jwm_bench  <- tools/ (jwm executable)
+# A library includes only headers of libraries below it; scripts/check-layering.sh enforces this (ctest: layering).
 
 option(JWM_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(JWM_NATIVE "Compile for this machine's ISA (-march=native)" ON)
@@ -34,6 +39,7 @@ find_package(OpenMP REQUIRED COMPONENTS CXX)
 
 include_directories(${CMAKE_SOURCE_DIR})
 
+add_subdirectory(base)
 add_subdirectory(model)
 add_subdirectory(comm)
 add_subdirectory(data)

@@ -27,8 +27,8 @@
 #include <string>
 #include <vector>
 
+#include "base/check.h"
 #include "eval/envs/wall_sim.h"
-#include "model/check.h"
 #include "model/encoder.h"
 #include "model/encoder_dino.h"
 #include "model/encoder_pyramid.h"

@@ -10,8 +10,8 @@
 #include <random>
 #include <tuple>
 
+#include "base/check.h"
 #include "eval/envs/env.h"
-#include "model/check.h"
 #include "tools/cli.h"
 
 namespace jwm {

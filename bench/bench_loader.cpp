@@ -23,11 +23,11 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 
+#include "base/check.h"
 #include "comm/comm.h"
 #include "data/feature_cache.h"
 #include "data/loader.h"
 #include "data/trajectory.h"
-#include "model/check.h"
 #include "tools/cli.h"
 
 namespace jwm {

@@ -21,8 +21,8 @@
 #include <string>
 #include <vector>
 
+#include "base/check.h"
 #include "model/adamw.h"
-#include "model/check.h"
 #include "model/predictor.h"
 #include "tools/cli.h"
 

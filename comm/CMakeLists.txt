@@ -1,2 +1,3 @@
+# jwm_comm: MPI behind Comm (typed collectives); depends on jwm_base only.
 add_library(jwm_comm comm.cpp)
-target_link_libraries(jwm_comm PUBLIC jwm_model MPI::MPI_C)
+target_link_libraries(jwm_comm PUBLIC jwm_base MPI::MPI_C)

@@ -18,7 +18,7 @@
 #include <string>
 #include <vector>
 
-#include "model/check.h"
+#include "base/check.h"
 
 #define MPI_CHECK(call)                                                          \
   do {                                                                           \

@@ -11,9 +11,10 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
+#include "base/check.h"
+#include "base/progress.h"
 #include "data/hdf5_util.h"
 #include "data/trajectory.h"
-#include "model/check.h"
 
 namespace fs = std::filesystem;
 
@@ -231,7 +232,7 @@ void droid_import(const DroidImportOptions& o) {
   TrajectoryInfo info;
   int64_t written = 0, skipped = 0;
   double hz = 0;
-  const auto t0 = std::chrono::steady_clock::now();
+  ProgressBar bar(o.progress, "import-droid", static_cast<int64_t>(dirs.size()), "episodes");
   for (std::size_t k = 0; k < dirs.size(); ++k) {
     DroidEpisode d;
     try {
@@ -246,6 +247,7 @@ void droid_import(const DroidImportOptions& o) {
       if (!o.skip_bad) throw;
       std::fprintf(stderr, "import-droid: skipping %s: %s\n", dirs[k].string().c_str(), e.what());
       ++skipped;
+      bar.set(static_cast<int64_t>(k + 1));
       continue;
     }
     if (!w) {
@@ -261,16 +263,8 @@ void droid_import(const DroidImportOptions& o) {
       w = std::make_unique<TrajectoryWriter>(o.out, info);
     }
     w->write_episode(written++, d.ep);
-    if (o.progress) {
-      double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      double rate = (k + 1) / std::max(s, 1e-9);
-      double eta = (dirs.size() - k - 1) / rate;
-      std::fprintf(stderr, "\rimport-droid: %zu/%zu episodes  %.2f episodes/s  ETA %d:%02d ", k + 1, dirs.size(), rate,
-                   int(eta) / 60, int(eta) % 60);
-      std::fflush(stderr);
-    }
+    bar.set(static_cast<int64_t>(k + 1));
   }
-  if (o.progress) std::fprintf(stderr, "\n");
   JWM_CHECK(w, "{}: none of the {} episodes could be imported", o.in, dirs.size());
   w->finalize();
   if (o.progress)

@@ -2,9 +2,6 @@
 #include "data/feature_cache.h"
 
 #include <unistd.h>
-#if defined(__F16C__) && defined(__AVX__)
-#include <immintrin.h>
-#endif
 
 #include <algorithm>
 #include <array>
@@ -17,11 +14,12 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "base/check.h"
+#include "base/half.h"
+#include "base/progress.h"
+#include "base/sha256.h"
 #include "data/hdf5_util.h"
 #include "data/trajectory.h"
-#include "model/check.h"
-#include "model/safetensors.h"
-#include "model/sha256.h"
 
 namespace fs = std::filesystem;
 
@@ -71,27 +69,6 @@ std::string combine_hashes(const std::array<uint8_t, 32>& schema, const std::vec
   return hex(h.digest());
 }
 
-// ---- fp32 → fp16 (IEEE binary16, round to nearest even, subnormals, inf/nan) --------------------------
-uint16_t f32_to_f16(float f) {
-  uint32_t x = std::bit_cast<uint32_t>(f);
-  uint16_t sign = uint16_t((x >> 16) & 0x8000u);
-  uint32_t ax = x & 0x7fffffffu;
-  if (ax > 0x7f800000u) return uint16_t(sign | 0x7e00u);  // nan
-  if (ax >= 0x477ff000u) return uint16_t(sign | 0x7c00u);  // rounds to ≥ 65520 → inf
-  if (ax < 0x38800000u) {                                   // below 2^-14: subnormal half (or zero)
-    // value = ax_float; half subnormal unit = 2^-24, so the result is round(value · 2^24).
-    float v = std::bit_cast<float>(ax) * 16777216.0f;  // exact (power-of-two scale, no overflow)
-    float r = std::nearbyint(v);                         // default rounding mode: nearest even
-    return uint16_t(sign | uint16_t(r));
-  }
-  uint32_t e = ((ax >> 23) - 112u) << 10;  // rebias 127 → 15
-  uint32_t m = ax & 0x7fffffu;
-  uint32_t h = e | (m >> 13);
-  uint32_t rest = m & 0x1fffu;
-  if (rest > 0x1000u || (rest == 0x1000u && (h & 1u))) ++h;  // carries into the exponent correctly
-  return uint16_t(sign | h);
-}
-
 // out (n) float32 from stored elements of type d.
 void to_f32(float* out, const void* src, int64_t n, FeatureDtype d) {
   if (d == FeatureDtype::f32) {
@@ -99,17 +76,10 @@ void to_f32(float* out, const void* src, int64_t n, FeatureDtype d) {
     return;
   }
   const auto* s = static_cast<const uint16_t*>(src);
-  if (d == FeatureDtype::f16) {
-    int64_t i = 0;
-#if defined(__F16C__) && defined(__AVX__)
-    // vcvtph2ps is exact (subnormals, inf, nan); 4x the scalar loop, which dominated loader reads.
-    for (; i + 8 <= n; i += 8)
-      _mm256_storeu_ps(out + i, _mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(s + i))));
-#endif
-    for (; i < n; ++i) out[i] = f16_to_f32(s[i]);
-  }
+  if (d == FeatureDtype::f16)
+    f16_to_f32_n(out, s, n);
   else
-    for (int64_t i = 0; i < n; ++i) out[i] = std::bit_cast<float>(uint32_t(s[i]) << 16);
+    bf16_to_f32_n(out, s, n);
 }
 
 h5::Dtype storage_dtype(FeatureDtype d) {
@@ -162,39 +132,6 @@ std::vector<std::string> identity_diff(const EncoderIdentity& got, const Encoder
   if (got.width != want.width) d.push_back(fmt::format("width {} (expected {})", got.width, want.width));
   return d;
 }
-
-// ---- progress bar (rank 0, stderr) ---------------------------------------------------------------------
-class Progress {
- public:
-  Progress(bool on, std::string label, int64_t total) : on_(on), label_(std::move(label)), total_(total) {
-    t0_ = last_ = std::chrono::steady_clock::now();
-  }
-  void add(int64_t n) {
-    done_ += n;
-    if (!on_) return;
-    auto now = std::chrono::steady_clock::now();
-    if (done_ < total_ && now - last_ < std::chrono::milliseconds(200)) return;
-    last_ = now;
-    double s = std::chrono::duration<double>(now - t0_).count();
-    double rate = s > 0 ? done_ / s : 0;
-    double eta = rate > 0 ? (total_ - done_) / rate : 0;
-    int w = 30, fill = total_ > 0 ? static_cast<int>(w * done_ / total_) : w;
-    std::fprintf(stderr, "\r%s [%s%s] %lld/%lld frames  %.1f frames/s  ETA %d:%02d ", label_.c_str(),
-                 std::string(fill, '#').c_str(), std::string(w - fill, '.').c_str(), (long long)done_,
-                 (long long)total_, rate, int(eta) / 60, int(eta) % 60);
-    if (done_ >= total_) std::fprintf(stderr, "\n");
-    std::fflush(stderr);
-  }
-  double seconds() const {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count();
-  }
-
- private:
-  bool on_;
-  std::string label_;
-  int64_t total_, done_ = 0;
-  std::chrono::steady_clock::time_point t0_, last_;
-};
 
 // Runs f; returns "" or the error's message (so every rank reaches the next collective).
 template <class F>
@@ -432,7 +369,7 @@ bool part_done(const std::string& p, const std::string& source_hash) {
 
 // Encodes one episode into a part file (written as .partial, renamed when whole).
 void part_write(const std::string& p, FrameEncoder& enc, const FeatureCacheOptions& o, const TrajectoryInfo& src,
-                const Episode& ep, const std::string& source_hash, Progress& prog) {
+                const Episode& ep, const std::string& source_hash, ProgressBar& prog) {
   const EncoderIdentity& id = enc.identity();
   const int64_t N = int64_t(id.grid_h) * id.grid_w, E = id.width, T = ep.T;
   const std::string tmp = p + ".partial";
@@ -550,7 +487,7 @@ void feature_cache_build(Comm& comm, FrameEncoder& enc, const FeatureCacheOption
   for (int64_t i = 0; i < n_ep; ++i)
     if (mine(i)) my_frames += src.episode_length(i);
   std::string err = capture([&] {
-    Progress hp(show, "cache: hashing ", my_frames);
+    ProgressBar hp(show, "cache: hashing ", my_frames, "frames");
     for (int64_t i = 0; i < n_ep; ++i)
       if (mine(i)) {
         Episode ep = src.read_episode(i);
@@ -609,7 +546,7 @@ void feature_cache_build(Comm& comm, FrameEncoder& enc, const FeatureCacheOption
   if (show && skipped_all > 0)
     std::fprintf(stderr, "cache: resuming: %lld of %lld episodes already encoded\n", (long long)skipped_all,
                  (long long)n_ep);
-  Progress prog(show, comm.size() > 1 ? fmt::format("cache: rank 0 of {}", comm.size()) : "cache:", todo_frames);
+  ProgressBar prog(show, comm.size() > 1 ? fmt::format("cache: rank 0 of {}", comm.size()) : "cache:", todo_frames, "frames");
   err = capture([&] {
     int64_t encoded = 0;
     for (int64_t i : todo) {

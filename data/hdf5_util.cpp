@@ -6,7 +6,7 @@
 #include <filesystem>
 #include <mutex>
 
-#include "model/check.h"
+#include "base/check.h"
 
 namespace jwm::h5 {
 namespace {

@@ -5,8 +5,8 @@
 #include <cstring>
 #include <filesystem>
 
+#include "base/check.h"
 #include "data/feature_cache.h"
-#include "model/check.h"
 
 namespace jwm {
 

@@ -6,8 +6,8 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "base/check.h"
 #include "data/slices.h"
-#include "model/check.h"
 
 namespace jwm {
 

@@ -1,8 +1,8 @@
 // sampler.cpp — per-epoch permutation and the (step, rank) → items map of sampler.h.
 #include "data/sampler.h"
 
+#include "base/check.h"
 #include "data/slices.h"
-#include "model/check.h"
 
 namespace jwm {
 

@@ -1,6 +1,6 @@
 // slices.h — training slices of W+1 frames at frameskip f over a trajectory/feature source.
 // defines: SliceSource, MemorySliceSource, SliceSpec, SliceRef, SliceMode, SliceIndex, DataSplit,
-//          slice_count, split_train_val, rng_splitmix64, rng_uniform_below, rng_key
+//          slice_count, split_train_val
 //
 // Conventions (jepa-wms-code.md §2 and §5.6, paper App. "Data slicing"):
 //   * A slice (episode i, start s) covers env steps [s, s + (W+1)·f). Its frames are s, s+f, …, s+W·f; its
@@ -20,6 +20,8 @@
 #include <cstdint>
 #include <string>
 #include <vector>
+
+#include "base/rng.h"  // rng_key, rng_permutation: the split and the epoch order
 
 namespace jwm {
 
@@ -121,14 +123,5 @@ class SliceIndex {
   uint64_t seed_;
   int max_attempts_;
 };
-
-// Deterministic, platform-independent randomness (std:: distributions are implementation-defined).
-uint64_t rng_splitmix64(uint64_t& state);
-// Uniform in [0, n) by rejection (no modulo bias). n ≥ 1.
-uint64_t rng_uniform_below(uint64_t& state, uint64_t n);
-// A well-mixed seed from a list of integers.
-uint64_t rng_key(uint64_t a, uint64_t b, uint64_t c = 0, uint64_t d = 0);
-// out (n): a Fisher–Yates permutation of 0..n−1 from `key`.
-void rng_permutation(std::vector<int64_t>& out, int64_t n, uint64_t key);
 
 }  // namespace jwm

@@ -5,8 +5,8 @@
 #include <filesystem>
 #include <set>
 
+#include "base/check.h"
 #include "data/hdf5_util.h"
-#include "model/check.h"
 
 namespace jwm {
 namespace {

@@ -18,17 +18,12 @@
 
 #include <fmt/ranges.h>
 
+#include "base/check.h"
+#include "base/progress.h"
+#include "base/rng.h"
 #include "data/trajectory.h"
-#include "model/check.h"
 
 namespace jwm {
-
-uint64_t datagen_splitmix64(uint64_t x) {
-  x += 0x9e3779b97f4a7c15ull;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
-  return x ^ (x >> 31);
-}
 
 namespace {
 
@@ -40,33 +35,6 @@ std::unique_ptr<DataPolicy> datagen_policy_make(const DatagenOptions& o) {
   if (o.env == "tabletop") return datagen_policy_tabletop(o);
   JWM_FAIL("gen-data: unknown environment '{}'", o.env);
 }
-
-// Progress bar on stderr with rate and ETA; redraws at most 5 times a second.
-class ProgressBar {
- public:
-  ProgressBar(int64_t total, bool on) : total_(total), on_(on), t0_(clock::now()), last_(t0_) {}
-  void update(int64_t done) {
-    if (!on_) return;
-    const auto now = clock::now();
-    if (done < total_ && now - last_ < std::chrono::milliseconds(200)) return;
-    last_ = now;
-    const double el = std::chrono::duration<double>(now - t0_).count();
-    const double rate = el > 0 ? done / el : 0;
-    const double eta = rate > 0 ? (total_ - done) / rate : 0;
-    const int width = 30, fill = static_cast<int>(width * done / std::max<int64_t>(total_, 1));
-    std::fprintf(stderr, "\rgen-data [%.*s%*s] %lld/%lld episodes  %.1f ep/s  ETA %.0fs ", fill,
-                 "##############################", width - fill, "", static_cast<long long>(done),
-                 static_cast<long long>(total_), rate, eta);
-    if (done >= total_) std::fprintf(stderr, "(%.1fs)\n", el);
-    std::fflush(stderr);
-  }
-
- private:
-  using clock = std::chrono::steady_clock;
-  int64_t total_;
-  bool on_;
-  clock::time_point t0_, last_;
-};
 
 // Rolls one episode: frame/state/proprio at every step t, then the policy's action moves state t → t+1.
 // The last action row is zero padding (trajectory.h).
@@ -140,9 +108,7 @@ Episode episode_unpack(const std::string& b, const TrajectoryInfo& in, int64_t i
   return ep;
 }
 
-uint64_t datagen_episode_seed(uint64_t seed, int64_t episode) {
-  return datagen_splitmix64(datagen_splitmix64(seed) ^ static_cast<uint64_t>(episode));
-}
+uint64_t datagen_episode_seed(uint64_t seed, int64_t episode) { return rng_seed_mix(seed, static_cast<uint64_t>(episode)); }
 
 // Waiting ranks sleep between polls instead of spinning inside MPI: on a machine with as many cores as
 // ranks, a spinning rank 0 would take CPU from the workers it waits for.
@@ -266,7 +232,7 @@ void datagen_run(Comm& comm, const DatagenOptions& o) {
   }
 
   try {
-    ProgressBar bar(N, o.progress);
+    ProgressBar bar(o.progress, "gen-data", N, "episodes", "ep/s");
     std::string buf;
     for (int64_t i = 0; i < N; ++i) {
       const int src = static_cast<int>(i % W);
@@ -286,7 +252,7 @@ void datagen_run(Comm& comm, const DatagenOptions& o) {
         MPI_CHECK(MPI_Recv(buf.data(), count, MPI_BYTE, src, kTag, comm.raw(), MPI_STATUS_IGNORE));
         writer->write_episode(i, episode_unpack(buf, info, i));
       }
-      bar.update(i + 1);
+      bar.set(i + 1);
     }
     writer->finalize();
   } catch (const std::exception& e) {

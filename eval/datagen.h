@@ -42,8 +42,6 @@ std::unique_ptr<DataPolicy> datagen_policy_pointmaze(const DatagenOptions& o);
 std::unique_ptr<DataPolicy> datagen_policy_pusht(const DatagenOptions& o);
 std::unique_ptr<DataPolicy> datagen_policy_tabletop(const DatagenOptions& o);
 int64_t datagen_default_episodes(const std::string& env);
-// SplitMix64 finalizer: the one seed mixer of dataset generation (episode seeds, per-episode draws).
-uint64_t datagen_splitmix64(uint64_t x);
 
 void datagen_run(Comm& comm, const DatagenOptions& o);        // eval/datagen.cpp
 void datagen_droid_run(Comm& comm, const DatagenOptions& o);  // eval/datagen_droid.cpp (tabletop → DROID layout)

@@ -10,17 +10,19 @@
 #include <filesystem>
 #include <fstream>
 
+#include "base/check.h"
+#include "base/progress.h"
+#include "base/rng.h"
 #include "eval/datagen.h"
 #include "eval/droid_writer.h"
 #include "eval/envs/tabletop_env.h"
-#include "model/check.h"
 
 namespace fs = std::filesystem;
 
 namespace jwm {
 namespace {
 
-uint64_t droid_episode_seed(uint64_t seed, int64_t i) { return datagen_splitmix64(datagen_splitmix64(seed ^ 0x64726f6964ull) ^ uint64_t(i)); }
+uint64_t droid_episode_seed(uint64_t seed, int64_t i) { return rng_seed_mix(seed ^ 0x64726f6964ull /* "droid" */, uint64_t(i)); }
 
 // Serial numbers are the MP4 file stems and the extrinsics keys; DROID's are 8-digit ZED serials.
 const std::vector<DroidCamera> kCams = {{"ext1", "11000001"}, {"ext2", "12000002"}, {"wrist", "13000003"}};
@@ -34,8 +36,8 @@ void droid_write_episode(TabletopEnv& env, const fs::path& dir, uint64_t seed, i
   env.reset(es & 0xffffffffull);
   uint64_t r = es;
   const double levels[4] = {0, 0.003, 0.006, 0.01};
-  const double noise = o.noise >= 0 ? o.noise : levels[datagen_splitmix64(r++) % 4];
-  TabletopGraspScript script(env, datagen_splitmix64(r++), noise);
+  const double noise = o.noise >= 0 ? o.noise : levels[rng_mix(r++) % 4];
+  TabletopGraspScript script(env, rng_mix(r++), noise);
   const std::string uuid = fmt::format("jwm_tabletop_s{}_e{:06d}", seed, i);
   DroidEpisodeWriter w((dir / episode_name(i)).string(), uuid, kCams, R, R, 4.0);
   std::vector<std::vector<uint8_t>> frames(3, std::vector<uint8_t>(static_cast<size_t>(R) * R * 3));  // (R, R, 3)
@@ -89,28 +91,14 @@ void datagen_droid_run(Comm& comm, const DatagenOptions& o) {
 
   try {
     auto env = tabletop_make(TabletopTask::reach);
-    const auto t0 = std::chrono::steady_clock::now();
-    auto last = t0;
+    ProgressBar bar(me == 0 && o.progress, "gen-data droid", N, "episodes", "ep/s");
     for (int64_t i = me; i < N; i += W) {
       droid_write_episode(*env, partial, o.seed, i, o, R, T);
-      if (me == 0 && o.progress) {
-        const auto now = std::chrono::steady_clock::now();
-        const int64_t done = std::min<int64_t>(N, (i / W + 1) * W);  // rank 0's view of the whole job
-        if (now - last > std::chrono::milliseconds(200) || done >= N) {
-          last = now;
-          const double el = std::chrono::duration<double>(now - t0).count(), rate = done / std::max(el, 1e-9);
-          const int fill = static_cast<int>(30 * done / N);
-          std::fprintf(stderr, "\rgen-data droid [%.*s%*s] %lld/%lld episodes  %.2f ep/s  ETA %.0fs ", fill,
-                       "##############################", 30 - fill, "", static_cast<long long>(done),
-                       static_cast<long long>(N), rate, (N - done) / rate);
-          std::fflush(stderr);
-        }
-      }
+      bar.set(std::min<int64_t>(N, (i / W + 1) * W));  // rank 0's view of the whole job
     }
   } catch (const std::exception& e) {
     bad = 1, why = e.what();
   }
-  if (me == 0 && o.progress) std::fprintf(stderr, "\n");
   const int64_t any_bad = comm.allreduce_max(bad);
   if (any_bad) {
     comm.barrier();

@@ -9,7 +9,7 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
-#include "model/check.h"
+#include "base/check.h"
 
 namespace fs = std::filesystem;
 

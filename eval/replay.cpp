@@ -13,7 +13,7 @@
 #include <opencv2/videoio.hpp>
 #include <sstream>
 
-#include "model/check.h"
+#include "base/check.h"
 
 namespace fs = std::filesystem;
 

@@ -1,5 +1,5 @@
-# jwm_model: layers, predictor, frozen encoders, matmul (oneDNN), safetensors. Depends on nothing of ours.
+# jwm_model: layers, predictor, frozen encoders, matmul (oneDNN), safetensors. Depends on jwm_base only.
 file(GLOB JWM_MODEL_SRCS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_library(jwm_model ${JWM_MODEL_SRCS})
-target_link_libraries(jwm_model PUBLIC DNNL::dnnl fmt::fmt nlohmann_json::nlohmann_json yaml-cpp OpenMP::OpenMP_CXX)
+target_link_libraries(jwm_model PUBLIC jwm_base DNNL::dnnl fmt::fmt nlohmann_json::nlohmann_json yaml-cpp OpenMP::OpenMP_CXX)
 target_compile_options(jwm_model PRIVATE -fno-math-errno)

@@ -4,7 +4,7 @@
 #include <cstring>
 #include <type_traits>
 
-#include "model/check.h"
+#include "base/check.h"
 #include "model/layers.h"
 
 namespace jwm {

@@ -5,7 +5,7 @@
 
 #include <set>
 
-#include "model/check.h"
+#include "base/check.h"
 
 namespace jwm {
 

@@ -4,7 +4,7 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
-#include "model/check.h"
+#include "base/check.h"
 #include "model/encoder_dino.h"
 #include "model/encoder_pyramid.h"
 

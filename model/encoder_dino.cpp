@@ -13,7 +13,8 @@
 #include <cstring>
 #include <numbers>
 
-#include "model/check.h"
+#include "base/check.h"
+#include "base/rng.h"
 #include "model/layers.h"
 #include "model/matmul.h"
 #include "model/safetensors.h"
@@ -42,10 +43,7 @@ std::string layer_prefix(const DinoArch& a, int i) {
 struct Normal {
   uint64_t s;
   double next_u() {
-    uint64_t z = (s += 0x9e3779b97f4a7c15ULL);
-    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-    z ^= z >> 31;
+    const uint64_t z = rng_splitmix64(s);
     return (static_cast<double>(z >> 11) + 0.5) / 9007199254740992.0;
   }
   double next() { return std::sqrt(-2.0 * std::log(next_u())) * std::cos(2.0 * std::numbers::pi * next_u()); }

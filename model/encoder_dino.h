@@ -26,8 +26,8 @@
 #include <string>
 #include <vector>
 
+#include "base/sha256.h"  // sha256_file_hex
 #include "model/encoder.h"
-#include "model/sha256.h"  // sha256_file_hex
 #include "model/preprocess.h"
 
 namespace jwm {

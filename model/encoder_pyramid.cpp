@@ -9,7 +9,7 @@
 #include <mutex>
 #include <utility>
 
-#include "model/check.h"
+#include "base/check.h"
 #include "model/preprocess.h"
 
 namespace jwm {

@@ -8,7 +8,7 @@
 #include <cmath>
 #include <vector>
 
-#include "model/check.h"
+#include "base/check.h"
 #include "model/fastmath.h"
 #include "model/matmul.h"
 

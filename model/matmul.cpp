@@ -16,7 +16,8 @@
 #include <oneapi/dnnl/dnnl.hpp>
 #include <vector>
 
-#include "model/check.h"
+#include "base/check.h"
+#include "base/half.h"
 
 namespace jwm {
 
@@ -38,14 +39,6 @@ struct Entry {
 // (precision, batch, M, N, K, 7 strides, ldc, bias?, accumulate?, alpha bits)
 using Key = std::array<int64_t, 16>;
 
-uint16_t f32_to_bf16_bits(float x) {
-  uint32_t u;
-  std::memcpy(&u, &x, 4);
-  if ((u & 0x7fffffffu) > 0x7f800000u) return uint16_t((u >> 16) | 0x40);  // NaN stays NaN
-  u += 0x7fffu + ((u >> 16) & 1u);                                           // round to nearest even
-  return uint16_t(u >> 16);
-}
-
 }  // namespace
 
 struct MatmulCtx::Impl {
@@ -58,12 +51,7 @@ struct MatmulCtx::Impl {
 MatmulCtx::MatmulCtx(Precision p) : precision(p), impl(std::make_unique<Impl>()) {}
 MatmulCtx::~MatmulCtx() = default;
 
-float bf16_round(float x) {
-  uint32_t u = uint32_t(f32_to_bf16_bits(x)) << 16;
-  float y;
-  std::memcpy(&y, &u, 4);
-  return y;
-}
+float bf16_round(float x) { return bf16_to_f32(f32_to_bf16(x)); }
 void bf16_round_inplace(float* x, int64_t n) {
 #pragma omp parallel for schedule(static)
   for (int64_t i = 0; i < n; ++i) x[i] = bf16_round(x[i]);
@@ -87,7 +75,7 @@ static void pack_bf16(std::vector<uint16_t>& dst, const float* src, int64_t batc
     for (int64_t o = 0; o < outer; ++o) {
       const float* s = src + b * sb + o * so;
       uint16_t* t = d + b * db + o * inner;
-      for (int64_t i = 0; i < inner; ++i) t[i] = f32_to_bf16_bits(s[i * si]);
+      for (int64_t i = 0; i < inner; ++i) t[i] = f32_to_bf16(s[i * si]);
     }
 }
 
@@ -207,7 +195,7 @@ double matmul_measure_peak_gflops(Precision p, int64_t size, int reps) {
   if (p == Precision::bf16) {
     auto* ap = reinterpret_cast<uint16_t*>(a.data());
     auto* bp = reinterpret_cast<uint16_t*>(b.data());
-    for (int64_t i = 0; i < n * n; ++i) ap[i] = bp[i] = f32_to_bf16_bits(0.001f * float(i % 17));
+    for (int64_t i = 0; i < n * n; ++i) ap[i] = bp[i] = f32_to_bf16(0.001f * float(i % 17));
   } else {
     auto* ap = reinterpret_cast<float*>(a.data());
     auto* bp = reinterpret_cast<float*>(b.data());

@@ -4,7 +4,7 @@
 #include <cmath>
 #include <random>
 
-#include "model/check.h"
+#include "base/check.h"
 
 namespace jwm {
 

@@ -6,7 +6,7 @@
 #include <cmath>
 #include <cstring>
 
-#include "model/check.h"
+#include "base/check.h"
 #include "model/layers.h"
 
 namespace jwm {

@@ -3,7 +3,7 @@
 
 #include <fmt/format.h>
 
-#include "model/check.h"
+#include "base/check.h"
 #include "model/safetensors.h"
 
 namespace jwm {

@@ -15,7 +15,8 @@
 #include <nlohmann/json.hpp>
 #include <set>
 
-#include "model/check.h"
+#include "base/check.h"
+#include "base/half.h"
 
 static_assert(std::endian::native == std::endian::little, "safetensors data is little-endian; this host is not");
 
@@ -78,35 +79,6 @@ std::string st_shape_str(const std::vector<int64_t>& shape) {
   std::string s = "[";
   for (size_t i = 0; i < shape.size(); ++i) s += (i ? ", " : "") + std::to_string(shape[i]);
   return s + "]";
-}
-
-float f16_to_f32(uint16_t h) {
-  const uint32_t sign = uint32_t(h >> 15) << 31;
-  const uint32_t exp = (h >> 10) & 0x1f;
-  const uint32_t man = h & 0x3ff;
-  uint32_t bits;
-  if (exp == 0) {
-    if (man == 0) {
-      bits = sign;
-    } else {  // subnormal: value = man · 2^-24, exact in float
-      float v = float(man) * 0x1p-24f;
-      return sign ? -v : v;
-    }
-  } else if (exp == 31) {
-    bits = sign | 0x7f800000u | (man << 13);  // inf / nan (payload kept)
-  } else {
-    bits = sign | ((exp + 127 - 15) << 23) | (man << 13);
-  }
-  return std::bit_cast<float>(bits);
-}
-
-float bf16_to_f32(uint16_t h) { return std::bit_cast<float>(uint32_t(h) << 16); }
-
-uint16_t f32_to_bf16(float f) {
-  uint32_t u = std::bit_cast<uint32_t>(f);
-  if ((u & 0x7fffffffu) > 0x7f800000u) return uint16_t((u >> 16) | 0x40);  // nan stays (quiet) nan
-  u += 0x7fffu + ((u >> 16) & 1);                                          // round to nearest even
-  return uint16_t(u >> 16);
 }
 
 SafetensorsFile::SafetensorsFile(const std::string& path) : path_(path) {

@@ -1,6 +1,6 @@
 // safetensors.h — read and write the safetensors tensor-file format (huggingface/safetensors).
-// defines: jwm::StTensor, jwm::SafetensorsFile, jwm::StWrite, jwm::safetensors_write, st_dtype_size,
-//          f16_to_f32, bf16_to_f32, f32_to_bf16
+// defines: jwm::StTensor, jwm::SafetensorsFile, jwm::StWrite, jwm::safetensors_write, st_dtype_size
+// (F16/BF16 elements convert through base/half.h)
 //
 // Layout: u64 little-endian header size N, N bytes of JSON object (space padded), then the byte buffer.
 // Each JSON entry is "name": {"dtype", "shape", "data_offsets": [BEGIN, END]} relative to the buffer;
@@ -67,10 +67,5 @@ struct StWrite {
 // given order. Fails on duplicate names, unknown dtype or a byte count that does not match the shape.
 void safetensors_write(const std::string& path, const std::vector<StWrite>& tensors,
                        const std::map<std::string, std::string>& metadata = {});
-
-// Scalar conversions (IEEE half with subnormals/inf/nan; bfloat16 round-to-nearest-even).
-float f16_to_f32(uint16_t h);
-float bf16_to_f32(uint16_t h);
-uint16_t f32_to_bf16(float f);
 
 }  // namespace jwm

@@ -1,8 +1,8 @@
 // vit.cpp — vit_block_infer: the encoders' entry to the one block implementation (Note [One transformer block]).
 #include "model/vit.h"
 
+#include "base/check.h"
 #include "model/block.h"
-#include "model/check.h"
 #include "model/layers.h"
 
 namespace jwm {

@@ -13,6 +13,7 @@ function(jwm_add_tests_in dir)
   endforeach()
 endfunction()
 
+jwm_add_tests_in(base    jwm_base)
 jwm_add_tests_in(model   jwm_model)
 jwm_add_tests_in(comm    jwm_comm)
 jwm_add_tests_in(data    jwm_data)

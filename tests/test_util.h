@@ -7,7 +7,7 @@
 #include <memory>
 #include <string>
 
-#include "model/check.h"
+#include "base/check.h"
 
 namespace jwm::test {
 

@@ -4,7 +4,7 @@
 
 #include <cstdio>
 
-#include "model/check.h"
+#include "base/check.h"
 #include "model/predictor.h"
 #include "tools/cli.h"
 

@@ -9,7 +9,7 @@
 #include <cstring>
 #include <vector>
 
-#include "model/check.h"
+#include "base/check.h"
 
 namespace jwm {
 

@@ -4,11 +4,11 @@
 #include <algorithm>
 #include <cmath>
 
+#include "base/check.h"
 #include "eval/datagen.h"
 #include "eval/envs/mt19937_numpy.h"
 #include "eval/envs/mujoco_render.h"
 #include "eval/envs/pointmaze_model.h"
-#include "model/check.h"
 
 namespace jwm {
 namespace {

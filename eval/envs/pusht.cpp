@@ -12,9 +12,10 @@
 #include <mutex>
 #include <opencv2/imgproc.hpp>
 
+#include "base/check.h"
+#include "base/rng.h"
 #include "eval/datagen.h"
 #include "eval/envs/pusht_env.h"
-#include "model/check.h"
 
 namespace jwm {
 namespace {
@@ -30,18 +31,6 @@ constexpr double kBar[4][2] = {{-60, 30}, {60, 30}, {60, 0}, {-60, 0}};
 constexpr double kStem[4][2] = {{-15, 30}, {-15, 120}, {15, 120}, {15, 30}};
 constexpr double kCogX = 0, kCogY = 45;  // unweighted mean of the two centroids, as the reference
 
-// splitmix64: a tiny, platform-independent generator so samplers give the same draws everywhere.
-uint64_t rng_next(uint64_t& s) {
-  uint64_t z = (s += 0x9E3779B97F4A7C15ull);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
-double rng_uniform(uint64_t& s) { return static_cast<double>(rng_next(s) >> 11) * 0x1.0p-53; }
-double rng_normal(uint64_t& s) {
-  const double u1 = 1.0 - rng_uniform(s), u2 = rng_uniform(s);
-  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * kPi * u2);
-}
 int64_t rng_int(uint64_t& s, int64_t lo, int64_t hi) {  // [lo, hi)
   return lo + static_cast<int64_t>(rng_uniform(s) * static_cast<double>(hi - lo));
 }
@@ -279,7 +268,7 @@ class PushTEnv final : public Env {
     PushTPose target{kPushTGoalX, kPushTGoalY, kPushTGoalAngle};
     if (rng_uniform(r) < 0.5) target = {150 + 212 * rng_uniform(r), 150 + 212 * rng_uniform(r), 2 * kPi * rng_uniform(r)};
     const double noise_levels[4] = {0, 5, 10, 20};
-    PushTExpert expert(target, noise_levels[rng_int(r, 0, 4)], rng_next(r));
+    PushTExpert expert(target, noise_levels[rng_int(r, 0, 4)], rng_splitmix64(r));
     const int warmup = static_cast<int>(rng_int(r, 0, 80));
     PushTSim sim;
     sim.set(s);
@@ -490,7 +479,7 @@ class PushTDataPolicy final : public DataPolicy {
     const double levels[4] = {0, 5, 10, 20};
     const double noise = o_.noise >= 0 ? o_.noise : levels[rng_int(rng_, 0, 4)];
     steps_ = o_.steps > 0 ? o_.steps : rng_int(rng_, 100, 301);
-    expert_ = PushTExpert(draw_target(true), noise, rng_next(rng_));
+    expert_ = PushTExpert(draw_target(true), noise, rng_splitmix64(rng_));
   }
   std::vector<double> act(Env& env) override {
     const auto s = env.state();

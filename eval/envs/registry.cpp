@@ -2,8 +2,8 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include "base/check.h"
 #include "eval/envs/env.h"
-#include "model/check.h"
 
 namespace jwm {
 

@@ -8,10 +8,11 @@
 #include <cmath>
 #include <cstring>
 
+#include "base/check.h"
+#include "base/rng.h"
 #include "eval/datagen.h"
 #include "eval/envs/mujoco_render.h"
 #include "eval/envs/tabletop_env.h"
-#include "model/check.h"
 
 namespace jwm {
 namespace {
@@ -24,18 +25,7 @@ constexpr double kWallTop = 0.15;        // wall height above the table top (z =
 constexpr double kWallHalfY = 0.015;
 constexpr int kNq = 15, kNv = 14;
 
-uint64_t rng_next(uint64_t& s) {  // splitmix64
-  uint64_t z = (s += 0x9E3779B97F4A7C15ull);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
-double rng_uniform(uint64_t& s) { return static_cast<double>(rng_next(s) >> 11) * 0x1.0p-53; }
 double rng_range(uint64_t& s, double lo, double hi) { return lo + (hi - lo) * rng_uniform(s); }
-double rng_normal(uint64_t& s) {
-  const double u1 = 1.0 - rng_uniform(s), u2 = rng_uniform(s);
-  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * kPi * u2);
-}
 
 // MuJoCo camera orientation (x right, y up, looking along −z) for a camera at p looking at t.
 std::string lookat_xyaxes(std::array<double, 3> p, std::array<double, 3> t) {
@@ -448,13 +438,13 @@ class TabletopDataPolicy final : public DataPolicy {
     JWM_CHECK(t != nullptr, "tabletop data policy: env '{}' is not the tabletop arm", env.spec().name);
     rng_ = episode_seed ^ 0x6772617370ull;
     const double levels[4] = {0, 0.003, 0.006, 0.01};
-    noise_ = o_.noise >= 0 ? o_.noise : levels[rng_next(rng_) % 4];
+    noise_ = o_.noise >= 0 ? o_.noise : levels[rng_splitmix64(rng_) % 4];
     wall_ = env.state()[kNq + kNv] > 0.5;
     script_.reset();
     if (wall_)
       next_goal(env.proprio()[1]);
     else
-      script_ = std::make_unique<TabletopGraspScript>(*t, rng_next(rng_), noise_);
+      script_ = std::make_unique<TabletopGraspScript>(*t, rng_splitmix64(rng_), noise_);
   }
   std::vector<double> act(Env& env) override {
     auto& t = static_cast<TabletopEnv&>(env);

@@ -3,10 +3,10 @@
 #include <cmath>
 #include <numbers>
 
+#include "base/check.h"
 #include "eval/datagen.h"
 #include "eval/envs/mt19937_numpy.h"
 #include "eval/envs/wall_sim.h"
-#include "model/check.h"
 
 namespace jwm {
 namespace {

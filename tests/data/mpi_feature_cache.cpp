@@ -7,11 +7,11 @@
 #include <fstream>
 #include <iterator>
 
+#include "base/check.h"
 #include "comm/comm.h"
 #include "data/feature_cache.h"
 #include "data/hdf5_util.h"
 #include "data/trajectory.h"
-#include "model/check.h"
 #include "model/encoder.h"
 
 namespace fs = std::filesystem;

@@ -1,8 +1,8 @@
 // test_droid_import.cpp — DROID raw layout import: the test writes its own small DROID-layout episodes
 // (trajectory.h5 through HDF5, MP4s through cv::VideoWriter) and checks subsampling, camera choice,
 // 7-d states and pose-difference actions against hand-constructed rotations; bad inputs fail in one line.
-#include "tests/test_util.h"
 #include "data/droid_import.h"
+#include "tests/test_util.h"
 
 #include <gtest/gtest.h>
 
@@ -11,9 +11,9 @@
 #include <fstream>
 #include <opencv2/videoio.hpp>
 
+#include "base/check.h"
 #include "data/hdf5_util.h"
 #include "data/trajectory.h"
-#include "model/check.h"
 using jwm::test::error_of;
 
 namespace fs = std::filesystem;

@@ -1,8 +1,8 @@
 // test_feature_cache.cpp — feature cache build/read (single rank): contents against a hand-computed encoder,
 // fp16/bf16 storage, resume after interruption (byte-identical), refusal of mismatched or incomplete caches,
 // and the source content hash against an independent Python/hashlib implementation.
-#include "tests/test_util.h"
 #include "data/feature_cache.h"
+#include "tests/test_util.h"
 
 #include <gtest/gtest.h>
 
@@ -13,9 +13,10 @@
 #include <fstream>
 #include <iterator>
 
+#include "base/check.h"
 #include "data/hdf5_util.h"
 #include "data/trajectory.h"
-#include "model/check.h"
+#include "base/half.h"
 #include "model/safetensors.h"
 
 JWM_TEST_MPI_ENVIRONMENT()

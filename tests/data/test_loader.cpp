@@ -8,11 +8,11 @@
 #include <filesystem>
 #include <unistd.h>
 
+#include "base/check.h"
 #include "comm/comm.h"
 #include "data/feature_cache.h"
 #include "data/loader.h"
 #include "data/trajectory.h"
-#include "model/check.h"
 
 JWM_TEST_MPI_ENVIRONMENT()
 

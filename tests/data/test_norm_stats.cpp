@@ -7,9 +7,9 @@
 #include <random>
 #include <unistd.h>
 
+#include "base/check.h"
 #include "data/norm_stats.h"
 #include "data/slices.h"
-#include "model/check.h"
 
 using namespace jwm;
 namespace fs = std::filesystem;

@@ -5,8 +5,8 @@
 #include <algorithm>
 #include <set>
 
+#include "base/check.h"
 #include "data/sampler.h"
-#include "model/check.h"
 
 using namespace jwm;
 

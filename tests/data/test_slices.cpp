@@ -5,8 +5,8 @@
 #include <map>
 #include <set>
 
+#include "base/check.h"
 #include "data/slices.h"
-#include "model/check.h"
 
 using namespace jwm;
 

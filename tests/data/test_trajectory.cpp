@@ -1,6 +1,6 @@
 // test_trajectory.cpp — trajectory HDF5 format: round trip, h5py readability, refusal of bad files.
-#include "tests/test_util.h"
 #include "data/trajectory.h"
+#include "tests/test_util.h"
 
 #include <gtest/gtest.h>
 
@@ -8,8 +8,8 @@
 #include <filesystem>
 #include <fstream>
 
+#include "base/check.h"
 #include "data/hdf5_util.h"
-#include "model/check.h"
 using jwm::test::error_of;
 
 namespace fs = std::filesystem;

@@ -3,7 +3,7 @@
 
 #include <filesystem>
 
-#include "model/check.h"
+#include "base/check.h"
 #include "model/config.h"
 
 using namespace jwm;

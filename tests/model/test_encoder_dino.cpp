@@ -10,7 +10,7 @@
 #include <fstream>
 #include <vector>
 
-#include "model/check.h"
+#include "base/check.h"
 #include "model/encoder.h"
 #include "model/encoder_dino.h"
 #include "model/safetensors.h"

@@ -6,7 +6,7 @@
 #include <random>
 #include <vector>
 
-#include "model/check.h"
+#include "base/check.h"
 #include "model/encoder.h"
 #include "model/encoder_pyramid.h"
 

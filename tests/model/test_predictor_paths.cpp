@@ -5,7 +5,7 @@
 #include <cstring>
 #include <random>
 
-#include "model/check.h"
+#include "base/check.h"
 #include "model/matmul.h"
 #include "model/params.h"
 #include "model/predictor.h"

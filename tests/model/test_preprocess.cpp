@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "model/check.h"
+#include "base/check.h"
 #include "model/preprocess.h"
 #include "model/safetensors.h"
 

@@ -8,7 +8,8 @@
 #include <fstream>
 #include <random>
 
-#include "model/check.h"
+#include "base/check.h"
+#include "base/half.h"
 #include "model/safetensors.h"
 
 namespace fs = std::filesystem;

@@ -4,8 +4,8 @@
 #include <cstdio>
 #include <string>
 
-#include "model/check.h"
-#include "model/sha256.h"
+#include "base/check.h"
+#include "base/sha256.h"
 
 using namespace jwm;
 

@@ -1,5 +1,5 @@
 // sha256.cpp — FIPS 180-4 SHA-256 (see sha256.h).
-#include "model/sha256.h"
+#include "base/sha256.h"
 
 #include <fmt/format.h>
 
@@ -8,7 +8,7 @@
 #include <cstring>
 #include <vector>
 
-#include "model/check.h"
+#include "base/check.h"
 
 namespace jwm {
 
