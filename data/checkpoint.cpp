@@ -9,7 +9,7 @@
 #include <cmath>
 #include <fstream>
 
-#include "model/check.h"
+#include "base/check.h"
 #include "model/predictor_io.h"
 #include "model/safetensors.h"
 
