@@ -14,7 +14,8 @@ PKGS=(
   libyaml-cpp-dev nlohmann-json3-dev libcli11-dev
   libmujoco-dev libchipmunk-dev libosmesa6-dev
   libqhull-dev
-  python3 python3-numpy python3-torch python3-h5py
+  python3 python3-numpy python3-torch python3-h5py python3-yaml
+  slurm-wlm munge
   libopenblas0-pthread
   ffmpeg
 )

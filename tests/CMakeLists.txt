@@ -18,6 +18,7 @@ jwm_add_tests_in(comm    jwm_comm)
 jwm_add_tests_in(data    jwm_data)
 jwm_add_tests_in(eval    jwm_eval)
 jwm_add_tests_in(trainer jwm_trainer)
+jwm_add_tests_in(tools   jwm_data jwm_model)
 
 # MPI tests: tests/<lib>/mpi_*.cpp run under mpirun -np 2 with their own main().
 function(jwm_add_mpi_tests_in dir)
@@ -43,5 +44,10 @@ file(GLOB cli_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_*.sh)
 foreach(t ${cli_tests})
   get_filename_component(name ${t} NAME_WE)
   add_test(NAME cli_${name} COMMAND bash ${t} $<TARGET_FILE:jwm> ${CMAKE_SOURCE_DIR})
-  set_tests_properties(cli_${name} PROPERTIES ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1")
+  # exit 77 = skipped (ctest lists it as "Skipped" with the script's reason); used only where a test truly cannot run
+  set_tests_properties(cli_${name} PROPERTIES ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1"
+                                              SKIP_RETURN_CODE 77)
+  if(name MATCHES "slurm")  # each starts its own Slurm daemons and runs multi-task jobs: one at a time, and slower
+    set_tests_properties(cli_${name} PROPERTIES RESOURCE_LOCK slurm TIMEOUT 1800)
+  endif()
 endforeach()

@@ -18,7 +18,6 @@ expected final-norm patch tokens; tests/model/test_encoder_dino.cpp loads them t
 import json
 import math
 import os
-import struct
 import sys
 import time
 
@@ -27,33 +26,24 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "tools"))
+from safetensors_io import write_safetensors as st_write  # noqa: E402
+
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
 # ----------------------------------------------------------------------------------------------------------
-# safetensors writer (the python package is not installed; the format is 8-byte LE header size + JSON + data)
+# safetensors files (tools/safetensors_io.py; these keep the metadata after the tensors, as they always did)
 
 def write_safetensors(path, tensors, metadata=None):
-    header, blobs, off = {}, [], 0
+    """tensors: dict name → torch tensor or numpy array (float32, uint8 or int64), in file order."""
+    dtypes = {np.dtype("float32"): "F32", np.dtype("uint8"): "U8", np.dtype("int64"): "I64"}
+    entries = []
     for name, t in tensors.items():
         a = t.detach().cpu().contiguous().numpy() if isinstance(t, torch.Tensor) else np.ascontiguousarray(t)
-        dtype = {np.dtype("float32"): "F32", np.dtype("uint8"): "U8", np.dtype("int64"): "I64"}[a.dtype]
-        b = a.tobytes()
-        header[name] = {"dtype": dtype, "shape": list(a.shape), "data_offsets": [off, off + len(b)]}
-        blobs.append(b)
-        off += len(b)
-    if metadata:
-        header["__metadata__"] = metadata
-    h = json.dumps(header, separators=(",", ":")).encode()
-    h += b" " * ((8 - len(h) % 8) % 8)
-    tmp = path + ".partial"
-    with open(tmp, "wb") as f:
-        f.write(struct.pack("<Q", len(h)))
-        f.write(h)
-        for b in blobs:
-            f.write(b)
-    os.replace(tmp, path)
+        entries.append((name, a, dtypes[a.dtype]))
+    st_write(path, entries, metadata, metadata_last=True)
 
 
 # ----------------------------------------------------------------------------------------------------------

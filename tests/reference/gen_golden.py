@@ -6,21 +6,21 @@ Writes tests/golden/predictor_<variant>.safetensors (5 variants) and tests/golde
 Everything is computed in float64 with a fixed seed and one thread (so re-running gives identical bytes).
 Parameters and inputs are drawn, then rounded to float32-representable values, and stored as "F32"
 (lossless): a float32 C++ run sees bit-identical weights. Outputs and gradients are stored as "F64".
-The safetensors writer here is hand-written (struct + json; Debian has no `safetensors` package), which
-also makes these files an interop test of the C++ reader (tests/model/test_safetensors.cpp).
+The safetensors writer (tools/safetensors_io.py) is hand-written (struct + json; Debian has no `safetensors`
+package), which also makes these files an interop test of the C++ reader (tests/model/test_safetensors.cpp).
 """
 import argparse
 import json
 import math
 import os
-import struct
 import sys
 
-import numpy as np
 import torch
 import torch.nn.functional as F
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "tools"))
+from safetensors_io import read_safetensors, write_safetensors  # noqa: E402
 from predictor_ref import (Config, PredictorRef, attention_core, frame_causal_mask, rope_apply,  # noqa: E402
                            rope_dims)
 
@@ -39,63 +39,6 @@ VARIANT_CFGS = {
     # action token + proprio token (C = 2), D = 24
     "sequence_rope": dict(proprio="token", proprio_embed_dim=24),
 }
-
-
-# ---------------------------------------------------------------------------------------------
-# safetensors writer/reader (format: u64 LE header size, JSON header padded with spaces to 8, buffer)
-
-DTYPES = {"F64": ("<f8", 8), "F32": ("<f4", 4), "F16": ("<f2", 2), "I64": ("<i8", 8), "BF16": (None, 2)}
-
-
-def to_bytes(t, dtype):
-    t = t.detach().cpu().contiguous()
-    if dtype == "BF16":
-        return t.to(torch.bfloat16).view(torch.int16).numpy().astype("<i2").tobytes()
-    return np.ascontiguousarray(t.numpy().astype(DTYPES[dtype][0])).tobytes()
-
-
-def write_safetensors(path, entries, metadata):
-    """entries: list of (name, tensor, dtype) in file order; metadata: dict str → str."""
-    header = {"__metadata__": {k: str(v) for k, v in sorted(metadata.items())}}
-    blobs, off, seen = [], 0, set()
-    for name, t, dtype in entries:
-        assert name not in seen, name
-        seen.add(name)
-        b = to_bytes(t, dtype)
-        shape = list(t.shape)
-        assert len(b) == int(np.prod(shape, dtype=np.int64)) * DTYPES[dtype][1], name
-        header[name] = {"dtype": dtype, "shape": shape, "data_offsets": [off, off + len(b)]}
-        blobs.append(b)
-        off += len(b)
-    h = json.dumps(header, separators=(",", ":")).encode("utf-8")
-    h += b" " * ((8 - len(h) % 8) % 8)
-    tmp = path + ".partial"
-    with open(tmp, "wb") as f:
-        f.write(struct.pack("<Q", len(h)))
-        f.write(h)
-        for b in blobs:
-            f.write(b)
-    os.replace(tmp, path)
-
-
-def read_safetensors(path):
-    """→ (dict name → float64 tensor, metadata); used to self-check the writer."""
-    with open(path, "rb") as f:
-        raw = f.read()
-    (n,) = struct.unpack("<Q", raw[:8])
-    header = json.loads(raw[8:8 + n])
-    meta = header.pop("__metadata__", {})
-    buf = raw[8 + n:]
-    out = {}
-    for name, e in header.items():
-        b, end = e["data_offsets"]
-        if e["dtype"] == "BF16":
-            i16 = torch.from_numpy(np.frombuffer(buf[b:end], dtype="<i2").copy())
-            t = i16.view(torch.bfloat16).double()
-        else:
-            t = torch.from_numpy(np.frombuffer(buf[b:end], dtype=DTYPES[e["dtype"]][0]).astype(np.float64))
-        out[name] = t.reshape(e["shape"])
-    return out, meta
 
 
 # ---------------------------------------------------------------------------------------------

@@ -270,13 +270,26 @@ class PredictorRef(nn.Module):
         """z (B, T, N, E), a (B, T, A), q (B, T, Q) → vis (B, T, N, E), prop (feature (B,T,N,Qe) / token (B,T,D) / None), qe."""
         c = self.cfg
         B, T, N, E = z.shape
+        qe = self.encode_proprio(q)  # (B, T, Qe)
+        qe_tok = qe[:, :, None, :].expand(B, T, N, c.Qe) if c.proprio == "feature" else qe  # tiled over patches
+        vis, prop = self.forward_qe(z, a, qe_tok)
+        return vis, prop, qe
+
+    def forward_qe(self, z, a, qe):
+        """Forward from proprio embeddings: qe (B, T, N, Qe) per patch token [feature], (B, T, D) [token] or None.
+
+        The planner's and the rollout loss's unroll feed back the predictor's own per-token proprio output here
+        (the reference's proprio_rollout_mode = predict_proprio), which is not one embedding tiled over patches.
+        → vis (B, T, N, E), prop (feature (B,T,N,Qe) / token (B,T,D) / None)."""
+        c = self.cfg
+        B, T, N, E = z.shape
         assert N == c.N and E == c.E, (z.shape, c.N, c.E)
         xv = self.predictor_embed(z)  # (B, T, N, P)
         ae = self.action_encoder(a)  # (B, T, Aout)
-        qe = self.encode_proprio(q)  # (B, T, Qe)
         ch = [xv]
         if c.proprio == "feature":
-            ch.append(qe[:, :, None, :].expand(B, T, N, c.Qe))
+            assert qe.shape == (B, T, N, c.Qe), qe.shape
+            ch.append(qe)
         if c.cond == "feature":
             ch.append(ae[:, :, None, :].expand(B, T, N, c.Ae))
         x = torch.cat(ch, dim=-1)  # (B, T, N, D)
@@ -300,7 +313,7 @@ class PredictorRef(nn.Module):
             prop = x[:, :, c.C - 1, :]  # the proprio token is the last cond token of each frame
         else:
             prop = None
-        return vis, prop, qe
+        return vis, prop
 
     def loss(self, z, a, q=None):
         """Teacher-forcing L2 loss (docs/predictor.md "Loss"); the proprio target qe is NOT detached (quirk Q6),
