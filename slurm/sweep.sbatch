@@ -3,11 +3,12 @@
 # turn in one job; the episodes of each evaluation are spread over the job's tasks (srun).
 #
 #   n=$(ls -d run/checkpoints/epoch-* | wc -l)
-#   sbatch --array=0-$((n - 1)) slurm/sweep.sbatch --config C --checkpoints 'run/checkpoints/epoch-*' [eval options]
-#   sbatch slurm/sweep.sbatch --config C --checkpoints 'run/checkpoints/epoch-*'     # one job, checkpoints in turn
+#   sbatch --array=0-$((n - 1)) slurm/sweep.sbatch --config C --checkpoints 'run/checkpoints/epoch-*' --out DIR [eval options]
+#   sbatch slurm/sweep.sbatch --config C --checkpoints 'run/checkpoints/epoch-*' --out DIR   # one job, in turn
 #
 # --checkpoints takes a shell glob (quoted) or a file listing one checkpoint per line; matches are taken in version
-# order (epoch-2 before epoch-10), array task i evaluates the i-th. Everything else goes to `jwm eval` unchanged.
+# order (epoch-2 before epoch-10), array task i evaluates the i-th. Checkpoint K's evaluation is written to
+# DIR/<basename of K> (`jwm eval --out`). Everything else goes to `jwm eval` unchanged.
 # Requeue-safe: `jwm eval` appends a record per finished episode and a rerun resumes, so a preempted task that
 # Slurm requeues (--requeue) continues its evaluation.
 # Env: JWM (the jwm binary; default: jwm on PATH, else build/tools/jwm under the submit directory),
@@ -30,17 +31,20 @@ fi
 JWM=${JWM:-$(command -v jwm || echo "${SLURM_SUBMIT_DIR:-.}/build/tools/jwm")}
 [ -x "$JWM" ] || { echo "$me: error: jwm binary '$JWM' not found or not executable: set JWM=/path/to/jwm" >&2; exit 2; }
 
-spec="" pass=()
+spec="" out="" pass=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --checkpoints) spec=${2:-}; shift 2 || shift ;;
     --checkpoints=*) spec=${1#--checkpoints=}; shift ;;
+    --out) out=${2:-}; shift 2 || shift ;;
+    --out=*) out=${1#--out=}; shift ;;
     --checkpoint | --checkpoint=*)
       echo "$me: error: give --checkpoints GLOB|LIST (the script passes --checkpoint to jwm eval itself)" >&2; exit 2 ;;
     *) pass+=("$1"); shift ;;
   esac
 done
 [ -n "$spec" ] || { echo "$me: error: --checkpoints GLOB|LIST is required" >&2; exit 2; }
+[ -n "$out" ] || { echo "$me: error: --out DIR is required (checkpoint K is evaluated into DIR/<basename of K>)" >&2; exit 2; }
 if [ -f "$spec" ]; then
   mapfile -t ckpts < <(grep -v '^[[:space:]]*$' "$spec" | sort -V)
 else
@@ -60,8 +64,11 @@ fi
 
 threads=${SLURM_CPUS_PER_TASK:-1}
 export OMP_NUM_THREADS=$threads
+mkdir -p "$out"
 for k in "${ckpts[@]}"; do
+  o="$out/$(basename "${k%/}")"
   echo "$me: job $SLURM_JOB_ID${SLURM_ARRAY_TASK_ID:+ (array task $SLURM_ARRAY_TASK_ID)} (restart ${SLURM_RESTART_COUNT:-0})" \
-       "on ${SLURM_JOB_NUM_NODES:-1} node(s) x ${SLURM_NTASKS:-1} task(s): $JWM eval --checkpoint $k ${pass[*]}"
-  srun --mpi="${JWM_SRUN_MPI:-pmix}" --kill-on-bad-exit=1 --cpus-per-task="$threads" "$JWM" eval --checkpoint "$k" "${pass[@]}"
+       "on ${SLURM_JOB_NUM_NODES:-1} node(s) x ${SLURM_NTASKS:-1} task(s): $JWM eval --checkpoint $k --out $o ${pass[*]}"
+  srun --mpi="${JWM_SRUN_MPI:-pmix}" --kill-on-bad-exit=1 --cpus-per-task="$threads" "$JWM" eval --checkpoint "$k" \
+    --out "$o" "${pass[@]}"
 done
