@@ -13,6 +13,7 @@
 //   sampler and dot positions on a lattice of free space, the Spearman rank correlation of
 //   ‖e(x) − e(goal)‖ against ‖p − p_goal‖, the same restricted to near (< 10 px) and far (> 12 px) pairs, and the far
 //   contrast (mean distance at 30–45 px over mean distance at 12–20 px, minus 1; 0 = flat).
+#include <CLI/CLI.hpp>
 #include <omp.h>
 
 #include <algorithm>
@@ -27,6 +28,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/cli.h"
 #include "base/check.h"
 #include "eval/envs/wall_sim.h"
 #include "model/encoder.h"
@@ -34,7 +36,6 @@
 #include "model/encoder_pyramid.h"
 #include "model/matmul.h"
 #include "model/safetensors.h"
-#include "tools/cli.h"
 
 namespace jwm {
 namespace {

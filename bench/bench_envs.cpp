@@ -2,6 +2,7 @@
 // ("step") and with a native-size render after every step ("step+render"), per environment. The ratio
 // is against the same environment's "step" case measured in the same run. Environments that are not
 // implemented yet are skipped with a note on stderr.
+#include <CLI/CLI.hpp>
 #include <fmt/format.h>
 
 #include <chrono>
@@ -10,9 +11,9 @@
 #include <random>
 #include <tuple>
 
+#include "bench/cli.h"
 #include "base/check.h"
 #include "eval/envs/env.h"
-#include "tools/cli.h"
 
 namespace jwm {
 namespace {

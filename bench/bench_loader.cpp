@@ -12,6 +12,7 @@
 //             FeatureCacheSliceSource; also page-cache resident.
 //   file    — only with --cache PATH: an existing feature cache.
 // Reference measured in the same run: memcpy bandwidth of one batch-sized buffer (mb_per_s_memcpy).
+#include <CLI/CLI.hpp>
 #include <hdf5.h>
 #include <unistd.h>
 
@@ -23,12 +24,12 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 
+#include "bench/cli.h"
 #include "base/check.h"
 #include "comm/comm.h"
 #include "data/feature_cache.h"
 #include "data/loader.h"
 #include "data/trajectory.h"
-#include "tools/cli.h"
 
 namespace jwm {
 

@@ -5,6 +5,7 @@
 // FLOPs are counted, not estimated: MatmulCtx sums 2·M·N·K over every matmul the step executes (attention
 // blocks above the frame-causal diagonal are never executed, so never counted). Elementwise work (LayerNorm,
 // GELU, softmax, AdamW) is not counted as FLOPs but is inside the measured time.
+#include <CLI/CLI.hpp>
 #include <fmt/format.h>
 #include <omp.h>
 #include <sys/resource.h>
@@ -21,10 +22,10 @@
 #include <string>
 #include <vector>
 
+#include "bench/cli.h"
 #include "base/check.h"
 #include "model/adamw.h"
 #include "model/predictor.h"
-#include "tools/cli.h"
 
 namespace jwm {
 namespace {

@@ -1,11 +1,12 @@
 // cli.cpp — the data library's subcommands: `jwm cache` (feature cache) and `jwm import-droid`.
+#include <CLI/CLI.hpp>
 #include <cstdlib>
 
 #include "comm/comm.h"
 #include "data/droid_import.h"
 #include "data/feature_cache.h"
 #include "model/encoder.h"
-#include "tools/cli.h"
+#include "data/cli.h"
 
 namespace jwm {
 namespace {
@@ -47,7 +48,7 @@ void register_cache(CLI::App& app) {
   c->add_option("--stop-after", a->stop_after,
                 "Testing: stop (exit 1) after each rank encoded this many episodes; rerun to resume "
                 "(also JWM_CACHE_STOP_AFTER)");
-  c->add_flag("--quiet", a->quiet, "No progress bar or summary");
+  c->add_flag("--quiet,--no-progress", a->quiet, "No progress bar or summary");
   c->callback([a, c] {
     MpiSession session(nullptr, nullptr);
     Comm comm;
@@ -81,7 +82,7 @@ void register_import_droid(CLI::App& app) {
   c->add_option("--fps", o->fps, "Target frame rate (step = ceil(video fps / fps))")->capture_default_str();
   c->add_option("--size", o->size, "Resize frames to size x size (0: keep the video's size)")->capture_default_str();
   c->add_flag("--skip-bad", o->skip_bad, "Skip unreadable episodes (reported on stderr) instead of failing");
-  c->add_flag("--quiet", *quiet, "No progress output");
+  c->add_flag("--quiet,--no-progress", *quiet, "No progress bar or summary");
   c->callback([o, quiet] {
     o->progress = !*quiet;
     droid_import(*o);

@@ -1,4 +1,5 @@
 // cli.cpp — the eval library's subcommands: `jwm gen-data`, `jwm env-replay`.
+#include <CLI/CLI.hpp>
 #include <fmt/format.h>
 
 #include <memory>
@@ -6,14 +7,14 @@
 #include "comm/comm.h"
 #include "eval/datagen.h"
 #include "eval/replay.h"
-#include "tools/cli.h"
+#include "eval/cli.h"
 
 namespace jwm {
 
 void eval_register_cli(CLI::App& app) {
   {
     auto o = std::make_shared<DatagenOptions>();
-    auto no_progress = std::make_shared<bool>(false);
+    auto quiet = std::make_shared<bool>(false);
     CLI::App* c = app.add_subcommand("gen-data", "Generate a trajectory dataset (random policy / scripted expert); MPI-parallel over episodes");
     c->add_option("--env", o->env, "wall | pointmaze | pusht | tabletop")->required();
     c->add_option("--out", o->out, "output .h5 file (or a directory for --format droid)")->required();
@@ -23,12 +24,12 @@ void eval_register_cli(CLI::App& app) {
     c->add_option("--seed", o->seed, "dataset seed")->capture_default_str();
     c->add_option("--render-size", o->render_size, "square frame size (-1: the env's native size)")->capture_default_str();
     c->add_option("--noise", o->noise, "scripted-expert action noise (-1: the env's default schedule)")->capture_default_str();
-    c->add_flag("--no-progress", *no_progress, "no progress bar");
-    c->callback([o, no_progress] {
+    c->add_flag("--quiet,--no-progress", *quiet, "No progress bar");
+    c->callback([o, quiet] {
       MpiSession mpi(nullptr, nullptr);
       Comm comm;
       DatagenOptions opts = *o;
-      opts.progress = !*no_progress && comm.is_root();
+      opts.progress = !*quiet && comm.is_root();
       datagen_run(comm, opts);
     });
   }

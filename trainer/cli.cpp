@@ -1,66 +1,8 @@
-// cli.cpp — the trainer library's subcommands: `jwm model-info` (config → parameter table and arena sizes).
-#include <fmt/format.h>
-#include <yaml-cpp/yaml.h>
-
-#include <cstdio>
-
-#include "base/check.h"
-#include "model/predictor.h"
-#include "tools/cli.h"
+// cli.cpp — the trainer library's subcommands (see trainer/cli.h): none until the distributed trainer lands.
+#include "trainer/cli.h"
 
 namespace jwm {
 
-namespace {
-struct ModelInfoOpts {
-  std::string config;
-  int64_t batch = 8, candidates = 300, window = 2;
-  bool tensors = false;
-};
-
-void model_info_run(const ModelInfoOpts& o) {
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(o.config);
-  } catch (const YAML::BadFile&) {
-    JWM_FAIL("{}: cannot open config file", o.config);
-  } catch (const YAML::Exception& e) {
-    JWM_FAIL("{}: cannot parse YAML: {}", o.config, e.what());
-  }
-  JWM_CHECK(root["predictor"], "{}: missing section 'predictor'", o.config);
-  const PredictorConfig c = predictor_config_from_yaml(root["predictor"], o.config + ": predictor");
-  JWM_CHECK(o.window >= 1 && o.window <= c.frames, "--window {}: expected 1..frames ({})", o.window, c.frames);
-  const ParamTable t = predictor_param_table(c);
-  std::printf("predictor: %s\n", predictor_config_describe(c).c_str());
-  std::printf("parameters: %lld (%zu tensors, %zu blocks)\n", (long long)t.total, t.entries.size(),
-              t.block_begin.size() - 1);
-  if (o.tensors)
-    for (const auto& e : t.entries) {
-      std::string shape;
-      for (auto s : e.shape) shape += (shape.empty() ? "" : ", ") + std::to_string(s);
-      std::printf("  %-52s (%s)%s offset %lld\n", e.name.c_str(), shape.c_str(), e.decay ? " decay" : "",
-                  (long long)e.offset);
-    }
-  // sizes only: build the activation tables without touching the predictor weights
-  auto tr = predictor_acts_make<float>(c, o.batch, c.frames, true, /*allocate=*/false);
-  std::printf("training   (B=%lld, T=%lld): %s\n", (long long)o.batch, (long long)c.frames,
-              predictor_arena_summary(c, t.total, true, true, tr.floats, "training").c_str());
-  for (const auto& s : tr.slots)
-    std::printf("    %-28s %10.1f MiB\n", s.name.c_str(), double(s.floats) * 4 / (1024.0 * 1024.0));
-  auto pl = predictor_acts_make<float>(c, o.candidates, o.window, false, /*allocate=*/false);
-  std::printf("planning   (K=%lld, window=%lld): %s\n", (long long)o.candidates, (long long)o.window,
-              predictor_arena_summary(c, t.total, false, false, pl.floats, "planning").c_str());
-}
-}  // namespace
-
-void trainer_register_cli(CLI::App& app) {
-  auto o = std::make_shared<ModelInfoOpts>();
-  CLI::App* s = app.add_subcommand("model-info", "Print a predictor config's parameter table and arena sizes");
-  s->add_option("--config", o->config, "YAML run config with a 'predictor' section")->required();
-  s->add_option("--batch", o->batch, "training batch per rank")->capture_default_str();
-  s->add_option("--candidates", o->candidates, "CEM candidates evaluated at once")->capture_default_str();
-  s->add_option("--window", o->window, "predictor context window at planning time")->capture_default_str();
-  s->add_flag("--tensors", o->tensors, "list every tensor with shape, decay flag and offset");
-  s->callback([o] { model_info_run(*o); });
-}
+void trainer_register_cli(CLI::App&) {}
 
 }  // namespace jwm
