@@ -28,8 +28,8 @@
 #include <string>
 #include <vector>
 
-#include "bench/cli.h"
 #include "base/check.h"
+#include "bench/cli.h"
 #include "eval/envs/wall_sim.h"
 #include "model/encoder.h"
 #include "model/encoder_dino.h"

@@ -11,8 +11,8 @@
 #include <random>
 #include <tuple>
 
-#include "bench/cli.h"
 #include "base/check.h"
+#include "bench/cli.h"
 #include "eval/envs/env.h"
 
 namespace jwm {

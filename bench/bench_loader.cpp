@@ -24,8 +24,8 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 
-#include "bench/cli.h"
 #include "base/check.h"
+#include "bench/cli.h"
 #include "comm/comm.h"
 #include "data/feature_cache.h"
 #include "data/loader.h"

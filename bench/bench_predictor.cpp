@@ -22,8 +22,8 @@
 #include <string>
 #include <vector>
 
-#include "bench/cli.h"
 #include "base/check.h"
+#include "bench/cli.h"
 #include "model/adamw.h"
 #include "model/predictor.h"
 

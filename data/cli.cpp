@@ -3,10 +3,10 @@
 #include <cstdlib>
 
 #include "comm/comm.h"
+#include "data/cli.h"
 #include "data/droid_import.h"
 #include "data/feature_cache.h"
 #include "model/encoder.h"
-#include "data/cli.h"
 
 namespace jwm {
 namespace {

@@ -5,9 +5,9 @@
 #include <memory>
 
 #include "comm/comm.h"
-#include "eval/datagen.h"
-#include "eval/replay.h"
 #include "eval/cli.h"
+#include "eval/datagen/datagen.h"
+#include "eval/replay.h"
 
 namespace jwm {
 

@@ -1,10 +1,12 @@
-# One test executable per test file, mirroring the source tree: tests/<lib>/test_<name>.cpp
-# links jwm_<lib> (and what it depends on). Asserts stay on in tests.
+# One test executable per test file, mirroring the source tree: tests/<dir>/test_<name>.cpp
+# links the library of <dir> (and what it depends on); target <dir with / as _>_test_<name>.
+# Asserts stay on in tests.
 function(jwm_add_tests_in dir)
   file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/test_*.cpp)
+  string(REPLACE "/" "_" prefix ${dir})
   foreach(src ${srcs})
     get_filename_component(name ${src} NAME_WE)
-    set(target ${dir}_${name})
+    set(target ${prefix}_${name})
     add_executable(${target} ${src})
     target_compile_options(${target} PRIVATE -UNDEBUG)
     target_link_libraries(${target} PRIVATE ${ARGN} GTest::gtest GTest::gtest_main)
@@ -17,15 +19,18 @@ jwm_add_tests_in(base    jwm_base)
 jwm_add_tests_in(model   jwm_model)
 jwm_add_tests_in(comm    jwm_comm)
 jwm_add_tests_in(data    jwm_data)
-jwm_add_tests_in(eval    jwm_eval)
-jwm_add_tests_in(trainer jwm_trainer)
+jwm_add_tests_in(eval/envs    jwm_envs)
+jwm_add_tests_in(eval         jwm_eval)
+jwm_add_tests_in(eval/datagen jwm_eval)
+jwm_add_tests_in(trainer      jwm_trainer)
 
 # MPI tests: tests/<lib>/mpi_*.cpp run under mpirun -np 2 with their own main().
 function(jwm_add_mpi_tests_in dir)
   file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/mpi_*.cpp)
+  string(REPLACE "/" "_" prefix ${dir})
   foreach(src ${srcs})
     get_filename_component(name ${src} NAME_WE)
-    set(target ${dir}_${name})
+    set(target ${prefix}_${name})
     add_executable(${target} ${src})
     target_compile_options(${target} PRIVATE -UNDEBUG)
     target_link_libraries(${target} PRIVATE ${ARGN} GTest::gtest)
@@ -37,7 +42,10 @@ endfunction()
 jwm_add_mpi_tests_in(comm    jwm_comm)
 jwm_add_mpi_tests_in(data    jwm_data)
 jwm_add_mpi_tests_in(trainer jwm_trainer)
-jwm_add_mpi_tests_in(eval    jwm_eval)
+jwm_add_mpi_tests_in(eval/datagen jwm_eval)
+
+# The layering stated atop CMakeLists.txt: no library includes a header of a library above it.
+add_test(NAME layering COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/check-layering.sh ${CMAKE_SOURCE_DIR})
 
 # CLI-level tests: tests/cli/*.sh run the built jwm binary (bad input, end to end).
 file(GLOB cli_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_*.sh)

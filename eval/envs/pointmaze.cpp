@@ -5,10 +5,10 @@
 #include <cmath>
 
 #include "base/check.h"
-#include "eval/datagen.h"
 #include "eval/envs/mt19937_numpy.h"
 #include "eval/envs/mujoco_render.h"
 #include "eval/envs/pointmaze_model.h"
+#include "eval/envs/policy.h"
 
 namespace jwm {
 namespace {
@@ -136,7 +136,7 @@ class PointMazeDataPolicy final : public DataPolicy {
 
 std::unique_ptr<Env> env_make_pointmaze() { return std::make_unique<PointMazeEnv>(); }
 
-std::unique_ptr<DataPolicy> datagen_policy_pointmaze(const DatagenOptions& o) {
+std::unique_ptr<DataPolicy> data_policy_pointmaze(const DataPolicyOptions& o) {
   return std::make_unique<PointMazeDataPolicy>(o.steps > 0 ? o.steps : 100);
 }
 

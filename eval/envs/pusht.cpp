@@ -14,7 +14,7 @@
 
 #include "base/check.h"
 #include "base/rng.h"
-#include "eval/datagen.h"
+#include "eval/envs/policy.h"
 #include "eval/envs/pusht_env.h"
 
 namespace jwm {
@@ -473,7 +473,7 @@ namespace {
 // reference's anchor pose or a random pose, and draws a new random pose whenever one is reached.
 class PushTDataPolicy final : public DataPolicy {
  public:
-  explicit PushTDataPolicy(const DatagenOptions& o) : o_(o), expert_({}, 0, 0) {}
+  explicit PushTDataPolicy(const DataPolicyOptions& o) : o_(o), expert_({}, 0, 0) {}
   void begin_episode(Env& env, uint64_t episode_seed) override {
     rng_ = episode_seed ^ 0x7075736874646174ull;
     const double levels[4] = {0, 5, 10, 20};
@@ -494,13 +494,13 @@ class PushTDataPolicy final : public DataPolicy {
     if (first && rng_uniform(rng_) < 0.5) return {kPushTGoalX, kPushTGoalY, kPushTGoalAngle};
     return {130 + 252 * rng_uniform(rng_), 130 + 252 * rng_uniform(rng_), 2 * kPi * rng_uniform(rng_)};
   }
-  DatagenOptions o_;
+  DataPolicyOptions o_;
   PushTExpert expert_;
   uint64_t rng_ = 0;
   int64_t steps_ = 200;
 };
 }  // namespace
 
-std::unique_ptr<DataPolicy> datagen_policy_pusht(const DatagenOptions& o) { return std::make_unique<PushTDataPolicy>(o); }
+std::unique_ptr<DataPolicy> data_policy_pusht(const DataPolicyOptions& o) { return std::make_unique<PushTDataPolicy>(o); }
 
 }  // namespace jwm

@@ -10,8 +10,8 @@
 
 #include "base/check.h"
 #include "base/rng.h"
-#include "eval/datagen.h"
 #include "eval/envs/mujoco_render.h"
+#include "eval/envs/policy.h"
 #include "eval/envs/tabletop_env.h"
 
 namespace jwm {
@@ -432,7 +432,7 @@ namespace {
 // forth over it between random goals, so models trained on the data have seen the reach-wall task's motion.
 class TabletopDataPolicy final : public DataPolicy {
  public:
-  explicit TabletopDataPolicy(const DatagenOptions& o) : o_(o) {}
+  explicit TabletopDataPolicy(const DataPolicyOptions& o) : o_(o) {}
   void begin_episode(Env& env, uint64_t episode_seed) override {
     auto* t = dynamic_cast<TabletopEnv*>(&env);
     JWM_CHECK(t != nullptr, "tabletop data policy: env '{}' is not the tabletop arm", env.spec().name);
@@ -462,7 +462,7 @@ class TabletopDataPolicy final : public DataPolicy {
     const double side = hand_y >= 0 ? -1.0 : 1.0;
     goal_ = {rng_range(rng_, 0.35, 0.65), side * rng_range(rng_, 0.1, 0.25), rng_range(rng_, 0.04, 0.14)};
   }
-  DatagenOptions o_;
+  DataPolicyOptions o_;
   std::unique_ptr<TabletopGraspScript> script_;
   uint64_t rng_ = 0;
   double noise_ = 0;
@@ -471,7 +471,7 @@ class TabletopDataPolicy final : public DataPolicy {
 };
 }  // namespace
 
-std::unique_ptr<DataPolicy> datagen_policy_tabletop(const DatagenOptions& o) {
+std::unique_ptr<DataPolicy> data_policy_tabletop(const DataPolicyOptions& o) {
   return std::make_unique<TabletopDataPolicy>(o);
 }
 

@@ -4,8 +4,8 @@
 #include <numbers>
 
 #include "base/check.h"
-#include "eval/datagen.h"
 #include "eval/envs/mt19937_numpy.h"
+#include "eval/envs/policy.h"
 #include "eval/envs/wall_sim.h"
 
 namespace jwm {
@@ -102,7 +102,7 @@ class WallDataPolicy final : public DataPolicy {
 
 std::unique_ptr<Env> env_make_wall() { return std::make_unique<WallEnv>(); }
 
-std::unique_ptr<DataPolicy> datagen_policy_wall(const DatagenOptions& o) {
+std::unique_ptr<DataPolicy> data_policy_wall(const DataPolicyOptions& o) {
   return std::make_unique<WallDataPolicy>(o.steps > 0 ? o.steps : 50);
 }
 

@@ -14,9 +14,9 @@
 #include <iterator>
 
 #include "base/check.h"
+#include "base/half.h"
 #include "data/hdf5_util.h"
 #include "data/trajectory.h"
-#include "base/half.h"
 #include "model/safetensors.h"
 
 JWM_TEST_MPI_ENVIRONMENT()

@@ -6,7 +6,7 @@
 // rank. The file therefore holds the same episodes for any rank count W, and rank 0 never holds more than
 // one episode in memory. Workers that fail send an error record instead of an episode so rank 0 can
 // report it rather than wait forever.
-#include "eval/datagen.h"
+#include "eval/datagen/datagen.h"
 
 #include <chrono>
 #include <cstdio>
@@ -22,19 +22,13 @@
 #include "base/progress.h"
 #include "base/rng.h"
 #include "data/trajectory.h"
+#include "eval/envs/env.h"
+#include "eval/envs/policy.h"
 
 namespace jwm {
 
 namespace {
 
-
-std::unique_ptr<DataPolicy> datagen_policy_make(const DatagenOptions& o) {
-  if (o.env == "wall") return datagen_policy_wall(o);
-  if (o.env == "pointmaze") return datagen_policy_pointmaze(o);
-  if (o.env == "pusht") return datagen_policy_pusht(o);
-  if (o.env == "tabletop") return datagen_policy_tabletop(o);
-  JWM_FAIL("gen-data: unknown environment '{}'", o.env);
-}
 
 // Rolls one episode: frame/state/proprio at every step t, then the policy's action moves state t → t+1.
 // The last action row is zero padding (trajectory.h).
@@ -116,15 +110,6 @@ void mpi_idle() { std::this_thread::sleep_for(std::chrono::microseconds(200)); }
 
 }  // namespace
 
-int64_t datagen_default_episodes(const std::string& env) {
-  // Reference dataset sizes (environments.md §1.6, §2.6, §3.6); tabletop is ours.
-  if (env == "wall") return 1920;
-  if (env == "pointmaze") return 2000;
-  if (env == "pusht") return 18500;
-  if (env == "tabletop") return 200;
-  JWM_FAIL("gen-data: unknown environment '{}'", env);
-}
-
 void datagen_run(Comm& comm, const DatagenOptions& o) {
   bool known = false;
   for (const auto& n : env_names()) known |= n == o.env;
@@ -150,13 +135,13 @@ void datagen_run(Comm& comm, const DatagenOptions& o) {
   // Every rank builds its env and policy first, so a configuration error is raised identically on all
   // ranks before any message is exchanged.
   auto env = env_make(o.env);
-  auto policy = datagen_policy_make(o);
+  auto policy = data_policy_make(o.env, DataPolicyOptions{o.steps, o.noise});
   const EnvSpec sp = env->spec();
   JWM_CHECK(o.render_size == -1 || o.render_size > 0, "gen-data: --render-size {}: expected a positive size (or -1: native)",
             o.render_size);
   const int R = o.render_size > 0 ? o.render_size : sp.render_size;
   JWM_CHECK(R > 0 && R <= 2048, "gen-data: --render-size {}: expected 1..2048", R);
-  const int64_t N = o.episodes > 0 ? o.episodes : datagen_default_episodes(o.env);
+  const int64_t N = o.episodes > 0 ? o.episodes : data_policy_reference_episodes(o.env);
   const int W = comm.size(), me = comm.rank();
 
   TrajectoryInfo info;

@@ -1,5 +1,5 @@
 // droid_writer.cpp — the DROID raw-layout episode writer of droid_writer.h (HDF5 C API, OpenCV video).
-#include "eval/droid_writer.h"
+#include "eval/datagen/droid_writer.h"
 
 #include <hdf5.h>
 

@@ -1,4 +1,4 @@
-// datagen_droid.cpp — `jwm gen-data --env tabletop --format droid`: scripted reach/grasp/lift episodes of
+// droid.cpp — `jwm gen-data --env tabletop --format droid`: scripted reach/grasp/lift episodes of
 // the tabletop arm at 4 fps, written in the DROID raw layout (droid_writer.h) for the offline
 // action-score protocol.
 //
@@ -13,8 +13,9 @@
 #include "base/check.h"
 #include "base/progress.h"
 #include "base/rng.h"
-#include "eval/datagen.h"
-#include "eval/droid_writer.h"
+#include "eval/datagen/datagen.h"
+#include "eval/datagen/droid_writer.h"
+#include "eval/envs/policy.h"
 #include "eval/envs/tabletop_env.h"
 
 namespace fs = std::filesystem;
@@ -66,7 +67,7 @@ void datagen_droid_run(Comm& comm, const DatagenOptions& o) {
   JWM_CHECK(!o.out.empty(), "gen-data: --out (the DROID root directory) is required");
   JWM_CHECK(o.episodes == -1 || o.episodes > 0, "gen-data: --episodes {}: expected a positive count", o.episodes);
   JWM_CHECK(o.steps == -1 || o.steps >= 5, "gen-data: --steps {}: DROID clips need at least 5 frames", o.steps);
-  const int64_t N = o.episodes > 0 ? o.episodes : datagen_default_episodes("tabletop");
+  const int64_t N = o.episodes > 0 ? o.episodes : data_policy_reference_episodes("tabletop");
   const int64_t T = o.steps > 0 ? o.steps : 48;
   const int R = o.render_size > 0 ? o.render_size : 224;
   JWM_CHECK(R >= 16 && R <= 1024, "gen-data: --render-size {}: expected 16..1024 for DROID videos", R);

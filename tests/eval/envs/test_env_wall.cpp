@@ -7,9 +7,9 @@
 #include <random>
 #include <vector>
 
-#include "eval/datagen.h"
 #include "eval/envs/env.h"
 #include "eval/envs/mt19937_numpy.h"
+#include "eval/envs/policy.h"
 #include "eval/envs/wall_sim.h"
 
 namespace jwm {
@@ -381,11 +381,10 @@ TEST(WallEnv, StateRoundTripSuccessAndShapeChecks) {
 }
 
 TEST(WallEnv, DeterministicBySeedAndDataPolicyStatistics) {
-  DatagenOptions o;
-  o.env = "wall";
+  DataPolicyOptions o;
   auto roll = [&](uint64_t seed) {
     auto env = env_make("wall");
-    auto pol = datagen_policy_wall(o);
+    auto pol = data_policy_wall(o);
     env->reset(seed % 1000);
     pol->begin_episode(*env, seed);
     std::vector<double> xs;
@@ -400,11 +399,11 @@ TEST(WallEnv, DeterministicBySeedAndDataPolicyStatistics) {
   };
   EXPECT_EQ(roll(123456789), roll(123456789));
   EXPECT_NE(roll(1), roll(2));
-  EXPECT_EQ(datagen_policy_wall(o)->episode_steps(), 50);
+  EXPECT_EQ(data_policy_wall(o)->episode_steps(), 50);
 
   // Action process: per-dim std ≈ sqrt(E[s²]/2) ≈ 0.75 (the released data's 0.752/0.747), lengths in [0.2, 1.8].
   auto env = env_make("wall");
-  auto pol = datagen_policy_wall(o);
+  auto pol = data_policy_wall(o);
   double s1[2] = {0, 0}, s2[2] = {0, 0};
   int64_t n = 0;
   for (uint64_t ep = 0; ep < 400; ++ep) {

@@ -12,7 +12,7 @@
 #include <opencv2/videoio.hpp>
 
 #include "comm/comm.h"
-#include "eval/datagen.h"
+#include "eval/datagen/datagen.h"
 #include "eval/envs/tabletop_env.h"
 
 JWM_TEST_MPI_ENVIRONMENT()

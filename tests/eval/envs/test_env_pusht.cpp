@@ -7,7 +7,7 @@
 #include <cstdlib>
 #include <random>
 
-#include "eval/datagen.h"
+#include "eval/envs/policy.h"
 #include "eval/envs/pusht_env.h"
 
 namespace jwm {
@@ -229,14 +229,13 @@ TEST(PushT, ExpertSolvesMostOfItsEpisodes) {
 }
 
 TEST(PushT, DataPolicyEpisodeLengthsAndDeterminism) {
-  DatagenOptions o;
-  o.env = "pusht";
+  DataPolicyOptions o;
   auto env = env_make("pusht");
   std::vector<int64_t> lens;
   std::vector<double> first_run;
   for (int rep = 0; rep < 2; ++rep) {
     for (uint64_t ep = 0; ep < 6; ++ep) {
-      auto pol = datagen_policy_pusht(o);
+      auto pol = data_policy_pusht(o);
       env->reset(ep);
       pol->begin_episode(*env, ep);
       if (rep == 0) lens.push_back(pol->episode_steps());

@@ -8,10 +8,10 @@
 #include <random>
 #include <vector>
 
-#include "eval/datagen.h"
 #include "eval/envs/env.h"
 #include "eval/envs/mujoco_render.h"
 #include "eval/envs/pointmaze_model.h"
+#include "eval/envs/policy.h"
 
 namespace jwm {
 namespace {
@@ -194,11 +194,10 @@ TEST(PointMazeEnv, SuccessRuleRoundTripAndDeterminism) {
   EXPECT_THROW(env->set_state(bad), std::exception);
   EXPECT_THROW(env->step(bad), std::exception);
 
-  DatagenOptions o;
-  o.env = "pointmaze";
+  DataPolicyOptions o;
   auto roll = [&](uint64_t seed) {
     auto e = env_make("pointmaze");
-    auto p = datagen_policy_pointmaze(o);
+    auto p = data_policy_pointmaze(o);
     p->begin_episode(*e, seed);
     std::vector<double> out;
     for (int t = 0; t < p->episode_steps(); ++t) {

@@ -7,7 +7,7 @@
 #include <cstdio>
 #include <random>
 
-#include "eval/datagen.h"
+#include "eval/envs/policy.h"
 #include "eval/envs/tabletop_env.h"
 
 namespace jwm {
@@ -222,13 +222,12 @@ TEST(Tabletop, GraspScriptLiftsTheCube) {
 
 // gen-data's policy: wall scenes cross the wall (both sides visited), free scenes grasp; deterministic.
 TEST(Tabletop, DataPolicyCoversWallCrossingsAndGrasps) {
-  DatagenOptions o;
-  o.env = "tabletop";
+  DataPolicyOptions o;
   auto env = env_make("tabletop");
   int wall_eps = 0, crossing_eps = 0, free_eps = 0;
   std::vector<double> first;
   for (uint64_t ep = 0; ep < 6; ++ep) {
-    auto pol = datagen_policy_tabletop(o);
+    auto pol = data_policy_tabletop(o);
     env->reset(ep);
     pol->begin_episode(*env, ep);
     EXPECT_EQ(pol->episode_steps(), 48);
@@ -244,7 +243,7 @@ TEST(Tabletop, DataPolicyCoversWallCrossingsAndGrasps) {
     free_eps += !wall;
     crossing_eps += wall && crossed;
   }
-  auto pol = datagen_policy_tabletop(o);
+  auto pol = data_policy_tabletop(o);
   env->reset(0);
   pol->begin_episode(*env, 0);
   for (int t = 0; t < 48; ++t) env->step(pol->act(*env));

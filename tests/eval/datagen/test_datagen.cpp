@@ -7,7 +7,8 @@
 
 #include "comm/comm.h"
 #include "data/trajectory.h"
-#include "eval/datagen.h"
+#include "eval/datagen/datagen.h"
+#include "eval/envs/policy.h"
 #include "eval/envs/wall_sim.h"
 
 namespace jwm {
@@ -133,9 +134,9 @@ TEST(Datagen, BadOptionsLeaveNoFile) {
   EXPECT_THROW(datagen_run(world(), o), std::exception);
   EXPECT_FALSE(std::filesystem::exists(path));
   EXPECT_FALSE(std::filesystem::exists(path + ".partial"));
-  EXPECT_EQ(datagen_default_episodes("wall"), 1920);
-  EXPECT_EQ(datagen_default_episodes("pointmaze"), 2000);
-  EXPECT_THROW(datagen_default_episodes("nope"), std::exception);
+  EXPECT_EQ(data_policy_reference_episodes("wall"), 1920);
+  EXPECT_EQ(data_policy_reference_episodes("pointmaze"), 2000);
+  EXPECT_THROW(data_policy_reference_episodes("nope"), std::exception);
 }
 
 }  // namespace
