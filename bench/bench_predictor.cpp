@@ -1,4 +1,4 @@
-// bench_predictor.cpp — `jwm bench predictor`: one training step (forward + TF loss + backward + AdamW) and
+// bench_predictor.cpp — `jwm bench predictor`: one training step (TrainStep::run with teacher forcing only) and
 // one inference forward at the paper's Wall shapes and at the CPU-scale default, against
 //   * this machine's GEMM peak, measured in the same run with a large oneDNN matmul per precision, and
 //   * the PyTorch reference of the same architecture (tests/reference/bench_predictor_ref.py), same threads.
@@ -21,10 +21,11 @@
 #include <string>
 #include <vector>
 
-#include "model/adamw.h"
+#include "comm/comm.h"
 #include "model/check.h"
 #include "model/predictor.h"
 #include "tools/cli.h"
+#include "trainer/step.h"
 
 namespace jwm {
 namespace {
@@ -122,34 +123,27 @@ int run_capture(const std::string& cmd, std::string& out) {
   return pclose(p);
 }
 
+// The training step is trainer/step.h's TrainStep::run — the function `jwm train` runs — with teacher forcing
+// only (rollout_steps = 1), as the PyTorch reference step, on one rank: forward + loss + backward + clip + AdamW.
 Measured run_train(const BenchCase& bc, Precision prec, int iters) {
   const auto& c = bc.cfg;
-  const int64_t B = bc.B, T = bc.T;
-  MatmulCtx mm(prec);
+  RunConfig rc;
+  rc.predictor = c;
+  rc.data.train.frames = int(bc.T);
+  rc.training.rollout_steps = 1;
+  rc.training.precision = precision_name(prec);
+  rc.optim.global_batch = bc.B;
   auto w = predictor_weights_make<float>(c, true, 1);
-  auto acts = predictor_acts_make<float>(c, B, T, true);
-  auto opt = adamw_init(w.table);
+  const Comm self(MPI_COMM_SELF);
+  TrainStep step(self, rc, w, bc.B);
   const BenchInputs in(bc);
-  const auto &z = in.z, &a = in.a, &q = in.q;
-  std::vector<float> dvis(std::size_t(B * T * c.N * c.encoder_dim));
-  const int64_t nprop = c.proprio == ProprioMode::feature ? B * T * c.N * c.proprio_embed_dim
-                        : c.proprio == ProprioMode::token ? B * T * c.D
-                                                          : 0;
-  std::vector<float> dprop(std::size_t(std::max<int64_t>(nprop, 1))), dqe(std::size_t(B * T * std::max<int64_t>(c.proprio_embed_dim, 1)));
-  auto step = [&] {
-    std::memset(w.grads.data(), 0, w.grads.size() * sizeof(float));
-    predictor_forward(mm, acts, w, z.data(), a.data(), q.data(), B, T);
-    predictor_loss_tf<float>(c, acts.vis, z.data(), acts.prop, acts.qe, dvis.data(), nprop ? dprop.data() : nullptr,
-                             c.proprio != ProprioMode::none ? dqe.data() : nullptr, B, T);
-    predictor_backward(mm, acts, w, dvis.data(), nprop ? dprop.data() : nullptr,
-                       c.proprio != ProprioMode::none ? dqe.data() : nullptr, (float*)nullptr, (float*)nullptr, (float*)nullptr, B,
-                       T);
-    grad_clip_global_norm(w.grads.data(), w.table.total, 1.0);
-    adamw_step(w.params.data(), w.grads.data(), opt, w.table, AdamWConfig{}, 5e-4, 1e-7);
-  };
-  Measured m = time_median(mm, iters, step);
-  m.analytic_mib = (double(w.table.total) * 4 + double(acts.arena.size())) * 4.0 / (1024.0 * 1024.0);
-  m.arenas = predictor_arena_summary(c, w.table.total, true, true, int64_t(acts.arena.size()), "training");
+  Batch b;
+  b.B = bc.B, b.T = int(bc.T), b.N = int(c.N), b.E = int(c.encoder_dim), b.A = int(c.action_dim), b.Q = int(c.proprio_dim);
+  b.z = in.z, b.a = in.a, b.q = in.q;
+  int64_t k = 0;
+  Measured m = time_median(step.matmul(), iters, [&] { step.run(b, k++, 1000); });
+  m.analytic_mib = (double(w.table.total) * 4 + double(step.activation_floats())) * 4.0 / (1024.0 * 1024.0);
+  m.arenas = predictor_arena_summary(c, w.table.total, true, true, step.activation_floats(), "training");
   return m;
 }
 
@@ -226,6 +220,7 @@ double probe_train_rss_mib(const std::string& case_name, const std::string& vari
 }
 
 void bench_predictor_run(const Opts& o) {
+  MpiSession session(nullptr, nullptr);  // TrainStep reduces over a Comm (here MPI_COMM_SELF)
   const int threads = omp_get_max_threads();
   std::vector<BenchCase> cases;
   if (o.cases == "all" || o.cases == "paper")

@@ -3,7 +3,9 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <set>
+#include <vector>
 
 #include "model/check.h"
 
@@ -80,7 +82,8 @@ PredictorConfig predictor_config_from_yaml(const YAML::Node& n, const std::strin
   PredictorConfig c;
   for (const auto& kv : n) {
     const std::string key = kv.first.as<std::string>();
-    JWM_CHECK(known.count(key), "{}: unknown key '{}'", where, key);
+    JWM_CHECK(known.count(key), "{}: unknown key '{}' (closest valid key: '{}')", where, key,
+              config_closest_key(key, std::vector<std::string>(known.begin(), known.end())));
     try {
       if (key == "variant") c.variant = kv.second.as<std::string>();
       else if (key == "proprio") c.proprio = proprio_parse(kv.second.as<std::string>(), where);
@@ -137,6 +140,27 @@ PredictorConfig predictor_config_from_json(const nlohmann::json& j, const std::s
     else JWM_FAIL("{}: key '{}' has an unsupported JSON type", where, it.key());
   }
   return predictor_config_from_yaml(n, where);
+}
+
+std::string config_closest_key(const std::string& key, const std::vector<std::string>& known) {
+  std::string best;
+  size_t best_d = size_t(-1);
+  for (const auto& k : known) {
+    // Levenshtein distance, one row
+    std::vector<size_t> row(k.size() + 1);
+    for (size_t j = 0; j <= k.size(); ++j) row[j] = j;
+    for (size_t i = 1; i <= key.size(); ++i) {
+      size_t diag = row[0];
+      row[0] = i;
+      for (size_t j = 1; j <= k.size(); ++j) {
+        const size_t up = row[j];
+        row[j] = std::min({row[j] + 1, row[j - 1] + 1, diag + (key[i - 1] == k[j - 1] ? 0 : 1)});
+        diag = up;
+      }
+    }
+    if (row[k.size()] < best_d) best_d = row[k.size()], best = k;
+  }
+  return best;
 }
 
 std::string predictor_config_describe(const PredictorConfig& c) {

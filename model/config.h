@@ -1,11 +1,13 @@
 // config.h — the typed predictor configuration (docs/predictor.md), with loud validation.
-// defines: Cond, Pos, ProprioMode, PredictorConfig, predictor_config_{finalize,from_yaml,to_json,from_json}
+// defines: Cond, Pos, ProprioMode, PredictorConfig, predictor_config_{finalize,from_yaml,to_json,from_json},
+//          config_closest_key
 #pragma once
 #include <yaml-cpp/yaml.h>
 
 #include <cstdint>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 namespace jwm {
 
@@ -43,5 +45,8 @@ PredictorConfig predictor_config_from_yaml(const YAML::Node& n, const std::strin
 nlohmann::json predictor_config_to_json(const PredictorConfig& c);
 PredictorConfig predictor_config_from_json(const nlohmann::json& j, const std::string& where);
 std::string predictor_config_describe(const PredictorConfig& c);
+
+// The entry of `known` nearest to `key` by edit distance (for "unknown key 'x' (did you mean 'y'?)").
+std::string config_closest_key(const std::string& key, const std::vector<std::string>& known);
 
 }  // namespace jwm

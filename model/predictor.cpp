@@ -308,7 +308,8 @@ void predictor_encode_proprio(MatmulCtx& mm, T* qe_tok, const PredictorWeights<T
 
 template <class T>
 void predictor_backward(MatmulCtx& mm, PredictorActs<T>& acts, PredictorWeights<T>& w, const T* dvis, const T* dprop,
-                        const T* dqe_extra, T* dz, T* da, T* dq, int64_t B, int64_t T_) {
+                        const T* dqe_extra, T* dz, T* da, T* dq, int64_t B, int64_t T_,
+                        const GradReadyFn* on_ready) {
   const PredictorConfig& c = w.cfg;
   JWM_CHECK(acts.train, "predictor backward: these activations were made for inference (train=false)");
   JWM_CHECK(!w.grads.empty(), "predictor backward: weights were made without gradients");
@@ -344,6 +345,8 @@ void predictor_backward(MatmulCtx& mm, PredictorActs<T>& acts, PredictorWeights<
       for (int64_t k = 0; k < D; ++k) acts.dxn[(bt * S + ptok) * D + k] += dprop[bt * D + k];
   zero(acts.dx, M * D);
   layernorm_backward(acts.dx, g.norm_w, g.norm_b, acts.dxn, acts.x, p.norm_w, acts.meanf, acts.rstdf, M, D);
+  const auto& bb = w.table.block_begin;
+  if (on_ready) (*on_ready)(bb[std::size_t(c.depth)], w.table.total);
 
   BlockDims d{B, T_, S, D, c.heads, c.F, c.ln_eps, true, c.pos == Pos::rope, c.C, c.grid_h, c.grid_w};
   if (adaln) zero(acts.dsae, BT * D);
@@ -355,6 +358,7 @@ void predictor_backward(MatmulCtx& mm, PredictorActs<T>& acts, PredictorWeights<
     if (adaln)
       linear_backward(mm, acts.dsae, g.blocks[std::size_t(l)].mod_w, g.blocks[std::size_t(l)].mod_b, acts.dmod,
                       acts.sae, p.blocks[std::size_t(l)].mod_w, BT, D, 6 * D);
+    if (on_ready) (*on_ready)(bb[std::size_t(l)], bb[std::size_t(l + 1)]);
   }
 
   // token assembly, reversed
@@ -393,6 +397,7 @@ void predictor_backward(MatmulCtx& mm, PredictorActs<T>& acts, PredictorWeights<
   linear_backward(mm, da, g.act_w, g.act_b, acts.dae, acts.a, p.act_w, BT, c.action_dim, c.Aout);
   if (c.proprio != ProprioMode::none && !per_token)
     linear_backward(mm, dq, g.prop_w, g.prop_b, acts.dqe, acts.q, p.prop_w, BT, c.proprio_dim, Qe);
+  if (on_ready) (*on_ready)(0, bb[0]);
 }
 
 template <class T>
@@ -471,7 +476,7 @@ std::string predictor_arena_summary(const PredictorConfig& c, int64_t param_floa
                                         const T*, const T*, int64_t, int64_t);                                     \
   template void predictor_encode_proprio<T>(MatmulCtx&, T*, const PredictorWeights<T>&, const T*, int64_t);        \
   template void predictor_backward<T>(MatmulCtx&, PredictorActs<T>&, PredictorWeights<T>&, const T*, const T*,      \
-                                      const T*, T*, T*, T*, int64_t, int64_t);                                     \
+                                      const T*, T*, T*, T*, int64_t, int64_t, const GradReadyFn*);                 \
   template LossParts predictor_loss_tf<T>(const PredictorConfig&, const T*, const T*, const T*, const T*, T*, T*, T*, \
                                           int64_t, int64_t, double);
 JWM_PRED_INSTANTIATE(float)

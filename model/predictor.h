@@ -8,6 +8,7 @@
 // more samples or frames than the activations were sized for is an error, not a reallocation.
 #pragma once
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -89,9 +90,15 @@ void predictor_encode_proprio(MatmulCtx& mm, T* qe_tok, const PredictorWeights<T
 // shape; no proprio-encoder gradient) and dqe_extra must be null. dvis (B, T, N, E), dprop (shape of acts.prop) may be null;
 // dqe_extra (B, T, Qe): gradient reaching the proprio embedding from outside (the loss target), may be null.
 // Accumulates into w.grads, and into dz (B, T, N, E), da (B, T, A), dq (B, T, Q) when non-null.
+// on_ready (may be null) is called as the gradient arena becomes final, in block-major segments that tile it:
+// [block_begin[depth], total) (predictor_norm, predictor_proj) after the head, then predictor_blocks.{l} for
+// l = depth−1..0, then [0, block_begin[0]) (proprio encoder, predictor_embed, action_encoder) at the end —
+// so the gradient all-reduce can start block by block while the backward continues (comm/grad_reduce.h).
+using GradReadyFn = std::function<void(int64_t begin, int64_t end)>;
 template <class T>
 void predictor_backward(MatmulCtx& mm, PredictorActs<T>& acts, PredictorWeights<T>& w, const T* dvis, const T* dprop,
-                        const T* dqe_extra, T* dz, T* da, T* dq, int64_t B, int64_t T_);
+                        const T* dqe_extra, T* dz, T* da, T* dq, int64_t B, int64_t T_,
+                        const GradReadyFn* on_ready = nullptr);
 
 struct LossParts {
   double total = 0, visual = 0, proprio = 0;

@@ -37,6 +37,10 @@ jwm_add_mpi_tests_in(comm    jwm_comm)
 jwm_add_mpi_tests_in(data    jwm_data)
 jwm_add_mpi_tests_in(trainer jwm_trainer)
 jwm_add_mpi_tests_in(eval    jwm_eval)
+# the data-parallel step is also checked at 3 ranks (a rank count that does not divide the batch evenly in
+# powers of two)
+add_test(NAME trainer_mpi_train_step_np3 COMMAND ${MPIEXEC_EXECUTABLE} --oversubscribe -n 3 $<TARGET_FILE:trainer_mpi_train_step>)
+set_tests_properties(trainer_mpi_train_step_np3 PROPERTIES ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMP_NUM_THREADS=1;OMP_WAIT_POLICY=passive")
 
 # CLI-level tests: tests/cli/*.sh run the built jwm binary (bad input, end to end).
 file(GLOB cli_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_*.sh)

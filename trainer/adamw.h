@@ -2,6 +2,10 @@
 // and the reference schedules (constant LR, cosine weight decay).
 // defines: AdamWConfig, AdamWState, adamw_init, adamw_step, grad_global_norm, grad_clip_global_norm,
 //          cosine_wd_schedule
+//
+// Order inside one training step (jepa-wms-code.md §3.4–3.5, what tests/reference/gen_train_golden.py checks):
+// the averaged gradient is clipped to global L2 norm 1.0, the WD schedule is stepped (its counter is
+// incremented BEFORE evaluating, so optimizer step k uses wd(k)), then adamw_step.
 #pragma once
 #include <cstdint>
 #include <vector>
@@ -16,18 +20,20 @@ struct AdamWConfig {
 
 struct AdamWState {
   std::vector<float> m, v;  // (table.total) each, same layout as the parameters
-  int64_t step = 0;
+  int64_t step = 0;         // optimizer steps taken (torch's state['step'])
 };
 
 AdamWState adamw_init(const ParamTable& t);
 
-// One step on every table entry: decoupled weight decay p ← p·(1 − lr·wd) on entries with decay=true, then the
-// bias-corrected Adam update (https://pytorch.org/docs/stable/generated/torch.optim.AdamW.html).
+// One step on every table entry: decoupled weight decay p ← p·(1 − lr·wd) on entries with decay=true (the
+// others are torch's weight_decay=0 group), then the bias-corrected Adam update, written as torch 1.13's
+// _single_tensor_adamw: denom = sqrt(v)/sqrt(1−β2^k) + eps; p −= lr/(1−β1^k) · m/denom.
 void adamw_step(float* params, const float* grads, AdamWState& s, const ParamTable& t, const AdamWConfig& c, double lr,
                 double wd);
 
+// Global L2 norm, accumulated in double.
 double grad_global_norm(const float* g, int64_t n);
-// Scales g so its global L2 norm is at most max_norm (torch.nn.utils.clip_grad_norm_); returns the norm before.
+// torch.nn.utils.clip_grad_norm_: g ·= min(1, max_norm/(norm + 1e-6)); returns the norm before clipping.
 double grad_clip_global_norm(float* g, int64_t n, double max_norm);
 
 // CosineWDSchedule: wd(step) = final + (ref − final)·½(1 + cos(π·step/T_max)), clamped at final.

@@ -1,5 +1,5 @@
 // adamw.cpp — AdamW and clipping over flat arenas (Note [Flat arenas]).
-#include "model/adamw.h"
+#include "trainer/adamw.h"
 
 #include <algorithm>
 #include <cmath>
@@ -18,9 +18,11 @@ void adamw_step(float* params, const float* grads, AdamWState& s, const ParamTab
   s.step += 1;
   const double bc1 = 1.0 - std::pow(c.beta1, double(s.step));
   const double bc2 = 1.0 - std::pow(c.beta2, double(s.step));
+  // torch passes these Python floats to float32 tensor ops, which round them to float32
   const float step_size = float(lr / bc1);
-  const float inv_sqrt_bc2 = float(1.0 / std::sqrt(bc2));
+  const float bc2_sqrt = float(std::sqrt(bc2));
   const float b1 = float(c.beta1), b2 = float(c.beta2), eps = float(c.eps);
+  const float omb1 = float(1.0 - c.beta1), omb2 = float(1.0 - c.beta2);
   float* m = s.m.data();
   float* v = s.v.data();
   for (const auto& e : t.entries) {
@@ -29,11 +31,11 @@ void adamw_step(float* params, const float* grads, AdamWState& s, const ParamTab
 #pragma omp parallel for simd schedule(static)
     for (int64_t i = o; i < o + n; ++i) {
       const float g = grads[i];
-      float p = params[i] * decay;
-      m[i] = b1 * m[i] + (1.0f - b1) * g;
-      v[i] = b2 * v[i] + (1.0f - b2) * g * g;
-      p -= step_size * m[i] / (std::sqrt(v[i]) * inv_sqrt_bc2 + eps);
-      params[i] = p;
+      const float p = params[i] * decay;
+      m[i] = m[i] * b1 + g * omb1;
+      v[i] = v[i] * b2 + g * g * omb2;
+      const float denom = std::sqrt(v[i]) / bc2_sqrt + eps;
+      params[i] = p - step_size * (m[i] / denom);
     }
   }
 }
@@ -60,7 +62,7 @@ double cosine_wd_schedule(int64_t step, int64_t t_max, double ref_wd, double fin
   if (t_max <= 0) return ref_wd;
   const double progress = double(step) / double(t_max);
   double wd = final_wd + (ref_wd - final_wd) * 0.5 * (1.0 + std::cos(M_PI * progress));
-  // torch's schedule clamps toward the final value whichever side it lies on
+  // the reference's schedule clamps toward the final value whichever side it lies on
   if (final_wd <= ref_wd) wd = std::max(final_wd, wd);
   else wd = std::min(final_wd, wd);
   return wd;

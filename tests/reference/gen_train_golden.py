@@ -1,0 +1,214 @@
+"""gen_train_golden.py — golden files for the trainer: one full training step and several AdamW steps.
+
+  /usr/bin/python3 tests/reference/gen_train_golden.py [--out tests/golden]
+
+train_step_<case>.safetensors — the objective of jepa-wms-code.md §3.3–3.4 written from the reference's loss
+definitions (VideoWM.compute_loss / step_model / rollout), in float64, then clip_grad_norm_(1.0) and one
+torch.optim.AdamW step with the reference's parameter groups and the cosine WD schedule stepped once:
+  L = L_TF/(R+1) + sum_h L_h/R; TF proprio targets NOT detached; rollout: prefix t, context [z_0..z_t, P_t]
+  with per-token proprio [qe_0..qe_t, P^prop_t] (predict_proprio mode), every predictor input detached,
+  last W^t frames per call, the last output vs detached targets z_{t+2+h}, qe_{t+2+h}.
+adamw.safetensors — four float32 steps of clip_grad_norm_ + torch.optim.AdamW (decay groups, cosine WD schedule
+stepped before each step) on given gradients, some above the clip norm and some below.
+Deterministic (fixed seeds, one thread). Reuses the writer and parameter randomization of gen_golden.py.
+"""
+import argparse
+import math
+import os
+import sys
+
+import torch
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from gen_golden import f32_exact, randomize, write_safetensors, self_check  # noqa: E402
+from predictor_ref import Config, PredictorRef, decay_groups, sincos_3d  # noqa: E402
+
+BASE = dict(encoder_dim=12, embed_dim=24, depth=2, heads=2, mlp_hidden=24, grid_h=2, grid_w=3, action_dim=4,
+            action_embed_dim=4, proprio_dim=3, ln_eps=1e-6)
+# name: (predictor overrides, B, T, R, W^t, t)
+CASES = {
+    # the paper's setting: T = 4, R = 2 (one rollout step), W^t = 3, feature proprio
+    "adaln_r2": (dict(variant="adaln", proprio="feature", proprio_embed_dim=4, frames=4), 2, 4, 2, 3, 1),
+    # R = 3 with a fed-back prediction and a window that drops the first frame (t = 1: contexts of 3, then 4)
+    "sequence_r3": (dict(variant="sequence_rope", proprio="token", proprio_embed_dim=24, frames=5), 2, 5, 3, 3, 1),
+    # no proprio, feature conditioning, t = 0
+    "feature_r2": (dict(variant="feature_rope", proprio="none", proprio_embed_dim=4, frames=4), 2, 4, 2, 2, 0),
+}
+LR, WD_REF, WD_FINAL, T_MAX, BETAS, EPS, CLIP = 1e-2, 0.05, 0.5, 5, (0.9, 0.999), 1e-8, 1.0
+
+
+def proprio_tokens(model, qe):
+    """(B, T, Qe) encoded proprio → the per-token layout the predictor consumes (feature: (B,T,N,Qe); token: (B,T,D))."""
+    c = model.cfg
+    if c.proprio == "feature":
+        return qe[:, :, None, :].expand(qe.shape[0], qe.shape[1], c.N, c.Qe)
+    return qe
+
+
+def forward_tokens(model, z, a, qtok):
+    """PredictorRef.forward with the proprio given per token (the proprio encoder skipped)."""
+    c = model.cfg
+    B, T, N, E = z.shape
+    xv = model.predictor_embed(z)
+    ae = model.action_encoder(a)
+    ch = [xv]
+    if c.proprio == "feature":
+        ch.append(qtok)
+    if c.cond == "feature":
+        ch.append(ae[:, :, None, :].expand(B, T, N, c.Ae))
+    x = torch.cat(ch, dim=-1)
+    cond = []
+    if c.cond == "sequence":
+        cond.append(ae[:, :, None, :])
+    if c.proprio == "token":
+        cond.append(qtok[:, :, None, :])
+    x = torch.cat(cond + [x], dim=2)
+    if c.pos == "sincos":
+        x = x + sincos_3d(T, c.grid_h, c.grid_w, c.D).to(x.dtype).reshape(1, T, N, c.D)
+    x = x.reshape(B, T * c.S, c.D)
+    for blk in model.predictor_blocks:
+        x = blk(x, ae if c.cond == "adaln" else None, T)
+    x = model.predictor_norm(x).reshape(B, T, c.S, c.D)
+    patches = x[:, :, c.C:, :]
+    vis = model.predictor_proj(patches[..., :c.P])
+    if c.proprio == "feature":
+        prop = patches[..., c.P:c.P + c.Qe]
+    elif c.proprio == "token":
+        prop = x[:, :, c.C - 1, :]
+    else:
+        prop = None
+    return vis, prop
+
+
+def objective(model, z, a, q, R, Wt, t):
+    """→ total loss, dict of unweighted terms."""
+    c = model.cfg
+    vis, prop, qe = model(z, a, q)  # teacher forcing over all T frames (frame-causal)
+    tf_v = ((vis[:, :-1] - z[:, 1:].detach()) ** 2).mean()
+    terms = {"tf_visual": tf_v}
+    tf = tf_v
+    if prop is not None:
+        tf_p = ((prop[:, :-1] - proprio_tokens(model, qe)[:, 1:]) ** 2).mean()  # target NOT detached (Q6)
+        terms["tf_proprio"] = tf_p
+        tf = tf + tf_p
+    total = tf / (R + 1)
+    if R > 1:
+        ctx_z = [z[:, i] for i in range(t + 1)] + [vis[:, t]]
+        if prop is not None:
+            qtok = proprio_tokens(model, qe)
+            ctx_q = [qtok[:, i] for i in range(t + 1)] + [prop[:, t]]
+        for h in range(R - 1):
+            e = t + 1 + h
+            s = max(0, e + 1 - Wt)
+            zw = torch.stack(ctx_z[s:e + 1], dim=1).detach()
+            aw = a[:, s:e + 1].detach()
+            qw = torch.stack(ctx_q[s:e + 1], dim=1).detach() if prop is not None else None
+            pv, pp = forward_tokens(model, zw, aw, qw)
+            lv = ((pv[:, -1] - z[:, e + 1].detach()) ** 2).mean()
+            terms[f"roll_visual.{h}"] = lv
+            lh = lv
+            if prop is not None:
+                lp = ((pp[:, -1] - proprio_tokens(model, qe)[:, e + 1].detach()) ** 2).mean()
+                terms[f"roll_proprio.{h}"] = lp
+                lh = lh + lp
+            total = total + lh / R
+            ctx_z.append(pv[:, -1])
+            if prop is not None:
+                ctx_q.append(pp[:, -1])
+    return total, terms
+
+
+def wd_at(step):
+    wd = WD_FINAL + (WD_REF - WD_FINAL) * 0.5 * (1.0 + math.cos(math.pi * step / T_MAX))
+    return max(WD_FINAL, wd) if WD_FINAL <= WD_REF else min(WD_FINAL, wd)
+
+
+def make_opt(model):
+    opt = torch.optim.AdamW(decay_groups(model, WD_REF), lr=LR, betas=BETAS, eps=EPS)
+    return opt
+
+
+def opt_step(model, opt, step):
+    torch.nn.utils.clip_grad_norm_(model.parameters(), CLIP)
+    for g in opt.param_groups:
+        if g["weight_decay"] != 0.0:  # the WD_exclude group stays at 0
+            g["weight_decay"] = wd_at(step)
+    opt.step()
+
+
+def gen_step(name, seed, out_dir):
+    over, B, T, R, Wt, t = CASES[name]
+    cfg = Config(**{**BASE, **over})
+    g = torch.Generator().manual_seed(seed)
+    model = PredictorRef(cfg).double()
+    randomize(model, g)
+    z = f32_exact(torch.randn(B, T, cfg.N, cfg.E, generator=g, dtype=torch.float64))
+    a = f32_exact(torch.randn(B, T, cfg.action_dim, generator=g, dtype=torch.float64))
+    q = f32_exact(torch.randn(B, T, cfg.proprio_dim, generator=g, dtype=torch.float64))
+    entries = [(n, p.detach().clone(), "F32") for n, p in model.named_parameters()]
+    total, terms = objective(model, z, a, q, R, Wt, t)
+    model.zero_grad()
+    total.backward()
+    entries += [("input.z", z, "F32"), ("input.a", a, "F32"), ("input.q", q, "F32")]
+    entries += [("output.loss", total.reshape(1), "F64")]
+    entries += [("output." + k, v.reshape(1), "F64") for k, v in terms.items()]
+    entries += [("grad." + n, p.grad.clone(), "F64") for n, p in model.named_parameters()]
+    gnorm = torch.sqrt(sum((p.grad ** 2).sum() for p in model.parameters()))
+    entries += [("output.grad_norm", gnorm.reshape(1), "F64")]
+    opt = make_opt(model)
+    opt_step(model, opt, 1)
+    entries += [("updated." + n, p.detach().clone(), "F64") for n, p in model.named_parameters()]
+    meta = {"config": cfg.to_json(), "B": str(B), "T": str(T), "rollout_steps": str(R), "rollout_window": str(Wt),
+            "rollout_t": str(t), "lr": repr(LR), "weight_decay": repr(WD_REF), "final_weight_decay": repr(WD_FINAL),
+            "t_max": str(T_MAX), "clip": repr(CLIP), "generator": "tests/reference/gen_train_golden.py",
+            "torch": torch.__version__}
+    path = os.path.join(out_dir, f"train_step_{name}.safetensors")
+    write_safetensors(path, entries, meta)
+    print(f"{path}: loss={total.item():.6f} |g|={gnorm.item():.4f} terms={ {k: round(v.item(), 5) for k, v in terms.items()} }")
+    return path
+
+
+def gen_adamw(seed, out_dir):
+    # a smaller predictor than the step cases: the file holds 2 tensors per parameter per step
+    cfg = Config(**{**BASE, "encoder_dim": 8, "embed_dim": 12, "depth": 1, "mlp_hidden": 16, "variant": "adaln",
+                    "proprio": "feature", "proprio_embed_dim": 4, "frames": 2})
+    g = torch.Generator().manual_seed(seed)
+    model = PredictorRef(cfg)  # float32: the C++ optimizer's arithmetic
+    randomize(model, g)
+    model.float()
+    entries = [("param0." + n, p.detach().clone(), "F32") for n, p in model.named_parameters()]
+    opt = make_opt(model)
+    scales = [3.0, 0.02, 0.3, 10.0]  # global norms above and below the clip norm 1.0
+    for k, sc in enumerate(scales, start=1):
+        grads = [torch.randn(p.shape, generator=g, dtype=torch.float64).float() for p in model.parameters()]
+        norm = torch.sqrt(sum((x.double() ** 2).sum() for x in grads)).item()
+        for p, x in zip(model.parameters(), grads):
+            p.grad = (x * (sc / norm)).float()
+        entries += [(f"grad{k}." + n, p.grad.clone(), "F32") for n, p in model.named_parameters()]
+        opt_step(model, opt, k)
+        entries += [(f"param{k}." + n, p.detach().clone(), "F32") for n, p in model.named_parameters()]
+    meta = {"config": cfg.to_json(), "steps": str(len(scales)), "lr": repr(LR), "weight_decay": repr(WD_REF),
+            "final_weight_decay": repr(WD_FINAL), "t_max": str(T_MAX), "clip": repr(CLIP),
+            "beta1": repr(BETAS[0]), "beta2": repr(BETAS[1]), "eps": repr(EPS),
+            "generator": "tests/reference/gen_train_golden.py", "torch": torch.__version__}
+    path = os.path.join(out_dir, "adamw.safetensors")
+    write_safetensors(path, entries, meta)
+    print(f"{path}: {len(scales)} steps")
+    return path
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    here = os.path.dirname(os.path.abspath(__file__))
+    ap.add_argument("--out", default=os.path.normpath(os.path.join(here, "..", "golden")))
+    args = ap.parse_args()
+    os.makedirs(args.out, exist_ok=True)
+    torch.set_num_threads(1)
+    paths = [gen_step(n, 2000 + i, args.out) for i, n in enumerate(CASES)]
+    paths.append(gen_adamw(3000, args.out))
+    for p in paths:
+        self_check(p)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,110 @@
+// mpi_train_step.cpp — run under `mpirun -n 2` and `-n 3`: the data-parallel step on each rank's share of a
+// global batch gives the same averaged gradient and, after several steps, the same parameters as ONE process
+// on the whole global batch (computed on every rank through a size-1 sub-communicator).
+//
+// Tolerance: the two runs differ only in summation order — per-rank means of G/w samples then the mean over
+// ranks versus one mean over G — i.e. float32 rounding, ~1e-7 relative per reduction. The gradient is
+// compared at 1e-5 relative (L2). AdamW's early updates are ≈ lr·m/√v, so parameters can differ by a few
+// float32 ulps of the update per step: compared at 1e-3·lr absolute after 4 steps (lr = 5e-4).
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "comm/comm.h"
+#include "trainer/step.h"
+
+using namespace jwm;
+
+namespace {
+
+PredictorConfig cfg_of(const char* variant) {
+  PredictorConfig c;
+  c.variant = variant;
+  c.encoder_dim = 8, c.embed_dim = 24, c.depth = 2, c.heads = 2, c.mlp_hidden = 32, c.frames = 4;
+  c.grid_h = 2, c.grid_w = 3, c.action_dim = 4, c.action_embed_dim = 4, c.proprio = ProprioMode::feature;
+  c.proprio_dim = 2, c.proprio_embed_dim = 4;
+  predictor_config_finalize(c);
+  return c;
+}
+
+Batch global_batch(const PredictorConfig& c, int64_t G, int64_t T, uint64_t seed) {
+  Batch b;
+  b.B = G, b.T = int(T), b.N = int(c.N), b.E = int(c.encoder_dim), b.A = int(c.action_dim), b.Q = int(c.proprio_dim);
+  std::mt19937_64 g(seed);
+  std::normal_distribution<float> nd(0, 1);
+  b.z.resize(std::size_t(G * T * c.N * c.encoder_dim));
+  b.a.resize(std::size_t(G * T * c.action_dim));
+  b.q.resize(std::size_t(G * T * c.proprio_dim));
+  for (auto* v : {&b.z, &b.a, &b.q})
+    for (auto& x : *v) x = nd(g);
+  return b;
+}
+
+Batch slice(const Batch& g, int64_t from, int64_t n) {
+  Batch b = g;
+  b.B = n;
+  auto cut = [&](std::vector<float>& v, const std::vector<float>& src) {
+    const std::size_t per = src.size() / std::size_t(g.B);
+    v.assign(src.begin() + std::ptrdiff_t(from * per), src.begin() + std::ptrdiff_t((from + n) * per));
+  };
+  cut(b.z, g.z), cut(b.a, g.a), cut(b.q, g.q);
+  return b;
+}
+
+TEST(DataParallel, EqualsOneProcessOnTheGlobalBatch) {
+  Comm world;
+  MPI_Comm solo_raw;
+  MPI_CHECK(MPI_Comm_split(world.raw(), world.rank(), 0, &solo_raw));
+  {
+    Comm solo(solo_raw);
+    const int64_t G = 6, T = 4, steps = 4;  // G divisible by 1, 2, 3
+    for (const char* variant : {"adaln", "feature_rope"}) {
+      const PredictorConfig c = cfg_of(variant);
+      RunConfig rc;
+      rc.predictor = c;
+      rc.data.train.frames = int(T);
+      rc.training.reduce_chunk = 1024;  // several chunks per block: exercises the overlap path
+      auto wd = predictor_weights_make<float>(c, true, 7);
+      auto ws = predictor_weights_make<float>(c, true, 7);
+      TrainStep dp(world, rc, wd, G / world.size());
+      TrainStep single(solo, rc, ws, G);
+      for (int64_t k = 0; k < steps; ++k) {
+        const Batch gb = global_batch(c, G, T, 100 + uint64_t(k));
+        const StepResult rd = dp.run(slice(gb, world.rank() * (G / world.size()), G / world.size()), k, 100);
+        const StepResult rs = single.run(gb, k, 100);
+        EXPECT_NEAR(rd.loss.total, rs.loss.total, 1e-5 * rs.loss.total) << variant << " step " << k;
+        EXPECT_EQ(rd.loss.rollout_t, rs.loss.rollout_t);
+        if (k == 0) {  // the clipped averaged gradient is still in the arenas
+          double num = 0, den = 0;
+          for (std::size_t i = 0; i < ws.grads.size(); ++i) {
+            const double d = double(wd.grads[i]) - double(ws.grads[i]);
+            num += d * d, den += double(ws.grads[i]) * double(ws.grads[i]);
+          }
+          EXPECT_LE(std::sqrt(num / den), 1e-5) << variant;
+          EXPECT_NEAR(rd.grad_norm, rs.grad_norm, 1e-5 * rs.grad_norm);
+        }
+      }
+      float worst = 0;
+      for (std::size_t i = 0; i < ws.params.size(); ++i) worst = std::max(worst, std::fabs(wd.params[i] - ws.params[i]));
+      EXPECT_LE(worst, 1e-3f * float(rc.optim.lr)) << variant << " after " << steps << " steps, " << world.size()
+                                                   << " ranks";
+      // and training moved the parameters by far more than that
+      const auto w0 = predictor_weights_make<float>(c, false, 7);
+      float moved = 0;
+      for (std::size_t i = 0; i < ws.params.size(); ++i) moved = std::max(moved, std::fabs(ws.params[i] - w0.params[i]));
+      EXPECT_GT(moved, 0.5f * float(rc.optim.lr));
+    }
+  }
+  MPI_Comm_free(&solo_raw);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  MpiSession session(&argc, &argv);
+  ::testing::InitGoogleTest(&argc, argv);
+  Comm world;
+  if (world.rank() != 0) ::testing::GTEST_FLAG(output) = "";
+  int rc = RUN_ALL_TESTS();
+  return static_cast<int>(world.allreduce_max(int64_t(rc)));
+}

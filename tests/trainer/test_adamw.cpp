@@ -1,0 +1,75 @@
+// test_adamw.cpp — AdamW + global-norm clipping + cosine WD schedule against torch.optim.AdamW and
+// clip_grad_norm_ over four float32 steps (tests/reference/gen_train_golden.py, adamw.safetensors), and the
+// schedule's shape on its own.
+#include <nlohmann/json.hpp>
+
+#include "tests/model/golden_util.h"
+#include "trainer/adamw.h"
+
+using namespace jwm;
+using namespace jwm::test;
+
+namespace {
+
+std::vector<float> read_arena(const SafetensorsFile& f, const std::string& prefix, const ParamTable& t) {
+  std::vector<float> v(std::size_t(t.total));
+  for (const auto& e : t.entries) f.read_f32(prefix + e.name, v.data() + e.offset, e.shape);
+  return v;
+}
+
+TEST(AdamW, MatchesTorchOverFourStepsWithClippingAndWdSchedule) {
+  SafetensorsFile f(golden_path("adamw.safetensors"));
+  const auto& md = f.metadata();
+  const PredictorConfig c = predictor_config_from_json(nlohmann::json::parse(md.at("config")), f.path());
+  const ParamTable t = predictor_param_table(c);
+  const int steps = std::stoi(md.at("steps"));
+  const double lr = std::stod(md.at("lr")), wd0 = std::stod(md.at("weight_decay")),
+               wd1 = std::stod(md.at("final_weight_decay")), clip = std::stod(md.at("clip"));
+  const int64_t t_max = std::stoll(md.at("t_max"));
+  const AdamWConfig ac{std::stod(md.at("beta1")), std::stod(md.at("beta2")), std::stod(md.at("eps"))};
+  std::vector<float> p = read_arena(f, "param0.", t);
+  AdamWState s = adamw_init(t);
+  int clipped = 0;
+  for (int k = 1; k <= steps; ++k) {
+    std::vector<float> g = read_arena(f, "grad" + std::to_string(k) + ".", t);
+    const double norm = grad_clip_global_norm(g.data(), t.total, clip);
+    clipped += norm > clip;
+    const std::vector<float> before = p;
+    adamw_step(p.data(), g.data(), s, t, ac, lr, cosine_wd_schedule(k, t_max, wd0, wd1));
+    const std::vector<float> ref = read_arena(f, "param" + std::to_string(k) + ".", t);
+    // the update itself (p_k − p_{k−1}) to float32 rounding: a wrong bias correction, decay group or
+    // clip coefficient changes it by far more
+    std::vector<double> upd_ref(ref.size());
+    std::vector<float> upd(ref.size());
+    for (std::size_t i = 0; i < ref.size(); ++i) upd_ref[i] = double(ref[i]) - double(before[i]), upd[i] = p[i] - before[i];
+    golden_expect_close("step " + std::to_string(k) + " update", upd.data(), upd_ref, 2e-5);
+    float worst = 0;
+    for (std::size_t i = 0; i < ref.size(); ++i) worst = std::max(worst, std::fabs(p[i] - ref[i]));
+    EXPECT_LE(worst, 1e-6f) << "step " << k;
+  }
+  EXPECT_EQ(s.step, steps);
+  EXPECT_GE(clipped, 2);  // the golden exercises both sides of the clip
+  EXPECT_LT(clipped, steps);
+}
+
+TEST(AdamW, DecayOnlyOnDecayEntries) {
+  PredictorConfig c;
+  c.encoder_dim = 8, c.embed_dim = 12, c.depth = 1, c.heads = 2, c.grid_h = c.grid_w = 2, c.proprio_embed_dim = 4;
+  predictor_config_finalize(c);
+  const ParamTable t = predictor_param_table(c);
+  std::vector<float> p(std::size_t(t.total), 1.0f), g(std::size_t(t.total), 0.0f);
+  AdamWState s = adamw_init(t);
+  adamw_step(p.data(), g.data(), s, t, AdamWConfig{}, 0.1, 0.5);  // zero gradient: only the decay acts
+  for (const auto& e : t.entries) EXPECT_FLOAT_EQ(p[std::size_t(e.offset)], e.decay ? 0.95f : 1.0f) << e.name;
+}
+
+TEST(CosineWd, RisesFromRefToFinal) {
+  EXPECT_DOUBLE_EQ(cosine_wd_schedule(0, 100, 1e-7, 1e-6), 1e-7);
+  EXPECT_NEAR(cosine_wd_schedule(50, 100, 1e-7, 1e-6), 5.5e-7, 1e-18);
+  EXPECT_DOUBLE_EQ(cosine_wd_schedule(100, 100, 1e-7, 1e-6), 1e-6);
+  EXPECT_LT(cosine_wd_schedule(30, 100, 1e-7, 1e-6), cosine_wd_schedule(31, 100, 1e-7, 1e-6));
+  // decreasing schedules are clamped at final from above
+  EXPECT_DOUBLE_EQ(cosine_wd_schedule(100, 100, 1e-6, 1e-7), 1e-7);
+}
+
+}  // namespace

@@ -1,0 +1,160 @@
+// train_checkpoint.cpp — atomic checkpoint directories (temp dir, fsync, rename, symlink swap).
+#include "trainer/train_checkpoint.h"
+
+#include <fcntl.h>
+#include <signal.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+
+#include "model/check.h"
+#include "model/safetensors.h"
+#include "model/sha256.h"
+
+namespace fs = std::filesystem;
+
+namespace jwm {
+
+namespace {
+
+void fsync_path(const std::string& p, bool dir) {
+  const int fd = ::open(p.c_str(), dir ? (O_RDONLY | O_DIRECTORY) : O_RDONLY);
+  JWM_CHECK(fd >= 0, "{}: cannot open for fsync: {}", p, std::strerror(errno));
+  const int rc = ::fsync(fd);
+  const int err = errno;
+  ::close(fd);
+  JWM_CHECK(rc == 0, "{}: fsync failed: {}", p, std::strerror(err));
+}
+
+void write_text(const std::string& path, const std::string& s) {
+  std::ofstream f(path, std::ios::binary | std::ios::trunc);
+  JWM_CHECK(f, "{}: cannot open for writing", path);
+  f << s;
+  f.close();
+  JWM_CHECK(f, "{}: write failed", path);
+}
+
+}  // namespace
+
+std::string param_table_hash(const ParamTable& t) {
+  std::string s;
+  for (const auto& e : t.entries) {
+    s += e.name + "(";
+    for (auto d : e.shape) s += std::to_string(d) + ",";
+    s += ")@" + std::to_string(e.offset) + (e.decay ? "d;" : ";");
+  }
+  Sha256 h;
+  h.update(s.data(), s.size());
+  return sha256_hex(h.digest());
+}
+
+std::string train_checkpoint_latest(const std::string& run_dir) {
+  const fs::path l = fs::path(run_dir) / "checkpoints" / "latest";
+  std::error_code ec;
+  return fs::exists(l, ec) ? l.string() : std::string();
+}
+
+std::string train_checkpoint_write(const std::string& run_dir, const std::string& name,
+                                   const PredictorWeights<float>& w, const ModelCheckpointMeta& meta,
+                                   const AdamWState& opt, const TrainerState& st) {
+  const fs::path ck = fs::path(run_dir) / "checkpoints";
+  const fs::path tmp = ck / (".partial-" + name), fin = ck / name;
+  std::error_code ec;
+  fs::create_directories(ck, ec);
+  JWM_CHECK(!ec, "{}: cannot create: {}", ck.string(), ec.message());
+  fs::remove_all(tmp, ec);
+  fs::create_directory(tmp, ec);
+  JWM_CHECK(!ec, "{}: cannot create: {}", tmp.string(), ec.message());
+
+  model_checkpoint_write(tmp.string(), w, meta);
+  const std::string optim = (tmp / "optim.safetensors").string();
+  const int64_t bytes = int64_t(opt.m.size() * sizeof(float));
+  safetensors_write(optim,
+                    {{"adamw.exp_avg", "F32", {int64_t(opt.m.size())}, opt.m.data(), bytes},
+                     {"adamw.exp_avg_sq", "F32", {int64_t(opt.v.size())}, opt.v.data(), bytes}},
+                    {{"jwm.adamw_step", std::to_string(opt.step)}, {"jwm.table_hash", param_table_hash(w.table)}});
+  fsync_path(optim, false);
+  const nlohmann::json sj{{"format", "jwm-trainer-state"},
+                          {"format_version", 1},
+                          {"global_step", st.global_step},
+                          {"epoch", st.epoch},
+                          {"step_in_epoch", st.step_in_epoch},
+                          {"adamw_step", opt.step},
+                          {"config_hash", st.config_hash},
+                          {"table_hash", st.table_hash},
+                          {"last_loss", st.last_loss}};
+  const std::string sp = (tmp / "trainer_state.json").string();
+  write_text(sp, sj.dump(2) + "\n");
+  fsync_path(sp, false);
+  fsync_path(tmp.string(), true);
+
+  if (const char* c = std::getenv("JWM_TRAIN_CRASH_IN_CHECKPOINT"); c && name == c) ::kill(::getpid(), SIGKILL);
+
+  fs::remove_all(fin, ec);  // a same-named older checkpoint (re-run of a resumed epoch): replaced whole
+  fs::rename(tmp, fin, ec);
+  JWM_CHECK(!ec, "{}: cannot rename from {}: {}", fin.string(), tmp.string(), ec.message());
+  const fs::path lt = ck / ".latest.partial";
+  fs::remove(lt, ec);
+  fs::create_directory_symlink(name, lt, ec);
+  JWM_CHECK(!ec, "{}: cannot create symlink: {}", lt.string(), ec.message());
+  fs::rename(lt, ck / "latest", ec);
+  JWM_CHECK(!ec, "{}: cannot update: {}", (ck / "latest").string(), ec.message());
+  fsync_path(ck.string(), true);
+  return fin.string();
+}
+
+TrainCheckpoint train_checkpoint_read(const std::string& dir_in) {
+  std::error_code ec;
+  const fs::path dir = fs::canonical(dir_in, ec);
+  JWM_CHECK(!ec, "{}: no checkpoint directory: {}", dir_in, ec.message());
+  TrainCheckpoint ck;
+  ck.dir = dir.string();
+  ck.model = model_checkpoint_read(dir.string());
+  const ParamTable& t = ck.model.w.table;
+  const std::string sp = (dir / "trainer_state.json").string();
+  nlohmann::json sj;
+  {
+    std::ifstream f(sp);
+    JWM_CHECK(f, "{}: cannot open (not a training checkpoint?)", sp);
+    try {
+      sj = nlohmann::json::parse(f);
+    } catch (const std::exception& e) {
+      JWM_FAIL("{}: corrupt JSON: {}", sp, e.what());
+    }
+  }
+  try {
+    JWM_CHECK(sj.at("format").get<std::string>() == "jwm-trainer-state", "{}: key 'format' is not jwm-trainer-state", sp);
+    ck.state.global_step = sj.at("global_step").get<int64_t>();
+    ck.state.epoch = sj.at("epoch").get<int64_t>();
+    ck.state.step_in_epoch = sj.at("step_in_epoch").get<int64_t>();
+    ck.state.config_hash = sj.at("config_hash").get<std::string>();
+    ck.state.table_hash = sj.at("table_hash").get<std::string>();
+    ck.state.last_loss = sj.at("last_loss").get<double>();
+    ck.opt.step = sj.at("adamw_step").get<int64_t>();
+  } catch (const nlohmann::json::exception& e) {
+    JWM_FAIL("{}: missing or mistyped key: {}", sp, e.what());
+  }
+  JWM_CHECK(ck.state.global_step >= 0 && ck.state.epoch >= 0 && ck.state.step_in_epoch >= 0 && ck.opt.step >= 0,
+            "{}: negative step counters", sp);
+  JWM_CHECK(ck.state.table_hash == param_table_hash(t), "{}: table_hash does not match the model's parameter table", sp);
+  const std::string op = (dir / "optim.safetensors").string();
+  SafetensorsFile f(op);
+  ck.opt.m.resize(std::size_t(t.total));
+  ck.opt.v.resize(std::size_t(t.total));
+  f.read_f32("adamw.exp_avg", ck.opt.m.data(), {t.total});
+  f.read_f32("adamw.exp_avg_sq", ck.opt.v.data(), {t.total});
+  const auto& md = f.metadata();
+  JWM_CHECK(md.count("jwm.adamw_step") && md.at("jwm.adamw_step") == std::to_string(ck.opt.step),
+            "{}: adamw step in metadata differs from trainer_state.json ({})", op, ck.opt.step);
+  for (std::size_t i = 0; i < ck.opt.m.size(); ++i)
+    JWM_CHECK(std::isfinite(ck.opt.m[i]) && std::isfinite(ck.opt.v[i]) && ck.opt.v[i] >= 0,
+              "{}: AdamW moment {} is not finite (or v < 0)", op, i);
+  return ck;
+}
+
+}  // namespace jwm
