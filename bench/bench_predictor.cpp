@@ -21,8 +21,8 @@
 #include <string>
 #include <vector>
 
+#include "base/check.h"
 #include "comm/comm.h"
-#include "model/check.h"
 #include "model/predictor.h"
 #include "tools/cli.h"
 #include "trainer/step.h"

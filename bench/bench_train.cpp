@@ -6,7 +6,11 @@
 // The parent spawns `mpirun -n R <self> bench train --worker` for R = 1 and 2 per case; each worker times
 // `iters` steps after one warm-up and prints one JSON line (rank 0's medians). Reference measured in the same
 // worker: the blocking MPI_Allreduce of the whole gradient arena (allreduce_blocking_ms) — the time the
-// overlap has to hide. hidden = 1 − wait / blocking (clamped to [0, 1]).
+// overlap has to hide. Two fractions are reported, both clamped to [0, 1]:
+//   allreduce_hidden_fraction = 1 − wait / blocking: the share of the reduction not waited for at the end;
+//   allreduce_hidden_fraction_net = 1 − (wait + progress) / blocking: also charging the time spent inside
+//     ready()/progress() calls, where (Note [MPI progress]) Open MPI does the shared-memory copies and sums on
+//     the calling thread — the honest figure when no core is free for communication.
 // Weak-scaling efficiency = step time at 1 rank / step time at 2 ranks. On a 2-core machine the two ranks
 // share the memory bandwidth and the cores with whatever else runs: the figure is a lower bound.
 #include <fmt/format.h>
@@ -21,7 +25,7 @@
 
 #include "comm/comm.h"
 #include "data/loader.h"
-#include "model/check.h"
+#include "base/check.h"
 #include "tools/cli.h"
 #include "trainer/step.h"
 
@@ -113,7 +117,11 @@ void worker_run(const Opts& o) {
     t_block.push_back(now_s() - t0);
   }
   if (!comm.is_root()) return;
-  const double step_s = median(t_step), block = median(t_block), wait = median(t_wait);
+  const double step_s = median(t_step), block = median(t_block), wait = median(t_wait), prog = median(t_prog);
+  auto frac = [&](double exposed) {
+    return comm.size() > 1 && block > 0 ? nlohmann::json(std::clamp(1.0 - exposed / block, 0.0, 1.0))
+                                        : nlohmann::json(nullptr);
+  };
   nlohmann::json j{{"case", o.worker_case},
                    {"ranks", comm.size()},
                    {"threads_per_rank", omp_get_max_threads()},
@@ -128,8 +136,9 @@ void worker_run(const Opts& o) {
                    {"loader_wait_ms", 1e3 * median(t_load)},
                    {"loader_wait_fraction", median(t_load) / step_s},
                    {"allreduce_blocking_ms", 1e3 * block},
-                   {"allreduce_hidden_fraction", comm.size() > 1 && block > 0 ? nlohmann::json(std::clamp(1.0 - wait / block, 0.0, 1.0))
-                                                                              : nlohmann::json(nullptr)},
+                   {"allreduce_hidden_fraction", frac(wait)},
+                   {"allreduce_hidden_fraction_net", frac(wait + prog)},
+                   {"gflop_per_step", step.matmul().stats.flops / double(o.iters + 1) / 1e9},
                    {"chunks_done_before_wait", median(t_done)},
                    {"iters", o.iters}};
   std::printf("%s\n", j.dump().c_str());
@@ -176,13 +185,17 @@ void bench_train_run(const Opts& o) {
       auto& j = per[R - 1];
       j["weak_scaling_efficiency"] = R == 2 ? nlohmann::json(eff) : nlohmann::json(1.0);
       log(fmt::format("{:<6} ranks {}  step {:8.1f} ms = fwd {:7.1f} + bwd {:7.1f} + allreduce wait {:6.1f} + optim "
-                      "{:5.1f} + loader wait {:5.2f}; blocking allreduce {:6.1f} ms, hidden {}; weak scaling {:.2f}",
+                      "{:5.1f} + loader wait {:5.2f}; blocking allreduce {:6.1f} ms, hidden {} (net of progress calls "
+                      "{}); weak scaling {:.2f}",
                       cs, R, j["step_ms"].get<double>(), j["forward_ms"].get<double>(), j["backward_ms"].get<double>(),
                       j["allreduce_wait_ms"].get<double>(), j["optimizer_ms"].get<double>(),
                       j["loader_wait_ms"].get<double>(), j["allreduce_blocking_ms"].get<double>(),
                       j["allreduce_hidden_fraction"].is_null()
                           ? std::string("n/a")
                           : fmt::format("{:.0f}%", 100 * j["allreduce_hidden_fraction"].get<double>()),
+                      j["allreduce_hidden_fraction_net"].is_null()
+                          ? std::string("n/a")
+                          : fmt::format("{:.0f}%", 100 * j["allreduce_hidden_fraction_net"].get<double>()),
                       j["weak_scaling_efficiency"].get<double>()));
       if (o.json) std::printf("%s\n", j.dump().c_str());
     }

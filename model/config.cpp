@@ -7,7 +7,7 @@
 #include <set>
 #include <vector>
 
-#include "model/check.h"
+#include "base/check.h"
 
 namespace jwm {
 

@@ -7,8 +7,8 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "base/check.h"
 #include "comm/comm.h"
-#include "model/check.h"
 #include "model/predictor.h"
 #include "tools/cli.h"
 #include "trainer/train.h"

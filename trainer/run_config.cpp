@@ -6,8 +6,8 @@
 #include <cmath>
 #include <variant>
 
-#include "model/check.h"
-#include "model/sha256.h"
+#include "base/check.h"
+#include "base/sha256.h"
 
 namespace jwm {
 

@@ -5,8 +5,8 @@
 #include <cmath>
 #include <cstring>
 
-#include "data/slices.h"
-#include "model/check.h"
+#include "base/rng.h"
+#include "base/check.h"
 
 namespace jwm {
 

@@ -16,8 +16,8 @@
 
 #include "data/checkpoint.h"
 #include "data/loader.h"
-#include "model/check.h"
-#include "model/sha256.h"
+#include "base/check.h"
+#include "base/sha256.h"
 #include "trainer/step.h"
 #include "trainer/train_checkpoint.h"
 #include "trainer/validate.h"
@@ -38,6 +38,7 @@ struct SignalGuard {
     g_stop_signal = 0;
     struct sigaction sa {};
     sa.sa_handler = train_on_signal;
+    sa.sa_flags = SA_RESTART;  // an interrupted read (HDF5, the loader) resumes instead of failing with EINTR
     sigemptyset(&sa.sa_mask);
     sigaction(SIGTERM, &sa, &old_term);
     sigaction(SIGUSR1, &sa, &old_usr1);

@@ -12,9 +12,9 @@
 #include <filesystem>
 #include <fstream>
 
-#include "model/check.h"
+#include "base/check.h"
 #include "model/safetensors.h"
-#include "model/sha256.h"
+#include "base/sha256.h"
 
 namespace fs = std::filesystem;
 

@@ -4,8 +4,8 @@
 #include <cmath>
 #include <cstring>
 
-#include "data/slices.h"
-#include "model/check.h"
+#include "base/rng.h"
+#include "base/check.h"
 
 namespace jwm {
 
@@ -27,13 +27,6 @@ ValidationWork validation_make_work(const PredictorConfig& c, int64_t B, int64_t
   return k;
 }
 
-// A standard normal from two uniforms of a keyed SplitMix64 stream (Box–Muller; platform independent).
-static double normal_draw(uint64_t& st) {
-  const double u1 = (double(rng_splitmix64(st) >> 11) + 1.0) * 0x1.0p-53;  // (0, 1]
-  const double u2 = double(rng_splitmix64(st) >> 11) * 0x1.0p-53;
-  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
-}
-
 ValReport validate_rollout(const Comm& comm, MatmulCtx& mm, ValidationWork& k, const PredictorWeights<float>& w,
                            const Batch& vb, const TrainingConfig& tc, uint64_t noise_key) {
   const PredictorConfig& c = w.cfg;
@@ -50,7 +43,7 @@ ValReport validate_rollout(const Comm& comm, MatmulCtx& mm, ValidationWork& k, c
     if (noisy)
       for (int64_t b = 0; b < B; ++b) {
         uint64_t st = rng_key(noise_key, uint64_t(vb.refs[std::size_t(b)].episode), uint64_t(vb.refs[std::size_t(b)].start));
-        for (int64_t i = 0; i < Tv * A; ++i) k.a_used[std::size_t(b * Tv * A + i)] = float(tc.val_action_noise * normal_draw(st));
+        for (int64_t i = 0; i < Tv * A; ++i) k.a_used[std::size_t(b * Tv * A + i)] = float(tc.val_action_noise * rng_normal(st));
       }
     for (int64_t t = 0; t + K < Tv; ++t) {
       std::memcpy(k.ctx_z.data(), vb.z.data(), sizeof(float) * k.ctx_z.size());
