@@ -11,5 +11,6 @@ void bench_register_cli(CLI::App& app) {
   bench_encoder_register(*bench);
   bench_loader_register(*bench);
   bench_envs_register(*bench);
+  bench_train_register(*bench);
 }
 }  // namespace jwm

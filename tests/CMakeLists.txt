@@ -47,6 +47,10 @@ jwm_add_mpi_tests_in(eval/datagen jwm_eval)
 
 # The layering stated atop CMakeLists.txt: no library includes a header of a library above it.
 add_test(NAME layering COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/check-layering.sh ${CMAKE_SOURCE_DIR})
+# the data-parallel step is also checked at 3 ranks (a rank count that does not divide the batch evenly in
+# powers of two)
+add_test(NAME trainer_mpi_train_step_np3 COMMAND ${MPIEXEC_EXECUTABLE} --oversubscribe -n 3 $<TARGET_FILE:trainer_mpi_train_step>)
+set_tests_properties(trainer_mpi_train_step_np3 PROPERTIES ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMP_NUM_THREADS=1;OMP_WAIT_POLICY=passive")
 
 # CLI-level tests: tests/cli/*.sh run the built jwm binary (bad input, end to end).
 file(GLOB cli_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_*.sh)

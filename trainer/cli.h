@@ -1,7 +1,7 @@
 // cli.h — the trainer library's subcommands, registered by the jwm executable (tools/jwm.cpp).
 // defines: trainer_register_cli
 //
-// `jwm train` belongs here; the distributed trainer is not written yet, so this registers nothing today.
+// `jwm train` (trainer/train.h): data-parallel training over MPI; one process is the debug run.
 // Callbacks run inside CLI11's parse(), so main()'s handler turns their errors into one line.
 #pragma once
 
