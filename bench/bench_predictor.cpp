@@ -24,6 +24,7 @@
 #include "model/adamw.h"
 #include "model/check.h"
 #include "model/predictor.h"
+#include "model/predictor_plan.h"
 #include "tools/cli.h"
 
 namespace jwm {
@@ -34,6 +35,7 @@ struct BenchCase {
   PredictorConfig cfg;
   int64_t B, T;
   std::string why;
+  std::string shape = "";  // plan cases: which model shape (paper, cpu)
 };
 
 PredictorConfig paper_config(const std::string& variant) {
@@ -80,6 +82,8 @@ struct Measured {
   double ms = 0, gflops = 0, flops_per_iter = 0;
   double rss_mib = 0, analytic_mib = 0;
   double matmul_ms = 0;  // of ms, time inside matmul calls
+  double attention_ms = 0;  // of ms, time inside the fused attention kernels (products and softmax)
+  int64_t chunk = 0;        // plan cases: candidates per chunk
   std::string arenas;
 };
 
@@ -97,7 +101,7 @@ struct BenchInputs {
 template <class F>
 Measured time_median(MatmulCtx& mm, int iters, F&& call) {
   call();
-  const double f0 = mm.stats.flops, s0 = mm.stats.seconds;
+  const double f0 = mm.stats.flops, s0 = mm.stats.seconds, a0 = mm.stats.attention_seconds;
   std::vector<double> times;
   for (int i = 0; i < iters; ++i) {
     const double t0 = now_s();
@@ -110,6 +114,7 @@ Measured time_median(MatmulCtx& mm, int iters, F&& call) {
   m.flops_per_iter = (mm.stats.flops - f0) / iters;
   m.gflops = m.flops_per_iter / (m.ms * 1e-3) / 1e9;
   m.matmul_ms = (mm.stats.seconds - s0) / iters * 1e3;
+  m.attention_ms = (mm.stats.attention_seconds - a0) / iters * 1e3;
   return m;
 }
 
@@ -167,6 +172,26 @@ Measured run_infer(const BenchCase& bc, Precision prec, int iters) {
   return m;
 }
 
+// Planning shape: K = bc.B candidates of bc.T frames through plan_forward_run (Note [Planning chunks]).
+Measured run_plan(const BenchCase& bc, Precision prec, int iters, int64_t chunk) {
+  const auto& c = bc.cfg;
+  const int64_t K = bc.B, T = bc.T;
+  MatmulCtx mm(prec);
+  auto w = predictor_weights_make<float>(c, false, 1);
+  auto pf = plan_forward_make<float>(c, K, T, chunk);
+  const BenchInputs in(bc);
+  std::vector<float> vis(std::size_t(K * T * c.N * c.encoder_dim));
+  std::vector<float> prop(std::size_t(K * T * std::max<int64_t>(c.N * c.proprio_embed_dim, c.D)));
+  Measured m = time_median(mm, iters, [&] {
+    plan_forward_run(mm, pf, w, in.z.data(), in.a.data(), in.q.data(), K, vis.data(), prop.data());
+  });
+  m.chunk = pf.chunk;
+  m.analytic_mib = (double(w.table.total) + double(pf.acts.arena.size())) * 4.0 / (1024.0 * 1024.0);
+  m.arenas = predictor_arena_summary(c, w.table.total, false, false, int64_t(pf.acts.arena.size()),
+                                     fmt::format("planning chunk (B={})", pf.chunk).c_str());
+  return m;
+}
+
 // Runs the PyTorch reference in a child process; returns its median ms or a negative value with a reason.
 double run_pytorch(const BenchCase& bc, const std::string& mode, int iters, int threads, std::string& note) {
   const char* src = std::getenv("JWM_SOURCE_DIR");
@@ -205,6 +230,7 @@ double run_pytorch(const BenchCase& bc, const std::string& mode, int iters, int 
 struct Opts {
   std::string cases = "all", precisions = "fp32,bf16", variant = "adaln", config;
   int64_t batch = 8;
+  int64_t plan_candidates = 300, plan_window = 2, plan_chunk = 0;
   int iters = 3, torch_iters = 1;
   bool json = false, no_pytorch = false;
   bool mem_probe = false;  // internal: one training step in this fresh process, print peak RSS (KiB)
@@ -231,6 +257,15 @@ void bench_predictor_run(const Opts& o) {
   if (o.cases == "all" || o.cases == "paper")
     cases.push_back({"paper", paper_config(o.variant), 8, 4, "Wall JEPA-WM per-rank shapes"});
   if (o.cases == "all" || o.cases == "cpu") cases.push_back({"cpu", cpu_config(o.variant), 8, 4, "CPU-scale default"});
+  if (o.cases == "all" || o.cases == "plan") {
+    JWM_CHECK(o.plan_candidates >= 1, "--plan-candidates {}: expected >= 1", o.plan_candidates);
+    JWM_CHECK(o.plan_window >= 1 && o.plan_window <= 4, "--plan-window {}: expected 1..4", o.plan_window);
+    JWM_CHECK(o.plan_chunk >= 0, "--plan-chunk {}: expected >= 0 (0: default)", o.plan_chunk);
+    for (const char* shape : {"paper", "cpu"})
+      cases.push_back({"plan", std::string(shape) == "paper" ? paper_config(o.variant) : cpu_config(o.variant),
+                       o.plan_candidates, o.plan_window, "CEM candidates through a planning window, inference only",
+                       shape});
+  }
   if (!o.config.empty()) {
     YAML::Node root;
     try {
@@ -242,7 +277,7 @@ void bench_predictor_run(const Opts& o) {
     PredictorConfig c = predictor_config_from_yaml(root["predictor"], o.config + ": predictor");
     cases.assign(1, {"config", c, o.batch, c.frames, o.config});
   }
-  JWM_CHECK(!cases.empty(), "--case '{}': expected paper, cpu or all", o.cases);
+  JWM_CHECK(!cases.empty(), "--case '{}': expected paper, cpu, plan or all", o.cases);
   std::vector<Precision> precs;
   for (const char* p : {"fp32", "bf16"})
     if (o.precisions.find(p) != std::string::npos) precs.push_back(precision_parse(p));
@@ -270,24 +305,33 @@ void bench_predictor_run(const Opts& o) {
                   "of peak", "pytorch ms", "speedup", "GFLOP/iter"));
   for (const auto& bc : cases) {
     log(fmt::format("# {}: {} (B={}, T={}; {})", bc.name, predictor_config_describe(bc.cfg), bc.B, bc.T, bc.why));
+    const bool plan = bc.name == "plan";
     for (const char* mode : {"train", "infer"}) {
+      if (plan && std::string(mode) == "train") continue;
       std::string note;
       double torch_ms = -1;
-      if (!o.no_pytorch) torch_ms = run_pytorch(bc, mode, o.torch_iters, threads, note);
+      // the reference takes minutes at planning shapes: it is compared on the paper and cpu cases only
+      if (!o.no_pytorch && !plan) torch_ms = run_pytorch(bc, mode, o.torch_iters, threads, note);
       for (Precision p : precs) {
         // the peak is re-measured next to every case and the best seen is used: a transient load on a
         // shared machine must not make a case look closer to the peak than it is
         peak[int(p)] = std::max(peak[int(p)], matmul_measure_peak_gflops(p, 2048, 3));
-        Measured m = std::string(mode) == "train" ? run_train(bc, p, o.iters) : run_infer(bc, p, o.iters);
+        Measured m = plan ? run_plan(bc, p, o.iters, o.plan_chunk)
+                     : std::string(mode) == "train" ? run_train(bc, p, o.iters)
+                                                    : run_infer(bc, p, o.iters);
+        const std::string label = plan ? "plan/" + bc.shape : bc.name;
         if (std::string(mode) == "train") m.rss_mib = probe_train_rss_mib(bc.name, o.variant, p, o.config, o.batch);
         const double frac = m.gflops / peak[int(p)];
         const double speedup = torch_ms > 0 ? torch_ms / m.ms : -1;
-        log(fmt::format("{:<6} {:<6} {:<5} {:>10.1f} {:>10.1f} {:>7.1f}% {:>12} {:>9} {:>10.2f}", bc.name, mode,
+        log(fmt::format("{:<6} {:<6} {:<5} {:>10.1f} {:>10.1f} {:>7.1f}% {:>12} {:>9} {:>10.2f}", label, mode,
                         precision_name(p), m.ms, m.gflops, 100 * frac,
                         torch_ms > 0 ? fmt::format("{:.0f}", torch_ms) : std::string("n/a"),
                         speedup > 0 ? fmt::format("{:.1f}x", speedup) : std::string("n/a"), m.flops_per_iter / 1e9));
-        log(fmt::format("       time in matmuls {:.0f} ms ({:.0f}%), elementwise and copies {:.0f} ms", m.matmul_ms,
-                        100 * m.matmul_ms / m.ms, m.ms - m.matmul_ms));
+        const double elem_ms = m.ms - m.matmul_ms - m.attention_ms;
+        log(fmt::format("       time in oneDNN matmuls {:.0f} ms ({:.0f}%), fused attention {:.0f} ms ({:.0f}%), elementwise "
+                        "and copies {:.0f} ms ({:.0f}%){}",
+                        m.matmul_ms, 100 * m.matmul_ms / m.ms, m.attention_ms, 100 * m.attention_ms / m.ms, elem_ms,
+                        100 * elem_ms / m.ms, plan ? fmt::format("; {} candidates per chunk", m.chunk) : ""));
         log("       arenas: " + m.arenas);
         if (std::string(mode) == "train")
           log(fmt::format("       memory: peak RSS of a training step (fresh process) {:.0f} MiB; analytic arenas (params+grads+AdamW m,v + "
@@ -307,14 +351,20 @@ void bench_predictor_run(const Opts& o) {
                            {"pytorch_ms", torch_ms > 0 ? nlohmann::json(torch_ms) : nlohmann::json(nullptr)},
                            {"speedup_vs_pytorch", speedup > 0 ? nlohmann::json(speedup) : nlohmann::json(nullptr)},
                            {"analytic_mib", m.analytic_mib},
-                           {"matmul_ms", m.matmul_ms}};
+                           {"matmul_ms", m.matmul_ms},
+                           {"attention_ms", m.attention_ms},
+                           {"elementwise_ms", elem_ms},
+                           {"elementwise_share", elem_ms / m.ms},
+                           {"batch", bc.B},
+                           {"frames", bc.T}};
+          if (plan) j["shape"] = bc.shape, j["chunk"] = m.chunk;
           if (std::string(mode) == "train") j["peak_rss_mib"] = m.rss_mib;
-          if (torch_ms <= 0 && !o.no_pytorch) j["pytorch_note"] = note;
+          if (torch_ms <= 0 && !o.no_pytorch) j["pytorch_note"] = plan ? "not run at planning shapes" : note;
           std::printf("%s\n", j.dump().c_str());
           std::fflush(stdout);
         }
       }
-      if (torch_ms <= 0 && !o.no_pytorch) log("       pytorch reference unavailable: " + note);
+      if (torch_ms <= 0 && !o.no_pytorch && !plan) log("       pytorch reference unavailable: " + note);
     }
   }
 }
@@ -324,7 +374,11 @@ void bench_predictor_run(const Opts& o) {
 void bench_predictor_register(CLI::App& bench) {
   auto o = std::make_shared<Opts>();
   CLI::App* s = bench.add_subcommand("predictor", "Predictor training step and inference forward vs GEMM peak and PyTorch");
-  s->add_option("--case", o->cases, "paper, cpu or all")->capture_default_str();
+  s->add_option("--case", o->cases, "paper, cpu, plan or all")->capture_default_str();
+  s->add_option("--plan-candidates", o->plan_candidates, "plan case: candidates")->capture_default_str();
+  s->add_option("--plan-window", o->plan_window, "plan case: frames")->capture_default_str();
+  s->add_option("--plan-chunk", o->plan_chunk, "plan case: candidates per chunk (0: plan_chunk_default)")
+      ->capture_default_str();
   s->add_option("--precision", o->precisions, "fp32, bf16 or fp32,bf16")->capture_default_str();
   s->add_option("--variant", o->variant, "predictor variant")->capture_default_str();
   s->add_option("--config", o->config, "benchmark the 'predictor' section of this YAML config instead (case 'config')");

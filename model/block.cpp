@@ -4,6 +4,7 @@
 #include <cstring>
 #include <type_traits>
 
+#include "model/attention_fused.h"
 #include "model/check.h"
 #include "model/layers.h"
 
@@ -81,7 +82,12 @@ void block_forward(MatmulCtx& mm, BlockCache<T>& c, T* x, const BlockParams<T>& 
       JWM_FAIL("block: a custom q/k rotation needs float");
     }
   }
-  attention_forward(mm, c.ao, c.prob, c.q, c.k, c.v, d.B, d.H, d.T, d.S, Dh, d.causal, /*keep=*/train);
+  if (mm.attention_reference) {  // the test oracle: needs probability-sized caches
+    JWM_CHECK(c.prob, "block: the reference attention needs a probability/scores buffer");
+    attention_forward(mm, c.ao, c.prob, c.q, c.k, c.v, d.B, d.H, d.T, d.S, Dh, d.causal, /*keep=*/train);
+  } else {
+    attention_fused_forward(mm, c.ao, train ? c.prob : nullptr, c.q, c.k, c.v, d.B, d.H, d.T, d.S, Dh, d.causal);
+  }
   linear_forward(mm, c.po, c.ao, p.proj_w, p.proj_b, M, D, D);
   residual_add(x, c.po, mod, 2 * D, ls1, d);
   if (train) std::memcpy(c.xa, x, sizeof(T) * std::size_t(M * D));
@@ -133,7 +139,10 @@ void block_backward(MatmulCtx& mm, T* dx, T* dmod, const BlockParams<T>& g, cons
   zero(s.dq, M * D);
   zero(s.dk, M * D);
   zero(s.dv, M * D);
-  attention_backward(mm, s.dq, s.dk, s.dv, s.attn, s.dh, c.prob, c.q, c.k, c.v, d.B, d.H, d.T, d.S, Dh, d.causal);
+  if (mm.attention_reference)
+    attention_backward(mm, s.dq, s.dk, s.dv, s.attn, s.dh, c.prob, c.q, c.k, c.v, d.B, d.H, d.T, d.S, Dh, d.causal);
+  else
+    attention_fused_backward(mm, s.dq, s.dk, s.dv, s.dh, c.ao, c.prob, c.q, c.k, c.v, d.B, d.H, d.T, d.S, Dh, d.causal);
   if (d.rope) {
     rope_backward(s.dq, d.B, d.H, d.T, d.C, d.GH, d.GW, Dh);
     rope_backward(s.dk, d.B, d.H, d.T, d.C, d.GH, d.GW, Dh);

@@ -30,7 +30,7 @@ struct BlockDims {
 
 // Per-block activations. train: every pointer distinct and kept for backward.
 // infer: ln1 = h1 = po = xa = ln2 = h2 = f2 may alias one (M, D) buffer, f1 = g1 one (M, F) buffer,
-// prob a scratch of attention_scratch_size(); x_in/xa may be null.
+// prob unused (fused attention) or a scratch of attention_scratch_size() (reference); x_in/xa may be null.
 template <class T>
 struct BlockCache {
   T* x_in;          // (M, D) residual entering the block
@@ -39,7 +39,8 @@ struct BlockCache {
   T* h1;            // (M, D) modulated LN1 output (= ln1 when plain)
   T* qkv;           // (M, 3D)
   T *q, *k, *v;     // (B, H, L, Dh), q and k rotated
-  T* prob;          // attention probabilities (train) / scores scratch (infer)
+  T* prob;          // fused attention (default): row log-sum-exp (B, H, L) in training, unused in inference;
+                    // reference attention (mm.attention_reference): probabilities (train) / scores scratch (infer)
   T* ao;            // (M, D) attention output, heads merged
   T* po;            // (M, D) attn.proj output
   T* xa;            // (M, D) residual after the attention branch
@@ -58,7 +59,7 @@ struct BlockGradScratch {
   T *dq, *dk, *dv;    // (B, H, L, Dh)
   T* dqkv;            // (M, 3D)
   T *dg, *df;         // (M, F)
-  T* attn;            // attention_scratch_size()
+  T* attn;            // attention_scratch_size(); only the reference attention uses it
 };
 
 // x (M, D) in place. mod (B·T, 6D): AdaLN modulation per frame [shift_msa, scale_msa, gate_msa, shift_mlp,

@@ -27,6 +27,7 @@ struct MatmulStats {
   double flops = 0;  // 2·M·N·K per call, summed over every matmul executed (batched: ×batch)
   int64_t primitives = 0;
   double seconds = 0;  // wall time inside matmul calls (bf16 packing included)
+  double attention_seconds = 0;  // wall time inside the fused attention kernels (their products and softmax)
 };
 
 struct MatmulCtx {
@@ -37,6 +38,9 @@ struct MatmulCtx {
 
   Precision precision;
   MatmulStats stats;
+  // block_forward/block_backward run the fused attention (model/attention_fused.h) unless this is set; the
+  // reference attention of model/layers.h is the test oracle and needs the probability-sized caches.
+  bool attention_reference = false;
   struct Impl;
   std::unique_ptr<Impl> impl;
 };

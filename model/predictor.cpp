@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "model/attention_fused.h"
 #include "model/check.h"
 #include "model/layers.h"
 
@@ -72,7 +73,8 @@ PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_
   const int64_t D = c.D, F = c.F, L = T_ * c.S, M = B * L, BT = B * T_, BTN = BT * c.N;
   const bool adaln = c.cond == Cond::adaln;
   const int64_t nblk = train ? c.depth : 1;
-  const int64_t prob = train ? attention_prob_size(B, c.heads, T_, c.S, true) : attention_scratch_size(c.heads, T_, c.S);
+  // fused attention (Note [Fused attention]): training keeps the row log-sum-exp only, inference nothing
+  const int64_t prob = train ? attention_fused_stats_size(B, c.heads, T_, c.S) : 0;
 
   struct Req {
     T** p;
@@ -121,7 +123,7 @@ PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_
       take(&b.q, "block caches", M * D);
       take(&b.k, "block caches", M * D);
       take(&b.v, "block caches", M * D);
-      take(&b.prob, "attention probabilities", prob);
+      take(&b.prob, "attention row stats", prob);
       take(&b.ao, "block caches", M * D);
       take(&b.po, "block caches", adaln ? M * D : 0);
       take(&b.xa, "block caches", M * D);
@@ -159,7 +161,7 @@ PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_
     take(&a.gs.dqkv, "backward scratch", M * 3 * D);
     take(&a.gs.dg, "backward scratch", M * F);
     take(&a.gs.df, "backward scratch", M * F);
-    take(&a.gs.attn, "backward scratch", attention_scratch_size(c.heads, T_, c.S));
+    take(&a.gs.attn, "backward scratch", 0);  // the fused attention backward needs no (L × L) scratch
   }
   int64_t total = 0;
   for (auto& r : reqs) total += r.n;

@@ -1,0 +1,51 @@
+// predictor_plan.cpp — chunked planning-shape inference (Note [Planning chunks]).
+#include "model/predictor_plan.h"
+
+#include <algorithm>
+#include <cstring>
+
+#include "model/check.h"
+
+namespace jwm {
+
+int64_t plan_chunk_default(const PredictorConfig& c, int64_t K, int64_t T_, int64_t cache_bytes) {
+  const int64_t per_candidate = T_ * c.S * (5 * c.D + c.F) * int64_t(sizeof(float));
+  return std::clamp<int64_t>(cache_bytes / std::max<int64_t>(per_candidate, 1), 1, K);
+}
+
+template <class T>
+PlanForward<T> plan_forward_make(const PredictorConfig& c, int64_t K, int64_t T_, int64_t chunk) {
+  JWM_CHECK(K >= 1, "planning forward: {} candidates, expected at least 1", K);
+  JWM_CHECK(chunk >= 0, "planning forward: chunk {} candidates, expected >= 1 (or 0 for the default)", chunk);
+  PlanForward<T> pf;
+  pf.K = K, pf.Tf = T_;
+  pf.chunk = chunk == 0 ? plan_chunk_default(c, K, T_) : std::min(chunk, K);
+  pf.acts = predictor_acts_make<T>(c, pf.chunk, T_, false);
+  return pf;
+}
+
+template <class T>
+void plan_forward_run(MatmulCtx& mm, PlanForward<T>& pf, const PredictorWeights<T>& w, const T* z, const T* a,
+                      const T* q, int64_t K, T* vis, T* prop) {
+  const PredictorConfig& c = w.cfg;
+  JWM_CHECK(K >= 1 && K <= pf.K, "planning forward: {} candidates, sized for 1..{}", K, pf.K);
+  const int64_t T_ = pf.Tf, zs = T_ * c.N * c.encoder_dim, as = T_ * c.action_dim, qs = T_ * c.proprio_dim;
+  const int64_t ps = c.proprio == ProprioMode::feature ? T_ * c.N * c.proprio_embed_dim
+                     : c.proprio == ProprioMode::token ? T_ * c.D
+                                                       : 0;
+  for (int64_t k0 = 0; k0 < K; k0 += pf.chunk) {
+    const int64_t n = std::min(pf.chunk, K - k0);
+    predictor_forward(mm, pf.acts, w, z + k0 * zs, a + k0 * as, c.proprio != ProprioMode::none ? q + k0 * qs : q, n, T_);
+    std::memcpy(vis + k0 * zs, pf.acts.vis, sizeof(T) * std::size_t(n * zs));
+    if (prop && ps) std::memcpy(prop + k0 * ps, pf.acts.prop, sizeof(T) * std::size_t(n * ps));
+  }
+}
+
+template PlanForward<float> plan_forward_make<float>(const PredictorConfig&, int64_t, int64_t, int64_t);
+template PlanForward<double> plan_forward_make<double>(const PredictorConfig&, int64_t, int64_t, int64_t);
+template void plan_forward_run<float>(MatmulCtx&, PlanForward<float>&, const PredictorWeights<float>&, const float*,
+                                      const float*, const float*, int64_t, float*, float*);
+template void plan_forward_run<double>(MatmulCtx&, PlanForward<double>&, const PredictorWeights<double>&,
+                                       const double*, const double*, const double*, int64_t, double*, double*);
+
+}  // namespace jwm

@@ -1,0 +1,38 @@
+// predictor_plan.h — planning-shape inference: K candidates (CEM: 300) × a window of ≤ 2 frames, run through
+// predictor_forward in chunks of candidates whose activations stay cache-resident.
+// defines: PlanForward, plan_forward_make, plan_forward_run, plan_chunk_default
+//
+// Note [Planning chunks]: one forward of all K candidates streams (K·T·S, 3D) and (K·T·S, F) activations through
+// DRAM between every layer (at the paper's shapes K = 300, T = 2: 0.7 GB and 1 GB); chunks of a few candidates
+// keep a layer's input and output in L2/L3, and every chunk reuses the same activation arena and oneDNN
+// primitives. Chunks are computed in order by the same threads, so the outputs equal one forward of all K
+// candidates up to the matmul's blocking (and are identical for a fixed thread count and chunk).
+#pragma once
+#include <cstdint>
+
+#include "model/predictor.h"
+
+namespace jwm {
+
+template <class T>
+struct PlanForward {
+  int64_t K = 0, Tf = 0, chunk = 0;  // candidates, frames, candidates per chunk
+  PredictorActs<T> acts;             // inference activations for `chunk` candidates
+};
+
+// The chunk chosen when none is given: the largest candidate count whose per-block working set
+// (residual, qkv, MLP hidden: chunk·T·S·(5D + F) floats) fits `cache_bytes` (default: 2 MiB, this machine's
+// per-core L2 plus a share of L3), at least 1 and at most K.
+int64_t plan_chunk_default(const PredictorConfig& c, int64_t K, int64_t T_, int64_t cache_bytes = 2 << 20);
+
+// chunk = 0: plan_chunk_default. K ≥ 1, 1 ≤ T ≤ frames.
+template <class T>
+PlanForward<T> plan_forward_make(const PredictorConfig& c, int64_t K, int64_t T_, int64_t chunk = 0);
+
+// z (K, T, N, E), a (K, T, A), q (K, T, Q) → vis (K, T, N, E) and prop (K, T, N, Qe) [feature] / (K, T, D) [token]
+// (prop may be null, and is ignored when proprio = none). K ≤ pf.K.
+template <class T>
+void plan_forward_run(MatmulCtx& mm, PlanForward<T>& pf, const PredictorWeights<T>& w, const T* z, const T* a,
+                      const T* q, int64_t K, T* vis, T* prop);
+
+}  // namespace jwm
