@@ -16,13 +16,16 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <random>
 #include <string>
 #include <vector>
 
 #include "model/adamw.h"
+#include "model/attention_fused.h"
 #include "model/check.h"
+#include "model/layers.h"
 #include "model/predictor.h"
 #include "model/predictor_plan.h"
 #include "tools/cli.h"
@@ -227,6 +230,70 @@ double run_pytorch(const BenchCase& bc, const std::string& mode, int iters, int 
   }
 }
 
+// `--case attn`: the attention alone at the paper's and the CPU-scale per-rank shapes, fused kernel against the
+// reference (oneDNN head-group products + softmax, probabilities stored), forward (training: lse / probabilities
+// kept) and backward, best of `iters` (the minimum: on a shared machine the best run is the least disturbed).
+void bench_attention(int iters, const std::vector<Precision>& precs, double* peak, bool json,
+                     const std::function<void(const std::string&)>& log) {
+  struct Shape {
+    const char* name;
+    int64_t B, H, T, S, Dh;
+  };
+  for (const Shape& sh : {Shape{"paper", 8, 16, 4, 256, 25}, Shape{"cpu", 8, 8, 4, 64, 32}}) {
+    const int64_t L = sh.T * sh.S, n = sh.B * sh.H * L * sh.Dh;
+    const auto q = randu(std::size_t(n), 5, 1.0f), k = randu(std::size_t(n), 6, 1.0f), v = randu(std::size_t(n), 7, 1.0f),
+               dout = randu(std::size_t(n), 8, 1.0f);
+    std::vector<float> o(static_cast<std::size_t>(n)), lse(std::size_t(sh.B * sh.H * L)), g(std::size_t(3 * n), 0.0f),
+        prob(std::size_t(attention_prob_size(sh.B, sh.H, sh.T, sh.S, true))),
+        scratch(std::size_t(attention_scratch_size(sh.H, sh.T, sh.S)));
+    for (Precision p : precs) {
+      for (const char* impl : {"fused", "reference"}) {
+        const bool fused = std::string(impl) == "fused";
+        MatmulCtx mm(p);
+        auto fwd = [&] {
+          if (fused)
+            attention_fused_forward(mm, o.data(), lse.data(), q.data(), k.data(), v.data(), sh.B, sh.H, sh.T, sh.S, sh.Dh, true);
+          else
+            attention_forward(mm, o.data(), prob.data(), q.data(), k.data(), v.data(), sh.B, sh.H, sh.T, sh.S, sh.Dh, true, true);
+        };
+        auto bwd = [&] {
+          if (fused)
+            attention_fused_backward(mm, g.data(), g.data() + n, g.data() + 2 * n, dout.data(), o.data(), lse.data(),
+                                     q.data(), k.data(), v.data(), sh.B, sh.H, sh.T, sh.S, sh.Dh, true);
+          else
+            attention_backward(mm, g.data(), g.data() + n, g.data() + 2 * n, scratch.data(), dout.data(), prob.data(),
+                               q.data(), k.data(), v.data(), sh.B, sh.H, sh.T, sh.S, sh.Dh, true);
+        };
+        for (int pass = 0; pass < 2; ++pass) {
+          const std::function<void()> call = pass == 0 ? std::function<void()>(fwd) : std::function<void()>(bwd);
+          fwd();
+          call();  // warm-up (primitives, scratch)
+          double best = 1e30, fl = 0;
+          for (int i = 0; i < iters; ++i) {
+            if (pass == 1) fwd();
+            const double f0 = mm.stats.flops, t0 = now_s();
+            call();
+            best = std::min(best, now_s() - t0);
+            fl = mm.stats.flops - f0;
+          }
+          const double gf = fl / best / 1e9;
+          const char* what = pass == 0 ? "forward" : "backward";
+          log(fmt::format("attn/{:<5} {:<8} {:<5} {:<9} {:>9.1f} ms {:>8.1f} GFLOP/s {:>6.1f}% of peak", sh.name, what,
+                          precision_name(p), impl, best * 1e3, gf, 100 * gf / peak[int(p)]));
+          if (json) {
+            nlohmann::json j{{"case", "attn"}, {"shape", sh.name}, {"pass", what}, {"precision", precision_name(p)},
+                             {"impl", impl}, {"threads", omp_get_max_threads()}, {"ms", best * 1e3}, {"gflops", gf},
+                             {"gflop_per_iter", fl / 1e9}, {"peak_gflops", peak[int(p)]},
+                             {"fraction_of_peak", gf / peak[int(p)]}};
+            std::printf("%s\n", j.dump().c_str());
+            std::fflush(stdout);
+          }
+        }
+      }
+    }
+  }
+}
+
 struct Opts {
   std::string cases = "all", precisions = "fp32,bf16", variant = "adaln", config;
   int64_t batch = 8;
@@ -257,12 +324,13 @@ void bench_predictor_run(const Opts& o) {
   if (o.cases == "all" || o.cases == "paper")
     cases.push_back({"paper", paper_config(o.variant), 8, 4, "Wall JEPA-WM per-rank shapes"});
   if (o.cases == "all" || o.cases == "cpu") cases.push_back({"cpu", cpu_config(o.variant), 8, 4, "CPU-scale default"});
-  if (o.cases == "all" || o.cases == "plan") {
+  if (o.cases == "all" || o.cases.rfind("plan", 0) == 0) {
     JWM_CHECK(o.plan_candidates >= 1, "--plan-candidates {}: expected >= 1", o.plan_candidates);
     JWM_CHECK(o.plan_window >= 1 && o.plan_window <= 4, "--plan-window {}: expected 1..4", o.plan_window);
     JWM_CHECK(o.plan_chunk >= 0, "--plan-chunk {}: expected >= 0 (0: default)", o.plan_chunk);
     for (const char* shape : {"paper", "cpu"})
-      cases.push_back({"plan", std::string(shape) == "paper" ? paper_config(o.variant) : cpu_config(o.variant),
+      if (o.cases == "all" || o.cases == "plan" || o.cases == std::string("plan-") + shape)
+        cases.push_back({"plan", std::string(shape) == "paper" ? paper_config(o.variant) : cpu_config(o.variant),
                        o.plan_candidates, o.plan_window, "CEM candidates through a planning window, inference only",
                        shape});
   }
@@ -277,7 +345,7 @@ void bench_predictor_run(const Opts& o) {
     PredictorConfig c = predictor_config_from_yaml(root["predictor"], o.config + ": predictor");
     cases.assign(1, {"config", c, o.batch, c.frames, o.config});
   }
-  JWM_CHECK(!cases.empty(), "--case '{}': expected paper, cpu, plan or all", o.cases);
+  JWM_CHECK(!cases.empty() || o.cases == "attn", "--case '{}': expected paper, cpu, plan, attn or all", o.cases);
   std::vector<Precision> precs;
   for (const char* p : {"fp32", "bf16"})
     if (o.precisions.find(p) != std::string::npos) precs.push_back(precision_parse(p));
@@ -301,6 +369,10 @@ void bench_predictor_run(const Opts& o) {
     log(fmt::format("GEMM peak ({}): {:.1f} GFLOP/s  [2048^3 oneDNN matmul, best of 5]", precision_name(p), peak[int(p)]));
   }
   log("(fraction of peak uses the best peak measured so far; the peak is re-measured before every case)");
+  if (o.cases == "attn") {
+    bench_attention(o.iters, precs, peak, o.json, log);
+    return;
+  }
   log(fmt::format("{:<6} {:<6} {:<5} {:>10} {:>10} {:>8} {:>12} {:>9} {:>10}", "case", "mode", "prec", "ms", "GFLOP/s",
                   "of peak", "pytorch ms", "speedup", "GFLOP/iter"));
   for (const auto& bc : cases) {
@@ -374,7 +446,7 @@ void bench_predictor_run(const Opts& o) {
 void bench_predictor_register(CLI::App& bench) {
   auto o = std::make_shared<Opts>();
   CLI::App* s = bench.add_subcommand("predictor", "Predictor training step and inference forward vs GEMM peak and PyTorch");
-  s->add_option("--case", o->cases, "paper, cpu, plan or all")->capture_default_str();
+  s->add_option("--case", o->cases, "paper, cpu, plan (plan-paper, plan-cpu), all, or attn (the attention alone)")->capture_default_str();
   s->add_option("--plan-candidates", o->plan_candidates, "plan case: candidates")->capture_default_str();
   s->add_option("--plan-window", o->plan_window, "plan case: frames")->capture_default_str();
   s->add_option("--plan-chunk", o->plan_chunk, "plan case: candidates per chunk (0: plan_chunk_default)")

@@ -21,9 +21,10 @@ struct PlanForward {
 };
 
 // The chunk chosen when none is given: the largest candidate count whose per-block working set
-// (residual, qkv, MLP hidden: chunk·T·S·(5D + F) floats) fits `cache_bytes` (default: 2 MiB, this machine's
-// per-core L2 plus a share of L3), at least 1 and at most K.
-int64_t plan_chunk_default(const PredictorConfig& c, int64_t K, int64_t T_, int64_t cache_bytes = 2 << 20);
+// (residual, qkv, MLP hidden: chunk·T·S·(5D + F) floats) fits `cache_bytes`, at least 1 and at most K.
+// Default 16 MiB, a rank's share of an EPYC L3: measured at the CPU-scale plan shape (docs/performance.md),
+// chunks of 16 candidates beat both 1–4 (small matmuls, per-call overhead) and 64–300 (DRAM-bound layers).
+int64_t plan_chunk_default(const PredictorConfig& c, int64_t K, int64_t T_, int64_t cache_bytes = int64_t(16) << 20);
 
 // chunk = 0: plan_chunk_default. K ≥ 1, 1 ≤ T ≤ frames.
 template <class T>

@@ -53,7 +53,8 @@ INSTANTIATE_TEST_SUITE_P(Variants, PlanByVariant,
 TEST(PredictorPlan, DefaultChunkFitsTheCacheBudget) {
   PredictorConfig c;  // paper shapes: one candidate of 2 frames is 512·(5·400 + 1600)·4 B = 7.4 MB
   predictor_config_finalize(c, "test");
-  EXPECT_EQ(plan_chunk_default(c, 300, 2), 1);
+  EXPECT_EQ(plan_chunk_default(c, 300, 2), 2);  // 16 MiB budget
+  EXPECT_EQ(plan_chunk_default(c, 300, 2, int64_t(2) << 20), 1);  // never below 1
   EXPECT_EQ(plan_chunk_default(c, 300, 2, int64_t(64) << 20), 9);
   EXPECT_EQ(plan_chunk_default(c, 5, 2, int64_t(1) << 40), 5);  // never more than K
 }
