@@ -22,9 +22,9 @@
 #include <string>
 #include <vector>
 
+#include "base/check.h"
 #include "model/adamw.h"
 #include "model/attention_fused.h"
-#include "model/check.h"
 #include "model/layers.h"
 #include "model/predictor.h"
 #include "model/predictor_plan.h"

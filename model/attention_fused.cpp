@@ -16,7 +16,8 @@
 #include <immintrin.h>
 #endif
 
-#include "model/check.h"
+#include "base/check.h"
+#include "base/half.h"
 #include "model/fastmath.h"
 #include "model/matmul.h"
 
@@ -197,13 +198,7 @@ inline __mmask16 valid_mask(int64_t left) { return left >= 16 ? __mmask16(0xFFFF
 
 #if defined(__AVX512BF16__)
 #define JWM_FUSED_BF16 1
-// bf16 storage: the upper half of an fp32, round to nearest even (inputs are finite).
-inline uint16_t to_bf16(float x) {
-  uint32_t u;
-  std::memcpy(&u, &x, 4);
-  u += 0x7FFFu + ((u >> 16) & 1u);
-  return uint16_t(u >> 16);
-}
+inline uint16_t to_bf16(float x) { return f32_to_bf16(x); }  // base/half.h: round to nearest even
 inline __m512 pair_bcast(const uint16_t* p) {  // (p[0], p[1]) in every 32-bit lane
   int32_t w;
   std::memcpy(&w, p, 4);
@@ -459,7 +454,7 @@ void attention_fused_forward(MatmulCtx& mm, T* out, T* lse, const T* q, const T*
   const int64_t D = H * Dh, L = g.L, Dhp = g.Dhp, Rt = g.qt.Rt, Lkp = g.Lkp, Lqp = g.Lqp, Dq2 = round_up(Dh, 2);
   const T scale = T(1.0 / std::sqrt(double(Dh)));
   const bool bf = use_bf16<T>(mm);
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(dynamic, 1)  // a (b, h) per task: balanced under load, same bits
   for (int64_t bh = 0; bh < B * H; ++bh) {
     const int64_t b = bh / H, h = bh % H;
     const std::size_t nQ = std::size_t(Lqp * Dhp), nK = std::size_t(Dh * Lkp), nV = std::size_t(Lkp * Dhp);
@@ -550,7 +545,7 @@ void attention_fused_backward(MatmulCtx& mm, T* dq, T* dk, T* dv, const T* dout,
   // bf16 mode: the score recomputation (same kernel as the forward, so the same scores the lse was taken of),
   // dP = dO·Vᵀ and dQ = dS·K use the bf16 dot products; dV and dK (reductions over query rows) stay fp32.
   const bool bf = use_bf16<T>(mm);
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(dynamic, 1)  // a (b, h) per task: balanced under load, same bits
   for (int64_t bh = 0; bh < B * H; ++bh) {
     const int64_t b = bh / H, h = bh % H;
     const std::size_t nQ = std::size_t(Lqp * Dhp), nT = std::size_t(Dh * Lkp), nP = std::size_t(Lkp * Dhp);

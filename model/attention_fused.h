@@ -14,7 +14,8 @@
 //     (Dh = 25 → 32), so AVX-512 micro-kernels run on full vectors; padding is never written back;
 //   * bf16 mode (float only): the forward products QKᵀ and PV use the AVX-512 BF16 dot-product instruction
 //     (vdpbf16ps, bf16 pairs, fp32 accumulation); softmax, the output and the backward stay fp32.
-// Each (b, h) is computed by one thread in a fixed order, so results do not depend on the thread count.
+// Each (b, h) is computed by one thread in a fixed order (dynamically assigned: a descheduled thread on a
+// shared node does not hold the others back), so results do not depend on the thread count or schedule.
 // FLOPs are counted into mm.stats as the oracle counts them (2 products forward, 4 backward, head width Dh,
 // blocks on or below the diagonal); the backward's recomputation of QKᵀ and the padding are not counted.
 #pragma once

@@ -4,8 +4,8 @@
 #include <cstring>
 #include <type_traits>
 
+#include "base/check.h"
 #include "model/attention_fused.h"
-#include "model/check.h"
 #include "model/layers.h"
 
 namespace jwm {
