@@ -17,6 +17,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <random>
 #include <string>
@@ -25,7 +26,10 @@
 #include "base/check.h"
 #include "bench/cli.h"
 #include "comm/comm.h"
+#include "model/attention_fused.h"
+#include "model/layers.h"
 #include "model/predictor.h"
+#include "model/predictor_plan.h"
 #include "trainer/step.h"
 
 namespace jwm {
@@ -36,6 +40,7 @@ struct BenchCase {
   PredictorConfig cfg;
   int64_t B, T;
   std::string why;
+  std::string shape = "";  // plan cases: which model shape (paper, cpu)
 };
 
 PredictorConfig paper_config(const std::string& variant) {
@@ -82,6 +87,8 @@ struct Measured {
   double ms = 0, gflops = 0, flops_per_iter = 0;
   double rss_mib = 0, analytic_mib = 0;
   double matmul_ms = 0;  // of ms, time inside matmul calls
+  double attention_ms = 0;  // of ms, time inside the fused attention kernels (products and softmax)
+  int64_t chunk = 0;        // plan cases: candidates per chunk
   std::string arenas;
 };
 
@@ -99,7 +106,7 @@ struct BenchInputs {
 template <class F>
 Measured time_median(MatmulCtx& mm, int iters, F&& call) {
   call();
-  const double f0 = mm.stats.flops, s0 = mm.stats.seconds;
+  const double f0 = mm.stats.flops, s0 = mm.stats.seconds, a0 = mm.stats.attention_seconds;
   std::vector<double> times;
   for (int i = 0; i < iters; ++i) {
     const double t0 = now_s();
@@ -112,6 +119,7 @@ Measured time_median(MatmulCtx& mm, int iters, F&& call) {
   m.flops_per_iter = (mm.stats.flops - f0) / iters;
   m.gflops = m.flops_per_iter / (m.ms * 1e-3) / 1e9;
   m.matmul_ms = (mm.stats.seconds - s0) / iters * 1e3;
+  m.attention_ms = (mm.stats.attention_seconds - a0) / iters * 1e3;
   return m;
 }
 
@@ -162,6 +170,26 @@ Measured run_infer(const BenchCase& bc, Precision prec, int iters) {
   return m;
 }
 
+// Planning shape: K = bc.B candidates of bc.T frames through plan_forward_run (Note [Planning chunks]).
+Measured run_plan(const BenchCase& bc, Precision prec, int iters, int64_t chunk) {
+  const auto& c = bc.cfg;
+  const int64_t K = bc.B, T = bc.T;
+  MatmulCtx mm(prec);
+  auto w = predictor_weights_make<float>(c, false, 1);
+  auto pf = plan_forward_make<float>(c, K, T, chunk);
+  const BenchInputs in(bc);
+  std::vector<float> vis(std::size_t(K * T * c.N * c.encoder_dim));
+  std::vector<float> prop(std::size_t(K * T * std::max<int64_t>(c.N * c.proprio_embed_dim, c.D)));
+  Measured m = time_median(mm, iters, [&] {
+    plan_forward_run(mm, pf, w, in.z.data(), in.a.data(), in.q.data(), K, vis.data(), prop.data());
+  });
+  m.chunk = pf.chunk;
+  m.analytic_mib = (double(w.table.total) + double(pf.acts.arena.size())) * 4.0 / (1024.0 * 1024.0);
+  m.arenas = predictor_arena_summary(c, w.table.total, false, false, int64_t(pf.acts.arena.size()),
+                                     fmt::format("planning chunk (B={})", pf.chunk).c_str());
+  return m;
+}
+
 // Runs the PyTorch reference in a child process; returns its median ms or a negative value with a reason.
 double run_pytorch(const BenchCase& bc, const std::string& mode, int iters, int threads, std::string& note) {
   const char* src = std::getenv("JWM_SOURCE_DIR");
@@ -197,9 +225,74 @@ double run_pytorch(const BenchCase& bc, const std::string& mode, int iters, int 
   }
 }
 
+// `--case attn`: the attention alone at the paper's and the CPU-scale per-rank shapes, fused kernel against the
+// reference (oneDNN head-group products + softmax, probabilities stored), forward (training: lse / probabilities
+// kept) and backward, best of `iters` (the minimum: on a shared machine the best run is the least disturbed).
+void bench_attention(int iters, const std::vector<Precision>& precs, double* peak, bool json,
+                     const std::function<void(const std::string&)>& log) {
+  struct Shape {
+    const char* name;
+    int64_t B, H, T, S, Dh;
+  };
+  for (const Shape& sh : {Shape{"paper", 8, 16, 4, 256, 25}, Shape{"cpu", 8, 8, 4, 64, 32}}) {
+    const int64_t L = sh.T * sh.S, n = sh.B * sh.H * L * sh.Dh;
+    const auto q = randu(std::size_t(n), 5, 1.0f), k = randu(std::size_t(n), 6, 1.0f), v = randu(std::size_t(n), 7, 1.0f),
+               dout = randu(std::size_t(n), 8, 1.0f);
+    std::vector<float> o(static_cast<std::size_t>(n)), lse(std::size_t(sh.B * sh.H * L)), g(std::size_t(3 * n), 0.0f),
+        prob(std::size_t(attention_prob_size(sh.B, sh.H, sh.T, sh.S, true))),
+        scratch(std::size_t(attention_scratch_size(sh.H, sh.T, sh.S)));
+    for (Precision p : precs) {
+      for (const char* impl : {"fused", "reference"}) {
+        const bool fused = std::string(impl) == "fused";
+        MatmulCtx mm(p);
+        auto fwd = [&] {
+          if (fused)
+            attention_fused_forward(mm, o.data(), lse.data(), q.data(), k.data(), v.data(), sh.B, sh.H, sh.T, sh.S, sh.Dh, true);
+          else
+            attention_forward(mm, o.data(), prob.data(), q.data(), k.data(), v.data(), sh.B, sh.H, sh.T, sh.S, sh.Dh, true, true);
+        };
+        auto bwd = [&] {
+          if (fused)
+            attention_fused_backward(mm, g.data(), g.data() + n, g.data() + 2 * n, dout.data(), o.data(), lse.data(),
+                                     q.data(), k.data(), v.data(), sh.B, sh.H, sh.T, sh.S, sh.Dh, true);
+          else
+            attention_backward(mm, g.data(), g.data() + n, g.data() + 2 * n, scratch.data(), dout.data(), prob.data(),
+                               q.data(), k.data(), v.data(), sh.B, sh.H, sh.T, sh.S, sh.Dh, true);
+        };
+        for (int pass = 0; pass < 2; ++pass) {
+          const std::function<void()> call = pass == 0 ? std::function<void()>(fwd) : std::function<void()>(bwd);
+          fwd();
+          call();  // warm-up (primitives, scratch)
+          double best = 1e30, fl = 0;
+          for (int i = 0; i < iters; ++i) {
+            if (pass == 1) fwd();
+            const double f0 = mm.stats.flops, t0 = now_s();
+            call();
+            best = std::min(best, now_s() - t0);
+            fl = mm.stats.flops - f0;
+          }
+          const double gf = fl / best / 1e9;
+          const char* what = pass == 0 ? "forward" : "backward";
+          log(fmt::format("attn/{:<5} {:<8} {:<5} {:<9} {:>9.1f} ms {:>8.1f} GFLOP/s {:>6.1f}% of peak", sh.name, what,
+                          precision_name(p), impl, best * 1e3, gf, 100 * gf / peak[int(p)]));
+          if (json) {
+            nlohmann::json j{{"case", "attn"}, {"shape", sh.name}, {"pass", what}, {"precision", precision_name(p)},
+                             {"impl", impl}, {"threads", omp_get_max_threads()}, {"ms", best * 1e3}, {"gflops", gf},
+                             {"gflop_per_iter", fl / 1e9}, {"peak_gflops", peak[int(p)]},
+                             {"fraction_of_peak", gf / peak[int(p)]}};
+            std::printf("%s\n", j.dump().c_str());
+            std::fflush(stdout);
+          }
+        }
+      }
+    }
+  }
+}
+
 struct Opts {
   std::string cases = "all", precisions = "fp32,bf16", variant = "adaln", config;
   int64_t batch = 8;
+  int64_t plan_candidates = 300, plan_window = 2, plan_chunk = 0;
   int iters = 3, torch_iters = 1;
   bool json = false, no_pytorch = false;
   bool mem_probe = false;  // internal: one training step in this fresh process, print peak RSS (KiB)
@@ -227,6 +320,16 @@ void bench_predictor_run(const Opts& o) {
   if (o.cases == "all" || o.cases == "paper")
     cases.push_back({"paper", paper_config(o.variant), 8, 4, "Wall JEPA-WM per-rank shapes"});
   if (o.cases == "all" || o.cases == "cpu") cases.push_back({"cpu", cpu_config(o.variant), 8, 4, "CPU-scale default"});
+  if (o.cases == "all" || o.cases.rfind("plan", 0) == 0) {
+    JWM_CHECK(o.plan_candidates >= 1, "--plan-candidates {}: expected >= 1", o.plan_candidates);
+    JWM_CHECK(o.plan_window >= 1 && o.plan_window <= 4, "--plan-window {}: expected 1..4", o.plan_window);
+    JWM_CHECK(o.plan_chunk >= 0, "--plan-chunk {}: expected >= 0 (0: default)", o.plan_chunk);
+    for (const char* shape : {"paper", "cpu"})
+      if (o.cases == "all" || o.cases == "plan" || o.cases == std::string("plan-") + shape)
+        cases.push_back({"plan", std::string(shape) == "paper" ? paper_config(o.variant) : cpu_config(o.variant),
+                       o.plan_candidates, o.plan_window, "CEM candidates through a planning window, inference only",
+                       shape});
+  }
   if (!o.config.empty()) {
     YAML::Node root;
     try {
@@ -238,7 +341,7 @@ void bench_predictor_run(const Opts& o) {
     PredictorConfig c = predictor_config_from_yaml(root["predictor"], o.config + ": predictor");
     cases.assign(1, {"config", c, o.batch, c.frames, o.config});
   }
-  JWM_CHECK(!cases.empty(), "--case '{}': expected paper, cpu or all", o.cases);
+  JWM_CHECK(!cases.empty() || o.cases == "attn", "--case '{}': expected paper, cpu, plan, attn or all", o.cases);
   std::vector<Precision> precs;
   for (const char* p : {"fp32", "bf16"})
     if (o.precisions.find(p) != std::string::npos) precs.push_back(precision_parse(p));
@@ -262,28 +365,41 @@ void bench_predictor_run(const Opts& o) {
     log(fmt::format("GEMM peak ({}): {:.1f} GFLOP/s  [2048^3 oneDNN matmul, best of 5]", precision_name(p), peak[int(p)]));
   }
   log("(fraction of peak uses the best peak measured so far; the peak is re-measured before every case)");
+  if (o.cases == "attn") {
+    bench_attention(o.iters, precs, peak, o.json, log);
+    return;
+  }
   log(fmt::format("{:<6} {:<6} {:<5} {:>10} {:>10} {:>8} {:>12} {:>9} {:>10}", "case", "mode", "prec", "ms", "GFLOP/s",
                   "of peak", "pytorch ms", "speedup", "GFLOP/iter"));
   for (const auto& bc : cases) {
     log(fmt::format("# {}: {} (B={}, T={}; {})", bc.name, predictor_config_describe(bc.cfg), bc.B, bc.T, bc.why));
+    const bool plan = bc.name == "plan";
     for (const char* mode : {"train", "infer"}) {
+      if (plan && std::string(mode) == "train") continue;
       std::string note;
       double torch_ms = -1;
-      if (!o.no_pytorch) torch_ms = run_pytorch(bc, mode, o.torch_iters, threads, note);
+      // the reference takes minutes at planning shapes: it is compared on the paper and cpu cases only
+      if (!o.no_pytorch && !plan) torch_ms = run_pytorch(bc, mode, o.torch_iters, threads, note);
       for (Precision p : precs) {
         // the peak is re-measured next to every case and the best seen is used: a transient load on a
         // shared machine must not make a case look closer to the peak than it is
         peak[int(p)] = std::max(peak[int(p)], matmul_measure_peak_gflops(p, 2048, 3));
-        Measured m = std::string(mode) == "train" ? run_train(bc, p, o.iters) : run_infer(bc, p, o.iters);
+        Measured m = plan ? run_plan(bc, p, o.iters, o.plan_chunk)
+                     : std::string(mode) == "train" ? run_train(bc, p, o.iters)
+                                                    : run_infer(bc, p, o.iters);
+        const std::string label = plan ? "plan/" + bc.shape : bc.name;
         if (std::string(mode) == "train") m.rss_mib = probe_train_rss_mib(bc.name, o.variant, p, o.config, o.batch);
         const double frac = m.gflops / peak[int(p)];
         const double speedup = torch_ms > 0 ? torch_ms / m.ms : -1;
-        log(fmt::format("{:<6} {:<6} {:<5} {:>10.1f} {:>10.1f} {:>7.1f}% {:>12} {:>9} {:>10.2f}", bc.name, mode,
+        log(fmt::format("{:<6} {:<6} {:<5} {:>10.1f} {:>10.1f} {:>7.1f}% {:>12} {:>9} {:>10.2f}", label, mode,
                         precision_name(p), m.ms, m.gflops, 100 * frac,
                         torch_ms > 0 ? fmt::format("{:.0f}", torch_ms) : std::string("n/a"),
                         speedup > 0 ? fmt::format("{:.1f}x", speedup) : std::string("n/a"), m.flops_per_iter / 1e9));
-        log(fmt::format("       time in matmuls {:.0f} ms ({:.0f}%), elementwise and copies {:.0f} ms", m.matmul_ms,
-                        100 * m.matmul_ms / m.ms, m.ms - m.matmul_ms));
+        const double elem_ms = m.ms - m.matmul_ms - m.attention_ms;
+        log(fmt::format("       time in oneDNN matmuls {:.0f} ms ({:.0f}%), fused attention {:.0f} ms ({:.0f}%), elementwise "
+                        "and copies {:.0f} ms ({:.0f}%){}",
+                        m.matmul_ms, 100 * m.matmul_ms / m.ms, m.attention_ms, 100 * m.attention_ms / m.ms, elem_ms,
+                        100 * elem_ms / m.ms, plan ? fmt::format("; {} candidates per chunk", m.chunk) : ""));
         log("       arenas: " + m.arenas);
         if (std::string(mode) == "train")
           log(fmt::format("       memory: peak RSS of a training step (fresh process) {:.0f} MiB; analytic arenas (params+grads+AdamW m,v + "
@@ -303,14 +419,20 @@ void bench_predictor_run(const Opts& o) {
                            {"pytorch_ms", torch_ms > 0 ? nlohmann::json(torch_ms) : nlohmann::json(nullptr)},
                            {"speedup_vs_pytorch", speedup > 0 ? nlohmann::json(speedup) : nlohmann::json(nullptr)},
                            {"analytic_mib", m.analytic_mib},
-                           {"matmul_ms", m.matmul_ms}};
+                           {"matmul_ms", m.matmul_ms},
+                           {"attention_ms", m.attention_ms},
+                           {"elementwise_ms", elem_ms},
+                           {"elementwise_share", elem_ms / m.ms},
+                           {"batch", bc.B},
+                           {"frames", bc.T}};
+          if (plan) j["shape"] = bc.shape, j["chunk"] = m.chunk;
           if (std::string(mode) == "train") j["peak_rss_mib"] = m.rss_mib;
-          if (torch_ms <= 0 && !o.no_pytorch) j["pytorch_note"] = note;
+          if (torch_ms <= 0 && !o.no_pytorch) j["pytorch_note"] = plan ? "not run at planning shapes" : note;
           std::printf("%s\n", j.dump().c_str());
           std::fflush(stdout);
         }
       }
-      if (torch_ms <= 0 && !o.no_pytorch) log("       pytorch reference unavailable: " + note);
+      if (torch_ms <= 0 && !o.no_pytorch && !plan) log("       pytorch reference unavailable: " + note);
     }
   }
 }
@@ -320,7 +442,11 @@ void bench_predictor_run(const Opts& o) {
 void bench_predictor_register(CLI::App& bench) {
   auto o = std::make_shared<Opts>();
   CLI::App* s = bench.add_subcommand("predictor", "Predictor training step and inference forward vs GEMM peak and PyTorch");
-  s->add_option("--case", o->cases, "paper, cpu or all")->capture_default_str();
+  s->add_option("--case", o->cases, "paper, cpu, plan (plan-paper, plan-cpu), all, or attn (the attention alone)")->capture_default_str();
+  s->add_option("--plan-candidates", o->plan_candidates, "plan case: candidates")->capture_default_str();
+  s->add_option("--plan-window", o->plan_window, "plan case: frames")->capture_default_str();
+  s->add_option("--plan-chunk", o->plan_chunk, "plan case: candidates per chunk (0: plan_chunk_default)")
+      ->capture_default_str();
   s->add_option("--precision", o->precisions, "fp32, bf16 or fp32,bf16")->capture_default_str();
   s->add_option("--variant", o->variant, "predictor variant")->capture_default_str();
   s->add_option("--config", o->config, "benchmark the 'predictor' section of this YAML config instead (case 'config')");
