@@ -13,7 +13,6 @@
 //   file    — only with --cache PATH: an existing feature cache.
 // Reference measured in the same run: memcpy bandwidth of one batch-sized buffer (mb_per_s_memcpy).
 #include <CLI/CLI.hpp>
-#include <hdf5.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -28,6 +27,8 @@
 #include "bench/cli.h"
 #include "comm/comm.h"
 #include "data/feature_cache.h"
+#include "data/feature_cache_build.h"
+#include "data/hdf5_util.h"
 #include "data/loader.h"
 #include "data/trajectory.h"
 
@@ -61,60 +62,31 @@ void synth_episode(MemorySliceSource::Ep& e, int64_t ep, int64_t T, int N, int E
   for (size_t i = 0; i < e.proprio.size(); ++i) e.proprio[i] = 30.0f * synth_value(static_cast<int64_t>(i) * 17 + ep);
 }
 
-#define H5_OK(call, what)                                         \
-  do {                                                            \
-    if ((call) < 0) JWM_FAIL("bench loader: HDF5 {} failed", what); \
-  } while (0)
-
-// The synthetic feature file: features from HDF5, actions/proprio kept in RAM (they are read once).
+// The synthetic feature file: features from HDF5 (data/hdf5_util.h, one frame per chunk as in the cache),
+// actions/proprio kept in RAM (they are read once).
 class Hdf5SynthSource final : public SliceSource {
  public:
-  Hdf5SynthSource(const std::string& path, const MemorySliceSource& mem) : path_(path), mem_(mem) {
-    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  Hdf5SynthSource(const std::string& path, const MemorySliceSource& mem) : mem_(mem) {
     const int N = mem.tokens(), E = mem.width();
     {
-      hid_t f = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
-      JWM_CHECK(f >= 0, "{}: cannot create", path);
-      hid_t g = H5Gcreate2(f, "episodes", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
-      std::vector<float> z;
+      const h5::Loc f = h5::file_create(path);
+      const h5::Loc g = h5::group_create(f, "episodes");
+      std::vector<float> z;  // (T, N, E)
       for (int64_t ep = 0; ep < mem.n_episodes(); ++ep) {
         const int64_t T = mem.length(ep);
         z.resize(static_cast<size_t>(T) * N * E);
         std::vector<int64_t> all(T);
         for (int64_t t = 0; t < T; ++t) all[t] = t;
         mem.read_features(z.data(), ep, all.data(), static_cast<int>(T));
-        char name[32];
-        std::snprintf(name, sizeof name, "%06lld", static_cast<long long>(ep));
-        hid_t eg = H5Gcreate2(g, name, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
-        const hsize_t dims[3] = {static_cast<hsize_t>(T), static_cast<hsize_t>(N), static_cast<hsize_t>(E)};
-        const hsize_t chunk[3] = {1, dims[1], dims[2]};
-        hid_t sp = H5Screate_simple(3, dims, nullptr);
-        hid_t pl = H5Pcreate(H5P_DATASET_CREATE);
-        H5_OK(H5Pset_chunk(pl, 3, chunk), "set_chunk");
-        hid_t ds = H5Dcreate2(eg, "features", H5T_IEEE_F32LE, sp, H5P_DEFAULT, pl, H5P_DEFAULT);
-        JWM_CHECK(ds >= 0, "{}: cannot create /episodes/{}/features", path, name);
-        H5_OK(H5Dwrite(ds, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, z.data()), "write");
-        H5Dclose(ds);
-        H5Pclose(pl);
-        H5Sclose(sp);
-        H5Gclose(eg);
+        const h5::Loc eg = h5::group_create(g, fmt::format("{:06d}", ep));
+        h5::DsetSpec spec{h5::Dtype::f32, {hsize_t(T), hsize_t(N), hsize_t(E)}, {1, hsize_t(N), hsize_t(E)}, 0};
+        h5::dset_write(eg, "features", spec, z.data());
       }
-      H5Gclose(g);
-      H5_OK(H5Fclose(f), "close");
+      h5::file_flush(f);
     }
-    file_ = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
-    JWM_CHECK(file_ >= 0, "{}: cannot open", path);
-    for (int64_t ep = 0; ep < mem.n_episodes(); ++ep) {
-      char key[48];
-      std::snprintf(key, sizeof key, "/episodes/%06lld/features", static_cast<long long>(ep));
-      hid_t ds = H5Dopen2(file_, key, H5P_DEFAULT);
-      JWM_CHECK(ds >= 0, "{}: missing key {}", path, key);
-      dsets_.push_back(ds);
-    }
-  }
-  ~Hdf5SynthSource() override {
-    for (hid_t d : dsets_) H5Dclose(d);
-    if (file_ >= 0) H5Fclose(file_);
+    file_ = h5::file_open(path, false);
+    const h5::Loc g = h5::group_open(file_, "episodes");
+    for (int64_t ep = 0; ep < mem.n_episodes(); ++ep) groups_.push_back(h5::group_open(g, fmt::format("{:06d}", ep)));
   }
   int64_t n_episodes() const override { return mem_.n_episodes(); }
   int64_t length(int64_t ep) const override { return mem_.length(ep); }
@@ -123,27 +95,16 @@ class Hdf5SynthSource final : public SliceSource {
   int action_dim() const override { return mem_.action_dim(); }
   int proprio_dim() const override { return mem_.proprio_dim(); }
   void read_features(float* out, int64_t ep, const int64_t* frames, int n) const override {
-    const hid_t ds = dsets_.at(static_cast<size_t>(ep));
-    const hsize_t N = static_cast<hsize_t>(tokens()), E = static_cast<hsize_t>(width());
-    hid_t fs = H5Dget_space(ds);
-    const hsize_t mdims[3] = {1, N, E};
-    hid_t ms = H5Screate_simple(3, mdims, nullptr);
-    for (int i = 0; i < n; ++i) {
-      const hsize_t start[3] = {static_cast<hsize_t>(frames[i]), 0, 0}, count[3] = {1, N, E};
-      H5_OK(H5Sselect_hyperslab(fs, H5S_SELECT_SET, start, nullptr, count, nullptr), "select");
-      H5_OK(H5Dread(ds, H5T_NATIVE_FLOAT, ms, fs, H5P_DEFAULT, out + static_cast<size_t>(i) * N * E), "read");
-    }
-    H5Sclose(ms);
-    H5Sclose(fs);
+    h5::dset_read_rows(groups_.at(static_cast<size_t>(ep)), "features", h5::Dtype::f32,
+                       std::vector<int64_t>(frames, frames + n), out);
   }
   void read_actions(float* out, int64_t ep) const override { mem_.read_actions(out, ep); }
   void read_proprio(float* out, int64_t ep) const override { mem_.read_proprio(out, ep); }
 
  private:
-  std::string path_;
   const MemorySliceSource& mem_;
-  hid_t file_ = -1;
-  std::vector<hid_t> dsets_;
+  h5::Loc file_;
+  std::vector<h5::Loc> groups_;  // /episodes/<ep>
 };
 
 // Deterministic features of the requested token grid and width from an 8×8 frame (cheap: the bench measures

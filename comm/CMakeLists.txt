@@ -1,3 +1,3 @@
-# jwm_comm: MPI behind Comm (typed collectives); depends on jwm_base only.
+# jwm_comm: the one home of MPI protocol (Comm: collectives, point-to-point, cross-rank error agreement).
 add_library(jwm_comm comm.cpp)
 target_link_libraries(jwm_comm PUBLIC jwm_base MPI::MPI_C)

@@ -1,10 +1,30 @@
-// comm.cpp — MPI collectives behind Comm. Counts above INT_MAX are sent in chunks because MPI counts are int.
+// comm.cpp — MPI behind Comm. Counts above max_chunk() go in chunks because MPI counts are int.
 #include "comm/comm.h"
+
+#include <fmt/format.h>
 
 #include <algorithm>
 #include <climits>
+#include <cstring>
 
 namespace jwm {
+
+int mpi_world_rank() {
+  int inited = 0, finalized = 0;
+  MPI_Initialized(&inited);
+  MPI_Finalized(&finalized);
+  if (!inited || finalized) return -1;
+  int r = -1;
+  MPI_Comm_rank(MPI_COMM_WORLD, &r);
+  return r;
+}
+
+void mpi_fail(const char* file, int line, const char* call, int rc) {
+  char msg[MPI_MAX_ERROR_STRING];
+  int len = 0;
+  if (MPI_Error_string(rc, msg, &len) != MPI_SUCCESS) len = std::snprintf(msg, sizeof msg, "error code %d", rc);
+  fail_at(file, line, fmt::format("rank {}: MPI call {} failed: {}", mpi_world_rank(), call, std::string(msg, len)));
+}
 
 MpiSession::MpiSession(int* argc, char*** argv) {
   int inited = 0;
@@ -23,30 +43,50 @@ MpiSession::~MpiSession() {
   if (!finalized) MPI_Finalize();
 }
 
-Comm::Comm(MPI_Comm c) : comm_(c) {
+Comm::Comm(MPI_Comm c) : comm_(c), max_chunk_(std::size_t(INT_MAX) / 2) {
   MPI_CHECK(MPI_Comm_rank(comm_, &rank_));
   MPI_CHECK(MPI_Comm_size(comm_, &size_));
+}
+
+Comm Comm::split(int color, int key) const {
+  MPI_Comm c;
+  MPI_CHECK(MPI_Comm_split(comm_, color, key, &c));
+  MPI_CHECK(MPI_Comm_set_errhandler(c, MPI_ERRORS_RETURN));
+  Comm out(c);
+  out.max_chunk_ = max_chunk_;
+  out.owner_ = std::shared_ptr<void>(new MPI_Comm(c), [](void* p) {
+    auto* q = static_cast<MPI_Comm*>(p);
+    int finalized = 0;
+    MPI_Finalized(&finalized);
+    if (!finalized) MPI_Comm_free(q);
+    delete q;
+  });
+  return out;
+}
+
+void Comm::set_max_chunk(std::size_t n) {
+  JWM_CHECK(n >= 1 && n <= std::size_t(INT_MAX), "Comm::set_max_chunk({}): expected 1..INT_MAX", n);
+  max_chunk_ = n;
 }
 
 void Comm::barrier() const { MPI_CHECK(MPI_Barrier(comm_)); }
 
 template <class T>
-static void allreduce_chunks(MPI_Comm c, T* buf, std::size_t n, MPI_Datatype type, MPI_Op op) {
-  const std::size_t chunk = std::size_t(INT_MAX) / 2;
+static void allreduce_chunks(MPI_Comm c, std::size_t chunk, T* buf, std::size_t n, MPI_Datatype type, MPI_Op op) {
   for (std::size_t off = 0; off < n; off += chunk) {
-    int cnt = int(std::min(chunk, n - off));
+    const int cnt = int(std::min(chunk, n - off));
     MPI_CHECK(MPI_Allreduce(MPI_IN_PLACE, buf + off, cnt, type, op, c));
   }
 }
 
 void Comm::allreduce_sum(float* buf, std::size_t n) const {
-  if (size_ > 1) allreduce_chunks(comm_, buf, n, MPI_FLOAT, MPI_SUM);
+  if (size_ > 1) allreduce_chunks(comm_, max_chunk_, buf, n, MPI_FLOAT, MPI_SUM);
 }
 void Comm::allreduce_sum(double* buf, std::size_t n) const {
-  if (size_ > 1) allreduce_chunks(comm_, buf, n, MPI_DOUBLE, MPI_SUM);
+  if (size_ > 1) allreduce_chunks(comm_, max_chunk_, buf, n, MPI_DOUBLE, MPI_SUM);
 }
 void Comm::allreduce_sum(int64_t* buf, std::size_t n) const {
-  if (size_ > 1) allreduce_chunks(comm_, buf, n, MPI_INT64_T, MPI_SUM);
+  if (size_ > 1) allreduce_chunks(comm_, max_chunk_, buf, n, MPI_INT64_T, MPI_SUM);
 }
 double Comm::allreduce_sum(double v) const {
   allreduce_sum(&v, 1);
@@ -63,10 +103,9 @@ int64_t Comm::allreduce_min(int64_t v) const {
 
 void Comm::bcast(void* buf, std::size_t bytes, int root) const {
   if (size_ == 1) return;
-  const std::size_t chunk = std::size_t(INT_MAX) / 2;
   char* p = static_cast<char*>(buf);
-  for (std::size_t off = 0; off < bytes; off += chunk) {
-    int cnt = int(std::min(chunk, bytes - off));
+  for (std::size_t off = 0; off < bytes; off += max_chunk_) {
+    const int cnt = int(std::min(max_chunk_, bytes - off));
     MPI_CHECK(MPI_Bcast(p + off, cnt, MPI_BYTE, root, comm_));
   }
 }
@@ -79,21 +118,103 @@ void Comm::bcast(std::string& s, int root) const {
   bcast(s.data(), s.size(), root);
 }
 
+// Lengths first, then each rank's blob broadcast from it: no int displacement limits the total.
 std::vector<std::string> Comm::allgather(const std::string& mine) const {
   if (size_ == 1) return {mine};
-  int len = int(mine.size());
-  std::vector<int> lens(size_), displs(size_);
-  MPI_CHECK(MPI_Allgather(&len, 1, MPI_INT, lens.data(), 1, MPI_INT, comm_));
-  int total = 0;
+  std::vector<int64_t> lens(std::size_t(size_), 0);
+  lens[std::size_t(rank_)] = int64_t(mine.size());
+  allreduce_sum(lens.data(), lens.size());
+  std::vector<std::string> out(static_cast<std::size_t>(size_));
   for (int r = 0; r < size_; ++r) {
-    displs[r] = total;
-    total += lens[r];
+    std::string& b = out[std::size_t(r)];
+    if (r == rank_) b = mine;
+    else b.resize(std::size_t(lens[std::size_t(r)]));
+    bcast(b.data(), b.size(), r);
   }
-  std::string all(std::size_t(total), '\0');
-  MPI_CHECK(MPI_Allgatherv(mine.data(), len, MPI_BYTE, all.data(), lens.data(), displs.data(), MPI_BYTE, comm_));
-  std::vector<std::string> out(size_);
-  for (int r = 0; r < size_; ++r) out[r] = all.substr(std::size_t(displs[r]), std::size_t(lens[r]));
   return out;
+}
+
+void Comm::error_agree(const std::string& my_error) const {
+  const std::vector<std::string> all = allgather(my_error);
+  for (int r = 0; r < size_; ++r) {
+    const std::string& m = all[std::size_t(r)];
+    if (m.empty()) continue;
+    if (r == rank_) throw Error(m);
+    throw Error(fmt::format("rank {}: {}", r, m));
+  }
+}
+
+// ---- point-to-point ----------------------------------------------------------------------------------
+
+static int message_count(std::size_t bytes, std::size_t max_chunk, const char* what, int peer, int tag) {
+  JWM_CHECK(bytes <= max_chunk, "{} of {} bytes to/from rank {} (tag {}): larger than one MPI message ({} bytes)",
+            what, bytes, peer, tag, max_chunk);
+  return int(bytes);
+}
+
+Comm::Request& Comm::Request::operator=(Request&& o) noexcept {
+  if (this != &o) {
+    if (req_ != MPI_REQUEST_NULL) MPI_Wait(&req_, MPI_STATUS_IGNORE);
+    req_ = o.req_;
+    o.req_ = MPI_REQUEST_NULL;
+  }
+  return *this;
+}
+
+Comm::Request::~Request() {
+  if (req_ != MPI_REQUEST_NULL) MPI_Wait(&req_, MPI_STATUS_IGNORE);
+}
+
+void Comm::send(const void* buf, std::size_t bytes, int dest, int tag) const {
+  const int n = message_count(bytes, max_chunk_, "send", dest, tag);
+  MPI_CHECK(MPI_Send(buf, n, MPI_BYTE, dest, tag, comm_));
+}
+
+Comm::Request Comm::isend(const void* buf, std::size_t bytes, int dest, int tag) const {
+  const int n = message_count(bytes, max_chunk_, "isend", dest, tag);
+  Request r;
+  MPI_CHECK(MPI_Isend(buf, n, MPI_BYTE, dest, tag, comm_, &r.req_));
+  return r;
+}
+
+bool Comm::test(Request& r) const {
+  if (r.done()) return true;
+  int flag = 0;
+  MPI_CHECK(MPI_Test(&r.req_, &flag, MPI_STATUS_IGNORE));
+  return flag != 0;
+}
+
+void Comm::wait(Request& r) const {
+  if (!r.done()) MPI_CHECK(MPI_Wait(&r.req_, MPI_STATUS_IGNORE));
+}
+
+std::optional<std::size_t> Comm::iprobe(int src, int tag) const {
+  int ready = 0;
+  MPI_Status st;
+  MPI_CHECK(MPI_Iprobe(src, tag, comm_, &ready, &st));
+  if (!ready) return std::nullopt;
+  int count = 0;
+  MPI_CHECK(MPI_Get_count(&st, MPI_BYTE, &count));
+  return std::size_t(count);
+}
+
+void Comm::recv(void* buf, std::size_t bytes, int src, int tag) const {
+  const int n = message_count(bytes, max_chunk_, "recv", src, tag);
+  MPI_Status st;
+  MPI_CHECK(MPI_Recv(buf, n, MPI_BYTE, src, tag, comm_, &st));
+  int count = 0;
+  MPI_CHECK(MPI_Get_count(&st, MPI_BYTE, &count));
+  JWM_CHECK(count == n, "recv from rank {} (tag {}): got {} bytes, expected {}", src, tag, count, n);
+}
+
+std::string Comm::recv(int src, int tag) const {
+  MPI_Status st;
+  MPI_CHECK(MPI_Probe(src, tag, comm_, &st));
+  int count = 0;
+  MPI_CHECK(MPI_Get_count(&st, MPI_BYTE, &count));
+  std::string b(std::size_t(count), '\0');
+  MPI_CHECK(MPI_Recv(b.data(), count, MPI_BYTE, src, tag, comm_, MPI_STATUS_IGNORE));
+  return b;
 }
 
 }  // namespace jwm

@@ -1,8 +1,15 @@
-// comm.h — the one handle through which jwm talks MPI. Passed explicitly as Comm&; no global MPI state.
-// defines: jwm::MpiSession, jwm::Comm, MPI_CHECK
+// comm.h — the one handle through which jwm talks MPI, and the one home of its protocol: typed collectives,
+// typed point-to-point messages and cross-rank error agreement. Passed explicitly as Comm&; no global MPI state.
+// defines: jwm::MpiSession, jwm::Comm, jwm::Comm::Request, error_capture, comm_run_agreed, MPI_CHECK
 //
-// A Comm wraps an MPI communicator (MPI_COMM_WORLD by default). Collectives are blocking and typed.
-// See Note [Gradient average]: comm_allreduce_sum never scales; the caller divides by size() once.
+// A Comm wraps an MPI communicator (MPI_COMM_WORLD by default). Everything is blocking unless named i…
+// (isend/iprobe). Counts above INT_MAX (MPI counts are int) are moved in chunks of at most max_chunk()
+// elements; sums never scale (averaging is the caller's division by size()).
+//
+// Note [Error agreement]: a rank that fails inside a phase must not leave the others waiting in the next
+// collective. Run the phase under error_capture (or comm_run_agreed), then call error_agree: if any rank
+// failed, every rank throws jwm::Error — the failing rank its own message, the others "rank r: <message>"
+// of the lowest failing rank r — so every process exits with the same one-line cause.
 #pragma once
 // Only the C API is used: keep Open MPI's / MPICH's C++ bindings out, otherwise every TU that includes
 // mpi.h references libmpi_cxx symbols that jwm_comm (linked to MPI::MPI_C) does not provide.
@@ -14,21 +21,27 @@
 #endif
 #include <mpi.h>
 
+#include <cstddef>
 #include <cstdint>
+#include <exception>
+#include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "base/check.h"
 
-#define MPI_CHECK(call)                                                          \
-  do {                                                                           \
-    int mpi_rc_ = (call);                                                        \
-    if (mpi_rc_ != MPI_SUCCESS) {                                                \
-      char mpi_msg_[MPI_MAX_ERROR_STRING];                                       \
-      int mpi_len_ = 0;                                                          \
-      MPI_Error_string(mpi_rc_, mpi_msg_, &mpi_len_);                            \
-      JWM_FAIL("MPI call {} failed: {}", #call, std::string(mpi_msg_, mpi_len_)); \
-    }                                                                            \
+namespace jwm {
+// This process's rank in MPI_COMM_WORLD, or -1 before MPI_Init / after MPI_Finalize (for error messages).
+int mpi_world_rank();
+[[noreturn]] void mpi_fail(const char* file, int line, const char* call, int rc);
+}  // namespace jwm
+
+// Throws jwm::Error "file:line: rank R: MPI call <call> failed: <MPI's error string>".
+#define MPI_CHECK(call)                                                     \
+  do {                                                                      \
+    const int mpi_rc_ = (call);                                             \
+    if (mpi_rc_ != MPI_SUCCESS) [[unlikely]] ::jwm::mpi_fail(__FILE__, __LINE__, #call, mpi_rc_); \
   } while (0)
 
 namespace jwm {
@@ -49,10 +62,15 @@ class Comm {
   int rank() const { return rank_; }
   int size() const { return size_; }
   bool is_root() const { return rank_ == 0; }
-  MPI_Comm raw() const { return comm_; }
+  MPI_Comm raw() const { return comm_; }  // for MPI calls jwm does not wrap; no jwm code needs it
 
+  // Ranks with the same color form a new communicator, ordered by key (MPI_Comm_split); freed with its
+  // last copy.
+  Comm split(int color, int key) const;
+
+  // ---- collectives (every rank calls them in the same order) ----
   void barrier() const;
-  // In-place elementwise sum over ranks. n may exceed INT_MAX (split into chunks).
+  // In-place elementwise sum over ranks. n may exceed INT_MAX (chunked).
   void allreduce_sum(float* buf, std::size_t n) const;
   void allreduce_sum(double* buf, std::size_t n) const;
   void allreduce_sum(int64_t* buf, std::size_t n) const;
@@ -61,13 +79,66 @@ class Comm {
   int64_t allreduce_min(int64_t v) const;
   void bcast(void* buf, std::size_t bytes, int root = 0) const;
   void bcast(std::string& s, int root = 0) const;
-  // Gathers a variable-length byte blob from every rank to every rank (rank order).
+  // Gathers a variable-length byte blob from every rank to every rank (rank order); any total size.
   std::vector<std::string> allgather(const std::string& mine) const;
+  // Note [Error agreement]: my_error is "" if this rank succeeded. Returns normally only if every rank did.
+  void error_agree(const std::string& my_error) const;
+
+  // ---- point-to-point (byte messages of at most max_chunk() bytes; tags chosen by the protocol) ----
+  class Request {
+   public:
+    Request() = default;
+    Request(Request&& o) noexcept : req_(o.req_) { o.req_ = MPI_REQUEST_NULL; }
+    Request& operator=(Request&& o) noexcept;
+    ~Request();  // a still-pending request is waited for: a buffer is never freed under a send
+    bool done() const { return req_ == MPI_REQUEST_NULL; }
+
+   private:
+    friend class Comm;
+    MPI_Request req_ = MPI_REQUEST_NULL;
+  };
+  void send(const void* buf, std::size_t bytes, int dest, int tag) const;
+  // Starts sending; buf must stay alive and unchanged until the request is done.
+  Request isend(const void* buf, std::size_t bytes, int dest, int tag) const;
+  bool test(Request& r) const;  // true once the operation completed (the request is then done())
+  void wait(Request& r) const;
+  // Size in bytes of the next message from src with tag, if one has arrived (does not receive it).
+  std::optional<std::size_t> iprobe(int src, int tag) const;
+  // Receives exactly `bytes` bytes from src with tag; fails naming both sizes if the message differs.
+  void recv(void* buf, std::size_t bytes, int src, int tag) const;
+  // Receives the next message from src with tag, whatever its size (blocking).
+  std::string recv(int src, int tag) const;
+
+  // Largest element count one MPI call moves (INT_MAX / 2 by default). Tests lower it to exercise chunking.
+  std::size_t max_chunk() const { return max_chunk_; }
+  void set_max_chunk(std::size_t n);
 
  private:
   MPI_Comm comm_;
   int rank_ = 0;
   int size_ = 1;
+  std::size_t max_chunk_;
+  std::shared_ptr<void> owner_;  // set for communicators created by split(): frees them
 };
+
+// Runs f and returns "" or the message of what it threw, so a failing rank still reaches error_agree.
+template <class F>
+std::string error_capture(F&& f) {
+  try {
+    f();
+  } catch (const std::exception& e) {
+    const std::string m = e.what();
+    return m.empty() ? "unknown error" : m;
+  } catch (...) {
+    return "unknown non-standard exception";
+  }
+  return "";
+}
+
+// Runs f on every rank, then error_agree: one call for a phase any rank may fail in.
+template <class F>
+void comm_run_agreed(const Comm& comm, F&& f) {
+  comm.error_agree(error_capture(static_cast<F&&>(f)));
+}
 
 }  // namespace jwm

@@ -6,6 +6,7 @@
 #include "data/cli.h"
 #include "data/droid_import.h"
 #include "data/feature_cache.h"
+#include "data/feature_cache_build.h"
 #include "model/encoder.h"
 
 namespace jwm {

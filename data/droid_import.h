@@ -1,7 +1,8 @@
 // droid_import.h — `jwm import-droid`: DROID raw episodes (trajectory.h5 + MP4) → a trajectory dataset.
 // defines: DroidImportOptions, droid_import, droid_poses_to_diffs, droid_euler_to_matrix, droid_matrix_to_euler
 //
-// Layout read (/work/shared/reference/droid-format.md): one directory per episode with trajectory.h5
+// Layout read (what the official jepa-wms DROID loader, app/plan_common/datasets/droid_dset.py, reads;
+// docs/data-formats.md "DROID import"): one directory per episode with trajectory.h5
 //   observation/robot_state/cartesian_position (T, 6)  xyz + euler xyz (radians, scipy "xyz" = extrinsic)
 //   observation/robot_state/gripper_position   (T,) or (T, 1)
 // a metadata *.json naming ext1_mp4_path ("left") / ext2_mp4_path ("right"), and recordings/MP4/<serial>.mp4

@@ -1,7 +1,7 @@
 // feature_cache.h — the HDF5 feature cache: every frame of a trajectory dataset encoded once by a frozen
 // encoder, plus the episode's actions/proprio/state, so training reads only the cache.
-// defines: FeatureDtype, FeatureCacheInfo, FeatureCacheReader, feature_cache_check_matches,
-//          FeatureCacheOptions, feature_cache_build, trajectory_content_hash
+// defines: FeatureDtype, FeatureCacheInfo, FeatureCacheReader, feature_cache_check_matches
+// (building it: data/feature_cache_build.h)
 //
 // File layout (docs/data-formats.md): root attributes format="jwm-feature-cache", format_version,
 // complete (1 only once every episode is in), n_episodes, n_frames, grid_h, grid_w, n_tokens, width,
@@ -12,6 +12,7 @@
 //   attribute length = T
 // A reader refuses a file whose complete != 1, so an interrupted `jwm cache` never looks finished.
 //
+// The reader is what training and tools read through: no MPI, no encoder (EncoderIdentity is plain data).
 // Threading: the reader's const methods may be called from a prefetch thread (the HDF5 build is
 // thread-safe and serializes calls); one reader per thread is not required.
 #pragma once
@@ -20,8 +21,7 @@
 #include <string>
 #include <vector>
 
-#include "comm/comm.h"
-#include "model/encoder.h"
+#include "model/encoder.h"  // EncoderIdentity
 
 namespace jwm {
 
@@ -39,7 +39,7 @@ struct FeatureCacheInfo {
   int action_dim = 0, proprio_dim = 0, state_dim = 0;
   EncoderIdentity encoder;   // as recorded at build time
   std::string source_path;   // the trajectory dataset it was built from (as given on the command line)
-  std::string source_hash;   // trajectory_content_hash() of that dataset
+  std::string source_hash;   // trajectory_content_hash() of that dataset (data/trajectory.h)
   std::string env;           // copied from the source dataset
   double control_hz = 0;
   std::string provenance;    // source provenance + the cache command
@@ -69,30 +69,5 @@ class FeatureCacheReader {
 // Throws jwm::Error naming the cache file and every identity field that differs, e.g.
 // "cache.h5: built with a different encoder: name 'pyramid' (expected 'dinov2_vits14'), resolution 64 (expected 224)".
 void feature_cache_check_matches(const FeatureCacheReader& cache, const EncoderIdentity& expected);
-
-// ---- building (`jwm cache`) -------------------------------------------------------------------------
-struct FeatureCacheOptions {
-  std::string data;  // source trajectory dataset (data/trajectory.h)
-  std::string out;   // cache path; work files live in <out>.parts/ until the final merge
-  FeatureDtype dtype = FeatureDtype::f32;
-  int compress = 0;   // deflate level 0..9 of the feature datasets
-  int batch = 32;     // frames per encoder call
-  bool progress = true;
-  int64_t stop_after = -1;  // testing: each rank stops (throws) after encoding this many episodes
-  std::string command;      // content-shaping options (never --out), recorded in the provenance
-};
-
-// MPI-parallel over episodes (episode i on rank i % size). Each finished episode is an atomically renamed
-// part file, so a rerun of the same command skips it; rank 0 then merges the parts in episode order into
-// <out>.partial, sets complete=1 and renames it to <out>. The result is byte-identical for any rank count
-// and for interrupted-then-resumed runs, given an encoder whose output for a frame does not depend on the
-// rank (true of "pyramid"; for oneDNN encoders keep the thread count fixed).
-// Fails if <out>.parts/ holds parts of a different command (other encoder, dtype, compression or source).
-void feature_cache_build(Comm& comm, FrameEncoder& enc, const FeatureCacheOptions& o);
-
-// Hex SHA-256 over the dataset's content (schema attributes, then per episode length, frames, actions,
-// proprio, state) — independent of HDF5 layout and provenance text, so a regenerated identical dataset
-// hashes the same.
-std::string trajectory_content_hash(const std::string& path);
 
 }  // namespace jwm

@@ -6,6 +6,7 @@
 #include <set>
 
 #include "base/check.h"
+#include "base/sha256.h"
 #include "data/hdf5_util.h"
 
 namespace jwm {
@@ -208,6 +209,56 @@ Episode TrajectoryReader::read_episode(int64_t i, bool with_frames) const {
   h5::dset_read(g, "proprio", h5::Dtype::f32, ep.proprio.data());
   h5::dset_read(g, "state", h5::Dtype::f32, ep.state.data());
   return ep;
+}
+
+// ---- content hash ---------------------------------------------------------------------------------------
+namespace {
+
+template <class T>
+void hash_pod(Sha256& h, const T& v) {
+  h.update(&v, sizeof v);
+}
+
+void hash_str(Sha256& h, const std::string& s) {
+  hash_pod(h, static_cast<uint64_t>(s.size()));
+  h.update(s.data(), s.size());
+}
+
+std::array<uint8_t, 32> trajectory_schema_digest(const TrajectoryInfo& in) {
+  Sha256 h;
+  hash_str(h, "jwm-trajectory-content-v1");
+  hash_str(h, in.env);
+  hash_pod(h, in.control_hz);
+  for (int64_t v : {in.n_episodes, int64_t(in.action_dim), int64_t(in.proprio_dim), int64_t(in.state_dim),
+                    int64_t(in.height), int64_t(in.width)})
+    hash_pod(h, v);
+  return h.digest();
+}
+
+}  // namespace
+
+std::array<uint8_t, 32> trajectory_episode_digest(const Episode& ep) {
+  Sha256 h;
+  hash_pod(h, ep.T);
+  h.update(ep.frames.data(), ep.frames.size());
+  h.update(ep.actions.data(), ep.actions.size() * sizeof(float));
+  h.update(ep.proprio.data(), ep.proprio.size() * sizeof(float));
+  h.update(ep.state.data(), ep.state.size() * sizeof(float));
+  return h.digest();
+}
+
+std::string trajectory_content_hash(const TrajectoryInfo& info, const std::vector<std::array<uint8_t, 32>>& episode_digests) {
+  Sha256 h;
+  h.update(trajectory_schema_digest(info).data(), 32);
+  for (const auto& d : episode_digests) h.update(d.data(), 32);
+  return sha256_hex(h.digest());
+}
+
+std::string trajectory_content_hash(const std::string& path) {
+  TrajectoryReader r(path);
+  std::vector<std::array<uint8_t, 32>> eps;
+  for (int64_t i = 0; i < r.n_episodes(); ++i) eps.push_back(trajectory_episode_digest(r.read_episode(i)));
+  return trajectory_content_hash(r.info(), eps);
 }
 
 }  // namespace jwm

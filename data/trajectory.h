@@ -1,5 +1,6 @@
 // trajectory.h — the project's trajectory dataset format (HDF5), schema in docs/data-formats.md.
-// defines: TrajectoryInfo, Episode, TrajectoryWriter, TrajectoryReader
+// defines: TrajectoryInfo, Episode, TrajectoryWriter, TrajectoryReader, trajectory_episode_digest,
+//          trajectory_content_hash
 //
 // One HDF5 file per dataset. Per episode a group /episodes/<index:06d> holding
 //   frames  uint8  (T, H, W, 3)   chunked per episode
@@ -10,6 +11,7 @@
 // proprio_dim, state_dim, height, width, format_version, complete (1 only after finalize()).
 // A reader refuses a file whose `complete` is not 1 (an interrupted writer never looks finished).
 #pragma once
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -61,5 +63,13 @@ class TrajectoryReader {
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
+
+// Content hash of a dataset: hex SHA-256 over the schema (env, control_hz, n_episodes, dims, frame size),
+// then the per-episode digests in order (each over length, frames, actions, proprio, state). Independent of
+// HDF5 layout and provenance text, so a regenerated identical dataset hashes the same; the feature cache
+// records it as source_hash. Digests can be computed anywhere (one rank per episode) and combined here.
+std::array<uint8_t, 32> trajectory_episode_digest(const Episode& ep);
+std::string trajectory_content_hash(const TrajectoryInfo& info, const std::vector<std::array<uint8_t, 32>>& episode_digests);
+std::string trajectory_content_hash(const std::string& path);
 
 }  // namespace jwm

@@ -1,7 +1,9 @@
 // dims.h — the dimension letters used in every shape comment of jwm, defined once.
 //
 //   B  batch (trajectory slices per rank, or CEM candidates K at planning time)
-//   T  frames in the predictor window (model time steps, after frameskip)
+//   T  frames in the predictor window (model time steps, after frameskip). In code templated on the scalar
+//      type (template <class T>: layers, block, predictor, vit) the letter is taken, so the frame count is
+//      spelled T_ there (PredictorActs::Tf is the frame capacity of an activation arena).
 //   N  visual tokens per frame = GH * GW (token grid height x width)
 //   C  conditioning tokens per frame (sequence conditioning: action/proprio tokens; else 0)
 //   L  tokens per sample = T * (C + N)

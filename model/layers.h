@@ -1,5 +1,6 @@
 // layers.h — the layer functions every jwm network is built from (predictor and frozen ViT encoders).
-// defines: linear_*, layernorm_*, gelu_*, silu_*, modulate_*, rope_*, attention_*, block_plain_*
+// defines: linear_*, layernorm_*, gelu_*, silu_*, attention_*, rope_*, qkv_split_* (the transformer block built
+//          from them: model/block.h)
 //
 // Conventions (see model/dims.h for the letters):
 //   * A layer is a pair of free functions: outputs and caches first, then inputs, then params, dims last.

@@ -1,25 +1,25 @@
 #!/usr/bin/env bash
-# Fails if a library includes a header of a library above it (the order stated atop CMakeLists.txt), or if
-# an MPI header is included outside comm/. Tests are held to their library: tests/<lib>/ may include what
-# <lib> may, plus tests/ helpers.
+# Fails if a library includes a header of a library above it (the order stated atop CMakeLists.txt), if
+# <mpi.h> is included outside comm/, or <hdf5.h> outside data/hdf5_util.h. Tests are held to their library:
+# tests/<lib>/ may include what <lib> may, plus tests/ helpers.
 #   bash scripts/check-layering.sh [repo root]
 set -euo pipefail
 cd "${1:-$(dirname "$0")/..}"
 
-# Library of a repository path (a source file or an included header); empty if none.
+# Sets LIB to the library of a repository path (a source file or an included header); empty if none.
 lib_of() {
-  case "$1" in
-    tests/*) lib_of "${1#tests/}" ;;
-    base/*) echo base ;;
-    model/*) echo model ;;
-    comm/*) echo comm ;;
-    data/*) echo data ;;
-    eval/envs/*) echo envs ;;
-    eval/*) echo eval ;;
-    trainer/*) echo trainer ;;
-    bench/*) echo bench ;;
-    tools/*) echo tools ;;
-    *) echo "" ;;
+  local p=${1#tests/}
+  case "$p" in
+    base/*) LIB=base ;;
+    model/*) LIB=model ;;
+    comm/*) LIB=comm ;;
+    data/*) LIB=data ;;
+    eval/envs/*) LIB=envs ;;
+    eval/*) LIB=eval ;;
+    trainer/*) LIB=trainer ;;
+    bench/*) LIB=bench ;;
+    tools/*) LIB=tools ;;
+    *) LIB="" ;;
   esac
 }
 
@@ -47,26 +47,33 @@ list_sources() {
 bad=0
 while IFS= read -r f; do
   [ -f "$f" ] || continue  # deleted in the work tree, still in the index
-  lib=$(lib_of "$f")
+  lib_of "$f"
+  lib=$LIB
   [ -n "$lib" ] || continue
   while IFS= read -r line; do
     n=${line%%:*}
-    inc=$(sed -E 's/^[0-9]+:[[:space:]]*#[[:space:]]*include[[:space:]]*["<]([^">]+)[">].*/\1/' <<< "$line")
+    [[ $line =~ include[[:space:]]*[\"\<]([^\">]+) ]] && inc=${BASH_REMATCH[1]}
     case "$line" in
       *'#include <mpi.h>'* | *'#include <mpi.h'*)
         if [ "$lib" != comm ] && [[ "$f" != tests/* ]]; then
           echo "$f:$n: includes <mpi.h>: only comm/ talks MPI (use comm/comm.h)"; bad=1
         fi
         continue ;;
+      *'#include <hdf5.h>'*)
+        if [ "$f" != data/hdf5_util.h ] && [[ "$f" != tests/* ]]; then
+          echo "$f:$n: includes <hdf5.h>: HDF5 goes through data/hdf5_util.h"; bad=1
+        fi
+        continue ;;
       *'#include "'*) ;;
       *) continue ;;
     esac
     [[ "$inc" == tests/* ]] && [[ "$f" == tests/* ]] && continue
-    target=$(lib_of "$inc")
+    lib_of "$inc"
+    target=$LIB
     if [ -z "$target" ]; then
       echo "$f:$n: includes \"$inc\", which is in no library"; bad=1; continue
     fi
-    if ! grep -qw "$target" <<< "${allowed[$lib]}"; then
+    if [[ " ${allowed[$lib]} " != *" $target "* ]]; then
       echo "$f:$n: $lib includes \"$inc\" ($target is above $lib; order: see CMakeLists.txt)"; bad=1
     fi
   done < <(grep -nE '^[[:space:]]*#[[:space:]]*include[[:space:]]*["<]' "$f" || true)

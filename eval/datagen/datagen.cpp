@@ -5,7 +5,8 @@
 // generates in place, the others it receives (MPI point-to-point, one message per episode) from their
 // rank. The file therefore holds the same episodes for any rank count W, and rank 0 never holds more than
 // one episode in memory. Workers that fail send an error record instead of an episode so rank 0 can
-// report it rather than wait forever.
+// report it rather than wait forever; rank 0 drains every worker to its end record before the ranks agree
+// on the outcome (comm.h, Note [Error agreement]), so a failure anywhere is one error on every rank.
 #include "eval/datagen/datagen.h"
 
 #include <chrono>
@@ -13,8 +14,8 @@
 #include <cstdlib>
 #include <cstring>
 #include <deque>
-#include <thread>
 #include <filesystem>
+#include <thread>
 
 #include <fmt/ranges.h>
 
@@ -28,7 +29,6 @@
 namespace jwm {
 
 namespace {
-
 
 // Rolls one episode: frame/state/proprio at every step t, then the policy's action moves state t → t+1.
 // The last action row is zero padding (trajectory.h).
@@ -62,10 +62,15 @@ Episode datagen_episode(Env& env, DataPolicy& policy, uint64_t episode_seed, int
   return ep;
 }
 
-// Wire format of one episode message: int64 header {status, T}, then frames, actions, proprio, state.
-// status 1 = error: the rest of the message is the error text.
+// Messages from a worker to rank 0 (tag kEpisodeTag), in its episode order: int64 header {status, T}, then
+// for an episode (status 0) frames, actions, proprio, state; for an error (1) the error text; the end
+// record (2) comes last. Rank 0 sends each worker one stop message (tag kStopTag): at the end, or early
+// when it failed so the worker stops generating.
+constexpr int kEpisodeTag = 4242, kStopTag = 4243;
+constexpr int64_t kRecordEpisode = 0, kRecordError = 1, kRecordEnd = 2;
+
 std::string episode_pack(const Episode& ep) {
-  const int64_t hdr[2] = {0, ep.T};
+  const int64_t hdr[2] = {kRecordEpisode, ep.T};
   std::string b(sizeof(hdr), '\0');
   std::memcpy(b.data(), hdr, sizeof(hdr));
   b.append(reinterpret_cast<const char*>(ep.frames.data()), ep.frames.size());
@@ -74,18 +79,26 @@ std::string episode_pack(const Episode& ep) {
   return b;
 }
 
-std::string error_pack(const std::string& msg) {
-  const int64_t hdr[2] = {1, 0};
+std::string record_pack(int64_t status, const std::string& text) {
+  const int64_t hdr[2] = {status, 0};
   std::string b(sizeof(hdr), '\0');
   std::memcpy(b.data(), hdr, sizeof(hdr));
-  return b + msg;
+  return b + text;
+}
+
+int64_t record_status(const std::string& b) {
+  int64_t status = -1;
+  JWM_CHECK(b.size() >= 2 * sizeof(int64_t), "gen-data: truncated message of {} bytes", b.size());
+  std::memcpy(&status, b.data(), sizeof status);
+  return status;
 }
 
 Episode episode_unpack(const std::string& b, const TrajectoryInfo& in, int64_t index) {
   int64_t hdr[2];
   JWM_CHECK(b.size() >= sizeof(hdr), "gen-data: truncated message for episode {}", index);
   std::memcpy(hdr, b.data(), sizeof(hdr));
-  if (hdr[0] != 0) JWM_FAIL("gen-data: episode {} failed on its rank: {}", index, b.substr(sizeof(hdr)));
+  if (hdr[0] == kRecordError) JWM_FAIL("gen-data: episode {} failed on its rank: {}", index, b.substr(sizeof(hdr)));
+  JWM_CHECK(hdr[0] == kRecordEpisode, "gen-data: episode {}: its rank ended before sending it (record {})", index, hdr[0]);
   Episode ep;
   ep.T = hdr[1];
   const size_t T = ep.T, frame = static_cast<size_t>(in.height) * in.width * 3;
@@ -156,102 +169,89 @@ void datagen_run(Comm& comm, const DatagenOptions& o) {
   info.provenance = fmt::format("jwm gen-data --env {} --episodes {} --steps {} --seed {} --render-size {} --noise {}",
                                 o.env, N, o.steps, o.seed, R, o.noise);
 
-  // Rank 0 opens the output before any episode is exchanged and tells everyone whether that worked, so a
-  // bad --out is one clean error on every rank instead of an abort.
+  // Rank 0 opens the output before any episode is exchanged and everyone learns whether that worked, so a
+  // bad --out is one clean error on every rank.
   std::unique_ptr<TrajectoryWriter> writer;
-  std::string open_error;
-  if (me == 0) {
-    try {
-      writer = std::make_unique<TrajectoryWriter>(o.out, info);
-    } catch (const std::exception& e) {
-      open_error = e.what();
-      if (open_error.empty()) open_error = "cannot create the output";
-    }
-  }
-  if (W > 1) comm.bcast(open_error);
-  if (!open_error.empty()) {
-    if (me == 0) {
-      std::error_code ec;
-      std::filesystem::remove(o.out + ".partial", ec);
-      throw Error(open_error);
-    }
-    JWM_FAIL("gen-data: rank 0 could not create {}", o.out);
+  try {
+    comm_run_agreed(comm, [&] {
+      if (me == 0) writer = std::make_unique<TrajectoryWriter>(o.out, info);
+    });
+  } catch (const Error&) {
+    std::error_code ec;
+    if (me == 0) std::filesystem::remove(o.out + ".partial", ec);
+    throw;
   }
 
-  const int kTag = 4242;
+  std::string err;
   if (me != 0) {
     // Non-blocking sends with a bounded window: the worker keeps generating while rank 0 is busy with its
     // own episodes or the disk, instead of stepping in lockstep with it (a blocking send of a large
     // message waits for the matching receive).
     constexpr size_t kWindow = 8;
-    std::deque<std::pair<std::string, MPI_Request>> inflight;
+    std::deque<std::pair<std::string, Comm::Request>> inflight;
     auto wait_oldest = [&] {
-      int done = 0;
-      while (true) {
-        MPI_CHECK(MPI_Test(&inflight.front().second, &done, MPI_STATUS_IGNORE));
-        if (done) break;
-        mpi_idle();
-      }
+      while (!comm.test(inflight.front().second)) mpi_idle();
       inflight.pop_front();
     };
-    for (int64_t i = me; i < N; i += W) {
-      std::string msg;
-      bool failed = false;
-      try {
-        msg = episode_pack(datagen_episode(*env, *policy, datagen_episode_seed(o.seed, i), R));
-      } catch (const std::exception& e) {
-        msg = error_pack(e.what());
-        failed = true;
-      }
-      JWM_CHECK(msg.size() < static_cast<size_t>(INT32_MAX), "gen-data: episode {} is too large to send ({} bytes)", i,
-                msg.size());
+    auto send = [&](std::string msg) {
       if (inflight.size() >= kWindow) wait_oldest();
-      inflight.emplace_back(std::move(msg), MPI_REQUEST_NULL);
+      inflight.emplace_back(std::move(msg), Comm::Request{});
       auto& [buf, req] = inflight.back();
-      MPI_CHECK(MPI_Isend(buf.data(), static_cast<int>(buf.size()), MPI_BYTE, 0, kTag, comm.raw(), &req));
-      if (failed) break;  // rank 0 reports it
-    }
-    while (!inflight.empty()) wait_oldest();
-    comm.barrier();
-    return;
-  }
-
-  try {
-    ProgressBar bar(o.progress, "gen-data", N, "episodes", "ep/s");
-    std::string buf;
-    for (int64_t i = 0; i < N; ++i) {
-      const int src = static_cast<int>(i % W);
-      if (src == 0) {
-        writer->write_episode(i, datagen_episode(*env, *policy, datagen_episode_seed(o.seed, i), R));
-      } else {
-        MPI_Status st;
-        int ready = 0;
-        while (true) {
-          MPI_CHECK(MPI_Iprobe(src, kTag, comm.raw(), &ready, &st));
-          if (ready) break;
-          mpi_idle();
-        }
-        int count = 0;
-        MPI_CHECK(MPI_Get_count(&st, MPI_BYTE, &count));
-        buf.resize(count);
-        MPI_CHECK(MPI_Recv(buf.data(), count, MPI_BYTE, src, kTag, comm.raw(), MPI_STATUS_IGNORE));
-        writer->write_episode(i, episode_unpack(buf, info, i));
+      req = comm.isend(buf.data(), buf.size(), 0, kEpisodeTag);
+    };
+    bool stopped = false;
+    for (int64_t i = me; i < N; i += W) {
+      if (comm.iprobe(0, kStopTag)) {  // rank 0 failed: generating more would be wasted
+        comm.recv(0, kStopTag);
+        stopped = true;
+        break;
       }
-      bar.set(i + 1);
+      err = error_capture([&] { send(episode_pack(datagen_episode(*env, *policy, datagen_episode_seed(o.seed, i), R))); });
+      if (!err.empty()) {
+        send(record_pack(kRecordError, err));  // rank 0 reports it at episode i
+        break;
+      }
     }
-    writer->finalize();
-  } catch (const std::exception& e) {
-    writer.reset();  // closes the unfinished file before it is removed
-    std::error_code ec;
-    std::filesystem::remove(o.out + ".partial", ec);  // the writer is gone; drop its unfinished file
-    // Workers may be blocked sending to us: end the whole job instead of leaving them waiting.
-    if (W > 1) {
-      std::fprintf(stderr, "jwm: error: %s\n", e.what());
-      MPI_Abort(comm.raw(), 1);
+    send(record_pack(kRecordEnd, ""));
+    while (!inflight.empty()) wait_oldest();
+    // Rank 0 sends every worker exactly one stop message, at its end or at its failure.
+    if (!stopped) {
+      while (!comm.iprobe(0, kStopTag)) mpi_idle();
+      comm.recv(0, kStopTag);
     }
-    throw;
+  } else {
+    err = error_capture([&] {
+      ProgressBar bar(o.progress, "gen-data", N, "episodes", "ep/s");
+      for (int64_t i = 0; i < N; ++i) {
+        const int src = static_cast<int>(i % W);
+        if (src == 0) {
+          writer->write_episode(i, datagen_episode(*env, *policy, datagen_episode_seed(o.seed, i), R));
+        } else {
+          while (!comm.iprobe(src, kEpisodeTag)) mpi_idle();
+          writer->write_episode(i, episode_unpack(comm.recv(src, kEpisodeTag), info, i));
+        }
+        bar.set(i + 1);
+      }
+      writer->finalize();
+    });
+    if (!err.empty()) {
+      writer.reset();  // closes the unfinished file before it is removed
+      std::error_code ec;
+      std::filesystem::remove(o.out + ".partial", ec);
+    }
+    // Stop every worker, then take what each still sends up to its end record, so no send is left pending.
+    // Non-blocking stops: a worker blocked on a full send window only reads its stop once we drain it.
+    const int64_t stop = 1;
+    std::vector<Comm::Request> stops;
+    for (int r = 1; r < W; ++r) stops.push_back(comm.isend(&stop, sizeof stop, r, kStopTag));
+    for (int r = 1; r < W; ++r)
+      while (true) {
+        while (!comm.iprobe(r, kEpisodeTag)) mpi_idle();
+        if (record_status(comm.recv(r, kEpisodeTag)) == kRecordEnd) break;
+      }
+    for (auto& s : stops) comm.wait(s);
   }
-  comm.barrier();
+  comm.error_agree(err);
 }
 
 }  // namespace jwm

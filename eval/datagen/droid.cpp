@@ -5,8 +5,6 @@
 // Episode i is generated from droid_episode_seed(seed, i) alone by rank i % W, and each rank writes its
 // own episode directories, so the output is the same for any rank count. Everything goes to
 // <out>.partial/ first; rank 0 writes episodes.csv and renames it to <out> only after every rank succeeded.
-#include <chrono>
-#include <cstdio>
 #include <filesystem>
 #include <fstream>
 
@@ -74,51 +72,40 @@ void datagen_droid_run(Comm& comm, const DatagenOptions& o) {
   const fs::path out(o.out), partial(o.out + ".partial");
   const int W = comm.size(), me = comm.rank();
 
-  int64_t bad = 0;
-  std::string why;
-  if (me == 0) {
-    try {
-      JWM_CHECK(!fs::exists(out), "gen-data: --out {} already exists; remove it or choose another path", out.string());
-      std::error_code ec;
-      fs::remove_all(partial, ec);
-      fs::create_directories(partial);
-    } catch (const std::exception& e) {
-      bad = 1, why = e.what();
-    }
-  }
-  bad = comm.allreduce_max(bad);
-  JWM_CHECK(bad == 0 || me != 0, "{}", why);
-  if (bad) JWM_FAIL("gen-data: rank 0 could not prepare {}", partial.string());
+  comm_run_agreed(comm, [&] {
+    if (me != 0) return;
+    JWM_CHECK(!fs::exists(out), "gen-data: --out {} already exists; remove it or choose another path", out.string());
+    std::error_code ec;
+    fs::remove_all(partial, ec);
+    fs::create_directories(partial);
+  });
 
-  try {
+  const std::string err = error_capture([&] {
     auto env = tabletop_make(TabletopTask::reach);
     ProgressBar bar(me == 0 && o.progress, "gen-data droid", N, "episodes", "ep/s");
     for (int64_t i = me; i < N; i += W) {
       droid_write_episode(*env, partial, o.seed, i, o, R, T);
       bar.set(std::min<int64_t>(N, (i / W + 1) * W));  // rank 0's view of the whole job
     }
-  } catch (const std::exception& e) {
-    bad = 1, why = e.what();
-  }
-  const int64_t any_bad = comm.allreduce_max(bad);
-  if (any_bad) {
-    comm.barrier();
+  });
+  try {
+    comm.error_agree(err);
+  } catch (const Error&) {  // every rank has stopped writing: rank 0 removes the unfinished directory
     if (me == 0) {
       std::error_code ec;
       fs::remove_all(partial, ec);
     }
-    if (bad) JWM_FAIL("{}", why);
-    JWM_FAIL("gen-data: another rank failed while writing DROID episodes");
+    throw;
   }
-  if (me == 0) {
+  comm_run_agreed(comm, [&] {
+    if (me != 0) return;
     // The episode list the official loader reads (it builds it with `find … -name trajectory.h5`).
     std::ofstream csv(partial / "episodes.csv");
     for (int64_t i = 0; i < N; ++i) csv << fs::absolute(out / episode_name(i)).string() << "\n";
     csv.close();
     JWM_CHECK(csv.good(), "gen-data: cannot write {}", (partial / "episodes.csv").string());
     fs::rename(partial, out);
-  }
-  comm.barrier();
+  });
 }
 
 }  // namespace jwm

@@ -1,7 +1,6 @@
-// droid_writer.cpp — the DROID raw-layout episode writer of droid_writer.h (HDF5 C API, OpenCV video).
+// droid_writer.cpp — the DROID raw-layout episode writer of droid_writer.h (HDF5 through data/hdf5_util.h,
+// OpenCV video).
 #include "eval/datagen/droid_writer.h"
-
-#include <hdf5.h>
 
 #include <filesystem>
 #include <fstream>
@@ -10,6 +9,7 @@
 #include <opencv2/videoio.hpp>
 
 #include "base/check.h"
+#include "data/hdf5_util.h"
 
 namespace fs = std::filesystem;
 
@@ -28,37 +28,6 @@ struct DroidEpisodeWriter::Impl {
   bool done = false;
 };
 
-namespace {
-
-// Writes a float64 dataset at a slash path, creating the intermediate groups. Object modification times
-// are not recorded, so the same episode gives a byte-identical file.
-void h5_write_f64(hid_t file, const std::string& fname, const std::string& key, const std::vector<double>& v,
-                  std::vector<hsize_t> dims) {
-  hsize_t n = 1;
-  for (hsize_t d : dims) n *= d;
-  JWM_CHECK(n == v.size(), "{}: key {}: {} values for shape of {} elements", fname, key, v.size(), n);
-  for (size_t pos = key.find('/'); pos != std::string::npos; pos = key.find('/', pos + 1)) {
-    const std::string g = key.substr(0, pos);
-    if (H5Lexists(file, g.c_str(), H5P_DEFAULT) > 0) continue;
-    const hid_t gcpl = H5Pcreate(H5P_GROUP_CREATE);
-    H5Pset_obj_track_times(gcpl, 0);
-    const hid_t gid = H5Gcreate2(file, g.c_str(), H5P_DEFAULT, gcpl, H5P_DEFAULT);
-    H5Pclose(gcpl);
-    JWM_CHECK(gid >= 0, "{}: cannot create group {}", fname, g);
-    H5Gclose(gid);
-  }
-  const hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
-  H5Pset_obj_track_times(dcpl, 0);
-  const hid_t space = H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr);
-  const hid_t ds = H5Dcreate2(file, key.c_str(), H5T_IEEE_F64LE, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
-  const bool ok = ds >= 0 && H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()) >= 0;
-  if (ds >= 0) H5Dclose(ds);
-  H5Sclose(space);
-  H5Pclose(dcpl);
-  JWM_CHECK(ok, "{}: cannot write key {}", fname, key);
-}
-
-}  // namespace
 
 DroidEpisodeWriter::DroidEpisodeWriter(const std::string& dir, const std::string& uuid, std::vector<DroidCamera> cams,
                                        int h, int w, double fps)
@@ -121,23 +90,24 @@ void DroidEpisodeWriter::finish(const std::string& extra_json) {
   for (auto& v : m.videos) v.release();
 
   const std::string h5path = (m.partial / "trajectory.h5").string();
-  const hid_t fcpl = H5Pcreate(H5P_FILE_CREATE);
-  H5Pset_obj_track_times(fcpl, 0);  // root group too
-  const hid_t f = H5Fcreate(h5path.c_str(), H5F_ACC_TRUNC, fcpl, H5P_DEFAULT);
-  H5Pclose(fcpl);
-  JWM_CHECK(f >= 0, "droid writer: cannot create {}", h5path);
-  try {
-    h5_write_f64(f, h5path, "observation/robot_state/cartesian_position", m.cart, {T, 6});
-    h5_write_f64(f, h5path, "observation/robot_state/gripper_position", m.grip, {T});
-    for (size_t c = 0; c < m.cams.size(); ++c)
-      h5_write_f64(f, h5path, "observation/camera_extrinsics/" + m.cams[c].serial + "_left", m.extr[c], {T, 6});
-    h5_write_f64(f, h5path, "action/cartesian_position", m.act_cart, {T, 6});
-    h5_write_f64(f, h5path, "action/gripper_position", m.act_grip, {T});
-  } catch (...) {
-    H5Fclose(f);
-    throw;
+  {
+    // Groups in DROID's key order; object modification times are not recorded (data/hdf5_util.h), so the
+    // same episode gives the same bytes.
+    auto f64 = [](const h5::Loc& g, const char* name, const std::vector<double>& v, std::vector<hsize_t> dims) {
+      h5::dset_write(g, name, h5::DsetSpec{h5::Dtype::f64, std::move(dims), {}, 0}, v.data());
+    };
+    const h5::Loc f = h5::file_create(h5path);
+    const h5::Loc obs = h5::group_create(f, "observation");
+    const h5::Loc robot = h5::group_create(obs, "robot_state");
+    f64(robot, "cartesian_position", m.cart, {T, 6});
+    f64(robot, "gripper_position", m.grip, {T});
+    const h5::Loc extr = h5::group_create(obs, "camera_extrinsics");
+    for (size_t c = 0; c < m.cams.size(); ++c) f64(extr, (m.cams[c].serial + "_left").c_str(), m.extr[c], {T, 6});
+    const h5::Loc act = h5::group_create(f, "action");
+    f64(act, "cartesian_position", m.act_cart, {T, 6});
+    f64(act, "gripper_position", m.act_grip, {T});
+    h5::file_flush(f);
   }
-  JWM_CHECK(H5Fclose(f) >= 0, "droid writer: cannot close {}", h5path);
 
   nlohmann::json j = nlohmann::json::parse(extra_json.empty() ? "{}" : extra_json);
   j["uuid"] = m.uuid;

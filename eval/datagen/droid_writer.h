@@ -1,4 +1,4 @@
-// droid_writer.h — writes one episode in the DROID raw layout (/work/shared/reference/droid-format.md):
+// droid_writer.h — writes one episode in the DROID raw layout (docs/data-formats.md "DROID import"):
 //   <dir>/trajectory.h5            observation/robot_state/{cartesian_position (T, 6), gripper_position (T,)},
 //                                  observation/camera_extrinsics/<serial>_left (T, 6),
 //                                  action/{cartesian_position (T, 6), gripper_position (T,)} (commanded targets)

@@ -10,6 +10,7 @@
 #include "base/check.h"
 #include "comm/comm.h"
 #include "data/feature_cache.h"
+#include "data/feature_cache_build.h"
 #include "data/hdf5_util.h"
 #include "data/trajectory.h"
 #include "model/encoder.h"
@@ -85,10 +86,9 @@ TEST(MpiFeatureCache, SameBytesForOneAndTwoRanks) {
   world.barrier();
 
   // 1 rank: rank 0 alone in a sub-communicator.
-  MPI_Comm solo;
-  MPI_Comm_split(world.raw(), world.rank(), 0, &solo);
+  Comm solo = world.split(world.rank(), 0);
   if (world.is_root()) {
-    Comm c1(solo);
+    Comm& c1 = solo;
     auto enc = pyramid();
     feature_cache_build(c1, *enc, opts(data, one));
   }
@@ -130,7 +130,6 @@ TEST(MpiFeatureCache, SameBytesForOneAndTwoRanks) {
     EXPECT_TRUE(slurp(one) == slurp(two)) << "whole files differ between np 1 and np 2";
     EXPECT_TRUE(slurp(one) == slurp(resumed)) << "whole files differ after resume";
   }
-  MPI_Comm_free(&solo);
   world.barrier();
 }
 

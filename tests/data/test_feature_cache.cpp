@@ -2,6 +2,7 @@
 // fp16/bf16 storage, resume after interruption (byte-identical), refusal of mismatched or incomplete caches,
 // and the source content hash against an independent Python/hashlib implementation.
 #include "data/feature_cache.h"
+#include "data/feature_cache_build.h"
 #include "tests/test_util.h"
 
 #include <gtest/gtest.h>

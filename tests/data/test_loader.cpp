@@ -11,6 +11,7 @@
 #include "base/check.h"
 #include "comm/comm.h"
 #include "data/feature_cache.h"
+#include "data/feature_cache_build.h"
 #include "data/loader.h"
 #include "data/trajectory.h"
 

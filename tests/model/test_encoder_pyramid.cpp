@@ -48,7 +48,7 @@ TEST(EncoderPyramid, IdentityAndRegistry) {
     EXPECT_NE(std::string(e.what()).find("pyramid"), std::string::npos);  // lists the valid names
   }
   EncoderOptions w;
-  w.weights = "/tmp/x.safetensors";
+  w.weights = ::testing::TempDir() + "/x.safetensors";  // weights given to the weightless encoder
   EXPECT_THROW(encoder_make(w), Error);
 }
 

@@ -1,6 +1,6 @@
 """predictor_ref.py — PyTorch reference of the jwm action-conditioned predictor (all five variants).
 
-Implements docs/predictor.md, cross-checked against ../shared/reference/jepa-wms-code.md §1–§3
+Implements docs/predictor.md, cross-checked against the official code
 (facebookresearch/jepa-wms @6eafb14). Written for clarity, not speed: explicit boolean frame-causal
 mask + softmax, RoPE literally as the reference's `rotate_queries_or_keys`, exact-erf GELU.
 Module attribute names reproduce the official state-dict keys, so `state_dict()` names are the ones
