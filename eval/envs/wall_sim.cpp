@@ -1,5 +1,6 @@
-// wall_sim.cpp — DotWall dynamics, rendering and sampler (environments.md §1.3–§1.5), in double
-// precision and in the reference's operation order where that decides the last bit.
+// wall_sim.cpp — DotWall dynamics, rendering and sampler (docs/environments/wall.md), in double precision
+// (float32 where the reference computes in float32) and in the reference's operation order where that
+// decides the last bit.
 // The reference runs each torch op separately (no fused multiply-add); match its rounding.
 #pragma GCC optimize("fp-contract=off")
 #include "eval/envs/wall_sim.h"
@@ -51,6 +52,13 @@ std::optional<WallPos> hit_horizontal(WallPos p1, WallPos p2, double w) {
 
 double dist(WallPos a, WallPos b) { return std::sqrt((a.x - b.x) * (a.x - b.x) + (a.y - b.y) * (a.y - b.y)); }
 
+// The 0.3 inset off a wall bound. The reference's middle-wall faces (29, 35) are int64 tensors, and an int64
+// tensor plus a Python float is evaluated in float32 (PyTorch's default dtype): it stores 28.700000762939453
+// and 35.29999923706055. The borders (4, 60) are Python ints, so 4.3 and 59.7 stay double.
+double wall_inset(double bound, double d, bool middle_wall) {
+  return middle_wall ? static_cast<double>(static_cast<float>(bound) + static_cast<float>(d)) : bound + d;
+}
+
 }  // namespace
 
 WallPos wall_step(WallPos p1, double ax, double ay) {
@@ -90,8 +98,8 @@ WallPos wall_step(WallPos p1, double ax, double ay) {
   }
   q.x = std::clamp(q.x, left, right);
   q.y = std::clamp(q.y, top, bottom);
-  if (q.x <= left) q.x = left + 0.3;
-  if (q.x >= right) q.x = right - 0.3;
+  if (q.x <= left) q.x = wall_inset(left, 0.3, left_hole);  // the room's bound is the middle wall iff it has the door
+  if (q.x >= right) q.x = wall_inset(right, -0.3, right_hole);
   if (q.y <= top) q.y = top + 0.3;
   if (q.y >= bottom) q.y = bottom - 0.3;
   return q;

@@ -131,8 +131,22 @@ TEST(WallStep, HandComputedCases) {
   // Corner: vertical hit (4, 4.5) at 2.5 from p1 beats horizontal hit (3.33, 4) at 3.33.
   expect_pos(wall_step({6, 6}, -2, -1.5), 4.5, 5.0);
   // Horizontal hit (28.933, 60) is closer than the vertical one (29, 61); after +0.5 the x clamps to 29
-  // and the on-bound rule moves it 0.3 inside.
-  expect_pos(wall_step({28.8, 58}, 0.1, 1.5), 28.7, 59.5);
+  // and the on-bound rule moves it 0.3 inside — in float32, as the reference (see the next test).
+  expect_pos(wall_step({28.8, 58}, 0.1, 1.5), 28.700000762939453, 59.5);
+}
+
+TEST(WallStep, MiddleWallInsetIsFloat32AsInTheReference) {
+  // The reference computes the inset off the middle wall as int64 tensor ± Python float, which PyTorch
+  // evaluates in float32: the exact float32 values 28.700000762939453 and 35.29999923706055 (not 28.7 and
+  // 35.3). Off the borders (Python ints) it stays double: 4.3 and 59.7 exactly. Compared exactly.
+  EXPECT_EQ(wall_step({28.8, 58}, 0.1, 1.5).x, 28.700000762939453);  // clamped to the left room's face 29
+  EXPECT_EQ(wall_step({29, 40}, 1, 0).x, 28.700000762939453);        // on the face: no ±0.5 push, inset
+  EXPECT_EQ(wall_step({35, 40}, -1, 0).x, 35.29999923706055);        // right room, face 35
+  EXPECT_NE(wall_step({35, 40}, -1, 0).x, 35.3);
+  EXPECT_EQ(wall_step({4, 40}, -1, 0).x, 4.3);                        // left border: double
+  EXPECT_EQ(wall_step({60, 40}, 1, 0).x, 59.7);                       // right border: double
+  EXPECT_EQ(wall_step({10, 60}, 0.5, 1).y, 59.7);                     // bottom border: double
+  EXPECT_EQ(wall_step({10, 4}, 0.5, -1).y, 4.3);                      // top border: double
 }
 
 TEST(WallStep, MatchesTorchTranscriptionOfCheckWallIntersect) {
