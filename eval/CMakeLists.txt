@@ -1,5 +1,6 @@
-# jwm_eval: simulated environments (envs/), dataset generation, planning and evaluation.
-file(GLOB JWM_EVAL_SRCS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/envs/*.cpp)
+# jwm_eval: simulated environments (envs/), dataset generation, planning and evaluation (plan/).
+file(GLOB JWM_EVAL_SRCS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/envs/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/plan/*.cpp)
 add_library(jwm_eval ${JWM_EVAL_SRCS})
 find_package(mujoco REQUIRED)
 find_package(PkgConfig REQUIRED)

@@ -1,16 +1,18 @@
-// cli.cpp — the eval library's subcommands: `jwm gen-data`, `jwm env-replay`.
+// cli.cpp — the eval library's subcommands: `jwm gen-data`, `jwm env-replay`, and the planning commands of plan/.
 #include <fmt/format.h>
 
 #include <memory>
 
 #include "comm/comm.h"
 #include "eval/datagen.h"
+#include "eval/plan/plan_cli.h"
 #include "eval/replay.h"
 #include "tools/cli.h"
 
 namespace jwm {
 
 void eval_register_cli(CLI::App& app) {
+  plan_register_cli(app);
   {
     auto o = std::make_shared<DatagenOptions>();
     auto no_progress = std::make_shared<bool>(false);

@@ -1,0 +1,411 @@
+// episode.cpp — goal sources, the MPC loop and the evaluation config (docs/planning.md "Episodes").
+#include "eval/plan/episode.h"
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+#include <set>
+
+#include "data/slices.h"
+#include "data/trajectory.h"
+#include "eval/envs/tabletop_env.h"
+#include "model/check.h"
+
+namespace jwm {
+
+std::vector<std::string> eval_env_names() { return {"wall", "pointmaze", "pusht", "tabletop-reach", "tabletop-reach-wall"}; }
+
+std::unique_ptr<Env> eval_env_make(const std::string& name) {
+  if (name == "tabletop-reach") return tabletop_make(TabletopTask::reach);
+  if (name == "tabletop-reach-wall") return tabletop_make(TabletopTask::reach_wall);
+  if (name == "wall" || name == "pointmaze" || name == "pusht") return env_make(name);
+  JWM_FAIL("unknown evaluation task '{}': expected one of {}", name, fmt::join(eval_env_names(), ", "));
+}
+
+namespace {
+const char* goal_source_name(GoalSource g) {
+  return g == GoalSource::random_state ? "random_state" : g == GoalSource::dset ? "dset" : "expert";
+}
+GoalSource goal_source_parse(const std::string& s, const std::string& where) {
+  if (s == "random_state") return GoalSource::random_state;
+  if (s == "dset") return GoalSource::dset;
+  if (s == "expert") return GoalSource::expert;
+  JWM_FAIL("{}: key 'goal_source' = '{}': expected random_state, dset or expert", where, s);
+}
+// Coordinates the success rule and ep_end_dist look at.
+int dist_dims(const std::string& env) {
+  if (env == "pusht") return 4;
+  if (env.rfind("tabletop", 0) == 0) return 3;
+  return 2;
+}
+}  // namespace
+
+namespace {
+void check_env_name(const std::string& env, const std::string& where) {
+  const auto names = eval_env_names();
+  JWM_CHECK(std::find(names.begin(), names.end(), env) != names.end(), "{}: key 'env' = '{}': expected one of {}",
+            where, env, fmt::join(names, ", "));
+}
+}  // namespace
+
+EvalConfig eval_config_defaults(const std::string& env) {
+  check_env_name(env, "eval config");
+  EvalConfig c;
+  c.env = env;
+  if (env == "pusht") c.goal_source = GoalSource::dset;
+  if (env.rfind("tabletop", 0) == 0) {
+    // Metaworld reach protocol: 100 env steps, replan every 3 model actions, 15 CEM iterations, 48 episodes.
+    c.goal_source = GoalSource::expert;
+    c.max_steps = 100, c.act_steps = 3, c.episodes = 48;
+    c.planner.iterations = 15;
+  }
+  return c;
+}
+
+void eval_config_check(const EvalConfig& c, const std::string& where) {
+  check_env_name(c.env, where);
+  JWM_CHECK(c.episodes >= 1, "{}: episodes = {}: expected >= 1", where, c.episodes);
+  JWM_CHECK(c.frameskip >= 1, "{}: frameskip = {}: expected >= 1", where, c.frameskip);
+  JWM_CHECK(c.goal_H >= 1, "{}: goal_H = {}: expected >= 1", where, c.goal_H);
+  JWM_CHECK(c.max_steps >= 1, "{}: max_steps = {}: expected >= 1", where, c.max_steps);
+  JWM_CHECK(c.horizon >= 1, "{}: horizon = {}: expected >= 1", where, c.horizon);
+  JWM_CHECK(c.act_steps >= 1 && c.act_steps <= c.horizon, "{}: act_steps = {}: expected 1..horizon ({})", where,
+            c.act_steps, c.horizon);
+  JWM_CHECK(c.window >= 1, "{}: window = {}: expected >= 1", where, c.window);
+  JWM_CHECK(std::isfinite(c.memory_mb) && c.memory_mb > 0, "{}: memory_mb = {}: expected finite > 0", where, c.memory_mb);
+  JWM_CHECK(std::isfinite(c.objective.alpha) && c.objective.alpha >= 0, "{}: alpha = {}: expected finite >= 0", where,
+            c.objective.alpha);
+  JWM_CHECK(c.render_size == -1 || c.render_size >= 8, "{}: render_size = {}: expected -1 (native) or >= 8", where,
+            c.render_size);
+  if (c.goal_source == GoalSource::dset)
+    JWM_CHECK(!c.goal_dataset.empty(), "{}: goal_source dset needs key 'goal_dataset' (a trajectory .h5)", where);
+  if (c.goal_source == GoalSource::expert)
+    JWM_CHECK(c.env.rfind("tabletop", 0) == 0, "{}: goal_source expert exists for the tabletop tasks only, not '{}'",
+              where, c.env);
+  planner_config_check(c.planner, where + ": planner");
+}
+
+EvalConfig eval_config_from_yaml(const YAML::Node& n, const std::string& where) {
+  JWM_CHECK(n && n.IsMap(), "{}: expected a mapping of eval keys", where);
+  static const std::set<std::string> known{
+      "env",       "episodes",   "seed",        "goal_source",  "goal_dataset",   "frameskip",   "goal_H",
+      "max_steps", "horizon",    "act_steps",   "window",       "planner",        "samples",     "elites",
+      "iterations", "var_scale", "momentum_mu", "momentum_sigma", "max_norms",    "gd_iterations", "lr",
+      "action_noise", "init",    "adam_betas",  "adam_eps",     "adam_reference_quirk", "objective", "alpha",
+      "sum_all",   "render_size", "memory_mb",  "video_dir"};
+  for (const auto& kv : n) {
+    const std::string k = kv.first.as<std::string>();
+    JWM_CHECK(known.count(k), "{}: unknown key '{}' (known: {})", where, k, fmt::join(known, ", "));
+  }
+  EvalConfig c = eval_config_defaults(n["env"] ? n["env"].as<std::string>() : std::string("wall"));
+  auto get = [&](const char* key, auto& dst) {
+    if (!n[key]) return;
+    try {
+      dst = n[key].as<std::decay_t<decltype(dst)>>();
+    } catch (const YAML::Exception&) {
+      JWM_FAIL("{}: key '{}' = '{}': wrong type", where, key, YAML::Dump(n[key]));
+    }
+  };
+  std::string s;
+  get("episodes", c.episodes);
+  get("seed", c.seed);
+  if (n["goal_source"]) get("goal_source", s), c.goal_source = goal_source_parse(s, where);
+  get("goal_dataset", c.goal_dataset);
+  get("frameskip", c.frameskip);
+  get("goal_H", c.goal_H);
+  get("max_steps", c.max_steps);
+  get("horizon", c.horizon);
+  get("act_steps", c.act_steps);
+  get("window", c.window);
+  if (n["planner"]) get("planner", s), c.planner.kind = planner_kind_parse(s);
+  get("samples", c.planner.samples);
+  get("elites", c.planner.elites);
+  get("iterations", c.planner.iterations);
+  get("var_scale", c.planner.var_scale);
+  get("momentum_mu", c.planner.momentum_mu);
+  get("momentum_sigma", c.planner.momentum_sigma);
+  get("max_norms", c.planner.max_norms);
+  get("gd_iterations", c.planner.gd_iterations);
+  get("lr", c.planner.lr);
+  get("action_noise", c.planner.action_noise);
+  if (n["init"]) {
+    get("init", s);
+    JWM_CHECK(s == "randn" || s == "zeros", "{}: key 'init' = '{}': expected randn or zeros", where, s);
+    c.planner.init_zeros = s == "zeros";
+  }
+  if (n["adam_betas"]) {
+    std::vector<double> b;
+    get("adam_betas", b);
+    JWM_CHECK(b.size() == 2, "{}: key 'adam_betas': expected two values, got {}", where, b.size());
+    c.planner.adam_beta1 = b[0], c.planner.adam_beta2 = b[1];
+  }
+  get("adam_eps", c.planner.adam_eps);
+  get("adam_reference_quirk", c.planner.adam_reference_quirk);
+  if (n["objective"]) get("objective", s), c.objective.kind = objective_kind_parse(s);
+  get("alpha", c.objective.alpha);
+  get("sum_all", c.objective.sum_all);
+  get("render_size", c.render_size);
+  get("memory_mb", c.memory_mb);
+  get("video_dir", c.video_dir);
+  eval_config_check(c, where);
+  return c;
+}
+
+nlohmann::json eval_config_to_json(const EvalConfig& c) {
+  const PlannerConfig& p = c.planner;
+  return {{"env", c.env},
+          {"episodes", c.episodes},
+          {"seed", c.seed},
+          {"goal_source", goal_source_name(c.goal_source)},
+          {"goal_dataset", c.goal_dataset},
+          {"frameskip", c.frameskip},
+          {"goal_H", c.goal_H},
+          {"max_steps", c.max_steps},
+          {"horizon", c.horizon},
+          {"act_steps", c.act_steps},
+          {"window", c.window},
+          {"planner", planner_kind_name(p.kind)},
+          {"samples", p.samples},
+          {"elites", p.elites},
+          {"iterations", p.iterations},
+          {"var_scale", p.var_scale},
+          {"momentum_mu", p.momentum_mu},
+          {"momentum_sigma", p.momentum_sigma},
+          {"max_norms", p.max_norms},
+          {"gd_iterations", p.gd_iterations},
+          {"lr", p.lr},
+          {"action_noise", p.action_noise},
+          {"init", p.init_zeros ? "zeros" : "randn"},
+          {"adam_betas", {p.adam_beta1, p.adam_beta2}},
+          {"adam_eps", p.adam_eps},
+          {"adam_reference_quirk", p.adam_reference_quirk},
+          {"objective", objective_kind_name(c.objective.kind)},
+          {"alpha", c.objective.alpha},
+          {"sum_all", c.objective.sum_all},
+          {"render_size", c.render_size}};
+}
+
+uint32_t eval_episode_seed(uint64_t seed, int64_t episode) {
+  const unsigned __int128 s = seed, m = 4294967294u;  // 2³² − 2
+  return uint32_t((s * s + (unsigned __int128)(uint64_t)episode * s) % m);
+}
+
+nlohmann::json episode_record_to_json(const EpisodeRecord& r) {
+  return {{"episode", r.episode},         {"seed", r.seed},
+          {"init_state", r.init_state},   {"goal_state", r.goal_state},
+          {"final_state", r.final_state}, {"success", r.success},
+          {"final_dist", r.final_dist},   {"plan_seconds", r.plan_seconds},
+          {"episode_seconds", r.episode_seconds}, {"costs", r.costs}};
+}
+
+EpisodeRecord episode_record_from_json(const nlohmann::json& j, const std::string& where) {
+  EpisodeRecord r;
+  try {
+    r.episode = j.at("episode").get<int64_t>();
+    r.seed = j.at("seed").get<uint32_t>();
+    r.init_state = j.at("init_state").get<std::vector<double>>();
+    r.goal_state = j.at("goal_state").get<std::vector<double>>();
+    r.final_state = j.at("final_state").get<std::vector<double>>();
+    r.success = j.at("success").get<bool>();
+    r.final_dist = j.at("final_dist").get<double>();
+    r.plan_seconds = j.at("plan_seconds").get<double>();
+    r.episode_seconds = j.at("episode_seconds").get<double>();
+    r.costs = j.at("costs").get<std::vector<std::vector<double>>>();
+  } catch (const nlohmann::json::exception& e) {
+    JWM_FAIL("{}: bad episode record: {}", where, e.what());
+  }
+  JWM_CHECK(r.episode >= 0 && std::isfinite(r.final_dist), "{}: episode record {} has a bad index or distance", where,
+            r.episode);
+  return r;
+}
+
+namespace {
+
+struct Obs {
+  std::vector<uint8_t> rgb;  // (R, R, 3)
+  std::vector<double> proprio, state;
+};
+
+Obs observe(Env& env, int R) {
+  Obs o;
+  o.rgb.resize(std::size_t(R) * R * 3);
+  env.render(o.rgb.data(), R, R);
+  o.proprio = env.proprio();
+  o.state = env.state();
+  return o;
+}
+
+// Sets env to the episode's initial state and returns the goal observation (GoalSource rules, jepa-wms-code.md §4.2).
+Obs episode_set_goal(const EvalConfig& c, Env& env, uint32_t ep_seed, const TrajectoryReader* goals, int R) {
+  switch (c.goal_source) {
+    case GoalSource::random_state: {
+      env.reset(ep_seed);
+      const EpisodeInit ig = env.sample_init_goal(ep_seed);
+      env.set_state(ig.goal_state);
+      Obs g = observe(env, R);
+      env.set_state(ig.init_state);
+      return g;
+    }
+    case GoalSource::dset: {
+      JWM_CHECK(goals, "goal_source dset: no goal dataset opened");
+      const int64_t need = int64_t(c.frameskip) * c.goal_H + 1;
+      std::vector<int64_t> ok;
+      for (int64_t i = 0; i < goals->n_episodes(); ++i)
+        if (goals->episode_length(i) >= need) ok.push_back(i);
+      JWM_CHECK(!ok.empty(), "{}: no episode has the {} frames a goal segment needs (frameskip {} x goal_H {} + 1)",
+                c.goal_dataset, need, c.frameskip, c.goal_H);
+      uint64_t st = rng_key(ep_seed, 0x44534554);  // "DSET"
+      const int64_t ep = ok[std::size_t(rng_uniform_below(st, ok.size()))];
+      const Episode e = goals->read_episode(ep, false);
+      const int64_t off = int64_t(rng_uniform_below(st, uint64_t(e.T - need + 1)));
+      const int S = env.spec().state_dim, A = env.spec().action_dim;
+      JWM_CHECK(int64_t(e.state.size()) == e.T * S && int64_t(e.actions.size()) == e.T * A,
+                "{}: episode {} has state/action widths that do not match env {}", c.goal_dataset, ep, c.env);
+      const std::vector<double> s0(e.state.begin() + off * S, e.state.begin() + (off + 1) * S);
+      env.set_state(s0);
+      const std::vector<double> init = env.state();
+      for (int64_t t = off; t < off + need - 1; ++t) {
+        const std::vector<double> a(e.actions.begin() + t * A, e.actions.begin() + (t + 1) * A);
+        env.step(a);
+      }
+      Obs g = observe(env, R);
+      env.set_state(init);
+      return g;
+    }
+    case GoalSource::expert: {
+      auto* tt = dynamic_cast<TabletopEnv*>(&env);
+      JWM_CHECK(tt, "goal_source expert: env {} has no scripted expert", c.env);
+      const EpisodeInit ig = env.sample_init_goal(ep_seed);
+      env.set_state(ig.init_state);
+      const TabletopReachExpert expert({ig.goal_state[0], ig.goal_state[1], ig.goal_state[2]});
+      for (int t = 0; t < c.max_steps; ++t) env.step(expert.act(*tt));
+      Obs g = observe(env, R);
+      env.set_state(ig.init_state);
+      return g;
+    }
+  }
+  JWM_FAIL("unknown goal source");
+}
+
+void write_cost_png(const std::string& path, const std::vector<std::vector<double>>& costs) {
+  const int W = 480, H = 320, m = 30;
+  cv::Mat img(H, W, CV_8UC3, cv::Scalar(255, 255, 255));
+  double lo = INFINITY, hi = -INFINITY;
+  size_t n = 1;
+  for (const auto& c : costs)
+    for (double v : c)
+      if (std::isfinite(v) && v > 0) lo = std::min(lo, std::log10(v)), hi = std::max(hi, std::log10(v)), n = std::max(n, c.size());
+  if (!(hi > lo)) hi = lo + 1;
+  cv::rectangle(img, {m, m / 2}, {W - m / 2, H - m}, cv::Scalar(0, 0, 0));
+  for (size_t r = 0; r < costs.size(); ++r) {
+    const cv::Scalar col(200 * (r % 3 == 0), 120 * (r % 3 == 1), 220 * (r % 3 == 2));
+    for (size_t i = 1; i < costs[r].size(); ++i) {
+      auto pt = [&](size_t k) {
+        const double v = std::log10(std::max(costs[r][k], 1e-30));
+        return cv::Point(m + int(double(k) / double(std::max<size_t>(n - 1, 1)) * (W - 1.5 * m)),
+                         H - m - int((v - lo) / (hi - lo) * (H - 1.5 * m)));
+      };
+      cv::line(img, pt(i - 1), pt(i), col, 2);
+    }
+  }
+  cv::putText(img, fmt::format("log10 cost {:.2f}..{:.2f} vs iteration", lo, hi), {m, H - 8}, cv::FONT_HERSHEY_SIMPLEX,
+              0.45, cv::Scalar(0, 0, 0));
+  JWM_CHECK(cv::imwrite(path, img), "{}: cannot write PNG", path);
+}
+
+}  // namespace
+
+EpisodeRecord episode_run(const EvalConfig& c, WorldModel& wm, Env& env, const NormStats& stats, int64_t episode,
+                          const TrajectoryReader* goals) {
+  using clk = std::chrono::steady_clock;
+  const auto t_ep = clk::now();
+  const WmDims d = wm.dims();
+  const int Ae = env.spec().action_dim;
+  JWM_CHECK(d.A == int64_t(Ae) * c.frameskip, "episode: model action dim {} != env action dim {} x frameskip {}", d.A,
+            Ae, c.frameskip);
+  JWM_CHECK(int(stats.action_mean.size()) == Ae, "episode: normalization has {} action dims, env {} has {}",
+            stats.action_mean.size(), c.env, Ae);
+  const int R = c.render_size > 0 ? c.render_size : env.spec().render_size;
+  EpisodeRecord rec;
+  rec.episode = episode;
+  rec.seed = eval_episode_seed(c.seed, episode);
+  const Obs goal = episode_set_goal(c, env, rec.seed, goals, R);
+  rec.goal_state = goal.state;
+  rec.init_state = env.state();
+  const WmFrame goal_z = wm.encode(goal.rgb.data(), R, R, goal.proprio);
+
+  const bool video = !c.video_dir.empty();
+  cv::VideoWriter vw;
+  std::filesystem::path mp4, mp4_tmp;
+  auto video_frame = [&](const Obs& o) {
+    cv::Mat both(R, 2 * R, CV_8UC3);
+    cv::Mat l(R, R, CV_8UC3, const_cast<uint8_t*>(o.rgb.data())), r(R, R, CV_8UC3, const_cast<uint8_t*>(goal.rgb.data()));
+    l.copyTo(both(cv::Rect(0, 0, R, R)));
+    r.copyTo(both(cv::Rect(R, 0, R, R)));
+    cv::cvtColor(both, both, cv::COLOR_RGB2BGR);
+    vw.write(both);
+  };
+  if (video) {
+    std::filesystem::create_directories(c.video_dir);
+    mp4 = std::filesystem::path(c.video_dir) / fmt::format("episode_{:06d}.mp4", episode);
+    mp4_tmp = mp4.string() + ".partial.mp4";
+    vw.open(mp4_tmp.string(), cv::VideoWriter::fourcc('m', 'p', '4', 'v'), std::max(1.0, env.spec().control_hz),
+            cv::Size(2 * R, R));
+    JWM_CHECK(vw.isOpened(), "{}: OpenCV cannot open an mp4v video writer", mp4_tmp.string());
+  }
+
+  int64_t steps_left = c.max_steps, replan = 0;
+  std::vector<double> a(static_cast<std::size_t>(Ae));
+  while (steps_left > 0) {
+    // plan_steps_left = max((steps_left + 1)·action_skip // frameskip, 1) (unroll_agent, action_skip = 1)
+    const int64_t plan_left = std::max<int64_t>((steps_left + 1) / c.frameskip, 1);
+    const int64_t L = std::min(c.horizon, plan_left);
+    const Obs o = observe(env, R);
+    if (video) video_frame(o);
+    const WmFrame z = wm.encode(o.rgb.data(), R, R, o.proprio);
+    wm.observe_state(o.state);
+    const uint64_t pseed = rng_key(rec.seed, uint64_t(replan), 0x504c414e);  // "PLAN"
+    const auto t0 = clk::now();
+    PlanBatchCost bc = wm_batch_cost(wm, z, goal_z, c.objective, L);
+    PlanGradCost gc;
+    if (wm.has_gradient()) gc = wm_grad_cost(wm, z, goal_z, c.objective, L);
+    const PlanResult pr = plan_run(c.planner, L, d.A, bc, gc, pseed);
+    rec.plan_seconds += std::chrono::duration<double>(clk::now() - t0).count();
+    rec.costs.push_back(pr.cost_per_iter);
+    // execute the first m model actions: "(t (f d)) → ((t f) d)", denormalize a·σ + μ, one env step each
+    const int64_t m = std::min(c.act_steps, L);
+    for (int64_t t = 0; t < m && steps_left > 0; ++t)
+      for (int k = 0; k < c.frameskip && steps_left > 0; ++k) {
+        const float* src = pr.actions.data() + t * d.A + int64_t(k) * Ae;
+        for (int j = 0; j < Ae; ++j) a[std::size_t(j)] = double(src[j]) * stats.action_std[j] + stats.action_mean[j];
+        env.step(a);
+        --steps_left;
+        if (video && (k + 1 < c.frameskip)) video_frame(observe(env, R));
+      }
+    ++replan;
+  }
+  const Obs fin = observe(env, R);
+  if (video) {
+    video_frame(fin);
+    vw.release();
+    std::filesystem::rename(mp4_tmp, mp4);
+    write_cost_png((std::filesystem::path(c.video_dir) / fmt::format("episode_{:06d}_cost.png", episode)).string(),
+                   rec.costs);
+  }
+  rec.final_state = fin.state;
+  rec.success = env.success(goal.state);
+  double dd = 0;
+  for (int k = 0; k < dist_dims(c.env); ++k) dd += std::pow(fin.state[std::size_t(k)] - goal.state[std::size_t(k)], 2);
+  rec.final_dist = std::sqrt(dd);
+  rec.episode_seconds = std::chrono::duration<double>(clk::now() - t_ep).count();
+  return rec;
+}
+
+}  // namespace jwm

@@ -1,0 +1,217 @@
+// evaluate.cpp — distributed, resumable evaluation (Note [Rank-count-independent evaluation]).
+#include "eval/plan/evaluate.h"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <set>
+#include <sstream>
+
+#include "data/trajectory.h"
+#include "model/check.h"
+
+namespace jwm {
+namespace fs = std::filesystem;
+
+namespace {
+
+// Complete lines of a records file; a torn last line (no '\n', the writer was killed) is ignored.
+std::vector<std::string> read_complete_lines(const fs::path& p, int64_t* complete_bytes) {
+  std::ifstream in(p, std::ios::binary);
+  JWM_CHECK(in.good(), "{}: cannot open", p.string());
+  std::stringstream ss;
+  ss << in.rdbuf();
+  const std::string s = ss.str();
+  std::vector<std::string> lines;
+  std::size_t b = 0;
+  for (std::size_t e; (e = s.find('\n', b)) != std::string::npos; b = e + 1)
+    if (e > b) lines.push_back(s.substr(b, e - b));
+  if (complete_bytes) *complete_bytes = int64_t(b);
+  return lines;
+}
+
+double success_threshold(const std::string& env) {
+  if (env == "wall") return 4.5;
+  if (env == "pointmaze") return 0.5;
+  if (env == "pusht") return 20;
+  return 0.05;  // tabletop reach (Metaworld's radius)
+}
+
+void write_atomic(const fs::path& p, const std::string& text) {
+  const fs::path tmp = p.string() + ".partial";
+  {
+    std::ofstream o(tmp, std::ios::binary | std::ios::trunc);
+    JWM_CHECK(o.good(), "{}: cannot create", tmp.string());
+    o << text;
+    o.close();
+    JWM_CHECK(o.good(), "{}: write failed", tmp.string());
+  }
+  fs::rename(tmp, p);
+}
+
+}  // namespace
+
+std::vector<EpisodeRecord> eval_read_records(const std::string& dir) {
+  std::map<int64_t, EpisodeRecord> by_ep;
+  if (!fs::is_directory(dir)) return {};
+  std::vector<fs::path> files;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    const std::string n = e.path().filename().string();
+    if (n.rfind("episodes.r", 0) == 0 && e.path().extension() == ".jsonl") files.push_back(e.path());
+  }
+  std::sort(files.begin(), files.end());
+  for (const auto& f : files) {
+    int ln = 0;
+    for (const auto& line : read_complete_lines(f, nullptr)) {
+      ++ln;
+      nlohmann::json j;
+      try {
+        j = nlohmann::json::parse(line);
+      } catch (const nlohmann::json::exception& e) {
+        JWM_FAIL("{}:{}: not a JSON record: {}", f.string(), ln, e.what());
+      }
+      EpisodeRecord r = episode_record_from_json(j, fmt::format("{}:{}", f.string(), ln));
+      by_ep.emplace(r.episode, std::move(r));
+    }
+  }
+  std::vector<EpisodeRecord> out;
+  for (auto& [k, r] : by_ep) out.push_back(std::move(r));
+  return out;
+}
+
+EvalSummary eval_summarize(const std::vector<EpisodeRecord>& recs, const std::string& env) {
+  EvalSummary s;
+  s.episodes = int64_t(recs.size());
+  if (recs.empty()) return s;
+  const double n = double(recs.size()), thr = success_threshold(env);
+  double ss = 0, sd = 0, sd2 = 0;
+  for (const auto& r : recs) {
+    ss += r.success ? 1 : 0;
+    sd += r.final_dist, sd2 += r.final_dist * r.final_dist;
+    s.succ_dist += r.final_dist < thr ? 1 : 0;
+    s.plan_seconds += r.plan_seconds, s.episode_seconds += r.episode_seconds;
+  }
+  s.success = ss / n, s.end_dist = sd / n, s.succ_dist /= n, s.plan_seconds /= n, s.episode_seconds /= n;
+  // standard error of the mean with the unbiased sample std (0 for a single episode)
+  if (recs.size() > 1) {
+    s.success_se = std::sqrt(std::max(0.0, (ss - n * s.success * s.success) / (n - 1)) / n);
+    s.end_dist_se = std::sqrt(std::max(0.0, (sd2 - n * s.end_dist * s.end_dist) / (n - 1)) / n);
+  }
+  return s;
+}
+
+std::string eval_summary_csv_header() {
+  return "episodes,episode_success,episode_success_se,episode_reward,ep_end_dist,ep_end_dist_se,ep_succ_dist,"
+         "ep_time,ep_plan_time";
+}
+
+std::string eval_summary_csv_row(const EvalSummary& s) {
+  // episode_reward: the simulated tasks have no reward signal in this protocol; the reference logs 0 for them
+  return fmt::format("{},{:.6f},{:.6f},0,{:.6f},{:.6f},{:.6f},{:.3f},{:.3f}", s.episodes, s.success, s.success_se,
+                     s.end_dist, s.end_dist_se, s.succ_dist, s.episode_seconds, s.plan_seconds);
+}
+
+EvalSummary eval_run(Comm& comm, const EvalConfig& c, WorldModel& wm, const NormStats& stats, const EvalRunOptions& o) {
+  eval_config_check(c, "eval");
+  JWM_CHECK(!o.out_dir.empty(), "eval: no output directory");
+  const fs::path dir(o.out_dir);
+  // every rank agrees on the config and the finished set before anyone appends
+  nlohmann::json ident = eval_config_to_json(c);
+  ident["model"] = o.model;
+  ident.erase("video_dir");
+  if (comm.is_root()) {
+    fs::create_directories(dir);
+    const fs::path cj = dir / "eval_config.json";
+    if (fs::exists(cj)) {
+      std::ifstream in(cj);
+      nlohmann::json old;
+      try {
+        old = nlohmann::json::parse(in);
+      } catch (const nlohmann::json::exception& e) {
+        JWM_FAIL("{}: unreadable: {}", cj.string(), e.what());
+      }
+      JWM_CHECK(old == ident, "{}: this directory holds results of another evaluation (config or model differ): "
+                "use a new --out, or delete it to start over. recorded: {} now: {}", cj.string(), old.dump(), ident.dump());
+    } else {
+      write_atomic(cj, ident.dump(1) + "\n");
+    }
+  }
+  comm.barrier();
+  // rank 0 reads the finished set and every rank gets its copy (one view of a possibly shared filesystem)
+  std::vector<int64_t> todo;
+  if (comm.is_root()) {
+    std::set<int64_t> done;
+    for (const auto& r : eval_read_records(o.out_dir)) done.insert(r.episode);
+    for (int64_t e = 0; e < c.episodes; ++e)
+      if (!done.count(e)) todo.push_back(e);
+  }
+  int64_t ntodo = int64_t(todo.size());
+  comm.bcast(&ntodo, sizeof ntodo);
+  todo.resize(std::size_t(ntodo));
+  if (ntodo) comm.bcast(todo.data(), sizeof(int64_t) * std::size_t(ntodo));
+  const fs::path mine = dir / fmt::format("episodes.r{:04d}.jsonl", comm.rank());
+  if (fs::exists(mine)) {  // drop a torn last line before appending
+    int64_t good = 0;
+    read_complete_lines(mine, &good);
+    fs::resize_file(mine, uintmax_t(good));
+  }
+  comm.barrier();
+
+  std::unique_ptr<TrajectoryReader> goals;
+  if (c.goal_source == GoalSource::dset) goals = std::make_unique<TrajectoryReader>(c.goal_dataset);
+  std::unique_ptr<Env> env = eval_env_make(c.env);
+
+  int64_t* counter = nullptr;
+  MPI_Win win;
+  MPI_CHECK(MPI_Win_allocate(comm.is_root() ? sizeof(int64_t) : 0, sizeof(int64_t), MPI_INFO_NULL, comm.raw(),
+                             &counter, &win));
+  if (comm.is_root()) *counter = 0;
+  comm.barrier();
+  std::FILE* f = std::fopen(mine.c_str(), "ab");
+  JWM_CHECK(f, "{}: cannot open for appending", mine.string());
+  int64_t ran = 0;
+  for (;;) {
+    if (o.stop_after > 0 && ran >= o.stop_after) break;
+    int64_t next = 0;
+    const int64_t one = 1;
+    MPI_CHECK(MPI_Win_lock(MPI_LOCK_SHARED, 0, 0, win));
+    MPI_CHECK(MPI_Fetch_and_op(&one, &next, MPI_INT64_T, 0, 0, MPI_SUM, win));
+    MPI_CHECK(MPI_Win_unlock(0, win));
+    if (next >= int64_t(todo.size())) break;
+    const int64_t ep = todo[std::size_t(next)];
+    const EpisodeRecord r = episode_run(c, wm, *env, stats, ep, goals.get());
+    const std::string line = episode_record_to_json(r).dump() + "\n";
+    // one write + flush per record: a kill leaves at most one torn line, which the next run drops
+    JWM_CHECK(std::fwrite(line.data(), 1, line.size(), f) == line.size() && std::fflush(f) == 0,
+              "{}: write failed", mine.string());
+    ++ran;
+    if (o.progress)
+      std::fprintf(stderr, "eval [rank %d] episode %lld: %s, end distance %.3f, plan %.1f s\n", comm.rank(),
+                   (long long)ep, r.success ? "success" : "failure", r.final_dist, r.plan_seconds);
+  }
+  std::fclose(f);
+  comm.barrier();
+  MPI_CHECK(MPI_Win_free(&win));
+
+  std::vector<EpisodeRecord> recs = eval_read_records(o.out_dir);
+  std::erase_if(recs, [&](const EpisodeRecord& r) { return r.episode >= c.episodes; });
+  const EvalSummary s = eval_summarize(recs, c.env);
+  if (comm.is_root()) {
+    std::string t = "episode,seed,success,final_dist,plan_seconds,episode_seconds,replans,final_cost\n";
+    for (const auto& r : recs)
+      t += fmt::format("{},{},{},{:.6f},{:.3f},{:.3f},{},{:.6g}\n", r.episode, r.seed, r.success ? 1 : 0, r.final_dist,
+                       r.plan_seconds, r.episode_seconds, r.costs.size(),
+                       r.costs.empty() || r.costs.back().empty() ? NAN : r.costs.back().back());
+    write_atomic(dir / "episodes.csv", t);
+    write_atomic(dir / "eval.csv", eval_summary_csv_header() + "\n" + eval_summary_csv_row(s) + "\n");
+  }
+  comm.barrier();
+  return s;
+}
+
+}  // namespace jwm
