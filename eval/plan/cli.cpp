@@ -8,6 +8,7 @@
 #include <memory>
 
 #include "comm/comm.h"
+#include "eval/plan/checkpoint_eval.h"
 #include "eval/plan/evaluate.h"
 #include "eval/plan/oracle_model.h"
 #include "eval/plan/plan_cli.h"
@@ -64,7 +65,7 @@ NormStats plan_reference_stats(const std::string& env) {
 
 void plan_register_cli(CLI::App& app) {
   struct EvalOpts {
-    std::string config, checkpoint, out, stats, env;
+    std::string config, checkpoint, out, stats, env, encoder_weights;
     std::vector<std::string> sets;
     bool oracle = false, no_progress = false;
     int64_t stop_after = -1;
@@ -76,6 +77,7 @@ void plan_register_cli(CLI::App& app) {
   c->add_flag("--oracle", o->oracle, "plan with the true dynamics rendered and encoded (no checkpoint)");
   c->add_option("--env", o->env, "task when there is no config (wall, pointmaze, pusht, tabletop-reach, tabletop-reach-wall)");
   c->add_option("--stats", o->stats, "normalization stats JSON for --oracle (default: the reference DATA_STATS)");
+  c->add_option("--encoder-weights", o->encoder_weights, "DINO encoder weights (model.safetensors) if the checkpoint's encoder needs them");
   c->add_option("--out", o->out, "output directory (records, episodes.csv, eval.csv)")->required();
   c->add_option("--set", o->sets, "override one eval key: --set planner=cmaes --set episodes=12 (repeatable)");
   c->add_option("--stop-after", o->stop_after, "each rank stops after this many episodes (testing resumption)");
@@ -96,7 +98,8 @@ void plan_register_cli(CLI::App& app) {
       st = o->stats.empty() ? plan_reference_stats(cfg.env) : norm_stats_read(o->stats);
       wm = oracle_model_make(cfg.env, pyramid_encoder_make(PyramidConfig{}), st, cfg.frameskip, cfg.render_size);
     } else {
-      JWM_FAIL("eval --checkpoint: checkpoint loading arrives with data/checkpoint.h");
+      PlanModel pm = plan_model_load(o->checkpoint, cfg, o->encoder_weights);
+      wm = std::move(pm.wm), st = pm.stats, run = pm.cfg;
     }
     ro.model = wm->describe();
     const EvalSummary s = eval_run(comm, run, *wm, st, ro);

@@ -1,0 +1,83 @@
+// checkpoint_eval.cpp — checkpoints → planning world models; the per-epoch evaluation hook.
+#include "eval/plan/checkpoint_eval.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "eval/plan/predictor_model.h"
+#include "model/check.h"
+
+namespace jwm {
+
+PlanModel plan_model_from_weights(const PredictorWeights<float>& w, const ModelCheckpointMeta& meta, const EvalConfig& c,
+                                  const std::string& encoder_weights) {
+  PlanModel pm;
+  pm.meta = meta, pm.stats = meta.stats, pm.cfg = c;
+  pm.cfg.frameskip = meta.frameskip;
+  eval_config_check(pm.cfg, "eval");
+  EncoderOptions eo;
+  eo.name = meta.encoder.name, eo.weights = encoder_weights, eo.resolution = meta.encoder.resolution;
+  std::unique_ptr<FrameEncoder> enc = encoder_make(eo);
+  JWM_CHECK(enc->identity().describe() == meta.encoder.describe(),
+            "encoder mismatch: the checkpoint was trained on features of {}, but this encoder is {}",
+            meta.encoder.describe(), enc->identity().describe());
+  const bool grads = c.planner.kind == PlannerKind::gd || c.planner.kind == PlannerKind::adam;
+  PredictorWeights<float> wc = predictor_weights_make<float>(w.cfg, grads, 0);
+  JWM_CHECK(wc.params.size() == w.params.size(), "checkpoint weights: {} floats, the table has {}", w.params.size(),
+            wc.params.size());
+  std::copy(w.params.begin(), w.params.end(), wc.params.begin());  // in place: wc.p keeps pointing into wc.params
+  PredictorModelOptions o;
+  o.frameskip = meta.frameskip, o.window = c.window, o.train_frames = meta.train_frames, o.memory_mb = c.memory_mb;
+  o.gradients = grads;
+  pm.wm = predictor_model_make(std::move(wc), std::move(enc), meta.stats, o);
+  return pm;
+}
+
+PlanModel plan_model_load(const std::string& checkpoint_dir, const EvalConfig& c, const std::string& encoder_weights) {
+  const ModelCheckpoint ck = model_checkpoint_read(checkpoint_dir);
+  return plan_model_from_weights(ck.w, ck.meta, c, encoder_weights);
+}
+
+void eval_table_append(const std::string& table_csv, int64_t epoch, int64_t step, const std::string& checkpoint,
+                       const EvalSummary& s) {
+  namespace fs = std::filesystem;
+  const std::string key = fmt::format("{},", epoch);
+  if (fs::exists(table_csv)) {
+    std::ifstream in(table_csv);
+    std::string line;
+    while (std::getline(in, line))
+      if (line.rfind(key, 0) == 0) return;  // this epoch is already in the table (a resumed evaluation)
+  }
+  const bool fresh = !fs::exists(table_csv);
+  if (fresh && fs::path(table_csv).has_parent_path()) fs::create_directories(fs::path(table_csv).parent_path());
+  std::ofstream out(table_csv, std::ios::app);
+  JWM_CHECK(out.good(), "{}: cannot open for appending", table_csv);
+  if (fresh) out << "epoch,step,checkpoint," << eval_summary_csv_header() << "\n";
+  out << fmt::format("{},{},{},{}\n", epoch, step, checkpoint, eval_summary_csv_row(s));
+  out.close();
+  JWM_CHECK(out.good(), "{}: write failed", table_csv);
+}
+
+EvalSummary eval_weights(Comm& comm, const PredictorWeights<float>& w, const ModelCheckpointMeta& meta, const EvalConfig& c,
+                         const std::string& out_dir, const std::string& table_csv, const std::string& encoder_weights) {
+  PlanModel pm = plan_model_from_weights(w, meta, c, encoder_weights);
+  EvalRunOptions ro;
+  ro.out_dir = out_dir;
+  ro.model = pm.wm->describe() + fmt::format("; epoch {} step {}", meta.epoch, meta.step);
+  const EvalSummary s = eval_run(comm, pm.cfg, *pm.wm, pm.stats, ro);
+  if (comm.is_root() && !table_csv.empty()) eval_table_append(table_csv, meta.epoch, meta.step, out_dir, s);
+  comm.barrier();
+  return s;
+}
+
+EvalSummary eval_checkpoint(Comm& comm, const std::string& checkpoint_dir, const EvalConfig& c, const std::string& out_dir,
+                            const std::string& table_csv, const std::string& encoder_weights) {
+  const ModelCheckpoint ck = model_checkpoint_read(checkpoint_dir);
+  return eval_weights(comm, ck.w, ck.meta, c, out_dir, table_csv, encoder_weights);
+}
+
+}  // namespace jwm

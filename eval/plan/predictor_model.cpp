@@ -1,0 +1,136 @@
+// predictor_model.cpp — EncPredWM.unroll over predictor_forward_qe, and its backward.
+#include "eval/plan/predictor_model.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cstring>
+
+#include "eval/plan/unroll.h"
+#include "model/check.h"
+
+namespace jwm {
+
+int64_t predictor_model_chunk(const PredictorConfig& c, int64_t S, int64_t window, double memory_mb) {
+  const double budget = memory_mb * 1024.0 * 1024.0 / 4.0;  // floats
+  int64_t lo = 1, hi = std::max<int64_t>(S, 1);
+  while (lo < hi) {  // largest B with floats(B) ≤ budget
+    const int64_t mid = (lo + hi + 1) / 2;
+    if (double(predictor_acts_make<float>(c, mid, window, false, false).floats) <= budget) lo = mid;
+    else hi = mid - 1;
+  }
+  return lo;
+}
+
+namespace {
+
+class PredictorModel final : public WorldModel {
+ public:
+  PredictorModel(PredictorWeights<float> w, std::unique_ptr<FrameEncoder> enc, const NormStats& st,
+                 const PredictorModelOptions& o)
+      : w_(std::move(w)), enc_(std::move(enc)), st_(st), o_(o), mm_(o.precision) {
+    const PredictorConfig& c = w_.cfg;
+    // W^p ≤ W: a training slice has W+1 frames and only outputs at positions < W were trained
+    const int64_t tf = o.train_frames > 0 ? o.train_frames : c.frames, wmax = std::min(tf, c.frames) - 1;
+    JWM_CHECK(o.window >= 1 && o.window <= wmax,
+              "planning window W^p = {}: expected 1..{} (the checkpoint's training window W = train_frames - 1 = {})",
+              o.window, wmax, tf - 1);
+    const EncoderIdentity& id = enc_->identity();
+    JWM_CHECK(int64_t(id.grid_h) * id.grid_w == c.N && id.width == c.encoder_dim,
+              "encoder {} gives {}x{} tokens of width {}, the predictor expects {}x{} of width {}", id.describe(),
+              id.grid_h, id.grid_w, id.width, c.grid_h, c.grid_w, c.encoder_dim);
+    JWM_CHECK(o.frameskip >= 1 && c.action_dim % o.frameskip == 0,
+              "predictor action dim {} is not a multiple of frameskip {}", c.action_dim, o.frameskip);
+    JWM_CHECK(int64_t(st.action_mean.size()) * o.frameskip == c.action_dim,
+              "normalization has {} action dims x frameskip {} != predictor action dim {}", st.action_mean.size(),
+              o.frameskip, c.action_dim);
+    if (c.proprio != ProprioMode::none)
+      JWM_CHECK(int64_t(st.proprio_mean.size()) == c.proprio_dim,
+                "normalization has {} proprio dims, the predictor expects {}", st.proprio_mean.size(), c.proprio_dim);
+    if (o.gradients) JWM_CHECK(!w_.grads.empty(), "predictor model: gradients requested but weights have none");
+    d_.N = c.N, d_.E = c.encoder_dim, d_.Pq = unroll_proprio_floats(c), d_.A = c.action_dim;
+    d_.frameskip = o.frameskip, d_.window = o.window;
+  }
+  WmDims dims() const override { return d_; }
+  std::string describe() const override {
+    return fmt::format("predictor({}; W^p {}; frameskip {}; {}; encoder {})", predictor_config_describe(w_.cfg), o_.window,
+                       o_.frameskip, precision_name(o_.precision), enc_->identity().describe());
+  }
+  bool has_gradient() const override { return o_.gradients; }
+
+  WmFrame encode(const uint8_t* rgb, int h, int w, std::span<const double> proprio) override {
+    const PredictorConfig& c = w_.cfg;
+    WmFrame f;
+    f.vis.resize(std::size_t(d_.N * d_.E));
+    enc_->encode(f.vis.data(), rgb, 1, h, w);
+    f.prop.resize(std::size_t(d_.Pq));
+    if (c.proprio != ProprioMode::none) {
+      JWM_CHECK(int64_t(proprio.size()) == c.proprio_dim, "observation proprio has {} values, the predictor expects {}",
+                proprio.size(), c.proprio_dim);
+      std::vector<float> q(proprio.size());
+      for (std::size_t i = 0; i < q.size(); ++i) q[i] = float((proprio[i] - st_.proprio_mean[i]) / st_.proprio_std[i]);
+      predictor_encode_proprio(mm_, f.prop.data(), w_, q.data(), 1);
+    }
+    return f;
+  }
+
+  void unroll(const WmFrame& ctx, const float* actions, int64_t S, int64_t L, bool last_only, float* vis,
+              float* prop) override {
+    const int64_t V = d_.N * d_.E, Pq = d_.Pq, A = d_.A, W = std::min(o_.window, L), Lo = last_only ? 1 : L, F = L + 1;
+    const int64_t chunk = predictor_model_chunk(w_.cfg, S, o_.window, o_.memory_mb);
+    if (!inf_ || inf_->B < std::min(chunk, S))
+      inf_ = std::make_unique<PredictorActs<float>>(predictor_acts_make<float>(w_.cfg, std::min(chunk, S), o_.window, false));
+    const int64_t Bc = std::min<int64_t>(chunk, inf_->B);
+    seq_v_.resize(std::size_t(Bc * F * V));
+    seq_p_.resize(std::size_t(Bc * F * std::max<int64_t>(Pq, 1)));
+    for (int64_t s0 = 0; s0 < S; s0 += Bc) {
+      const int64_t B = std::min(Bc, S - s0);
+      for (int64_t b = 0; b < B; ++b) {
+        std::memcpy(seq_v_.data() + b * F * V, ctx.vis.data(), sizeof(float) * std::size_t(V));
+        if (Pq) std::memcpy(seq_p_.data() + b * F * Pq, ctx.prop.data(), sizeof(float) * std::size_t(Pq));
+      }
+      predictor_unroll_forward(mm_, *inf_, w_, seq_v_.data(), seq_p_.data(), actions + s0 * L * A, B, L, W, scratch_);
+      for (int64_t b = 0; b < B; ++b)
+        for (int64_t t = 0; t < Lo; ++t) {
+          const int64_t fr = last_only ? L : t + 1;
+          std::memcpy(vis + ((s0 + b) * Lo + t) * V, seq_v_.data() + (b * F + fr) * V, sizeof(float) * std::size_t(V));
+          if (Pq)
+            std::memcpy(prop + ((s0 + b) * Lo + t) * Pq, seq_p_.data() + (b * F + fr) * Pq, sizeof(float) * std::size_t(Pq));
+        }
+    }
+  }
+
+  double unroll_grad(const WmFrame& ctx, const float* a, int64_t L, const WmObjectiveGrad& obj, float* grad) override {
+    JWM_CHECK(o_.gradients, "predictor model: built without gradients");
+    const int64_t V = d_.N * d_.E, Pq = d_.Pq, W = std::min(o_.window, L), F = L + 1, Pw = std::max<int64_t>(Pq, 1);
+    if (!tr_) tr_ = std::make_unique<PredictorActs<float>>(predictor_acts_make<float>(w_.cfg, 1, o_.window, true));
+    std::vector<float> sv(static_cast<std::size_t>(F * V)), sp(static_cast<std::size_t>(F * Pw)), dv(static_cast<std::size_t>(F * V), 0.f), dp(static_cast<std::size_t>(F * Pw), 0.f);
+    std::memcpy(sv.data(), ctx.vis.data(), sizeof(float) * std::size_t(V));
+    if (Pq) std::memcpy(sp.data(), ctx.prop.data(), sizeof(float) * std::size_t(Pq));
+    predictor_unroll_forward(mm_, *tr_, w_, sv.data(), sp.data(), a, 1, L, W, scratch_);
+    const double cost = obj(sv.data() + V, sp.data() + Pq, L, dv.data() + V, dp.data() + Pq);
+    predictor_unroll_backward(mm_, *tr_, w_, sv.data(), sp.data(), a, L, W, dv.data(), dp.data(), grad, scratch_);
+    return cost;
+  }
+
+ private:
+  PredictorWeights<float> w_;
+  std::unique_ptr<FrameEncoder> enc_;
+  NormStats st_;
+  PredictorModelOptions o_;
+  MatmulCtx mm_;
+  WmDims d_;
+  std::unique_ptr<PredictorActs<float>> inf_, tr_;
+  std::vector<float> seq_v_, seq_p_;
+  UnrollScratch<float> scratch_;
+};
+
+}  // namespace
+
+std::unique_ptr<WorldModel> predictor_model_make(PredictorWeights<float> weights, std::unique_ptr<FrameEncoder> encoder,
+                                                 const NormStats& stats, const PredictorModelOptions& o) {
+  JWM_CHECK(encoder, "predictor model: no encoder");
+  return std::make_unique<PredictorModel>(std::move(weights), std::move(encoder), stats, o);
+}
+
+}  // namespace jwm

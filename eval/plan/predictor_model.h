@@ -1,0 +1,32 @@
+// predictor_model.h — the trained predictor as a WorldModel: EncPredWM.unroll on CPU (sliding window W^p, predicted
+// visual tokens and per-token proprio embeddings fed back), every candidate through the inference forward together
+// in memory-bounded chunks, and backpropagation through the whole unroll for the gradient planners.
+// defines: PredictorModelOptions, predictor_model_make, predictor_model_chunk
+#pragma once
+#include <memory>
+
+#include "data/norm_stats.h"
+#include "eval/plan/world_model.h"
+#include "model/encoder.h"
+#include "model/matmul.h"
+#include "model/predictor.h"
+
+namespace jwm {
+
+struct PredictorModelOptions {
+  int frameskip = 5;          // env actions per model action (the checkpoint's)
+  int64_t window = 2;         // W^p ≤ W = train_frames − 1
+  int64_t train_frames = 0;   // W+1 frames per training slice (the checkpoint's); 0: the predictor config's frames
+  double memory_mb = 2048;    // inference activations budget → candidate chunk size
+  Precision precision = Precision::fp32;
+  bool gradients = false;     // allocate the training activations of the gradient planners
+};
+
+// Candidates per inference chunk: the largest B ≤ S whose activations (B, W^p) fit memory_mb (at least 1).
+int64_t predictor_model_chunk(const PredictorConfig& c, int64_t S, int64_t window, double memory_mb);
+
+// weights: with grads when o.gradients (predictor_backward accumulates into them; they are scratch here).
+std::unique_ptr<WorldModel> predictor_model_make(PredictorWeights<float> weights, std::unique_ptr<FrameEncoder> encoder,
+                                                 const NormStats& stats, const PredictorModelOptions& o);
+
+}  // namespace jwm

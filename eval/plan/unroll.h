@@ -1,0 +1,43 @@
+// unroll.h — the planning unroll of the predictor (EncPredWM.unroll) as a pair of free functions: the autoregressive
+// forward over a sliding window of W^p frames that feeds back the predicted visual tokens and per-token proprio
+// embeddings, and its backward to the actions (for the gradient planners).
+// defines: UnrollScratch, predictor_unroll_forward, predictor_unroll_backward, unroll_proprio_floats
+//
+// Frame f of a sequence is paired with action f (the action chunk executed after it), as in training. Step h
+// (0 ≤ h < L) runs the predictor on frames [h+1−T, h] with T = min(W^p, h+1) and appends its last output as frame
+// h+1; RoPE time positions restart at 0 in every window (Q5), so a step sees exactly a training-shaped input.
+#pragma once
+#include <cstdint>
+#include <vector>
+
+#include "model/matmul.h"
+#include "model/predictor.h"
+
+namespace jwm {
+
+// Pq: floats of one frame's per-token proprio embedding ((N, Qe) feature, (D) token, 0 none).
+int64_t unroll_proprio_floats(const PredictorConfig& c);
+
+template <class T>
+struct UnrollScratch {
+  std::vector<T> zin, qin, ain;      // one window: (B, W, N·E), (B, W, Pq), (B, W, A)
+  std::vector<T> dvis, dprop, dz, dq, da;  // backward, B = 1
+};
+
+// seq_v (B, L+1, N·E), seq_p (B, L+1, Pq): frame 0 holds the context on entry, frames 1..L are written.
+// actions (B, L, A). acts: inference or training activations with capacity ≥ (B, min(W, L)).
+template <class T>
+void predictor_unroll_forward(MatmulCtx& mm, PredictorActs<T>& acts, const PredictorWeights<T>& w, T* seq_v, T* seq_p,
+                              const T* actions, int64_t B, int64_t L, int64_t W, UnrollScratch<T>& s);
+
+// One sequence (B = 1) after predictor_unroll_forward filled seq_v/seq_p. dseq_v (L+1, N·E), dseq_p (L+1, Pq): on
+// entry the cost's gradient w.r.t. each frame; on exit also the gradient that flowed back through later steps.
+// da (L, A) receives (+=) d cost / d actions. Each step's training activations are recomputed just before its
+// backward (acts: training activations, capacity ≥ (1, W)), so memory does not grow with L. Weight gradients are
+// accumulated into w.grads as scratch (predictor_backward always forms them).
+template <class T>
+void predictor_unroll_backward(MatmulCtx& mm, PredictorActs<T>& acts, PredictorWeights<T>& w, const T* seq_v,
+                               const T* seq_p, const T* actions, int64_t L, int64_t W, T* dseq_v, T* dseq_p, T* da,
+                               UnrollScratch<T>& s);
+
+}  // namespace jwm
