@@ -24,19 +24,12 @@
 #include "base/check.h"
 #include "model/adamw.h"
 #include "model/predictor.h"
+#include "bench/bench_util.h"
 #include "tools/cli.h"
 
 namespace jwm {
-namespace {
 
-struct BenchCase {
-  std::string name;
-  PredictorConfig cfg;
-  int64_t B, T;
-  std::string why;
-};
-
-PredictorConfig paper_config(const std::string& variant) {
+PredictorConfig bench_paper_config(const std::string& variant) {
   PredictorConfig c;  // defaults are the paper's Wall JEPA-WM
   c.variant = variant;
   predictor_config_finalize(c, "bench paper config");
@@ -46,7 +39,7 @@ PredictorConfig paper_config(const std::string& variant) {
 // CPU-scale default: the features of the built-in `pyramid` encoder (8×8 tokens, 4× fewer than 16×16, width 12)
 // and a 256-wide predictor, so one training step of batch 8 is a third of a second on 2 cores while keeping
 // depth 6, the frame-causal window of 4 frames and the same conditioning.
-PredictorConfig cpu_config(const std::string& variant) {
+PredictorConfig bench_cpu_config(const std::string& variant) {
   PredictorConfig c;
   c.variant = variant;
   c.grid_h = c.grid_w = 8;
@@ -57,6 +50,24 @@ PredictorConfig cpu_config(const std::string& variant) {
   predictor_config_finalize(c, "bench cpu config");
   return c;
 }
+
+// Runs a shell command and collects its stdout; returns the exit status (−1 if it could not start).
+int bench_run_capture(const std::string& cmd, std::string& out) {
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return -1;
+  char buf[4096];
+  while (fgets(buf, sizeof buf, p)) out += buf;
+  return pclose(p);
+}
+
+namespace {
+
+struct BenchCase {
+  std::string name;
+  PredictorConfig cfg;
+  int64_t B, T;
+  std::string why;
+};
 
 double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
@@ -111,15 +122,6 @@ Measured time_median(MatmulCtx& mm, int iters, F&& call) {
   m.gflops = m.flops_per_iter / (m.ms * 1e-3) / 1e9;
   m.matmul_ms = (mm.stats.seconds - s0) / iters * 1e3;
   return m;
-}
-
-// Runs a shell command and collects its stdout; returns the exit status (−1 if it could not start).
-int run_capture(const std::string& cmd, std::string& out) {
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return -1;
-  char buf[4096];
-  while (fgets(buf, sizeof buf, p)) out += buf;
-  return pclose(p);
 }
 
 Measured run_train(const BenchCase& bc, Precision prec, int iters) {
@@ -186,7 +188,7 @@ double run_pytorch(const BenchCase& bc, const std::string& mode, int iters, int 
       threads, script, c.variant, bc.B, bc.T, c.grid_h, c.grid_w, c.encoder_dim, c.embed_dim, c.depth, c.heads, c.F,
       c.action_dim, c.proprio_dim, c.proprio_embed_dim, proprio, mode, iters, iters > 1 ? 1 : 0, threads);
   std::string out;
-  const int rc = run_capture(cmd, out);
+  const int rc = bench_run_capture(cmd, out);
   if (rc != 0) {
     note = fmt::format("reference exited with status {}", rc);
     return -1;
@@ -217,7 +219,7 @@ double probe_train_rss_mib(const std::string& case_name, const std::string& vari
                                 getpid(), case_name == "config" ? "all" : case_name, variant, precision_name(p), batch,
                                 config.empty() ? "" : " --config " + config);
   std::string out;
-  if (run_capture(cmd, out) != 0) return -1;
+  if (bench_run_capture(cmd, out) != 0) return -1;
   try {
     return std::stod(out) / 1024.0;
   } catch (...) {
@@ -229,8 +231,8 @@ void bench_predictor_run(const Opts& o) {
   const int threads = omp_get_max_threads();
   std::vector<BenchCase> cases;
   if (o.cases == "all" || o.cases == "paper")
-    cases.push_back({"paper", paper_config(o.variant), 8, 4, "Wall JEPA-WM per-rank shapes"});
-  if (o.cases == "all" || o.cases == "cpu") cases.push_back({"cpu", cpu_config(o.variant), 8, 4, "CPU-scale default"});
+    cases.push_back({"paper", bench_paper_config(o.variant), 8, 4, "Wall JEPA-WM per-rank shapes"});
+  if (o.cases == "all" || o.cases == "cpu") cases.push_back({"cpu", bench_cpu_config(o.variant), 8, 4, "CPU-scale default"});
   if (!o.config.empty()) {
     YAML::Node root;
     try {

@@ -8,9 +8,9 @@
 #include <filesystem>
 #include <fstream>
 
-#include "data/slices.h"
+#include "base/rng.h"
 #include "data/trajectory.h"
-#include "model/check.h"
+#include "base/check.h"
 
 namespace jwm {
 

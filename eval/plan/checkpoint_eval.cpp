@@ -9,7 +9,7 @@
 #include <sstream>
 
 #include "eval/plan/predictor_model.h"
-#include "model/check.h"
+#include "base/check.h"
 
 namespace jwm {
 

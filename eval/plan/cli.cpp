@@ -3,16 +3,24 @@
 #include <fmt/format.h>
 #include <yaml-cpp/yaml.h>
 
+#include <glob.h>
+
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <memory>
 
 #include "comm/comm.h"
+#include "data/trajectory.h"
+#include "eval/plan/action_score.h"
 #include "eval/plan/checkpoint_eval.h"
 #include "eval/plan/evaluate.h"
 #include "eval/plan/oracle_model.h"
 #include "eval/plan/plan_cli.h"
-#include "model/check.h"
+#include "eval/plan/rollout.h"
+#include "base/check.h"
 #include "model/encoder_pyramid.h"
 
 namespace jwm {
@@ -63,6 +71,142 @@ NormStats plan_reference_stats(const std::string& env) {
   return s;
 }
 
+namespace {
+
+std::vector<std::string> split_list(const std::string& s, const char* what) {
+  std::vector<std::string> out;
+  std::size_t b = 0;
+  while (b <= s.size()) {
+    const std::size_t e = std::min(s.find(',', b), s.size());
+    if (e > b) out.push_back(s.substr(b, e - b));
+    b = e + 1;
+  }
+  JWM_CHECK(!out.empty(), "{} '{}': expected a comma-separated list", what, s);
+  return out;
+}
+
+// `jwm sweep`: every (checkpoint, planner, objective, α) cell as its own resumable evaluation.
+void sweep_register(CLI::App& app) {
+  struct SweepOpts {
+    std::string config, checkpoints, planners = "cem", objectives = "L2", alphas, out, encoder_weights;
+    std::vector<std::string> sets;
+  };
+  auto o = std::make_shared<SweepOpts>();
+  CLI::App* c = app.add_subcommand("sweep", "Evaluate checkpoints x planners x objectives (x alphas); resumable; CSV + Markdown table");
+  c->add_option("--config", o->config, "YAML run config with an 'eval' section");
+  c->add_option("--checkpoints", o->checkpoints, "checkpoint directories: a glob such as 'run/checkpoints/epoch-*'")->required();
+  c->add_option("--planners", o->planners, "comma-separated: cem,cmaes,gd,adam")->capture_default_str();
+  c->add_option("--objectives", o->objectives, "comma-separated: L1,L2")->capture_default_str();
+  c->add_option("--alphas", o->alphas, "comma-separated proprio weights (default: the config's alpha)");
+  c->add_option("--set", o->sets, "override one eval key (repeatable)");
+  c->add_option("--encoder-weights", o->encoder_weights, "DINO encoder weights if the checkpoints need them");
+  c->add_option("--out", o->out, "sweep directory")->required();
+  c->callback([o] {
+    MpiSession mpi(nullptr, nullptr);
+    Comm comm;
+    std::vector<std::string> ckpts;
+    {
+      glob_t g{};
+      const int rc = glob(o->checkpoints.c_str(), 0, nullptr, &g);
+      JWM_CHECK(rc == 0 || rc == GLOB_NOMATCH, "--checkpoints '{}': glob failed", o->checkpoints);
+      for (std::size_t i = 0; i < g.gl_pathc; ++i)
+        if (std::filesystem::is_directory(g.gl_pathv[i])) ckpts.push_back(g.gl_pathv[i]);
+      globfree(&g);
+    }
+    JWM_CHECK(!ckpts.empty(), "--checkpoints '{}': no checkpoint directory matches", o->checkpoints);
+    std::sort(ckpts.begin(), ckpts.end());
+    const YAML::Node base = plan_load_eval_section(o->config, o->sets);
+    const auto planners = split_list(o->planners, "--planners"), objectives = split_list(o->objectives, "--objectives");
+    std::vector<std::string> alphas = o->alphas.empty() ? std::vector<std::string>{""} : split_list(o->alphas, "--alphas");
+    std::string csv = "checkpoint,planner,objective,alpha,episodes,success,success_se,end_dist,end_dist_se,plan_s\n";
+    std::string md = "| checkpoint | planner | objective | α | episodes | success | end distance | plan s/episode |\n"
+                     "|---|---|---|---|---|---|---|---|\n";
+    for (const auto& ck : ckpts)
+      for (const auto& pl : planners)
+        for (const auto& ob : objectives)
+          for (const auto& al : alphas) {
+            YAML::Node n = YAML::Clone(base);
+            n["planner"] = pl, n["objective"] = ob;
+            if (!al.empty()) n["alpha"] = YAML::Load(al);
+            const EvalConfig cfg = eval_config_from_yaml(n, fmt::format("sweep cell {} {} {} {}", ck, pl, ob, al));
+            const std::string name = std::filesystem::path(ck).filename().string();
+            const std::string cell = (std::filesystem::path(o->out) / name /
+                                      fmt::format("{}_{}_a{}", pl, objective_kind_name(cfg.objective.kind), cfg.objective.alpha))
+                                         .string();
+            PlanModel pm = plan_model_load(ck, cfg, o->encoder_weights);
+            EvalRunOptions ro;
+            ro.out_dir = cell, ro.model = pm.wm->describe();
+            // a finished cell runs no episode (eval_run skips every recorded one), a partial one resumes
+            const EvalSummary s = eval_run(comm, pm.cfg, *pm.wm, pm.stats, ro);
+            csv += fmt::format("{},{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.3f}\n", ck, pl,
+                               objective_kind_name(cfg.objective.kind), cfg.objective.alpha, s.episodes, s.success,
+                               s.success_se, s.end_dist, s.end_dist_se, s.plan_seconds);
+            md += fmt::format("| {} | {} | {} | {:g} | {} | {:.3f} ± {:.3f} | {:.3f} ± {:.3f} | {:.2f} |\n", name, pl,
+                              objective_kind_name(cfg.objective.kind), cfg.objective.alpha, s.episodes, s.success,
+                              s.success_se, s.end_dist, s.end_dist_se, s.plan_seconds);
+            if (comm.is_root()) std::fprintf(stderr, "sweep: %s %s %s a=%g: success %.3f\n", name.c_str(), pl.c_str(),
+                                             objective_kind_name(cfg.objective.kind), cfg.objective.alpha, s.success);
+          }
+    if (comm.is_root()) {
+      for (const auto& [file, text] : {std::pair{"sweep.csv", csv}, std::pair{"sweep.md", md}}) {
+        const auto p = std::filesystem::path(o->out) / file, tmp = std::filesystem::path(p.string() + ".partial");
+        std::ofstream f(tmp);
+        f << text;
+        f.close();
+        JWM_CHECK(f.good(), "{}: write failed", tmp.string());
+        std::filesystem::rename(tmp, p);
+      }
+      std::printf("%s", md.c_str());
+    }
+  });
+}
+
+void rollout_register(CLI::App& app) {
+  auto o = std::make_shared<RolloutOptions>();
+  CLI::App* c = app.add_subcommand("rollout", "Open-loop unroll of given context embeddings and actions through a checkpoint");
+  c->add_option("--checkpoint", o->checkpoint, "checkpoint directory")->required();
+  c->add_option("--inputs", o->inputs, "HDF5 with z (B,N,E), q (B,Q) raw proprio, actions (B,L,A) normalized")->required();
+  c->add_option("--out", o->out, "HDF5 to write: vis (B,L,N,E), prop (B,L,Pq)")->required();
+  c->add_option("--window", o->window, "predictor context window W^p")->capture_default_str();
+  c->callback([o] { rollout_run(*o); });
+}
+
+void action_score_register(CLI::App& app) {
+  struct AsOpts {
+    std::string checkpoint, data, out, encoder_weights;
+    int64_t episodes = 64;
+    uint64_t seed = 1;
+    int64_t window = 2;
+    double memory_mb = 2048;
+  };
+  auto o = std::make_shared<AsOpts>();
+  CLI::App* c = app.add_subcommand("action-score", "DROID-style offline action score of a checkpoint on a DROID-layout dataset");
+  c->add_option("--checkpoint", o->checkpoint, "checkpoint directory")->required();
+  c->add_option("--data", o->data, "validation trajectories (jwm import-droid output)")->required();
+  c->add_option("--out", o->out, "output directory (action_score.csv)")->required();
+  c->add_option("--episodes", o->episodes, "episodes")->capture_default_str();
+  c->add_option("--seed", o->seed, "clip-choice seed")->capture_default_str();
+  c->add_option("--window", o->window, "predictor context window W^p")->capture_default_str();
+  c->add_option("--encoder-weights", o->encoder_weights, "DINO encoder weights if the checkpoint needs them");
+  c->callback([o] {
+    MpiSession mpi(nullptr, nullptr);
+    Comm comm;
+    JWM_CHECK(o->episodes >= 1, "--episodes {}: expected >= 1", o->episodes);
+    ActionScoreConfig ac = action_score_defaults();
+    ac.episodes = o->episodes, ac.seed = o->seed;
+    EvalConfig ec = eval_config_defaults("tabletop-reach");  // only the model-building keys matter here
+    ec.window = o->window, ec.memory_mb = o->memory_mb, ec.planner = ac.planner, ec.act_steps = 1, ec.horizon = ac.horizon;
+    PlanModel pm = plan_model_load(o->checkpoint, ec, o->encoder_weights);
+    TrajectoryReader val(o->data);
+    const ActionScoreResult r = action_score_run(comm, *pm.wm, val, ac, o->out);
+    if (comm.is_root())
+      std::printf("action score %.2f (mean xyz error %.4f, orientation %.4f, closure %.4f over %zu episodes) -> %s/action_score.csv\n",
+                  r.score, r.mean_err_xyz, r.mean_err_orientation, r.mean_err_closure, r.episodes.size(), o->out.c_str());
+  });
+}
+
+}  // namespace
+
 void plan_register_cli(CLI::App& app) {
   struct EvalOpts {
     std::string config, checkpoint, out, stats, env, encoder_weights;
@@ -108,6 +252,9 @@ void plan_register_cli(CLI::App& app) {
                   cfg.env.c_str(), s.success, s.success_se, (long long)s.episodes, s.end_dist, s.end_dist_se,
                   s.plan_seconds, o->out.c_str());
   });
+  sweep_register(app);
+  rollout_register(app);
+  action_score_register(app);
 }
 
 }  // namespace jwm

@@ -13,10 +13,10 @@
 #include <opencv2/videoio.hpp>
 #include <set>
 
-#include "data/slices.h"
+#include "base/rng.h"
 #include "data/trajectory.h"
 #include "eval/envs/tabletop_env.h"
-#include "model/check.h"
+#include "base/check.h"
 
 namespace jwm {
 

@@ -13,7 +13,7 @@
 #include <sstream>
 
 #include "data/trajectory.h"
-#include "model/check.h"
+#include "base/check.h"
 
 namespace jwm {
 namespace fs = std::filesystem;

@@ -4,7 +4,7 @@
 #include <cctype>
 #include <cmath>
 
-#include "model/check.h"
+#include "base/check.h"
 
 namespace jwm {
 

@@ -4,7 +4,7 @@
 #include <fmt/format.h>
 
 #include "eval/plan/episode.h"
-#include "model/check.h"
+#include "base/check.h"
 
 namespace jwm {
 namespace {

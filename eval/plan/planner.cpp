@@ -6,9 +6,9 @@
 #include <limits>
 #include <numeric>
 
-#include "data/slices.h"
+#include "base/rng.h"
 #include "model/adamw.h"
-#include "model/check.h"
+#include "base/check.h"
 
 namespace jwm {
 
@@ -51,20 +51,6 @@ void planner_config_check(const PlannerConfig& c, const std::string& where) {
   JWM_CHECK(finite_pos(c.adam_eps), "{}: adam_eps = {}: expected finite > 0", where, c.adam_eps);
 }
 
-double PlanRng::normal() {
-  if (has_spare) {
-    has_spare = false;
-    return spare;
-  }
-  // Box–Muller on two 53-bit uniforms; u1 in (0, 1] so log is finite.
-  const double u1 = (double(rng_splitmix64(state) >> 11) + 1.0) * 0x1.0p-53;
-  const double u2 = double(rng_splitmix64(state) >> 11) * 0x1.0p-53;
-  const double r = std::sqrt(-2.0 * std::log(u1)), th = 2.0 * M_PI * u2;
-  spare = r * std::sin(th);
-  has_spare = true;
-  return r * std::cos(th);
-}
-
 namespace {
 
 void clip_actions(float* a, int64_t rows, int64_t A, const std::vector<double>& max_norms) {
@@ -105,12 +91,12 @@ PlanResult plan_cem(const PlannerConfig& c, int64_t L, int64_t A, const PlanBatc
   std::vector<double> mu(static_cast<std::size_t>(n), 0.0), sigma(static_cast<std::size_t>(n), c.var_scale);
   std::vector<float> act(static_cast<std::size_t>(S * n));  // (S, L, A)
   std::vector<float> costs(static_cast<std::size_t>(S));
-  PlanRng rng(rng_key(seed, 0x43454d));  // "CEM"
+  uint64_t rng = rng_key(seed, 0x43454d);  // "CEM"
   PlanResult r;
   for (int64_t it = 0; it < c.iterations; ++it) {
     for (int64_t s = 0; s < S; ++s)
       for (int64_t i = 0; i < n; ++i) {
-        const double e = rng.normal();  // drawn for s = 0 too, so the stream does not depend on mean inclusion
+        const double e = rng_normal(rng);  // drawn for s = 0 too, so the stream does not depend on mean inclusion
         act[std::size_t(s * n + i)] = float(s == 0 ? mu[std::size_t(i)] : mu[std::size_t(i)] + sigma[std::size_t(i)] * e);
       }
     clip_actions(act.data(), S * L, A, c.max_norms);
@@ -163,12 +149,12 @@ PlanResult plan_cmaes(const PlannerConfig& c, int64_t L, int64_t A, const PlanBa
   double sigma = c.var_scale;
   std::vector<double> z(static_cast<std::size_t>(lam * n));
   std::vector<float> x(static_cast<std::size_t>(lam * n)), costs(static_cast<std::size_t>(lam));
-  PlanRng rng(rng_key(seed, 0x434d41));  // "CMA"
+  uint64_t rng = rng_key(seed, 0x434d41);  // "CMA"
   PlanResult r;
   for (int64_t g = 0; g < c.iterations; ++g) {
     for (int64_t s = 0; s < lam; ++s)
       for (int64_t i = 0; i < n; ++i) {
-        const double zi = rng.normal();
+        const double zi = rng_normal(rng);
         z[std::size_t(s * n + i)] = zi;
         x[std::size_t(s * n + i)] = float(m[std::size_t(i)] + sigma * std::sqrt(C[std::size_t(i)]) * zi);
       }
@@ -213,10 +199,10 @@ PlanResult plan_gradient(const PlannerConfig& c, int64_t L, int64_t A, const Pla
   JWM_CHECK(c.kind == PlannerKind::gd || c.kind == PlannerKind::adam, "plan_gradient: planner {} is not gradient-based",
             planner_kind_name(c.kind));
   const int64_t n = L * A;
-  PlanRng rng(rng_key(seed, 0x4744));  // "GD"
+  uint64_t rng = rng_key(seed, 0x4744);  // "GD"
   std::vector<float> a(static_cast<std::size_t>(n), 0.0f), g(static_cast<std::size_t>(n));
   if (!c.init_zeros)
-    for (auto& v : a) v = float(rng.normal() * c.var_scale);
+    for (auto& v : a) v = float(rng_normal(rng) * c.var_scale);
   const bool real_adam = c.kind == PlannerKind::adam && !c.adam_reference_quirk;
   // Adam on a one-entry parameter table: the trainer's AdamW with weight decay 0 is torch's Adam.
   ParamTable table;
@@ -235,7 +221,7 @@ PlanResult plan_gradient(const PlannerConfig& c, int64_t L, int64_t A, const Pla
       for (int64_t i = 0; i < n; ++i) a[std::size_t(i)] -= float(c.lr) * g[std::size_t(i)];
     }
     if (c.action_noise > 0)
-      for (auto& v : a) v += float(rng.normal() * c.action_noise);
+      for (auto& v : a) v += float(rng_normal(rng) * c.action_noise);
     clip_actions(a.data(), L, A, c.max_norms);
   }
   r.actions = std::move(a);

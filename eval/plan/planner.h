@@ -1,11 +1,12 @@
 // planner.h — action-sequence optimizers of the MPC loop: CEM (the reference's CEMPlanner), diagonal CMA-ES
 // (stand-in for the reference's Nevergrad NGOpt), gradient descent and Adam through the unroll.
-// defines: PlannerKind, PlannerConfig, PlanResult, PlanBatchCost, PlanGradCost, PlanRng, planner_kind_parse,
+// defines: PlannerKind, PlannerConfig, PlanResult, PlanBatchCost, PlanGradCost, planner_kind_parse,
 //          planner_kind_name, plan_cem, plan_cmaes, plan_gradient, plan_run, planner_config_check
 //
 // All planners work in normalized model-action units (docs/planning.md). A candidate is an (L, A) sequence,
 // L = plan length, A = model action dim; batches are (S, L, A), candidate-major. Every planner is deterministic
-// in its seed and never reads global RNG state.
+// in its seed and never reads global RNG state: Gaussian draws are base/rng.h's rng_normal on a stream keyed
+// by (seed, planner).
 #pragma once
 #include <cstdint>
 #include <functional>
@@ -52,15 +53,6 @@ struct PlanResult {
   std::vector<float> actions;         // (L, A): CEM/CMA-ES mean, GD/Adam final iterate
   std::vector<double> cost_per_iter;  // (iterations): lowest candidate cost of each iteration (GD: the cost)
   int64_t evaluations = 0;            // candidate sequences costed
-};
-
-// Gaussian stream keyed by a 64-bit seed (SplitMix64 + Box–Muller), the same on every platform.
-struct PlanRng {
-  explicit PlanRng(uint64_t seed) : state(seed) {}
-  double normal();
-  uint64_t state;
-  bool has_spare = false;
-  double spare = 0;
 };
 
 PlanResult plan_cem(const PlannerConfig& c, int64_t L, int64_t A, const PlanBatchCost& cost, uint64_t seed);

@@ -7,7 +7,7 @@
 #include <cstring>
 
 #include "eval/plan/unroll.h"
-#include "model/check.h"
+#include "base/check.h"
 
 namespace jwm {
 

@@ -4,7 +4,7 @@
 #include <algorithm>
 #include <cstring>
 
-#include "model/check.h"
+#include "base/check.h"
 
 namespace jwm {
 

@@ -3,7 +3,7 @@
 
 #include <memory>
 
-#include "model/check.h"
+#include "base/check.h"
 
 namespace jwm {
 

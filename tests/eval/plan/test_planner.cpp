@@ -6,7 +6,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
-#include "data/slices.h"
+#include "base/rng.h"
 #include "eval/plan/planner.h"
 #include "tests/test_util.h"
 
@@ -68,11 +68,11 @@ TEST(Cem, UpdateRuleIsElitesMeanAndUnbiasedStd) {
     for (int e = 0; e < 4; ++e) sd[i] += std::pow(seen[0][idx[e] * n + i] - mu[i], 2);
     sd[i] = std::sqrt(sd[i] / 3.0);
   }
-  PlanRng rng(rng_key(11, 0x43454d));
-  for (int64_t k = 0; k < 20 * n; ++k) rng.normal();  // iteration 1's draws
+  uint64_t rng = rng_key(11, 0x43454d);
+  for (int64_t k = 0; k < 20 * n; ++k) rng_normal(rng);  // iteration 1's draws
   for (int64_t s = 0; s < 20; ++s)
     for (int64_t i = 0; i < n; ++i) {
-      const double e = rng.normal();
+      const double e = rng_normal(rng);
       const double want = s == 0 ? mu[i] : mu[i] + sd[i] * e;
       EXPECT_NEAR(seen[1][s * n + i], want, 1e-5) << s << "," << i;
     }

@@ -1,0 +1,72 @@
+// rollout.cpp — open-loop unroll of a checkpoint over given inputs.
+#include "eval/plan/rollout.h"
+
+#include <cmath>
+#include <filesystem>
+#include <vector>
+
+#include "base/check.h"
+#include "data/checkpoint.h"
+#include "data/hdf5_util.h"
+#include "eval/plan/unroll.h"
+
+namespace jwm {
+
+void rollout_run(const RolloutOptions& o) {
+  const ModelCheckpoint ck = model_checkpoint_read(o.checkpoint);
+  const PredictorConfig& c = ck.w.cfg;
+  const int64_t wmax = std::min<int64_t>(ck.meta.train_frames, c.frames) - 1;
+  JWM_CHECK(o.window >= 1 && o.window <= wmax, "--window {}: expected 1..{} (the checkpoint's W)", o.window, wmax);
+  const h5::Loc in = h5::file_open(o.inputs, false);
+  const auto zd = h5::dset_expect(in, "z", h5::Dtype::f32, {-1, c.N, c.encoder_dim});
+  const int64_t B = int64_t(zd[0]);
+  const auto ad = h5::dset_expect(in, "actions", h5::Dtype::f32, {B, -1, c.action_dim});
+  const int64_t L = int64_t(ad[1]);
+  JWM_CHECK(B >= 1 && L >= 1, "{}: z has {} samples and actions {} steps: expected >= 1 each", o.inputs, B, L);
+  const int64_t V = c.N * c.encoder_dim, Pq = unroll_proprio_floats(c), F = L + 1, A = c.action_dim;
+  std::vector<float> z(static_cast<std::size_t>(B * V)), a(static_cast<std::size_t>(B * L * A));
+  h5::dset_read(in, "z", h5::Dtype::f32, z.data());
+  h5::dset_read(in, "actions", h5::Dtype::f32, a.data());
+  std::vector<float> q;
+  if (c.proprio != ProprioMode::none) {
+    h5::dset_expect(in, "q", h5::Dtype::f32, {B, c.proprio_dim});
+    q.resize(static_cast<std::size_t>(B * c.proprio_dim));
+    h5::dset_read(in, "q", h5::Dtype::f32, q.data());
+    for (int64_t b = 0; b < B; ++b)
+      for (int64_t k = 0; k < c.proprio_dim; ++k) {
+        float& v = q[std::size_t(b * c.proprio_dim + k)];
+        JWM_CHECK(std::isfinite(v), "{}: q[{}, {}] is not finite", o.inputs, b, k);
+        v = (v - ck.meta.stats.proprio_mean[std::size_t(k)]) / ck.meta.stats.proprio_std[std::size_t(k)];
+      }
+  }
+  for (float v : z) JWM_CHECK(std::isfinite(v), "{}: z has a non-finite value", o.inputs);
+  for (float v : a) JWM_CHECK(std::isfinite(v), "{}: actions has a non-finite value", o.inputs);
+
+  MatmulCtx mm;
+  std::vector<float> sv(static_cast<std::size_t>(B * F * V)), sp(static_cast<std::size_t>(B * F * std::max<int64_t>(Pq, 1)));
+  std::vector<float> qe(static_cast<std::size_t>(B * std::max<int64_t>(Pq, 1)));
+  if (Pq) predictor_encode_proprio(mm, qe.data(), ck.w, q.data(), B);
+  for (int64_t b = 0; b < B; ++b) {
+    std::copy(z.begin() + b * V, z.begin() + (b + 1) * V, sv.begin() + b * F * V);
+    if (Pq) std::copy(qe.begin() + b * Pq, qe.begin() + (b + 1) * Pq, sp.begin() + b * F * Pq);
+  }
+  auto acts = predictor_acts_make<float>(c, B, o.window, false);
+  UnrollScratch<float> scr;
+  predictor_unroll_forward(mm, acts, ck.w, sv.data(), sp.data(), a.data(), B, L, o.window, scr);
+  std::vector<float> vis(static_cast<std::size_t>(B * L * V)), prop(static_cast<std::size_t>(B * L * std::max<int64_t>(Pq, 1)));
+  for (int64_t b = 0; b < B; ++b) {
+    std::copy(sv.begin() + (b * F + 1) * V, sv.begin() + (b + 1) * F * V, vis.begin() + b * L * V);
+    if (Pq) std::copy(sp.begin() + (b * F + 1) * Pq, sp.begin() + (b + 1) * F * Pq, prop.begin() + b * L * Pq);
+  }
+  const std::string tmp = o.out + ".partial";
+  {
+    const h5::Loc f = h5::file_create(tmp);
+    h5::dset_write(f, "vis", {h5::Dtype::f32, {hsize_t(B), hsize_t(L), hsize_t(c.N), hsize_t(c.encoder_dim)}, {}, 0}, vis.data());
+    if (Pq) h5::dset_write(f, "prop", {h5::Dtype::f32, {hsize_t(B), hsize_t(L), hsize_t(Pq)}, {}, 0}, prop.data());
+    h5::attr_write_str(f, "checkpoint", o.checkpoint);
+    h5::attr_write_i64(f, "window", o.window);
+  }
+  std::filesystem::rename(tmp, o.out);
+}
+
+}  // namespace jwm
