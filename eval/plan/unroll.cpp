@@ -13,6 +13,14 @@ int64_t unroll_proprio_floats(const PredictorConfig& c) {
 }
 
 namespace {
+// proprio none has no embedding to feed back: the plain forward (which ignores q) is the same computation
+template <class T>
+void unroll_step_forward(MatmulCtx& mm, PredictorActs<T>& acts, const PredictorWeights<T>& w, UnrollScratch<T>& s,
+                         int64_t Pq, int64_t B, int64_t Tw) {
+  if (Pq) predictor_forward_qe(mm, acts, w, s.zin.data(), s.ain.data(), s.qin.data(), B, Tw);
+  else predictor_forward(mm, acts, w, s.zin.data(), s.ain.data(), (const T*)nullptr, B, Tw);
+}
+
 // window frames [f0, f0+T) of B sequences (F frames each) and their actions → s.zin, s.qin, s.ain (B, T, ·)
 template <class T>
 void unroll_gather(UnrollScratch<T>& s, const T* seq_v, const T* seq_p, const T* act, int64_t B, int64_t F, int64_t L,
@@ -36,7 +44,7 @@ void predictor_unroll_forward(MatmulCtx& mm, PredictorActs<T>& acts, const Predi
   for (int64_t h = 0; h < L; ++h) {
     const int64_t Tw = std::min(W, h + 1), f0 = h + 1 - Tw;
     unroll_gather(s, seq_v, seq_p, actions, B, F, L, Tw, f0, V, Pq, A);
-    predictor_forward_qe(mm, acts, w, s.zin.data(), s.ain.data(), Pq ? s.qin.data() : (const T*)nullptr, B, Tw);
+    unroll_step_forward(mm, acts, w, s, Pq, B, Tw);
     // the last output frame predicts frame h+1; appended unmodified
 #pragma omp parallel for schedule(static) if (B > 8)
     for (int64_t b = 0; b < B; ++b) {
@@ -60,7 +68,7 @@ void predictor_unroll_backward(MatmulCtx& mm, PredictorActs<T>& acts, PredictorW
     // frame h+1's gradient is complete here: only steps > h consume it
     const int64_t Tw = std::min(W, h + 1), f0 = h + 1 - Tw;
     unroll_gather(s, seq_v, seq_p, actions, 1, F, L, Tw, f0, V, Pq, A);
-    predictor_forward_qe(mm, acts, w, s.zin.data(), s.ain.data(), Pq ? s.qin.data() : (const T*)nullptr, int64_t(1), Tw);
+    unroll_step_forward(mm, acts, w, s, Pq, int64_t(1), Tw);
     std::fill(s.dvis.begin(), s.dvis.end(), T(0)), std::fill(s.dprop.begin(), s.dprop.end(), T(0));
     std::memcpy(s.dvis.data() + (Tw - 1) * V, dseq_v + (h + 1) * V, sizeof(T) * std::size_t(V));
     if (Pq) std::memcpy(s.dprop.data() + (Tw - 1) * Pq, dseq_p + (h + 1) * Pq, sizeof(T) * std::size_t(Pq));

@@ -117,3 +117,102 @@ TEST(CheckpointEval, RefusesAnotherEncoderAndTooWideAWindow) {
   m.meta.encoder = pyramid_identity(other);
   EXPECT_NE(test::error_of([&] { plan_model_from_weights(m.w, m.meta, c); }).find("encoder mismatch"), std::string::npos);
 }
+
+#include "base/rng.h"
+#include "data/hdf5_util.h"
+#include "data/trajectory.h"
+#include "eval/plan/action_score.h"
+#include "eval/plan/rollout.h"
+#include "eval/plan/unroll.h"
+
+TEST(Rollout, WritesTheUnrollOfTheGivenInputs) {
+  TmpCkpt ck("rollout");
+  const PredictorConfig c = small_cfg();
+  const int64_t B = 2, L = 3, V = c.N * c.encoder_dim, Pq = unroll_proprio_floats(c);
+  std::vector<float> z(B * V), q(B * 2), a(B * L * c.action_dim);
+  uint64_t st = 5;
+  for (auto& v : z) v = float(rng_normal(st));
+  for (auto& v : q) v = float(30 + 10 * rng_normal(st));
+  for (auto& v : a) v = float(rng_normal(st));
+  const std::string in = (ck.root / "in.h5").string(), out = (ck.root / "out.h5").string();
+  {
+    const h5::Loc f = h5::file_create(in);
+    h5::dset_write(f, "z", {h5::Dtype::f32, {hsize_t(B), hsize_t(c.N), hsize_t(c.encoder_dim)}, {}, 0}, z.data());
+    h5::dset_write(f, "q", {h5::Dtype::f32, {hsize_t(B), 2}, {}, 0}, q.data());
+    h5::dset_write(f, "actions", {h5::Dtype::f32, {hsize_t(B), hsize_t(L), hsize_t(c.action_dim)}, {}, 0}, a.data());
+  }
+  rollout_run({ck.dir, in, out, 2});
+  const h5::Loc f = h5::file_open(out, false);
+  std::vector<float> vis(B * L * V), prop(B * L * Pq);
+  h5::dset_read(f, "vis", h5::Dtype::f32, vis.data());
+  h5::dset_read(f, "prop", h5::Dtype::f32, prop.data());
+  // the same unroll through the free functions, candidate by candidate
+  const ModelCheckpoint m = model_checkpoint_read(ck.dir);
+  MatmulCtx mm;
+  auto acts = predictor_acts_make<float>(c, 1, 2, false);
+  UnrollScratch<float> scr;
+  for (int64_t b = 0; b < B; ++b) {
+    std::vector<float> sv((L + 1) * V), sp((L + 1) * Pq), qn(2);
+    for (int k = 0; k < 2; ++k) qn[k] = (q[b * 2 + k] - m.meta.stats.proprio_mean[k]) / m.meta.stats.proprio_std[k];
+    std::copy(z.begin() + b * V, z.begin() + (b + 1) * V, sv.begin());
+    predictor_encode_proprio(mm, sp.data(), m.w, qn.data(), int64_t(1));
+    predictor_unroll_forward(mm, acts, m.w, sv.data(), sp.data(), a.data() + b * L * c.action_dim, 1, L, 2, scr);
+    for (int64_t i = 0; i < L * V; ++i) ASSERT_NEAR(vis[b * L * V + i], sv[V + i], 1e-4f * (1 + std::fabs(sv[V + i])));
+    for (int64_t i = 0; i < L * Pq; ++i) ASSERT_NEAR(prop[b * L * Pq + i], sp[Pq + i], 1e-4f * (1 + std::fabs(sp[Pq + i])));
+  }
+  EXPECT_NE(test::error_of([&] { rollout_run({ck.dir, in, out, 4}); }).find("--window 4"), std::string::npos);
+}
+
+TEST(ActionScore, ProtocolRunsOnADroidLayoutDataset) {
+  const fs::path root = fs::temp_directory_path() / fmt::format("jwm_ascore_{}", getpid());
+  fs::remove_all(root);
+  fs::create_directories(root / "ck");
+  const std::string data = (root / "droid.h5").string();
+  {
+    TrajectoryInfo info;
+    info.env = "droid", info.control_hz = 4, info.n_episodes = 2, info.action_dim = 7, info.proprio_dim = 7;
+    info.state_dim = 7, info.height = info.width = 16;
+    TrajectoryWriter w(data, info);
+    uint64_t st = 9;
+    for (int e = 0; e < 2; ++e) {
+      Episode ep;
+      ep.T = 6;
+      ep.frames.resize(6 * 16 * 16 * 3);
+      for (auto& p : ep.frames) p = uint8_t(rng_uniform_below(st, 256));
+      ep.actions.resize(6 * 7), ep.proprio.resize(6 * 7), ep.state.resize(6 * 7);
+      for (auto& v : ep.actions) v = float(0.02 * rng_normal(st));
+      for (auto& v : ep.proprio) v = float(rng_normal(st));
+      ep.state = ep.proprio;
+      w.write_episode(e, ep);
+    }
+    w.finalize();
+  }
+  PredictorConfig c = small_cfg();
+  c.action_dim = 7, c.proprio = ProprioMode::none;
+  predictor_config_finalize(c, "droid test");
+  ModelCheckpointMeta m;
+  m.encoder = pyramid_identity(PyramidConfig{});
+  m.stats = norm_stats_identity(7, 0);
+  m.frameskip = 1, m.train_frames = 4;
+  model_checkpoint_write((root / "ck").string(), predictor_weights_make<float>(c, false, 2), m);
+  EvalConfig ec = eval_config_defaults("tabletop-reach");
+  ec.act_steps = 1, ec.horizon = 3;
+  PlanModel pm = plan_model_load((root / "ck").string(), ec);
+  ActionScoreConfig ac = action_score_defaults();
+  ac.episodes = 3, ac.planner.samples = 16, ac.planner.elites = 4, ac.planner.iterations = 2;
+  Comm comm;
+  TrajectoryReader val(data);
+  const ActionScoreResult r = action_score_run(comm, *pm.wm, val, ac, (root / "out").string());
+  ASSERT_EQ(r.episodes.size(), 3u);
+  double sx = 0;
+  for (const auto& e : r.episodes) {
+    EXPECT_GE(e.err[0], 0);
+    EXPECT_NEAR(e.err[3], e.err[0] + e.err[1] + e.err[2], 1e-9);
+    EXPECT_LE(e.start, 2);  // 6 frames, clips of 4
+    sx += e.err[0];
+  }
+  EXPECT_NEAR(r.mean_err_xyz, sx / 3, 1e-12);
+  EXPECT_DOUBLE_EQ(r.score, action_score_from_error(r.mean_err_xyz));
+  EXPECT_TRUE(fs::exists(root / "out" / "action_score.csv"));
+  fs::remove_all(root);
+}
