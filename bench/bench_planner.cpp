@@ -19,7 +19,9 @@
 #include "base/rng.h"
 #include "bench/bench_util.h"
 #include "eval/plan/unroll.h"
-#include "tools/cli.h"
+#include "bench/cli.h"
+
+#include <CLI/CLI.hpp>
 
 namespace jwm {
 namespace {
