@@ -31,9 +31,9 @@
 #include "model/predictor.h"
 #include "model/predictor_plan.h"
 #include "trainer/step.h"
+#include "bench/bench_util.h"
 
 namespace jwm {
-namespace {
 
 struct BenchCase {
   std::string name;
@@ -43,7 +43,7 @@ struct BenchCase {
   std::string shape = "";  // plan cases: which model shape (paper, cpu)
 };
 
-PredictorConfig paper_config(const std::string& variant) {
+PredictorConfig bench_paper_config(const std::string& variant) {
   PredictorConfig c;  // defaults are the paper's Wall JEPA-WM
   c.variant = variant;
   predictor_config_finalize(c, "bench paper config");
@@ -53,7 +53,7 @@ PredictorConfig paper_config(const std::string& variant) {
 // CPU-scale default: the features of the built-in `pyramid` encoder (8×8 tokens, 4× fewer than 16×16, width 12)
 // and a 256-wide predictor, so one training step of batch 8 is a third of a second on 2 cores while keeping
 // depth 6, the frame-causal window of 4 frames and the same conditioning.
-PredictorConfig cpu_config(const std::string& variant) {
+PredictorConfig bench_cpu_config(const std::string& variant) {
   PredictorConfig c;
   c.variant = variant;
   c.grid_h = c.grid_w = 8;
@@ -64,6 +64,17 @@ PredictorConfig cpu_config(const std::string& variant) {
   predictor_config_finalize(c, "bench cpu config");
   return c;
 }
+
+// Runs a shell command and collects its stdout; returns the exit status (−1 if it could not start).
+int bench_run_capture(const std::string& cmd, std::string& out) {
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return -1;
+  char buf[4096];
+  while (fgets(buf, sizeof buf, p)) out += buf;
+  return pclose(p);
+}
+
+namespace {
 
 double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
@@ -121,15 +132,6 @@ Measured time_median(MatmulCtx& mm, int iters, F&& call) {
   m.matmul_ms = (mm.stats.seconds - s0) / iters * 1e3;
   m.attention_ms = (mm.stats.attention_seconds - a0) / iters * 1e3;
   return m;
-}
-
-// Runs a shell command and collects its stdout; returns the exit status (−1 if it could not start).
-int run_capture(const std::string& cmd, std::string& out) {
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return -1;
-  char buf[4096];
-  while (fgets(buf, sizeof buf, p)) out += buf;
-  return pclose(p);
 }
 
 // The training step is trainer/step.h's TrainStep::run — the function `jwm train` runs — with teacher forcing
@@ -209,7 +211,7 @@ double run_pytorch(const BenchCase& bc, const std::string& mode, int iters, int 
       threads, script, c.variant, bc.B, bc.T, c.grid_h, c.grid_w, c.encoder_dim, c.embed_dim, c.depth, c.heads, c.F,
       c.action_dim, c.proprio_dim, c.proprio_embed_dim, proprio, mode, iters, iters > 1 ? 1 : 0, threads);
   std::string out;
-  const int rc = run_capture(cmd, out);
+  const int rc = bench_run_capture(cmd, out);
   if (rc != 0) {
     note = fmt::format("reference exited with status {}", rc);
     return -1;
@@ -305,7 +307,7 @@ double probe_train_rss_mib(const std::string& case_name, const std::string& vari
                                 getpid(), case_name == "config" ? "all" : case_name, variant, precision_name(p), batch,
                                 config.empty() ? "" : " --config " + config);
   std::string out;
-  if (run_capture(cmd, out) != 0) return -1;
+  if (bench_run_capture(cmd, out) != 0) return -1;
   try {
     return std::stod(out) / 1024.0;
   } catch (...) {
@@ -318,15 +320,15 @@ void bench_predictor_run(const Opts& o) {
   const int threads = omp_get_max_threads();
   std::vector<BenchCase> cases;
   if (o.cases == "all" || o.cases == "paper")
-    cases.push_back({"paper", paper_config(o.variant), 8, 4, "Wall JEPA-WM per-rank shapes"});
-  if (o.cases == "all" || o.cases == "cpu") cases.push_back({"cpu", cpu_config(o.variant), 8, 4, "CPU-scale default"});
+    cases.push_back({"paper", bench_paper_config(o.variant), 8, 4, "Wall JEPA-WM per-rank shapes"});
+  if (o.cases == "all" || o.cases == "cpu") cases.push_back({"cpu", bench_cpu_config(o.variant), 8, 4, "CPU-scale default"});
   if (o.cases == "all" || o.cases.rfind("plan", 0) == 0) {
     JWM_CHECK(o.plan_candidates >= 1, "--plan-candidates {}: expected >= 1", o.plan_candidates);
     JWM_CHECK(o.plan_window >= 1 && o.plan_window <= 4, "--plan-window {}: expected 1..4", o.plan_window);
     JWM_CHECK(o.plan_chunk >= 0, "--plan-chunk {}: expected >= 0 (0: default)", o.plan_chunk);
     for (const char* shape : {"paper", "cpu"})
       if (o.cases == "all" || o.cases == "plan" || o.cases == std::string("plan-") + shape)
-        cases.push_back({"plan", std::string(shape) == "paper" ? paper_config(o.variant) : cpu_config(o.variant),
+        cases.push_back({"plan", std::string(shape) == "paper" ? bench_paper_config(o.variant) : bench_cpu_config(o.variant),
                        o.plan_candidates, o.plan_window, "CEM candidates through a planning window, inference only",
                        shape});
   }

@@ -12,5 +12,6 @@ void bench_register_cli(CLI::App& app) {
   bench_loader_register(*bench);
   bench_envs_register(*bench);
   bench_train_register(*bench);
+  bench_planner_register(*bench);
 }
 }  // namespace jwm

@@ -1,4 +1,4 @@
-// cli.cpp — the eval library's subcommands: `jwm gen-data`, `jwm env-replay`.
+// cli.cpp — the eval library's subcommands: `jwm gen-data`, `jwm env-replay`, and the planning commands of plan/.
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 
@@ -7,11 +7,13 @@
 #include "comm/comm.h"
 #include "eval/cli.h"
 #include "eval/datagen/datagen.h"
+#include "eval/plan/plan_cli.h"
 #include "eval/replay.h"
 
 namespace jwm {
 
 void eval_register_cli(CLI::App& app) {
+  plan_register_cli(app);
   {
     auto o = std::make_shared<DatagenOptions>();
     auto quiet = std::make_shared<bool>(false);

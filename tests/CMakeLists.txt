@@ -32,6 +32,7 @@ jwm_add_tests_in(data    jwm_data)
 jwm_add_tests_in(eval/envs    jwm_envs)
 jwm_add_tests_in(eval         jwm_eval)
 jwm_add_tests_in(eval/datagen jwm_eval)
+jwm_add_tests_in(eval/plan    jwm_eval)
 jwm_add_tests_in(trainer      jwm_trainer)
 jwm_add_tests_in(tools        jwm_data jwm_model)
 
@@ -55,6 +56,7 @@ jwm_add_mpi_tests_in(comm jwm_comm NP 1 2 3)
 jwm_add_mpi_tests_in(data    jwm_data)
 jwm_add_mpi_tests_in(trainer jwm_trainer)
 jwm_add_mpi_tests_in(eval/datagen jwm_eval)
+jwm_add_mpi_tests_in(eval/plan    jwm_eval)
 
 # The layering stated atop CMakeLists.txt: no library includes a header of a library above it.
 add_test(NAME layering COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/check-layering.sh ${CMAKE_SOURCE_DIR})
