@@ -7,7 +7,7 @@
 
 #include "comm/comm.h"
 #include "comm/grad_reduce.h"
-#include "../test_util.h"
+#include "tests/test_util.h"
 
 using namespace jwm;
 

@@ -2,7 +2,7 @@
 // valid key, --set overrides through the same checks, JSON round trip, hash.
 #include <gtest/gtest.h>
 
-#include "../test_util.h"
+#include "tests/test_util.h"
 #include "trainer/run_config.h"
 
 using namespace jwm;
