@@ -1,6 +1,8 @@
 // adamw.cpp — AdamW and clipping over flat arenas (Note [Flat arenas]).
 #include "trainer/adamw.h"
 
+#include "base/adam.h"
+
 #include <algorithm>
 #include <cmath>
 
@@ -16,27 +18,10 @@ AdamWState adamw_init(const ParamTable& t) {
 void adamw_step(float* params, const float* grads, AdamWState& s, const ParamTable& t, const AdamWConfig& c, double lr,
                 double wd) {
   s.step += 1;
-  const double bc1 = 1.0 - std::pow(c.beta1, double(s.step));
-  const double bc2 = 1.0 - std::pow(c.beta2, double(s.step));
-  // torch passes these Python floats to float32 tensor ops, which round them to float32
-  const float step_size = float(lr / bc1);
-  const float bc2_sqrt = float(std::sqrt(bc2));
-  const float b1 = float(c.beta1), b2 = float(c.beta2), eps = float(c.eps);
-  const float omb1 = float(1.0 - c.beta1), omb2 = float(1.0 - c.beta2);
-  float* m = s.m.data();
-  float* v = s.v.data();
   for (const auto& e : t.entries) {
     const float decay = e.decay ? float(1.0 - lr * wd) : 1.0f;
-    const int64_t o = e.offset, n = e.numel;
-#pragma omp parallel for simd schedule(static)
-    for (int64_t i = o; i < o + n; ++i) {
-      const float g = grads[i];
-      const float p = params[i] * decay;
-      m[i] = m[i] * b1 + g * omb1;
-      v[i] = v[i] * b2 + g * g * omb2;
-      const float denom = std::sqrt(v[i]) / bc2_sqrt + eps;
-      params[i] = p - step_size * (m[i] / denom);
-    }
+    adam_update(params + e.offset, grads + e.offset, s.m.data() + e.offset, s.v.data() + e.offset, e.numel, s.step,
+                lr, c.beta1, c.beta2, c.eps, decay);
   }
 }
 

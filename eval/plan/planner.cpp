@@ -6,6 +6,7 @@
 #include <limits>
 #include <numeric>
 
+#include "base/adam.h"
 #include "base/rng.h"
 #include "base/check.h"
 
@@ -203,29 +204,17 @@ PlanResult plan_gradient(const PlannerConfig& c, int64_t L, int64_t A, const Pla
   if (!c.init_zeros)
     for (auto& v : a) v = float(rng_normal(rng) * c.var_scale);
   const bool real_adam = c.kind == PlannerKind::adam && !c.adam_reference_quirk;
-  // torch.optim.Adam (weight decay 0) over the actions, with torch 1.13's float32 arithmetic: the same update as
-  // the trainer's AdamW (trainer/adamw.cpp), which sits above eval/ in the layering and so cannot be called here.
+  // torch.optim.Adam (weight decay 0) over the actions: the trainer's AdamW update without decay
   std::vector<float> m1(static_cast<std::size_t>(n), 0.0f), m2(static_cast<std::size_t>(n), 0.0f);
   int64_t adam_t = 0;
-  auto adam_step = [&] {
-    adam_t += 1;
-    const double bc1 = 1.0 - std::pow(c.adam_beta1, double(adam_t)), bc2 = 1.0 - std::pow(c.adam_beta2, double(adam_t));
-    const float step_size = float(c.lr / bc1), bc2_sqrt = float(std::sqrt(bc2));
-    const float b1 = float(c.adam_beta1), b2 = float(c.adam_beta2), eps = float(c.adam_eps);
-    const float omb1 = float(1.0 - c.adam_beta1), omb2 = float(1.0 - c.adam_beta2);
-    for (std::size_t i = 0; i < a.size(); ++i) {
-      m1[i] = m1[i] * b1 + g[i] * omb1;
-      m2[i] = m2[i] * b2 + g[i] * g[i] * omb2;
-      a[i] -= step_size * (m1[i] / (std::sqrt(m2[i]) / bc2_sqrt + eps));
-    }
-  };
   PlanResult r;
   for (int64_t it = 0; it < c.gd_iterations; ++it) {
     std::fill(g.begin(), g.end(), 0.0f);
     r.cost_per_iter.push_back(cost(a.data(), g.data()));
     r.evaluations += 1;
     if (real_adam) {
-      adam_step();
+      adam_update(a.data(), g.data(), m1.data(), m2.data(), n, ++adam_t, c.lr, c.adam_beta1, c.adam_beta2,
+                  c.adam_eps, 1.0f);
     } else {
       for (int64_t i = 0; i < n; ++i) a[std::size_t(i)] -= float(c.lr) * g[std::size_t(i)];
     }

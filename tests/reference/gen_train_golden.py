@@ -21,7 +21,7 @@ import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from gen_golden import f32_exact, randomize, write_safetensors, self_check  # noqa: E402
-from predictor_ref import Config, PredictorRef, decay_groups, sincos_3d  # noqa: E402
+from predictor_ref import Config, PredictorRef, decay_groups  # noqa: E402
 
 BASE = dict(encoder_dim=12, embed_dim=24, depth=2, heads=2, mlp_hidden=24, grid_h=2, grid_w=3, action_dim=4,
             action_embed_dim=4, proprio_dim=3, ln_eps=1e-6)
@@ -43,41 +43,6 @@ def proprio_tokens(model, qe):
     if c.proprio == "feature":
         return qe[:, :, None, :].expand(qe.shape[0], qe.shape[1], c.N, c.Qe)
     return qe
-
-
-def forward_tokens(model, z, a, qtok):
-    """PredictorRef.forward with the proprio given per token (the proprio encoder skipped)."""
-    c = model.cfg
-    B, T, N, E = z.shape
-    xv = model.predictor_embed(z)
-    ae = model.action_encoder(a)
-    ch = [xv]
-    if c.proprio == "feature":
-        ch.append(qtok)
-    if c.cond == "feature":
-        ch.append(ae[:, :, None, :].expand(B, T, N, c.Ae))
-    x = torch.cat(ch, dim=-1)
-    cond = []
-    if c.cond == "sequence":
-        cond.append(ae[:, :, None, :])
-    if c.proprio == "token":
-        cond.append(qtok[:, :, None, :])
-    x = torch.cat(cond + [x], dim=2)
-    if c.pos == "sincos":
-        x = x + sincos_3d(T, c.grid_h, c.grid_w, c.D).to(x.dtype).reshape(1, T, N, c.D)
-    x = x.reshape(B, T * c.S, c.D)
-    for blk in model.predictor_blocks:
-        x = blk(x, ae if c.cond == "adaln" else None, T)
-    x = model.predictor_norm(x).reshape(B, T, c.S, c.D)
-    patches = x[:, :, c.C:, :]
-    vis = model.predictor_proj(patches[..., :c.P])
-    if c.proprio == "feature":
-        prop = patches[..., c.P:c.P + c.Qe]
-    elif c.proprio == "token":
-        prop = x[:, :, c.C - 1, :]
-    else:
-        prop = None
-    return vis, prop
 
 
 def objective(model, z, a, q, R, Wt, t):
@@ -103,7 +68,7 @@ def objective(model, z, a, q, R, Wt, t):
             zw = torch.stack(ctx_z[s:e + 1], dim=1).detach()
             aw = a[:, s:e + 1].detach()
             qw = torch.stack(ctx_q[s:e + 1], dim=1).detach() if prop is not None else None
-            pv, pp = forward_tokens(model, zw, aw, qw)
+            pv, pp = model.forward_qe(zw, aw, qw)
             lv = ((pv[:, -1] - z[:, e + 1].detach()) ** 2).mean()
             terms[f"roll_visual.{h}"] = lv
             lh = lv

@@ -19,42 +19,7 @@ import sys
 import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from predictor_ref import Config, PredictorRef, sincos_3d  # noqa: E402
-
-
-def forward_tok(model, z, a, qe_tok):
-    """z (B,T,N,E), a (B,T,A), qe_tok (B,T,N,Qe) [feature] / (B,T,D) [token] / None → vis, prop."""
-    c = model.cfg
-    B, T, N, E = z.shape
-    xv = model.predictor_embed(z)
-    ae = model.action_encoder(a)
-    ch = [xv]
-    if c.proprio == "feature":
-        ch.append(qe_tok)
-    if c.cond == "feature":
-        ch.append(ae[:, :, None, :].expand(B, T, N, c.Ae))
-    x = torch.cat(ch, dim=-1)
-    cond = []
-    if c.cond == "sequence":
-        cond.append(ae[:, :, None, :])
-    if c.proprio == "token":
-        cond.append(qe_tok[:, :, None, :])
-    x = torch.cat(cond + [x], dim=2)
-    if c.pos == "sincos":
-        x = x + sincos_3d(T, c.grid_h, c.grid_w, c.D).to(x.dtype).reshape(1, T, N, c.D)
-    x = x.reshape(B, T * c.S, c.D)
-    for blk in model.predictor_blocks:
-        x = blk(x, ae if c.cond == "adaln" else None, T)
-    x = model.predictor_norm(x).reshape(B, T, c.S, c.D)
-    patches = x[:, :, c.C:, :]
-    vis = model.predictor_proj(patches[..., :c.P])
-    if c.proprio == "feature":
-        prop = patches[..., c.P:c.P + c.Qe]
-    elif c.proprio == "token":
-        prop = x[:, :, c.C - 1, :]
-    else:
-        prop = None
-    return vis, prop
+from predictor_ref import Config, PredictorRef  # noqa: E402
 
 
 def encode_proprio_tok(model, q):
@@ -75,7 +40,7 @@ def unroll(model, ctx_vis, ctx_prop, actions, W):
         f0 = h + 1 - T
         z = torch.stack(vis[f0:h + 1], dim=1)
         q = torch.stack(prop[f0:h + 1], dim=1) if ctx_prop is not None else None
-        v, p = forward_tok(model, z, actions[:, f0:h + 1], q)
+        v, p = model.forward_qe(z, actions[:, f0:h + 1], q)
         vis.append(v[:, -1])
         prop.append(p[:, -1] if p is not None else None)
     return vis, prop
