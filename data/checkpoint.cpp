@@ -157,6 +157,9 @@ ModelCheckpoint model_checkpoint_read(const std::string& dir) {
     JWM_CHECK(int64_t(m.stats.proprio_mean.size()) == cfg.proprio_dim,
               "{}: {} proprio statistics but the predictor's proprio_dim is {}", stats, m.stats.proprio_mean.size(),
               cfg.proprio_dim);
+  JWM_CHECK(m.stats.feature_mean.empty() || int64_t(m.stats.feature_mean.size()) == cfg.N * cfg.encoder_dim,
+            "{}: feature statistics have {} entries but the predictor has {} tokens × {} features", stats,
+            m.stats.feature_mean.size(), cfg.N, cfg.encoder_dim);
   JWM_CHECK(m.encoder.grid_h == cfg.grid_h && m.encoder.grid_w == cfg.grid_w && m.encoder.width == cfg.encoder_dim,
             "{}: encoder '{}' gives {}×{} tokens × {} but the predictor expects {}×{} × {}", meta, m.encoder.name,
             m.encoder.grid_h, m.encoder.grid_w, m.encoder.width, cfg.grid_h, cfg.grid_w, cfg.encoder_dim);

@@ -40,6 +40,13 @@ SliceAssembler::SliceAssembler(const SliceSource& src, const SliceSpec& spec, co
                                const std::vector<int64_t>& episodes)
     : src_(src), spec_(spec) {
   const int A = src.action_dim(), Q = src.proprio_dim();
+  if (!stats.feature_mean.empty()) {
+    JWM_CHECK(int64_t(stats.feature_mean.size()) == int64_t(src.tokens()) * src.width(),
+              "feature statistics have {} entries, the source has {} tokens x {} features", stats.feature_mean.size(),
+              src.tokens(), src.width());
+    feat_.feature_mean = stats.feature_mean;
+    feat_.feature_std = stats.feature_std;
+  }
   JWM_CHECK(static_cast<int>(stats.action_mean.size()) == A,
             "normalization statistics have {} action dims, the source has {}", stats.action_mean.size(), A);
   JWM_CHECK(static_cast<int>(stats.proprio_mean.size()) == Q,
@@ -88,6 +95,7 @@ void SliceAssembler::assemble(Batch& out, const std::vector<SliceRef>& refs) con
               spec_.span(), T_ep);
     for (int n = 0; n < T; ++n) frames[n] = r.start + static_cast<int64_t>(n) * f;
     src_.read_features(out.z.data() + static_cast<size_t>(b) * T * N * E, r.episode, frames.data(), T);
+    feature_stats_apply(feat_, out.z.data() + static_cast<size_t>(b) * T * N * E, T);
     for (int n = 0; n < T; ++n) {
       // "(n f) d → n (f d)": the f env actions after frame n are contiguous rows, so one copy of f·Ae floats.
       std::memcpy(out.a.data() + (static_cast<size_t>(b) * T + n) * A, act.data() + frames[n] * Ae,
@@ -207,11 +215,20 @@ TrainingData training_data_prepare(const SliceSource& src, const DataConfig& cfg
                   static_cast<int>(d.stats.proprio_mean.size()) == src.proprio_dim(),
               "{}: statistics for action dim {} / proprio dim {}, but the data has {} / {}", stats_path,
               d.stats.action_mean.size(), d.stats.proprio_mean.size(), src.action_dim(), src.proprio_dim());
+    JWM_CHECK(d.stats.feature_mean.empty() != cfg.standardize_features,
+              "{}: {} feature statistics, but data.standardize_features is {} (a resumed run keeps its setting)",
+              stats_path, d.stats.feature_mean.empty() ? "has no" : "has", cfg.standardize_features);
+    if (cfg.standardize_features)
+      JWM_CHECK(int64_t(d.stats.feature_mean.size()) == int64_t(src.tokens()) * src.width(),
+                "{}: feature statistics for {} values per frame, but the data has {} tokens x {} features", stats_path,
+                d.stats.feature_mean.size(), src.tokens(), src.width());
   } else {
     d.stats = cfg.normalize ? norm_stats_compute(src, d.split.train)
                             : norm_stats_identity(src.action_dim(), src.proprio_dim());
-    d.stats.note = fmt::format("{}train split: {} of {} episodes, ratio {}, seed {}",
-                               cfg.normalize ? "" : "identity, ", d.split.train.size(), src.n_episodes(),
+    if (cfg.standardize_features) feature_stats_compute(d.stats, src, d.split.train);
+    d.stats.note = fmt::format("{}{}train split: {} of {} episodes, ratio {}, seed {}",
+                               cfg.normalize ? "" : "identity, ",
+                               cfg.standardize_features ? "features standardized, " : "", d.split.train.size(), src.n_episodes(),
                                cfg.split_ratio, cfg.seed);
     if (!stats_path.empty() && write_stats) norm_stats_write(stats_path, d.stats);
   }

@@ -77,6 +77,7 @@ class SliceAssembler {
   SliceSpec spec_;
   std::vector<std::vector<float>> actions_;  // per episode id: (T, A_env) normalized; empty if unused
   std::vector<std::vector<float>> proprio_;  // per episode id: (T, Q) normalized
+  NormStats feat_;                           // feature statistics only (empty: features passed through raw)
 };
 
 // The synchronous definition of this rank's batch at (epoch, step); order = sampler.epoch_order(epoch).
@@ -131,6 +132,7 @@ struct DataConfig {
   double split_ratio = 0.9;
   uint64_t seed = 234;                       // data.seed: split, slice draws, epoch shuffles
   bool normalize = true;                     // false: identity stats (the reference's DROID/Franka)
+  bool standardize_features = false;         // [ours] per (token, channel) z-score of features (norm_stats.h)
   int max_attempts = 100;                    // droid_random retries
 };
 

@@ -76,6 +76,68 @@ NormStats norm_stats_compute(const SliceSource& src, const std::vector<int64_t>&
   return s;
 }
 
+void feature_stats_compute(NormStats& s, const SliceSource& src, const std::vector<int64_t>& train_episodes) {
+  const int64_t D = int64_t(src.tokens()) * src.width();
+  std::vector<double> sum(std::size_t(D), 0.0), ssq(std::size_t(D), 0.0);
+  std::vector<float> z;      // (T, N·E) one episode
+  std::vector<int64_t> fr;   // (T)
+  auto read_ep = [&](int64_t ep) {
+    const int64_t T = src.length(ep);
+    fr.resize(std::size_t(T));
+    for (int64_t t = 0; t < T; ++t) fr[std::size_t(t)] = t;
+    z.resize(std::size_t(T * D));
+    src.read_features(z.data(), ep, fr.data(), int(T));
+    return T;
+  };
+  int64_t n = 0;
+  for (int64_t ep : train_episodes) {
+    const int64_t T = read_ep(ep);
+    for (int64_t t = 0; t < T; ++t)
+      for (int64_t d = 0; d < D; ++d) sum[std::size_t(d)] += z[std::size_t(t * D + d)];
+    n += T;
+  }
+  JWM_CHECK(n >= 2, "feature statistics need at least 2 frames over the train split, got {}", n);
+  std::vector<double> mean(static_cast<std::size_t>(D));
+  for (int64_t d = 0; d < D; ++d) mean[std::size_t(d)] = sum[std::size_t(d)] / double(n);
+  for (int64_t ep : train_episodes) {  // second pass: centred squares (no cancellation on large static means)
+    const int64_t T = read_ep(ep);
+    for (int64_t t = 0; t < T; ++t)
+      for (int64_t d = 0; d < D; ++d) {
+        const double c = z[std::size_t(t * D + d)] - mean[std::size_t(d)];
+        ssq[std::size_t(d)] += c * c;
+      }
+  }
+  double var_sum = 0;
+  for (int64_t d = 0; d < D; ++d) var_sum += ssq[std::size_t(d)] / double(n - 1);
+  const double floor2 = 1e-4 * var_sum / double(D);  // (0.01 · rms std)²
+  JWM_CHECK(floor2 > 0, "feature statistics: every feature is constant over the train split ({} frames)", n);
+  s.feature_mean.resize(std::size_t(D));
+  s.feature_std.resize(std::size_t(D));
+  for (int64_t d = 0; d < D; ++d) {
+    s.feature_mean[std::size_t(d)] = float(mean[std::size_t(d)]);
+    s.feature_std[std::size_t(d)] = float(std::sqrt(ssq[std::size_t(d)] / double(n - 1) + floor2));
+  }
+  s.feature_rows = n;
+}
+
+void feature_stats_apply(const NormStats& s, float* z, int64_t frames) {
+  if (s.feature_mean.empty()) return;
+  const int64_t D = int64_t(s.feature_mean.size());
+  const float* m = s.feature_mean.data();
+  const float* sd = s.feature_std.data();
+  for (int64_t f = 0; f < frames; ++f)
+    for (int64_t d = 0; d < D; ++d) z[f * D + d] = (z[f * D + d] - m[d]) / sd[d];
+}
+
+void feature_stats_unapply(const NormStats& s, float* z, int64_t frames) {
+  if (s.feature_mean.empty()) return;
+  const int64_t D = int64_t(s.feature_mean.size());
+  const float* m = s.feature_mean.data();
+  const float* sd = s.feature_std.data();
+  for (int64_t f = 0; f < frames; ++f)
+    for (int64_t d = 0; d < D; ++d) z[f * D + d] = z[f * D + d] * sd[d] + m[d];
+}
+
 NormStats norm_stats_identity(int action_dim, int proprio_dim) {
   NormStats s;
   s.action_mean.assign(action_dim, 0.0f);
@@ -94,6 +156,11 @@ void norm_stats_write(const std::string& path, const NormStats& s) {
   j["action_std"] = s.action_std;
   j["proprio_mean"] = s.proprio_mean;
   j["proprio_std"] = s.proprio_std;
+  if (!s.feature_mean.empty()) {
+    j["feature_mean"] = s.feature_mean;
+    j["feature_std"] = s.feature_std;
+    j["feature_rows"] = s.feature_rows;
+  }
   j["action_rows"] = s.action_rows;
   j["proprio_rows"] = s.proprio_rows;
   j["note"] = s.note;
@@ -132,6 +199,21 @@ NormStats norm_stats_read(const std::string& path) {
             path, s.proprio_mean.size(), s.proprio_std.size());
   for (float v : s.action_std) JWM_CHECK(v > 0, "{}: 'action_std' has a non-positive entry {}", path, v);
   for (float v : s.proprio_std) JWM_CHECK(v > 0, "{}: 'proprio_std' has a non-positive entry {}", path, v);
+  JWM_CHECK(j.contains("feature_mean") == j.contains("feature_std"),
+            "{}: has '{}' without '{}' (feature statistics need both)", path,
+            j.contains("feature_mean") ? "feature_mean" : "feature_std",
+            j.contains("feature_mean") ? "feature_std" : "feature_mean");
+  if (j.contains("feature_mean")) {
+    s.feature_mean = json_floats(j, path, "feature_mean");
+    s.feature_std = json_floats(j, path, "feature_std");
+    JWM_CHECK(!s.feature_mean.empty() && s.feature_mean.size() == s.feature_std.size(),
+              "{}: 'feature_mean' has {} entries but 'feature_std' {} (expected equal, non-zero)", path,
+              s.feature_mean.size(), s.feature_std.size());
+    for (float v : s.feature_mean) JWM_CHECK(std::isfinite(v), "{}: 'feature_mean' has a non-finite entry", path);
+    for (float v : s.feature_std)
+      JWM_CHECK(std::isfinite(v) && v > 0, "{}: 'feature_std' has an entry {} (expected finite and > 0)", path, v);
+    s.feature_rows = j.value("feature_rows", int64_t{0});
+  }
   s.action_rows = j.value("action_rows", int64_t{0});
   s.proprio_rows = j.value("proprio_rows", int64_t{0});
   s.note = j.value("note", std::string());

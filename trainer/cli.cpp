@@ -67,7 +67,7 @@ void trainer_register_cli(CLI::App& app) {
   t->add_option("--run-dir", ta->run_dir, "Run directory (config, logs, checkpoints)")->required();
   t->add_flag("--resume", ta->resume, "Continue from <run-dir>/checkpoints/latest");
   t->add_flag("--debug", ta->debug, "Shrink the run to seconds (depth <= 2, 2 epochs x 4 iterations, batch <= 4)");
-  t->add_flag("--quiet", ta->quiet, "No progress output");
+  t->add_flag("--quiet,--no-progress", ta->quiet, "No progress output");
   t->add_option("--stop-after-steps", ta->stop_after_steps,
                 "Testing: stop as if preempted after this many steps (checkpoint, exit 0)");
   t->callback([ta] { train_cli_run(*ta); });

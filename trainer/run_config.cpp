@@ -40,6 +40,7 @@ std::vector<Field> fields(RunConfig& c, Shadow& s) {
       {"data", "split_ratio", &d.split_ratio},
       {"data", "seed", &d.seed},
       {"data", "normalize", &d.normalize},
+      {"data", "standardize_features", &d.standardize_features},
       {"data", "max_attempts", &d.max_attempts},
       {"data", "shuffle", &c.shuffle},
       {"data", "prefetch", &c.prefetch},

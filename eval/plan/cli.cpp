@@ -225,7 +225,7 @@ void plan_register_cli(CLI::App& app) {
   c->add_option("--out", o->out, "output directory (records, episodes.csv, eval.csv)")->required();
   c->add_option("--set", o->sets, "override one eval key: --set planner=cmaes --set episodes=12 (repeatable)");
   c->add_option("--stop-after", o->stop_after, "each rank stops after this many episodes (testing resumption)");
-  c->add_flag("--no-progress", o->no_progress, "no per-episode lines on stderr");
+  c->add_flag("--quiet,--no-progress", o->no_progress, "no per-episode lines on stderr");
   c->callback([o] {
     MpiSession mpi(nullptr, nullptr);
     Comm comm;

@@ -48,6 +48,9 @@ class PredictorModel final : public WorldModel {
       JWM_CHECK(int64_t(st.proprio_mean.size()) == c.proprio_dim,
                 "normalization has {} proprio dims, the predictor expects {}", st.proprio_mean.size(), c.proprio_dim);
     if (o.gradients) JWM_CHECK(!w_.grads.empty(), "predictor model: gradients requested but weights have none");
+    JWM_CHECK(st.feature_mean.empty() || int64_t(st.feature_mean.size()) == c.N * c.encoder_dim,
+              "feature statistics have {} entries, the predictor expects {} tokens x {} features", st.feature_mean.size(),
+              c.N, c.encoder_dim);
     d_.N = c.N, d_.E = c.encoder_dim, d_.Pq = unroll_proprio_floats(c), d_.A = c.action_dim;
     d_.frameskip = o.frameskip, d_.window = o.window;
   }
@@ -87,6 +90,8 @@ class PredictorModel final : public WorldModel {
       const int64_t B = std::min(Bc, S - s0);
       for (int64_t b = 0; b < B; ++b) {
         std::memcpy(seq_v_.data() + b * F * V, ctx.vis.data(), sizeof(float) * std::size_t(V));
+        // the predictor works on standardized features; the objective and the caller see raw ones
+        feature_stats_apply(st_, seq_v_.data() + b * F * V, 1);
         if (Pq) std::memcpy(seq_p_.data() + b * F * Pq, ctx.prop.data(), sizeof(float) * std::size_t(Pq));
       }
       predictor_unroll_forward(mm_, *inf_, w_, seq_v_.data(), seq_p_.data(), actions + s0 * L * A, B, L, W, scratch_);
@@ -94,6 +99,7 @@ class PredictorModel final : public WorldModel {
         for (int64_t t = 0; t < Lo; ++t) {
           const int64_t fr = last_only ? L : t + 1;
           std::memcpy(vis + ((s0 + b) * Lo + t) * V, seq_v_.data() + (b * F + fr) * V, sizeof(float) * std::size_t(V));
+          feature_stats_unapply(st_, vis + ((s0 + b) * Lo + t) * V, 1);
           if (Pq)
             std::memcpy(prop + ((s0 + b) * Lo + t) * Pq, seq_p_.data() + (b * F + fr) * Pq, sizeof(float) * std::size_t(Pq));
         }
@@ -106,9 +112,19 @@ class PredictorModel final : public WorldModel {
     if (!tr_) tr_ = std::make_unique<PredictorActs<float>>(predictor_acts_make<float>(w_.cfg, 1, o_.window, true));
     std::vector<float> sv(static_cast<std::size_t>(F * V)), sp(static_cast<std::size_t>(F * Pw)), dv(static_cast<std::size_t>(F * V), 0.f), dp(static_cast<std::size_t>(F * Pw), 0.f);
     std::memcpy(sv.data(), ctx.vis.data(), sizeof(float) * std::size_t(V));
+    feature_stats_apply(st_, sv.data(), 1);
     if (Pq) std::memcpy(sp.data(), ctx.prop.data(), sizeof(float) * std::size_t(Pq));
     predictor_unroll_forward(mm_, *tr_, w_, sv.data(), sp.data(), a, 1, L, W, scratch_);
-    const double cost = obj(sv.data() + V, sp.data() + Pq, L, dv.data() + V, dp.data() + Pq);
+    double cost = 0;
+    if (st_.feature_mean.empty()) {
+      cost = obj(sv.data() + V, sp.data() + Pq, L, dv.data() + V, dp.data() + Pq);
+    } else {  // objective on raw features: z_raw = z·σ + μ, so d/dz = σ · d/dz_raw
+      std::vector<float> raw(sv.begin() + V, sv.end());  // (L, V)
+      feature_stats_unapply(st_, raw.data(), L);
+      cost = obj(raw.data(), sp.data() + Pq, L, dv.data() + V, dp.data() + Pq);
+      for (int64_t t = 0; t < L; ++t)
+        for (int64_t d = 0; d < V; ++d) dv[std::size_t((t + 1) * V + d)] *= st_.feature_std[std::size_t(d)];
+    }
     predictor_unroll_backward(mm_, *tr_, w_, sv.data(), sp.data(), a, L, W, dv.data(), dp.data(), grad, scratch_);
     return cost;
   }

@@ -109,8 +109,25 @@ TEST(Assembler, NormalizesEachEnvActionBeforeConcatenation) {
   for (int n = 0; n < 2; ++n)
     for (int d = 0; d < 3; ++d)
       EXPECT_FLOAT_EQ(b.q[n * 3 + d], (qval(0, 5 + 2 * n, d) - s.proprio_mean[d]) / s.proprio_std[d]);
-  // Features are never normalized.
+  // Without feature statistics the features pass through raw.
   EXPECT_EQ(b.z[1], zval(0, 7, 0, 0));
+}
+
+TEST(Assembler, StandardizesFeaturesPerTokenAndChannelWhenStatsHaveThem) {
+  MemorySliceSource src = make_source({10}, 2, 3, 2, 3);
+  NormStats s = some_stats();
+  for (int d = 0; d < 6; ++d) s.feature_mean.push_back(float(d * 7)), s.feature_std.push_back(0.5f + float(d));
+  SliceAssembler as(src, SliceSpec{2, 2}, s, {0});
+  Batch b;
+  as.assemble(b, {{0, 5}});  // frames 5, 7
+  for (int n = 0; n < 2; ++n)
+    for (int tok = 0; tok < 2; ++tok)
+      for (int c = 0; c < 3; ++c) {
+        const int d = tok * 3 + c;
+        EXPECT_FLOAT_EQ(b.z[(n * 2 + tok) * 3 + c], (zval(0, 5 + 2 * n, tok, c) - s.feature_mean[d]) / s.feature_std[d]);
+      }
+  s.feature_mean.pop_back(), s.feature_std.pop_back();  // 5 values for 2 tokens x 3: refused
+  EXPECT_THROW(SliceAssembler(src, SliceSpec{2, 2}, s, {0}), Error);
 }
 
 TEST(Loader, PrefetchDeliversTheSynchronousBatchesAcrossEpochs) {

@@ -156,3 +156,91 @@ TEST(NormStats, BadFilesNameFileAndKey) {
   EXPECT_THROW(norm_stats_read(p), Error);
   fs::remove(p);
 }
+
+namespace {
+// N = 2 tokens, E = 1: token 0 takes the values v, token 1 is constant 9.
+MemorySliceSource feature_source(const std::vector<std::vector<float>>& eps) {
+  MemorySliceSource src(2, 1, 1, 1);
+  for (const auto& v : eps) {
+    MemorySliceSource::Ep e;
+    e.T = int64_t(v.size());
+    for (float x : v) e.z.push_back(x), e.z.push_back(9.0f), e.actions.push_back(0), e.proprio.push_back(0);
+    src.add(std::move(e));
+  }
+  return src;
+}
+}  // namespace
+
+TEST(FeatureStats, HandComputedOverEveryTrainFrameWithFloor) {
+  // train episodes 0 and 2: token 0 over {1, 3, 5, 7} → mean 4, unbiased var 20/3; episode 1 must not leak in.
+  MemorySliceSource src = feature_source({{1, 3}, {1e6f, -1e6f, 5}, {5, 7}});
+  NormStats s = norm_stats_compute(src, {0, 2});
+  EXPECT_TRUE(s.feature_mean.empty());  // only on request
+  feature_stats_compute(s, src, {0, 2});
+  ASSERT_EQ(s.feature_mean.size(), 2u);
+  EXPECT_EQ(s.feature_rows, 4);
+  EXPECT_FLOAT_EQ(s.feature_mean[0], 4.0f);
+  EXPECT_FLOAT_EQ(s.feature_mean[1], 9.0f);
+  // floor² = 1e-4 · mean over (token, channel) of the variance = 1e-4 · (20/3 + 0) / 2
+  const double floor2 = 1e-4 * (20.0 / 3.0) / 2.0;
+  EXPECT_FLOAT_EQ(s.feature_std[0], float(std::sqrt(20.0 / 3.0 + floor2)));
+  EXPECT_FLOAT_EQ(s.feature_std[1], float(std::sqrt(floor2)));  // constant token: the floor, not a division by 0
+  // every feature constant: no scale to standardize by
+  MemorySliceSource flat = feature_source({{2, 2, 2}});
+  NormStats f = norm_stats_compute(flat, {0});
+  EXPECT_THROW(feature_stats_compute(f, flat, {0}), Error);
+}
+
+TEST(FeatureStats, ApplyThenUnapplyRestoresAndNoStatsIsANoOp) {
+  NormStats s;
+  s.feature_mean = {1.0f, -2.0f, 50.0f};
+  s.feature_std = {0.5f, 4.0f, 0.01f};
+  std::vector<float> z = {2.0f, 2.0f, 50.02f, 1.0f, -2.0f, 49.99f}, z0 = z;  // 2 frames of 3
+  feature_stats_apply(s, z.data(), 2);
+  EXPECT_FLOAT_EQ(z[0], 2.0f);
+  EXPECT_FLOAT_EQ(z[1], 1.0f);
+  EXPECT_NEAR(z[2], 2.0f, 1e-3);
+  EXPECT_FLOAT_EQ(z[4], 0.0f);
+  feature_stats_unapply(s, z.data(), 2);
+  for (std::size_t i = 0; i < z.size(); ++i) EXPECT_NEAR(z[i], z0[i], 1e-5f * std::fabs(z0[i])) << i;
+  NormStats none;
+  feature_stats_apply(none, z.data(), 2);
+  feature_stats_unapply(none, z.data(), 2);
+  for (std::size_t i = 0; i < z.size(); ++i) EXPECT_NEAR(z[i], z0[i], 1e-5f * std::fabs(z0[i])) << i;
+}
+
+TEST(FeatureStats, JsonRoundTripAndHalfAPairIsAnError) {
+  NormStats s = norm_stats_identity(2, 1);
+  s.feature_mean = {0.1f, 1.0f / 3.0f};
+  s.feature_std = {2.5f, 1e-3f};
+  s.feature_rows = 77;
+  const std::string p = tmp_path("feat.json");
+  norm_stats_write(p, s);
+  NormStats r = norm_stats_read(p);
+  EXPECT_EQ(r.feature_mean, s.feature_mean);  // bitwise
+  EXPECT_EQ(r.feature_std, s.feature_std);
+  EXPECT_EQ(r.feature_rows, 77);
+  norm_stats_write(p, norm_stats_identity(2, 1));
+  EXPECT_TRUE(norm_stats_read(p).feature_mean.empty());
+  {
+    std::ofstream(p) << R"({"format":"jwm-norm-stats","version":1,"action_mean":[0],"action_std":[1],)"
+                        R"("proprio_mean":[0],"proprio_std":[1],"feature_mean":[0,1]})";
+  }
+  try {
+    norm_stats_read(p);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("feature_std"), std::string::npos) << e.what();
+  }
+  {
+    std::ofstream(p) << R"({"format":"jwm-norm-stats","version":1,"action_mean":[0],"action_std":[1],)"
+                        R"("proprio_mean":[0],"proprio_std":[1],"feature_mean":[0,1],"feature_std":[1,0]})";
+  }
+  try {
+    norm_stats_read(p);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("'feature_std' has an entry 0"), std::string::npos) << e.what();
+  }
+  fs::remove(p);
+}

@@ -188,3 +188,73 @@ TEST(PredictorModel, ChunkedCandidatesEqualOneBatchAndWindowIsValidated) {
   EXPECT_NE(error_of([&] { mk(1024, 3); }).find("planning window W^p = 3: expected 1..2"), std::string::npos);
   EXPECT_NE(error_of([&] { mk(1024, 4); }).find("planning window W^p = 4"), std::string::npos);
 }
+
+// With feature statistics the predictor sees standardized context features and the caller (the objective) sees raw
+// predictions: unroll = unapply(unroll of the same weights on the standardized context), and unroll_grad's
+// action gradient is the derivative of that raw-space cost (directional finite differences through unroll()).
+TEST(PredictorModel, FeatureStatisticsStandardizeTheContextAndUnstandardizePredictions) {
+  auto g = load<float>("adaln");
+  PredictorConfig c = g.c;
+  c.grid_h = c.grid_w = 2, c.encoder_dim = 12;
+  predictor_config_finalize(c);
+  const int64_t V = 4 * 12, S = 3, L = 3, A = c.action_dim;
+  NormStats raw = norm_stats_identity(int(c.action_dim), int(c.proprio_dim)), st = raw;
+  for (int64_t d = 0; d < V; ++d)
+    st.feature_mean.push_back(float(0.1 * double(d % 7))), st.feature_std.push_back(float(0.2 + 0.05 * double(d % 5)));
+  PyramidConfig pc;
+  pc.grid = 2;
+  auto mk = [&](const NormStats& s, bool grads) {
+    PredictorModelOptions o;
+    o.frameskip = 1, o.window = 2, o.train_frames = 3, o.gradients = grads;
+    auto w = predictor_weights_make<float>(c, grads, 3);
+    // the init zeroes the AdaLN modulation (actions barely matter); perturb every weight so they do
+    for (std::size_t i = 0; i < w.params.size(); ++i) w.params[i] += 0.05f * float(std::sin(0.91 * double(i)));
+    return predictor_model_make(std::move(w), pyramid_encoder_make(pc), s, o);
+  };
+  auto with = mk(st, true), without = mk(raw, false);
+  WmFrame ctx, ctx_std;
+  for (int64_t d = 0; d < V; ++d) ctx.vis.push_back(float(0.5 + 0.3 * std::sin(0.7 * double(d))));
+  ctx.prop.assign(std::size_t(with->dims().Pq), 0.1f);
+  ctx_std = ctx;
+  feature_stats_apply(st, ctx_std.vis.data(), 1);
+  std::vector<float> a(static_cast<std::size_t>(S * L * A));
+  for (std::size_t i = 0; i < a.size(); ++i) a[i] = float(std::sin(0.37 * double(i)));
+  const int64_t Pq = with->dims().Pq;
+  std::vector<float> v1(static_cast<std::size_t>(S * L * V)), p1(static_cast<std::size_t>(S * L * Pq)), v2(v1.size()),
+      p2(p1.size());
+  with->unroll(ctx, a.data(), S, L, false, v1.data(), p1.data());
+  without->unroll(ctx_std, a.data(), S, L, false, v2.data(), p2.data());
+  feature_stats_unapply(st, v2.data(), S * L);
+  for (std::size_t i = 0; i < v1.size(); ++i) ASSERT_NEAR(v1[i], v2[i], 1e-5f * (1 + std::fabs(v1[i]))) << i;
+  EXPECT_EQ(p1, p2);
+  // the raw-space cost Σ_t Σ_i (v − goal_i)², its gradient by unroll_grad vs a directional central difference
+  std::vector<float> goal(static_cast<std::size_t>(V));
+  for (int64_t d = 0; d < V; ++d) goal[std::size_t(d)] = float(std::cos(0.3 * double(d)));
+  WmObjectiveGrad obj = [&](const float* vis, const float*, int64_t Lo, float* dvis, float*) {
+    double cost = 0;
+    for (int64_t t = 0; t < Lo; ++t)
+      for (int64_t d = 0; d < V; ++d) {
+        const double r = double(vis[t * V + d]) - goal[std::size_t(d)];
+        cost += r * r;
+        dvis[t * V + d] += float(2 * r);
+      }
+    return cost;
+  };
+  auto cost_of = [&](const std::vector<float>& act) {
+    std::vector<float> v(static_cast<std::size_t>(L * V)), p(static_cast<std::size_t>(L * Pq)), dv(v.size()), dp(p.size());
+    with->unroll(ctx, act.data(), 1, L, false, v.data(), p.data());
+    return obj(v.data(), p.data(), L, dv.data(), dp.data());
+  };
+  std::vector<float> a0(a.begin(), a.begin() + L * A), grad(static_cast<std::size_t>(L * A), 0.f), dir(grad.size());
+  const double c0 = with->unroll_grad(ctx, a0.data(), L, obj, grad.data());
+  EXPECT_NEAR(c0, cost_of(a0), 1e-4 * c0);
+  double gd = 0;
+  for (std::size_t i = 0; i < dir.size(); ++i) dir[i] = float(std::cos(1.3 * double(i))), gd += double(grad[i]) * dir[i];
+  const float h = 1e-2f;
+  std::vector<float> up = a0, dn = a0;
+  for (std::size_t i = 0; i < dir.size(); ++i) up[i] += h * dir[i], dn[i] -= h * dir[i];
+  const double fd = (cost_of(up) - cost_of(dn)) / (2.0 * h);
+  EXPECT_NEAR(gd, fd, 2e-2 * (std::fabs(fd) + 1e-3)) << "directional derivative";
+  // without the σ chain factor the derivative is off (the test can fail)
+  ASSERT_GT(std::fabs(gd), 1e-3);
+}
