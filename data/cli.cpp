@@ -14,7 +14,7 @@ namespace {
 
 struct CacheArgs {
   std::string data, out, encoder = "pyramid", weights, dtype = "fp32";
-  int resolution = 0, compress = 0, batch = 32;
+  int resolution = 0, compress = 0, batch = 32, grid = 0;
   int64_t stop_after = -1;
   bool quiet = false;
 };
@@ -43,6 +43,7 @@ void register_cache(CLI::App& app) {
   c->add_option("--encoder", a->encoder, "Frozen encoder name")->capture_default_str();
   c->add_option("--weights", a->weights, "Weight file (model.safetensors) for DINO encoders");
   c->add_option("--resolution", a->resolution, "Encoder input resolution (0: the encoder's default)");
+  c->add_option("--grid", a->grid, "Token grid of the built-in pyramid encoder, grid x grid (0: its default 8)");
   c->add_option("--dtype", a->dtype, "Feature storage: fp32, fp16 or bf16")->capture_default_str();
   c->add_option("--compress", a->compress, "Deflate level 0..9 of the feature datasets")->capture_default_str();
   c->add_option("--batch", a->batch, "Frames per encoder call")->capture_default_str();
@@ -68,6 +69,8 @@ void register_cache(CLI::App& app) {
     eo.name = a->encoder;
     eo.weights = a->weights;
     eo.resolution = a->resolution;
+    JWM_CHECK(a->grid >= 0, "cache: --grid {}: expected 0 (default) or a grid size >= 1", a->grid);
+    eo.grid = a->grid;
     std::unique_ptr<FrameEncoder> enc = encoder_make(eo);
     feature_cache_build(comm, *enc, o);
   });

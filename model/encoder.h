@@ -26,6 +26,7 @@ struct EncoderOptions {
   std::string name = "pyramid";  // encoder_names()
   std::string weights;           // path to a Hugging Face model.safetensors (DINO encoders)
   int resolution = 0;            // 0: the encoder's default
+  int grid = 0;                  // pyramid only: token grid (grid × grid); 0: the default 8
 };
 
 class FrameEncoder {

@@ -21,6 +21,7 @@ PlanModel plan_model_from_weights(const PredictorWeights<float>& w, const ModelC
   eval_config_check(pm.cfg, "eval");
   EncoderOptions eo;
   eo.name = meta.encoder.name, eo.weights = encoder_weights, eo.resolution = meta.encoder.resolution;
+  if (eo.name == "pyramid") eo.grid = meta.encoder.grid_h;
   std::unique_ptr<FrameEncoder> enc = encoder_make(eo);
   JWM_CHECK(enc->identity().describe() == meta.encoder.describe(),
             "encoder mismatch: the checkpoint was trained on features of {}, but this encoder is {}",

@@ -210,6 +210,7 @@ void action_score_register(CLI::App& app) {
 void plan_register_cli(CLI::App& app) {
   struct EvalOpts {
     std::string config, checkpoint, out, stats, env, encoder_weights;
+    int grid = 8;
     std::vector<std::string> sets;
     bool oracle = false, no_progress = false;
     int64_t stop_after = -1;
@@ -226,6 +227,7 @@ void plan_register_cli(CLI::App& app) {
   c->add_option("--set", o->sets, "override one eval key: --set planner=cmaes --set episodes=12 (repeatable)");
   c->add_option("--stop-after", o->stop_after, "each rank stops after this many episodes (testing resumption)");
   c->add_flag("--quiet,--no-progress", o->no_progress, "no per-episode lines on stderr");
+  c->add_option("--grid", o->grid, "--oracle: token grid of its pyramid encoder (grid x grid)")->capture_default_str();
   c->callback([o] {
     MpiSession mpi(nullptr, nullptr);
     Comm comm;
@@ -240,7 +242,10 @@ void plan_register_cli(CLI::App& app) {
     EvalConfig run = cfg;
     if (o->oracle) {
       st = o->stats.empty() ? plan_reference_stats(cfg.env) : norm_stats_read(o->stats);
-      wm = oracle_model_make(cfg.env, pyramid_encoder_make(PyramidConfig{}), st, cfg.frameskip, cfg.render_size);
+      JWM_CHECK(o->grid >= 1 && o->grid <= 64, "eval: --grid {}: expected 1..64", o->grid);
+      PyramidConfig pc;
+      pc.grid = o->grid;
+      wm = oracle_model_make(cfg.env, pyramid_encoder_make(pc), st, cfg.frameskip, cfg.render_size);
     } else {
       PlanModel pm = plan_model_load(o->checkpoint, cfg, o->encoder_weights);
       wm = std::move(pm.wm), st = pm.stats, run = pm.cfg;

@@ -138,8 +138,19 @@ expect_error "unknown encoder" "nosuch" -- "$JWM" cache --data "$T/traj.h5" --ou
 expect_error "bad dtype option" "fp8" -- "$JWM" cache --data "$T/traj.h5" --out "$T/o5.h5" --dtype fp8 --quiet
 head -c 3000 "$T/traj.h5" > "$T/trunc.h5"
 expect_error "truncated dataset" "trunc.h5" -- "$JWM" cache --data "$T/trunc.h5" --out "$T/o6.h5" --quiet
+# --grid: the pyramid's token grid is recorded (16 tokens of 12 at grid 4); other encoders refuse it
+if "$JWM" cache --data "$T/traj.h5" --out "$T/g4.h5" --grid 4 --quiet 2> "$T/g4.err" && $PY - "$T/g4.h5" <<'PY'
+import h5py, sys
+f = h5py.File(sys.argv[1], "r")
+x = f["episodes/000000/features"]
+assert f.attrs["n_tokens"] == 16 and x.shape[1:] == (16, 12), (f.attrs["n_tokens"], x.shape)
+PY
+then ok "cache --grid 4"; else fail "cache --grid 4: $(cat "$T/g4.err")"; fi
+expect_error "grid for a fixed-grid encoder" "random_vit" "--grid 4" -- "$JWM" cache --data "$T/traj.h5" --out "$T/o8.h5" \
+  --encoder random_vit --grid 4 --quiet
+expect_error "negative grid" "--grid -2" -- "$JWM" cache --data "$T/traj.h5" --out "$T/o9.h5" --grid -2 --quiet
 expect_error "import-droid missing input" "$T/no_droid" -- "$JWM" import-droid --in "$T/no_droid" --out "$T/o7.h5" --quiet
-for i in 1 2 3 4 5 6 7; do
+for i in 1 2 3 4 5 6 7 8 9; do
   [ -e "$T/o$i.h5" ] && fail "bad input $i left $T/o$i.h5"
 done
 
