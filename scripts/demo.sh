@@ -4,13 +4,15 @@
 # (AdaLN, proprio, 2-step rollout) on 2 MPI ranks, then plan with CEM (L2, the paper's Wall budget) from the
 # trained checkpoint and print the success table.
 #   bash scripts/demo.sh [workdir]
-# Env: JWM_DEMO_EPOCHS (default 2), JWM_DEMO_EPISODES (default 8; the paper evaluates 96)
+# Env: JWM_DEMO_EPOCHS (default 5), JWM_DEMO_EPISODES (default 8; the paper evaluates 96), JWM_DEMO_GRID (default 4:
+# the pyramid's 4x4 token grid, 4x cheaper to plan with than 8x8 at the same oracle success, docs/results.md)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
 BUILD="${JWM_BUILD_DIR:-build}"
 WORK="${1:-runs/demo}"
-EPOCHS="${JWM_DEMO_EPOCHS:-2}"
+EPOCHS="${JWM_DEMO_EPOCHS:-5}"
+GRID="${JWM_DEMO_GRID:-4}"
 EPISODES="${JWM_DEMO_EPISODES:-8}"
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_WAIT_POLICY=passive
 cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
@@ -21,14 +23,16 @@ mkdir -p "$WORK"
 cd "$WORK"
 echo "== 1/4 generate a Wall dataset (192 episodes x 50 steps) on 2 MPI ranks"
 [ -f wall.h5 ] || mpirun --oversubscribe -np 2 "$JWM" gen-data --env wall --episodes 192 --out wall.h5 --seed 1
-echo "== 2/4 encode every frame with the built-in encoder into a feature cache on 2 MPI ranks"
-[ -f wall_pyramid.h5 ] || mpirun --oversubscribe -np 2 "$JWM" cache --data wall.h5 --out wall_pyramid.h5 --encoder pyramid
+echo "== 2/4 encode every frame with the built-in encoder (${GRID}x$GRID tokens) into a feature cache on 2 MPI ranks"
+CACHE="wall_pyramid_g$GRID.h5"
+[ -f "$CACHE" ] || mpirun --oversubscribe -np 2 "$JWM" cache --data wall.h5 --out "$CACHE" --encoder pyramid --grid "$GRID"
 echo "== 3/4 train the CPU-scale predictor on 2 MPI ranks ($EPOCHS epochs)"
 if [ -e train/checkpoints/latest ]; then
   echo "   (run directory exists: reusing its latest checkpoint; delete $WORK/train to retrain)"
 else
   mpirun --oversubscribe -np 2 "$JWM" train --config "$CONFIG" --run-dir train \
-    --set data.cache=wall_pyramid.h5 --set optimization.epochs="$EPOCHS"
+    --set data.cache="$CACHE" --set predictor.grid_h="$GRID" --set predictor.grid_w="$GRID" \
+    --set optimization.epochs="$EPOCHS"
 fi
 echo "== 4/4 plan with CEM (L2, 300 x 30, H = 6) on $EPISODES Wall episodes on 2 MPI ranks"
 mpirun --oversubscribe -np 2 "$JWM" eval --checkpoint train/checkpoints/latest --env wall --out eval \
