@@ -5,7 +5,9 @@
 
 #include <algorithm>
 #include <climits>
+#include <chrono>
 #include <cstring>
+#include <thread>
 
 namespace jwm {
 
@@ -70,6 +72,12 @@ void Comm::set_max_chunk(std::size_t n) {
 }
 
 void Comm::barrier() const { MPI_CHECK(MPI_Barrier(comm_)); }
+
+Comm::Request Comm::ibarrier() const {
+  Request r;
+  MPI_CHECK(MPI_Ibarrier(comm_, &r.req_));
+  return r;
+}
 
 template <class T>
 static void allreduce_chunks(MPI_Comm c, std::size_t chunk, T* buf, std::size_t n, MPI_Datatype type, MPI_Op op) {
@@ -215,6 +223,15 @@ std::string Comm::recv(int src, int tag) const {
   std::string b(std::size_t(count), '\0');
   MPI_CHECK(MPI_Recv(b.data(), count, MPI_BYTE, src, tag, comm_, MPI_STATUS_IGNORE));
   return b;
+}
+
+void comm_wait_idle(const Comm& comm, Comm::Request& r, int poll_ms) {
+  while (!comm.test(r)) std::this_thread::sleep_for(std::chrono::milliseconds(poll_ms));
+}
+
+std::string comm_recv_idle(const Comm& comm, int src, int tag, int poll_ms) {
+  while (!comm.iprobe(src, tag)) std::this_thread::sleep_for(std::chrono::milliseconds(poll_ms));
+  return comm.recv(src, tag);
 }
 
 }  // namespace jwm

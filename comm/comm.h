@@ -1,6 +1,6 @@
 // comm.h — the one handle through which jwm talks MPI, and the one home of its protocol: typed collectives,
 // typed point-to-point messages and cross-rank error agreement. Passed explicitly as Comm&; no global MPI state.
-// defines: jwm::MpiSession, jwm::Comm, jwm::Comm::Request, error_capture, comm_run_agreed, MPI_CHECK
+// defines: jwm::MpiSession, jwm::Comm, jwm::Comm::Request, error_capture, comm_run_agreed, comm_wait_idle, MPI_CHECK
 //
 // A Comm wraps an MPI communicator (MPI_COMM_WORLD by default). Everything is blocking unless named i…
 // (isend/iprobe). Counts above INT_MAX (MPI counts are int) are moved in chunks of at most max_chunk()
@@ -97,6 +97,9 @@ class Comm {
     friend class Comm;
     MPI_Request req_ = MPI_REQUEST_NULL;
   };
+  // A collective, here because it returns a Request. Starts a barrier (MPI_Ibarrier): a rank with nothing to do can wait for the others without spinning
+  // (test() + sleep) where a blocking collective would busy-poll a core another rank needs.
+  Request ibarrier() const;
   void send(const void* buf, std::size_t bytes, int dest, int tag) const;
   // Starts sending; buf must stay alive and unchanged until the request is done.
   Request isend(const void* buf, std::size_t bytes, int dest, int tag) const;
@@ -140,5 +143,11 @@ template <class F>
 void comm_run_agreed(const Comm& comm, F&& f) {
   comm.error_agree(error_capture(static_cast<F&&>(f)));
 }
+
+// Waits for r by test() and a short sleep between tests (poll_ms), never spinning: for a rank that idles while
+// others compute on the same cores (evaluation ranks between epochs, training ranks after the last step).
+void comm_wait_idle(const Comm& comm, Comm::Request& r, int poll_ms = 20);
+// Receives the next message from src with tag the same way: iprobe() and a sleep until it has arrived.
+std::string comm_recv_idle(const Comm& comm, int src, int tag, int poll_ms = 20);
 
 }  // namespace jwm

@@ -3,6 +3,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 
@@ -12,6 +13,8 @@
 #include "trainer/cli.h"
 
 #include <CLI/CLI.hpp>
+#include "data/feature_cache.h"
+#include "trainer/eval_ranks.h"
 #include "trainer/train.h"
 
 namespace jwm {
@@ -22,12 +25,18 @@ struct TrainArgs {
   std::vector<std::string> sets;
   bool resume = false, debug = false, quiet = false;
   int64_t stop_after_steps = -1;
+  int eval_ranks = 0;
+  std::string encoder_weights;
 };
 
 void train_cli_run(const TrainArgs& a) {
   MpiSession session(nullptr, nullptr);
   Comm comm;
+  // checked before anything else, on every rank alike (the same arguments everywhere)
+  eval_ranks_check(a.eval_ranks, comm.size());
   RunConfig rc;
+  YAML::Node eval_section;  // the config's `eval` section; a resumed run without --config: <run>/eval/config.json
+  std::string eval_where;
   if (a.config.empty()) {
     JWM_CHECK(a.resume, "train: --config is required (only --resume may take the run directory's config.json)");
     const std::string cpath = a.run_dir + "/config.json";
@@ -41,16 +50,34 @@ void train_cli_run(const TrainArgs& a) {
     }
     JWM_CHECK(a.sets.empty(), "train: --set needs --config (a resumed run keeps its config)");
     rc = run_config_from_json(j, cpath);
+    const std::string epath = a.run_dir + "/eval/config.json";
+    if (a.eval_ranks > 0 && std::filesystem::exists(epath)) {
+      try {
+        eval_section = YAML::LoadFile(epath);
+      } catch (const YAML::Exception& e) {
+        JWM_FAIL("{}: cannot parse: {}", epath, e.what());
+      }
+      eval_where = epath;
+    }
   } else {
-    rc = run_config_load(a.config, a.sets);
+    const YAML::Node root = run_config_yaml(a.config, a.sets);
+    rc = run_config_from_yaml(root, a.config);
+    if (root["eval"]) eval_section = root["eval"];
+    eval_where = a.config;
   }
   if (a.debug) run_config_apply_debug(rc);
+  EvalRanksOptions eo;
+  eo.ranks = a.eval_ranks, eo.encoder_weights = a.encoder_weights;
+  if (a.eval_ranks > 0) {
+    const std::string cache_env = FeatureCacheReader(rc.cache).info().env;
+    eo.eval = eval_ranks_config(eval_section, cache_env, rc, eval_where.empty() ? "train" : eval_where);
+  }
   TrainOptions o;
   o.run_dir = a.run_dir;
   o.resume = a.resume;
   o.progress = !a.quiet;
   o.stop_after_steps = a.stop_after_steps;
-  const TrainSummary s = train_run(comm, rc, o);
+  const TrainSummary s = train_with_eval_ranks(comm, rc, o, eo);
   if (comm.is_root() && !a.quiet)
     std::printf("%s after %lld steps, last loss %.6g, checkpoint %s\n", s.preempted ? "stopped" : "done",
                 (long long)s.global_step, s.last_loss, s.last_checkpoint.c_str());
@@ -70,6 +97,12 @@ void trainer_register_cli(CLI::App& app) {
   t->add_flag("--quiet", ta->quiet, "No progress output");
   t->add_option("--stop-after-steps", ta->stop_after_steps,
                 "Testing: stop as if preempted after this many steps (checkpoint, exit 0)");
+  t->add_option("--eval-ranks", ta->eval_ranks,
+                 "The last K ranks evaluate each epoch's checkpoint (the config's eval section; default 8 episodes of "
+                 "the cache's task) while the others train; rows in <run-dir>/eval/epochs.csv")
+      ->capture_default_str();
+  t->add_option("--encoder-weights", ta->encoder_weights,
+                "DINO encoder weights for the evaluation ranks, if the cache's encoder needs them");
   t->callback([ta] { train_cli_run(*ta); });
 
 }

@@ -175,6 +175,7 @@ RunConfig run_config_from_yaml(const YAML::Node& root, const std::string& where)
   bool have_predictor = false;
   for (const auto& kv : root) {
     const std::string sec = kv.first.as<std::string>();
+    if (sec == "eval") continue;  // read by `jwm eval` and `jwm train --eval-ranks` (run_config_yaml)
     JWM_CHECK(std::find(secs.begin(), secs.end(), sec) != secs.end(),
               "{}: unknown section '{}' (closest valid section: '{}')", where, sec, config_closest_key(sec, secs));
     if (sec == "predictor") {
@@ -200,7 +201,7 @@ RunConfig run_config_from_yaml(const YAML::Node& root, const std::string& where)
   return c;
 }
 
-RunConfig run_config_load(const std::string& path, const std::vector<std::string>& sets) {
+YAML::Node run_config_yaml(const std::string& path, const std::vector<std::string>& sets) {
   YAML::Node root;
   try {
     root = YAML::LoadFile(path);
@@ -225,7 +226,11 @@ RunConfig run_config_load(const std::string& path, const std::vector<std::string
     JWM_CHECK(root[sec].IsMap(), "--set '{}': section '{}' of {} is not a mapping", kv, sec, path);
     root[sec][key] = v;
   }
-  return run_config_from_yaml(root, path);
+  return root;
+}
+
+RunConfig run_config_load(const std::string& path, const std::vector<std::string>& sets) {
+  return run_config_from_yaml(run_config_yaml(path, sets), path);
 }
 
 nlohmann::json run_config_to_json(const RunConfig& cc) {

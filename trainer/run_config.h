@@ -1,6 +1,6 @@
 // run_config.h — the typed training run configuration: predictor + data + optimization + training sections.
 // defines: OptimConfig, TrainingConfig, RunConfig, run_config_load, run_config_from_yaml, run_config_to_json,
-//          run_config_from_json, run_config_apply_debug, run_config_hash
+//          run_config_from_json, run_config_apply_debug, run_config_hash, run_config_yaml
 //
 // Loud validation: an unknown key is an error naming the file, section and key and the closest valid key; a
 // value of the wrong type or out of range is an error naming the key, the value and what was expected.
@@ -57,7 +57,11 @@ struct RunConfig {
 };
 
 // Reads `path`, applies `sets` ("section.key=value", the value parsed as YAML), parses and validates.
+// An `eval` section (the planning config of `jwm eval` and `jwm train --eval-ranks`) is allowed and not part of
+// the RunConfig (nor of its hash): take it from run_config_yaml.
 RunConfig run_config_load(const std::string& path, const std::vector<std::string>& sets = {});
+// The YAML tree of `path` with `sets` applied, unparsed (for its `eval` section).
+YAML::Node run_config_yaml(const std::string& path, const std::vector<std::string>& sets = {});
 RunConfig run_config_from_yaml(const YAML::Node& root, const std::string& where);
 // The resolved config (every key, defaults filled in); run_config_from_json inverts it exactly.
 nlohmann::json run_config_to_json(const RunConfig& c);

@@ -395,13 +395,16 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
       if (opt.on_epoch_end) opt.on_epoch_end(dir, st.epoch);
     }
     // preemption: every rank must agree (Slurm signals them all, but not at the same instant)
-    int64_t stop = g_stop_signal != 0 || (opt.stop_after_steps >= 0 && st.global_step - step0 >= opt.stop_after_steps);
+    const std::string polled = opt.poll_stop ? opt.poll_stop() : std::string();
+    int64_t stop = g_stop_signal != 0 || (opt.stop_after_steps >= 0 && st.global_step - step0 >= opt.stop_after_steps) ||
+                   !polled.empty();
     stop = comm.allreduce_max(stop);
     if (stop && st.global_step < total_steps) {
       if (!epoch_end) checkpoint(fmt::format("step-{:08d}", st.global_step));
       if (comm.is_root() && opt.progress)
         std::printf("stopping after step %lld (%s); checkpoint %s\n", (long long)st.global_step,
-                    g_stop_signal ? "signal" : "--stop-after-steps", sum.last_checkpoint.c_str());
+                    g_stop_signal ? "signal" : !polled.empty() ? polled.c_str() : "--stop-after-steps",
+                    sum.last_checkpoint.c_str());
       sum.preempted = true;
       break;
     }

@@ -26,6 +26,10 @@ struct TrainOptions {
   bool progress = true;         // rank 0 progress line on stdout
   int64_t stop_after_steps = -1;  // testing: behave as if preempted after this many optimizer steps (this process)
   EpochEndHook on_epoch_end;
+  // Called on every rank after each optimizer step; a non-empty reason on any rank stops the run as a
+  // preemption signal does (checkpoint, summary.preempted). Rank 0 prints its reason. Evaluation ranks use it
+  // to stop training when the evaluation side has failed.
+  std::function<std::string()> poll_stop;
 };
 
 struct TrainSummary {

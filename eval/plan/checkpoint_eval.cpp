@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -42,41 +43,49 @@ PlanModel plan_model_load(const std::string& checkpoint_dir, const EvalConfig& c
   return plan_model_from_weights(ck.w, ck.meta, c, encoder_weights);
 }
 
-void eval_table_append(const std::string& table_csv, int64_t epoch, int64_t step, const std::string& checkpoint,
-                       const EvalSummary& s) {
-  namespace fs = std::filesystem;
+bool eval_table_has(const std::string& table_csv, int64_t epoch) {
+  std::ifstream in(table_csv);
+  if (!in) return false;
   const std::string key = fmt::format("{},", epoch);
-  if (fs::exists(table_csv)) {
-    std::ifstream in(table_csv);
-    std::string line;
-    while (std::getline(in, line))
-      if (line.rfind(key, 0) == 0) return;  // this epoch is already in the table (a resumed evaluation)
-  }
+  for (std::string line; std::getline(in, line);)
+    if (line.rfind(key, 0) == 0) return true;
+  return false;
+}
+
+void eval_table_append(const std::string& table_csv, int64_t epoch, int64_t step, const std::string& checkpoint,
+                       const EvalSummary& s, double seconds) {
+  namespace fs = std::filesystem;
+  if (eval_table_has(table_csv, epoch)) return;  // this epoch is already in the table (a resumed evaluation)
   const bool fresh = !fs::exists(table_csv);
   if (fresh && fs::path(table_csv).has_parent_path()) fs::create_directories(fs::path(table_csv).parent_path());
   std::ofstream out(table_csv, std::ios::app);
   JWM_CHECK(out.good(), "{}: cannot open for appending", table_csv);
-  if (fresh) out << "epoch,step,checkpoint," << eval_summary_csv_header() << "\n";
-  out << fmt::format("{},{},{},{}\n", epoch, step, checkpoint, eval_summary_csv_row(s));
+  if (fresh) out << "epoch,step,checkpoint," << eval_summary_csv_header() << ",seconds\n";
+  out << fmt::format("{},{},{},{},{:.3f}\n", epoch, step, checkpoint, eval_summary_csv_row(s), seconds);
   out.close();
   JWM_CHECK(out.good(), "{}: write failed", table_csv);
 }
 
 EvalSummary eval_weights(Comm& comm, const PredictorWeights<float>& w, const ModelCheckpointMeta& meta, const EvalConfig& c,
                          const std::string& out_dir, const std::string& table_csv, const std::string& encoder_weights) {
-  PlanModel pm = plan_model_from_weights(w, meta, c, encoder_weights);
+  const auto t0 = std::chrono::steady_clock::now();
+  PlanModel pm;
+  comm_run_agreed(comm, [&] { pm = plan_model_from_weights(w, meta, c, encoder_weights); });
   EvalRunOptions ro;
   ro.out_dir = out_dir;
   ro.model = pm.wm->describe() + fmt::format("; epoch {} step {}", meta.epoch, meta.step);
   const EvalSummary s = eval_run(comm, pm.cfg, *pm.wm, pm.stats, ro);
-  if (comm.is_root() && !table_csv.empty()) eval_table_append(table_csv, meta.epoch, meta.step, out_dir, s);
-  comm.barrier();
+  const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  comm_run_agreed(comm, [&] {
+    if (comm.is_root() && !table_csv.empty()) eval_table_append(table_csv, meta.epoch, meta.step, out_dir, s, sec);
+  });
   return s;
 }
 
 EvalSummary eval_checkpoint(Comm& comm, const std::string& checkpoint_dir, const EvalConfig& c, const std::string& out_dir,
                             const std::string& table_csv, const std::string& encoder_weights) {
-  const ModelCheckpoint ck = model_checkpoint_read(checkpoint_dir);
+  ModelCheckpoint ck;
+  comm_run_agreed(comm, [&] { ck = model_checkpoint_read(checkpoint_dir); });
   return eval_weights(comm, ck.w, ck.meta, c, out_dir, table_csv, encoder_weights);
 }
 

@@ -1,6 +1,7 @@
 // checkpoint_eval.h — a checkpoint (or weights in memory) → a planning world model; and the one call the trainer's
 // evaluation ranks make at each epoch end.
-// defines: PlanModel, plan_model_from_weights, plan_model_load, eval_checkpoint, eval_weights, eval_table_append
+// defines: PlanModel, plan_model_from_weights, plan_model_load, eval_checkpoint, eval_weights, eval_table_append,
+//          eval_table_has
 #pragma once
 #include <memory>
 #include <string>
@@ -27,16 +28,19 @@ PlanModel plan_model_from_weights(const PredictorWeights<float>& w, const ModelC
 PlanModel plan_model_load(const std::string& checkpoint_dir, const EvalConfig& c, const std::string& encoder_weights = "");
 
 // The trainer's hook (evaluation ranks, their own communicator): evaluates checkpoint_dir with config c into
-// out_dir (resumable, as eval_run) and appends one row "epoch,step,checkpoint,<eval.csv columns>" to table_csv
-// (rank 0; a row for the same epoch is not repeated). Returns the summary on every rank of comm.
+// out_dir (resumable, as eval_run) and appends one row "epoch,step,checkpoint,<eval.csv columns>,seconds" to
+// table_csv (rank 0; a row for the same epoch is not repeated; seconds: wall time of this call, model build
+// included). Returns the summary on every rank of comm; an error on any rank is thrown on all of them.
 EvalSummary eval_checkpoint(Comm& comm, const std::string& checkpoint_dir, const EvalConfig& c, const std::string& out_dir,
                             const std::string& table_csv, const std::string& encoder_weights = "");
 // The same with the weights already in memory (handed over by the training ranks).
 EvalSummary eval_weights(Comm& comm, const PredictorWeights<float>& w, const ModelCheckpointMeta& meta, const EvalConfig& c,
                          const std::string& out_dir, const std::string& table_csv, const std::string& encoder_weights = "");
 
-// Appends (creating with a header) "epoch,step,checkpoint,<summary>" unless a row for epoch exists. Rank-agnostic.
+// Appends (creating with a header) "epoch,step,checkpoint,<summary>,seconds" unless a row for epoch exists.
+// Rank-agnostic. Whether epoch has a row: eval_table_has.
 void eval_table_append(const std::string& table_csv, int64_t epoch, int64_t step, const std::string& checkpoint,
-                       const EvalSummary& s);
+                       const EvalSummary& s, double seconds);
+bool eval_table_has(const std::string& table_csv, int64_t epoch);
 
 }  // namespace jwm

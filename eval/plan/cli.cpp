@@ -121,6 +121,12 @@ void sweep_register(CLI::App& app) {
     std::string csv = "checkpoint,planner,objective,alpha,episodes,success,success_se,end_dist,end_dist_se,plan_s\n";
     std::string md = "| checkpoint | planner | objective | α | episodes | success | end distance | plan s/episode |\n"
                      "|---|---|---|---|---|---|---|---|\n";
+    // every cell's config first: a bad planner, objective or key fails before any episode runs
+    struct Cell {
+      std::string ck, name, planner, dir;
+      EvalConfig cfg;
+    };
+    std::vector<Cell> cells;
     for (const auto& ck : ckpts)
       for (const auto& pl : planners)
         for (const auto& ob : objectives)
@@ -128,25 +134,42 @@ void sweep_register(CLI::App& app) {
             YAML::Node n = YAML::Clone(base);
             n["planner"] = pl, n["objective"] = ob;
             if (!al.empty()) n["alpha"] = YAML::Load(al);
-            const EvalConfig cfg = eval_config_from_yaml(n, fmt::format("sweep cell {} {} {} {}", ck, pl, ob, al));
-            const std::string name = std::filesystem::path(ck).filename().string();
-            const std::string cell = (std::filesystem::path(o->out) / name /
-                                      fmt::format("{}_{}_a{}", pl, objective_kind_name(cfg.objective.kind), cfg.objective.alpha))
-                                         .string();
-            PlanModel pm = plan_model_load(ck, cfg, o->encoder_weights);
-            EvalRunOptions ro;
-            ro.out_dir = cell, ro.model = pm.wm->describe();
-            // a finished cell runs no episode (eval_run skips every recorded one), a partial one resumes
-            const EvalSummary s = eval_run(comm, pm.cfg, *pm.wm, pm.stats, ro);
-            csv += fmt::format("{},{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.3f}\n", ck, pl,
-                               objective_kind_name(cfg.objective.kind), cfg.objective.alpha, s.episodes, s.success,
-                               s.success_se, s.end_dist, s.end_dist_se, s.plan_seconds);
-            md += fmt::format("| {} | {} | {} | {:g} | {} | {:.3f} ± {:.3f} | {:.3f} ± {:.3f} | {:.2f} |\n", name, pl,
-                              objective_kind_name(cfg.objective.kind), cfg.objective.alpha, s.episodes, s.success,
-                              s.success_se, s.end_dist, s.end_dist_se, s.plan_seconds);
-            if (comm.is_root()) std::fprintf(stderr, "sweep: %s %s %s a=%g: success %.3f\n", name.c_str(), pl.c_str(),
-                                             objective_kind_name(cfg.objective.kind), cfg.objective.alpha, s.success);
+            Cell c{ck, std::filesystem::path(ck).filename().string(), pl, "",
+                   eval_config_from_yaml(n, fmt::format("sweep cell {} {} {} {}", ck, pl, ob, al))};
+            c.dir = (std::filesystem::path(o->out) / c.name /
+                     fmt::format("{}_{}_a{}", pl, objective_kind_name(c.cfg.objective.kind), c.cfg.objective.alpha))
+                        .string();
+            cells.push_back(std::move(c));
           }
+    for (const Cell& cell : cells) {
+      const EvalConfig& cfg = cell.cfg;
+      const char* ob = objective_kind_name(cfg.objective.kind);
+      if (comm.is_root()) {
+        int64_t done = 0;
+        for (const auto& r : eval_read_records(cell.dir)) done += r.episode < cfg.episodes;
+        // a finished cell runs no episode (eval_run skips every recorded one), a partial one resumes
+        if (done >= cfg.episodes)
+          std::fprintf(stderr, "sweep: %s %s %s a=%g: finished earlier (%lld episodes), skipped\n", cell.name.c_str(),
+                       cell.planner.c_str(), ob, cfg.objective.alpha, (long long)done);
+        else if (done > 0)
+          std::fprintf(stderr, "sweep: %s %s %s a=%g: resuming, %lld of %lld episodes done\n", cell.name.c_str(),
+                       cell.planner.c_str(), ob, cfg.objective.alpha, (long long)done, (long long)cfg.episodes);
+      }
+      PlanModel pm;
+      comm_run_agreed(comm, [&] { pm = plan_model_load(cell.ck, cfg, o->encoder_weights); });
+      EvalRunOptions ro;
+      ro.out_dir = cell.dir, ro.model = pm.wm->describe();
+      const EvalSummary s = eval_run(comm, pm.cfg, *pm.wm, pm.stats, ro);
+      csv += fmt::format("{},{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.3f}\n", cell.ck, cell.planner, ob,
+                         cfg.objective.alpha, s.episodes, s.success, s.success_se, s.end_dist, s.end_dist_se,
+                         s.plan_seconds);
+      md += fmt::format("| {} | {} | {} | {:g} | {} | {:.3f} ± {:.3f} | {:.3f} ± {:.3f} | {:.2f} |\n", cell.name,
+                        cell.planner, ob, cfg.objective.alpha, s.episodes, s.success, s.success_se, s.end_dist,
+                        s.end_dist_se, s.plan_seconds);
+      if (comm.is_root())
+        std::fprintf(stderr, "sweep: %s %s %s a=%g: success %.3f\n", cell.name.c_str(), cell.planner.c_str(), ob,
+                     cfg.objective.alpha, s.success);
+    }
     if (comm.is_root()) {
       for (const auto& [file, text] : {std::pair{"sweep.csv", csv}, std::pair{"sweep.md", md}}) {
         const auto p = std::filesystem::path(o->out) / file, tmp = std::filesystem::path(p.string() + ".partial");

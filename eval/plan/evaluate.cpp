@@ -120,11 +120,15 @@ EvalSummary eval_run(Comm& comm, const EvalConfig& c, WorldModel& wm, const Norm
   eval_config_check(c, "eval");
   JWM_CHECK(!o.out_dir.empty(), "eval: no output directory");
   const fs::path dir(o.out_dir);
+  // Note [Error agreement]: every phase a rank may fail in alone ends in error_agree (it doubles as the barrier),
+  // so a failure on any rank ends the evaluation on all of them with the same message instead of a hang.
   // every rank agrees on the config and the finished set before anyone appends
   nlohmann::json ident = eval_config_to_json(c);
   ident["model"] = o.model;
   ident.erase("video_dir");
-  if (comm.is_root()) {
+  std::vector<int64_t> todo;
+  comm_run_agreed(comm, [&] {
+    if (!comm.is_root()) return;
     fs::create_directories(dir);
     const fs::path cj = dir / "eval_config.json";
     if (fs::exists(cj)) {
@@ -140,31 +144,31 @@ EvalSummary eval_run(Comm& comm, const EvalConfig& c, WorldModel& wm, const Norm
     } else {
       write_atomic(cj, ident.dump(1) + "\n");
     }
-  }
-  comm.barrier();
-  // rank 0 reads the finished set and every rank gets its copy (one view of a possibly shared filesystem)
-  std::vector<int64_t> todo;
-  if (comm.is_root()) {
+    // rank 0 reads the finished set and every rank gets its copy (one view of a possibly shared filesystem)
     std::set<int64_t> done;
     for (const auto& r : eval_read_records(o.out_dir)) done.insert(r.episode);
     for (int64_t e = 0; e < c.episodes; ++e)
       if (!done.count(e)) todo.push_back(e);
-  }
+  });
   int64_t ntodo = int64_t(todo.size());
   comm.bcast(&ntodo, sizeof ntodo);
   todo.resize(std::size_t(ntodo));
   if (ntodo) comm.bcast(todo.data(), sizeof(int64_t) * std::size_t(ntodo));
   const fs::path mine = dir / fmt::format("episodes.r{:04d}.jsonl", comm.rank());
-  if (fs::exists(mine)) {  // drop a torn last line before appending
-    int64_t good = 0;
-    read_complete_lines(mine, &good);
-    fs::resize_file(mine, uintmax_t(good));
-  }
-  comm.barrier();
-
   std::unique_ptr<TrajectoryReader> goals;
-  if (c.goal_source == GoalSource::dset) goals = std::make_unique<TrajectoryReader>(c.goal_dataset);
-  std::unique_ptr<Env> env = eval_env_make(c.env);
+  std::unique_ptr<Env> env;
+  std::FILE* f = nullptr;
+  comm_run_agreed(comm, [&] {
+    if (fs::exists(mine)) {  // drop a torn last line before appending
+      int64_t good = 0;
+      read_complete_lines(mine, &good);
+      fs::resize_file(mine, uintmax_t(good));
+    }
+    if (c.goal_source == GoalSource::dset) goals = std::make_unique<TrajectoryReader>(c.goal_dataset);
+    env = eval_env_make(c.env);
+    f = std::fopen(mine.c_str(), "ab");
+    JWM_CHECK(f, "{}: cannot open for appending", mine.string());
+  });
 
   int64_t* counter = nullptr;
   MPI_Win win;
@@ -172,36 +176,44 @@ EvalSummary eval_run(Comm& comm, const EvalConfig& c, WorldModel& wm, const Norm
                              &counter, &win));
   if (comm.is_root()) *counter = 0;
   comm.barrier();
-  std::FILE* f = std::fopen(mine.c_str(), "ab");
-  JWM_CHECK(f, "{}: cannot open for appending", mine.string());
-  int64_t ran = 0;
-  for (;;) {
-    if (o.stop_after > 0 && ran >= o.stop_after) break;
-    int64_t next = 0;
-    const int64_t one = 1;
+  auto fetch_add = [&](int64_t add) {
+    int64_t prev = 0;
     MPI_CHECK(MPI_Win_lock(MPI_LOCK_SHARED, 0, 0, win));
-    MPI_CHECK(MPI_Fetch_and_op(&one, &next, MPI_INT64_T, 0, 0, MPI_SUM, win));
+    MPI_CHECK(MPI_Fetch_and_op(&add, &prev, MPI_INT64_T, 0, 0, MPI_SUM, win));
     MPI_CHECK(MPI_Win_unlock(0, win));
-    if (next >= int64_t(todo.size())) break;
-    const int64_t ep = todo[std::size_t(next)];
-    const EpisodeRecord r = episode_run(c, wm, *env, stats, ep, goals.get());
-    const std::string line = episode_record_to_json(r).dump() + "\n";
-    // one write + flush per record: a kill leaves at most one torn line, which the next run drops
-    JWM_CHECK(std::fwrite(line.data(), 1, line.size(), f) == line.size() && std::fflush(f) == 0,
-              "{}: write failed", mine.string());
-    ++ran;
-    if (o.progress)
-      std::fprintf(stderr, "eval [rank %d] episode %lld: %s, end distance %.3f, plan %.1f s\n", comm.rank(),
-                   (long long)ep, r.success ? "success" : "failure", r.final_dist, r.plan_seconds);
-  }
+    return prev;
+  };
+  int64_t ran = 0;
+  const std::string err = error_capture([&] {
+    for (;;) {
+      if (o.stop_after > 0 && ran >= o.stop_after) break;
+      const int64_t next = fetch_add(1);
+      if (next >= int64_t(todo.size())) break;
+      const int64_t ep = todo[std::size_t(next)];
+      const EpisodeRecord r = episode_run(c, wm, *env, stats, ep, goals.get());
+      const std::string line = episode_record_to_json(r).dump() + "\n";
+      // one write + flush per record: a kill leaves at most one torn line, which the next run drops
+      JWM_CHECK(std::fwrite(line.data(), 1, line.size(), f) == line.size() && std::fflush(f) == 0,
+                "{}: write failed", mine.string());
+      ++ran;
+      if (o.progress)
+        std::fprintf(stderr, "eval [rank %d] episode %lld: %s, end distance %.3f, plan %.1f s\n", comm.rank(),
+                     (long long)ep, r.success ? "success" : "failure", r.final_dist, r.plan_seconds);
+    }
+  });
+  // a failed rank moves the shared counter past the end, so the others stop after their current episode
+  if (!err.empty()) fetch_add(int64_t(1) << 40);
   std::fclose(f);
-  comm.barrier();
-  MPI_CHECK(MPI_Win_free(&win));
+  MPI_CHECK(MPI_Win_free(&win));  // collective: every rank gets here, failed or not
+  comm.error_agree(err);
 
-  std::vector<EpisodeRecord> recs = eval_read_records(o.out_dir);
-  std::erase_if(recs, [&](const EpisodeRecord& r) { return r.episode >= c.episodes; });
-  const EvalSummary s = eval_summarize(recs, c.env);
-  if (comm.is_root()) {
+  std::vector<EpisodeRecord> recs;
+  EvalSummary s;
+  comm_run_agreed(comm, [&] {
+    recs = eval_read_records(o.out_dir);
+    std::erase_if(recs, [&](const EpisodeRecord& r) { return r.episode >= c.episodes; });
+    s = eval_summarize(recs, c.env);
+    if (!comm.is_root()) return;
     std::string t = "episode,seed,success,final_dist,plan_seconds,episode_seconds,replans,final_cost\n";
     for (const auto& r : recs)
       t += fmt::format("{},{},{},{:.6f},{:.3f},{:.3f},{},{:.6g}\n", r.episode, r.seed, r.success ? 1 : 0, r.final_dist,
@@ -209,8 +221,7 @@ EvalSummary eval_run(Comm& comm, const EvalConfig& c, WorldModel& wm, const Norm
                        r.costs.empty() || r.costs.back().empty() ? NAN : r.costs.back().back());
     write_atomic(dir / "episodes.csv", t);
     write_atomic(dir / "eval.csv", eval_summary_csv_header() + "\n" + eval_summary_csv_row(s) + "\n");
-  }
-  comm.barrier();
+  });
   return s;
 }
 

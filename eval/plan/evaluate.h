@@ -8,7 +8,9 @@
 // on whichever rank runs it; ranks take the next unfinished episode from a shared counter (MPI_Fetch_and_op on
 // rank 0's window), so a slow episode never idles the others. Each rank appends to its own
 // <out>/episodes.r<rank>.jsonl (one line per episode, flushed at once); a restart reads every episodes.*.jsonl,
-// drops a torn last line, and runs only the missing episodes — with any rank count.
+// drops a torn last line, and runs only the missing episodes — with any rank count. A rank that fails (an
+// episode, a file) pushes the shared counter past the end and every rank ends with its message (Note [Error
+// agreement], comm/comm.h), so the others stop after their current episode instead of waiting for it.
 #pragma once
 #include <cstdint>
 #include <string>

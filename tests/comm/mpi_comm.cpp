@@ -5,9 +5,11 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cstring>
 #include <numeric>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "comm/comm.h"
@@ -202,6 +204,33 @@ TEST(Comm, PointToPointRing) {
     e = x.what();
   }
   EXPECT_NE(e.find("got 24 bytes, expected 32"), std::string::npos) << e;
+  c.barrier();
+}
+
+// The idle waits: an ibarrier completes only once the last rank entered it (the last rank sleeps first, and
+// every other rank must still be waiting afterwards), and comm_recv_idle returns the message sent after the wait began.
+TEST(Comm, IdleWaitsForBarrierAndMessage) {
+  Comm c;
+  const int me = c.rank(), last = c.size() - 1;
+  const auto t0 = std::chrono::steady_clock::now();
+  if (me == last) std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  Comm::Request b = c.ibarrier();
+  comm_wait_idle(c, b, 5);
+  EXPECT_TRUE(b.done());
+  EXPECT_GE(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 0.19);
+  if (c.size() > 1) {
+    if (me == last) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      const int64_t v = 42;
+      c.send(&v, sizeof v, 0, 11);
+    } else if (me == 0) {
+      const std::string m = comm_recv_idle(c, last, 11, 5);
+      ASSERT_EQ(m.size(), sizeof(int64_t));
+      int64_t v = 0;
+      std::memcpy(&v, m.data(), sizeof v);
+      EXPECT_EQ(v, 42);
+    }
+  }
   c.barrier();
 }
 

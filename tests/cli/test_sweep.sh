@@ -1,0 +1,106 @@
+#!/usr/bin/env bash
+# test_sweep.sh — `jwm sweep` on two checkpoints of a tiny `jwm train` run (epoch-0001, epoch-0002) × 2 planners ×
+# 2 objectives: the CSV and Markdown tables have every cell with mean ± standard error; a re-run skips every
+# finished cell (says so, runs no episode, leaves the tables byte-identical); a sweep killed (SIGKILL) half-way and
+# resumed on another rank count gives the same table and the same per-episode results as the uninterrupted one.
+# Bad input: one line, non-zero exit.
+# Usage: bash test_sweep.sh <path-to-jwm> <source-dir>
+set -u
+JWM=$1
+SRC=$2
+PY=/usr/bin/python3
+export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1 OMP_WAIT_POLICY=passive
+T=$(mktemp -d /tmp/jwm_test_sweep.XXXXXX)
+BG=
+trap '[ -n "$BG" ] && kill -9 $BG 2>/dev/null; rm -rf "$T"' EXIT
+fails=0
+fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
+ok() { echo "ok: $*"; }
+MPI="mpirun --oversubscribe"
+
+"$JWM" gen-data --env wall --out "$T/wall.h5" --episodes 16 --steps 30 --seed 1 --no-progress > "$T/gen.log" 2>&1 \
+  || { echo "FAIL: gen-data: $(cat "$T/gen.log")"; exit 1; }
+"$JWM" cache --data "$T/wall.h5" --out "$T/cache.h5" --encoder pyramid --quiet > "$T/cache.log" 2>&1 \
+  || { echo "FAIL: cache: $(cat "$T/cache.log")"; exit 1; }
+"$JWM" train --config "$SRC/configs/train/wall_cpu.yaml" --set data.cache="$T/cache.h5" --set predictor.depth=1 \
+  --set optimization.epochs=2 --set optimization.iterations_per_epoch=2 --set optimization.global_batch=2 \
+  --set training.val_every=0 --run-dir "$T/run" --quiet > "$T/train.log" 2>&1 \
+  || { echo "FAIL: train: $(cat "$T/train.log")"; exit 1; }
+
+# 2 checkpoints x {cem, cmaes} x {L1, L2} = 8 cells of 3 episodes (two replans each)
+ARGS=(--checkpoints "$T/run/checkpoints/epoch-*" --planners cem,cmaes --objectives L1,L2 --set env=wall
+      --set episodes=3 --set samples=24 --set elites=4 --set iterations=3 --set max_steps=60)
+CELLS=8
+records() { cat "$T/$1"/epoch-*/*/episodes.r*.jsonl 2>/dev/null | wc -l; }
+# per-episode columns that must not depend on rank count or interruption (timings excluded)
+stable_cells() { for f in "$T/$1"/epoch-*/*/episodes.csv; do echo "${f#"$T/$1"}"; cut -d, -f1-4,7-8 "$f"; done; }
+# sweep.csv without plan_s (a timing) and without the checkpoint path's directory part
+table() { cut -d, -f1-9 "$T/$1/sweep.csv" | sed "s#$T/run/checkpoints/##"; }
+
+$MPI -n 1 "$JWM" sweep "${ARGS[@]}" --out "$T/a" > "$T/a.log" 2>&1 || fail "sweep: $(tail -3 "$T/a.log")"
+[ "$(records a)" = $((CELLS * 3)) ] || fail "expected $((CELLS * 3)) episode records, got $(records a)"
+$PY - "$T/a/sweep.csv" "$T/a/sweep.md" <<'EOF' && ok "sweep.csv and sweep.md have all $CELLS cells with mean ± se" \
+  || fail "tables: $(cat "$T/a/sweep.csv" "$T/a/sweep.md")"
+import csv, math, re, sys
+rows = list(csv.DictReader(open(sys.argv[1])))
+assert list(rows[0].keys()) == ["checkpoint", "planner", "objective", "alpha", "episodes", "success", "success_se",
+                                "end_dist", "end_dist_se", "plan_s"], rows[0].keys()
+cells = {(r["checkpoint"].rsplit("/", 1)[1], r["planner"], r["objective"]) for r in rows}
+want = {(c, p, o) for c in ("epoch-0001", "epoch-0002") for p in ("cem", "cmaes") for o in ("L1", "L2")}
+assert len(rows) == 8 and cells == want, cells
+for r in rows:
+    assert int(r["episodes"]) == 3 and float(r["alpha"]) == 0.1
+    s, se, d, dse = (float(r[k]) for k in ("success", "success_se", "end_dist", "end_dist_se"))
+    assert s * 3 in (0, 1, 2, 3) and 0 <= se <= 0.5 and math.isfinite(d) and d >= 0 and 0 <= dse <= d + 1e-9, r
+md = open(sys.argv[2]).read().splitlines()
+assert md[0].startswith("| checkpoint | planner | objective | α | episodes | success | end distance"), md[0]
+assert re.fullmatch(r"\|(---\|)+", md[1]), md[1]
+body = md[2:]
+assert len(body) == 8, body
+for line, r in zip(body, rows):
+    f = [x.strip() for x in line.strip("|").split("|")]
+    assert (f[0], f[1], f[2]) == (r["checkpoint"].rsplit("/", 1)[1], r["planner"], r["objective"]), (f, r)
+    assert f[5] == "%.3f ± %.3f" % (float(r["success"]), float(r["success_se"])), (f[5], r)
+    assert f[6] == "%.3f ± %.3f" % (float(r["end_dist"]), float(r["end_dist_se"])), (f[6], r)
+EOF
+
+# ---- re-run: every cell skipped, no episode run, tables unchanged
+sums() { (cd "$T/$1" && find . -name 'episodes.r*.jsonl' | sort | xargs md5sum; md5sum sweep.csv sweep.md); }
+before=$(sums a)
+$MPI -n 2 "$JWM" sweep "${ARGS[@]}" --out "$T/a" > "$T/a2.log" 2>&1 || fail "re-run: $(tail -3 "$T/a2.log")"
+[ "$(grep -c 'finished earlier (3 episodes), skipped' "$T/a2.log")" = $CELLS ] && ok "re-run skipped all $CELLS cells" \
+  || fail "re-run did not skip every cell: $(grep sweep: "$T/a2.log")"
+[ "$before" = "$(sums a)" ] && ok "re-run left records and tables byte-identical" || fail "re-run changed files"
+
+# ---- kill -9 half-way (np 2), resume on 3 ranks: the same table and per-episode results
+$MPI -n 2 "$JWM" sweep "${ARGS[@]}" --out "$T/k" > "$T/k1.log" 2>&1 &
+BG=$!
+for _ in $(seq 1 600); do [ "$(records k)" -ge 6 ] && break; sleep 0.05; done
+kill -9 $BG; wait $BG 2>/dev/null; BG=
+n=$(records k)
+[ "$n" -lt $((CELLS * 3)) ] || fail "the sweep finished before it could be killed ($n records)"
+[ -f "$T/k/sweep.csv" ] && fail "a killed sweep left a sweep.csv"
+$MPI -n 3 "$JWM" sweep "${ARGS[@]}" --out "$T/k" > "$T/k2.log" 2>&1 || fail "resumed sweep: $(tail -3 "$T/k2.log")"
+[ "$(table a)" = "$(table k)" ] && ok "killed after $n of $((CELLS * 3)) episodes; resumed on 3 ranks to the same table" \
+  || fail "resumed table differs: $(diff <(table a) <(table k))"
+[ "$(stable_cells a)" = "$(stable_cells k)" ] || fail "per-episode results differ: $(diff <(stable_cells a) <(stable_cells k) | head)"
+grep -q "skipped" "$T/k2.log" && ok "resume skipped the cells finished before the kill" || echo "note: no cell finished before the kill"
+
+# ---- bad input: one line, non-zero exit, before any episode runs
+bad() {
+  "$JWM" sweep "$@" --set episodes=1 --out "$T/bad" > /dev/null 2> "$T/err.txt" && fail "accepted $*"
+  [ "$(wc -l < "$T/err.txt")" = 1 ] || fail "$*: expected one error line: $(cat "$T/err.txt")"
+  [ -z "$(records bad)" ] || [ "$(records bad)" = 0 ] || fail "$*: ran episodes before failing"
+}
+bad --checkpoints "$T/run/checkpoints/epoch-*" --planners cem,ngopt
+grep -q "ngopt" "$T/err.txt" || fail "unknown planner: $(cat "$T/err.txt")"
+bad --checkpoints "$T/run/checkpoints/epoch-*" --objectives L2,L3
+grep -q "L3" "$T/err.txt" || fail "unknown objective: $(cat "$T/err.txt")"
+bad --checkpoints "$T/none-*"
+grep -q "no checkpoint directory matches" "$T/err.txt" || fail "no checkpoints: $(cat "$T/err.txt")"
+bad --checkpoints "$T/run/checkpoints/epoch-*" --set window=9
+grep -q "window" "$T/err.txt" || fail "window too wide: $(cat "$T/err.txt")"
+ok "bad input: $(cat "$T/err.txt")"
+
+echo "$fails failure(s)"
+[ "$fails" = 0 ]
