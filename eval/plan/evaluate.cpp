@@ -166,8 +166,6 @@ EvalSummary eval_run(Comm& comm, const EvalConfig& c, WorldModel& wm, const Norm
     }
     if (c.goal_source == GoalSource::dset) goals = std::make_unique<TrajectoryReader>(c.goal_dataset);
     env = eval_env_make(c.env);
-    f = std::fopen(mine.c_str(), "ab");
-    JWM_CHECK(f, "{}: cannot open for appending", mine.string());
   });
 
   int64_t* counter = nullptr;
@@ -192,6 +190,10 @@ EvalSummary eval_run(Comm& comm, const EvalConfig& c, WorldModel& wm, const Norm
       const int64_t ep = todo[std::size_t(next)];
       const EpisodeRecord r = episode_run(c, wm, *env, stats, ep, goals.get());
       const std::string line = episode_record_to_json(r).dump() + "\n";
+      if (!f) {  // opened at the first record: a rank with nothing to do leaves no file behind
+        f = std::fopen(mine.c_str(), "ab");
+        JWM_CHECK(f, "{}: cannot open for appending", mine.string());
+      }
       // one write + flush per record: a kill leaves at most one torn line, which the next run drops
       JWM_CHECK(std::fwrite(line.data(), 1, line.size(), f) == line.size() && std::fflush(f) == 0,
                 "{}: write failed", mine.string());
@@ -203,7 +205,7 @@ EvalSummary eval_run(Comm& comm, const EvalConfig& c, WorldModel& wm, const Norm
   });
   // a failed rank moves the shared counter past the end, so the others stop after their current episode
   if (!err.empty()) fetch_add(int64_t(1) << 40);
-  std::fclose(f);
+  if (f) std::fclose(f);
   MPI_CHECK(MPI_Win_free(&win));  // collective: every rank gets here, failed or not
   comm.error_agree(err);
 

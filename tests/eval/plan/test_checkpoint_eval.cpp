@@ -75,6 +75,9 @@ TEST(CheckpointEval, EvaluatesACheckpointAndAppendsOneTableRowPerEpoch) {
   std::string header, row;
   std::getline(in, header), std::getline(in, row);
   EXPECT_EQ(header.rfind("epoch,step,checkpoint,episodes,episode_success", 0), 0u) << header;
+  EXPECT_TRUE(header.ends_with(",ep_plan_time,seconds")) << header;
+  EXPECT_TRUE(eval_table_has(table, 3));
+  EXPECT_FALSE(eval_table_has(table, 2));
   EXPECT_EQ(row.rfind("3,120,", 0), 0u) << row;
   // same checkpoint, same config, fresh directory: identical per-episode results
   const std::string out2 = (ck.root / "eval2").string();
