@@ -4,11 +4,8 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
-#include <signal.h>
-
 #include <algorithm>
 #include <chrono>
-#include <csignal>
 #include <cstdio>
 #include <cstring>
 #include <deque>
@@ -31,28 +28,6 @@ constexpr int kTagAnnounce = 0x4a57;  // int64 {kind, epoch}
 constexpr int kTagStatus = 0x4a58;    // "0" ok, or "1" + the evaluation side's error
 constexpr int kTagWork = 0x4a59;      // int64 epoch to evaluate, −1: stop
 enum : int64_t { kCheckpoint = 1, kEndOk = 2, kEndStopped = 3 };
-
-volatile std::sig_atomic_t g_eval_signal = 0;
-extern "C" void eval_ranks_on_signal(int sig) { g_eval_signal = sig; }
-
-// Evaluation ranks get the preemption signals too (mpirun forwards SIGUSR1, Slurm signals every task): they must
-// not die of the default action while training writes its checkpoint; the leader starts no new epoch after one.
-struct EvalSignalGuard {
-  struct sigaction old_term {}, old_usr1 {};
-  EvalSignalGuard() {
-    g_eval_signal = 0;
-    struct sigaction sa {};
-    sa.sa_handler = eval_ranks_on_signal;
-    sa.sa_flags = SA_RESTART;
-    sigemptyset(&sa.sa_mask);
-    sigaction(SIGTERM, &sa, &old_term);
-    sigaction(SIGUSR1, &sa, &old_usr1);
-  }
-  ~EvalSignalGuard() {
-    sigaction(SIGTERM, &old_term, nullptr);
-    sigaction(SIGUSR1, &old_usr1, nullptr);
-  }
-};
 
 std::string epoch_name(int64_t epoch) { return fmt::format("epoch-{:04d}", epoch); }
 
@@ -190,10 +165,10 @@ struct EvalSide {
       for (int r = 1; r < ev.size(); ++r) ev.send(&epoch, sizeof epoch, r, kTagWork);
     };
     for (;;) {
-      const bool can_eval = err.empty() && !stopped && g_eval_signal == 0;
+      const bool can_eval = err.empty() && !stopped && PreemptionSignals::received() == 0;
       if (!ended && !(pending && can_eval)) take(comm_recv_idle(world, train_root, kTagAnnounce));
       while (!ended && world.iprobe(train_root, kTagAnnounce)) take(world.recv(train_root, kTagAnnounce));
-      if (pending && err.empty() && !stopped && g_eval_signal == 0) {
+      if (pending && err.empty() && !stopped && PreemptionSignals::received() == 0) {
         if (skip_from >= 0 && opt.progress) {
           std::printf("eval: fell behind training: skipped epochs %lld..%lld, evaluating epoch %lld\n",
                       (long long)skip_from, (long long)skip_to, (long long)*pending);
@@ -270,7 +245,7 @@ TrainSummary train_with_eval_ranks(const Comm& world, const RunConfig& rc, const
   if (!is_eval) {
     err = train_side(world, mine, n_train, rc, opt, sum);
   } else {
-    EvalSignalGuard signals;
+    PreemptionSignals signals;  // not killed by a preemption signal; no new epoch after one
     EvalSide side{world, mine, 0, rc, opt, e, fs::path(opt.run_dir), fs::path(opt.run_dir) / "eval" / "epochs.csv"};
     err = mine.is_root() ? side.run_leader() : side.run_follower();
   }

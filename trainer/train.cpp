@@ -28,27 +28,6 @@ namespace jwm {
 
 namespace {
 
-volatile std::sig_atomic_t g_stop_signal = 0;
-extern "C" void train_on_signal(int sig) { g_stop_signal = sig; }
-
-// SIGTERM/SIGUSR1 (Slurm's preemption signals) set a flag the loop polls after every step.
-struct SignalGuard {
-  struct sigaction old_term {}, old_usr1 {};
-  SignalGuard() {
-    g_stop_signal = 0;
-    struct sigaction sa {};
-    sa.sa_handler = train_on_signal;
-    sa.sa_flags = SA_RESTART;  // an interrupted read (HDF5, the loader) resumes instead of failing with EINTR
-    sigemptyset(&sa.sa_mask);
-    sigaction(SIGTERM, &sa, &old_term);
-    sigaction(SIGUSR1, &sa, &old_usr1);
-  }
-  ~SignalGuard() {
-    sigaction(SIGTERM, &old_term, nullptr);
-    sigaction(SIGUSR1, &old_usr1, nullptr);
-  }
-};
-
 double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
 // Runs f on rank 0 only; its error (if any) is broadcast so every rank fails with the same one line instead
@@ -121,6 +100,28 @@ nlohmann::json loss_json(const LossReport& l) {
 }
 
 }  // namespace
+
+namespace {
+volatile std::sig_atomic_t g_stop_signal = 0;
+extern "C" void train_on_signal(int sig) { g_stop_signal = sig; }
+}  // namespace
+
+PreemptionSignals::PreemptionSignals() {
+  g_stop_signal = 0;
+  struct sigaction sa {};
+  sa.sa_handler = train_on_signal;
+  sa.sa_flags = SA_RESTART;  // an interrupted read (HDF5, the loader) resumes instead of failing with EINTR
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGTERM, &sa, &old_term_);
+  sigaction(SIGUSR1, &sa, &old_usr1_);
+}
+
+PreemptionSignals::~PreemptionSignals() {
+  sigaction(SIGTERM, &old_term_, nullptr);
+  sigaction(SIGUSR1, &old_usr1_, nullptr);
+}
+
+int PreemptionSignals::received() { return g_stop_signal; }
 
 void train_check_cache(const FeatureCacheInfo& info, const RunConfig& rc) {
   const auto& p = rc.predictor;
@@ -299,7 +300,7 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
 
   TrainSummary sum;
   sum.global_step = st.global_step;
-  SignalGuard signals;
+  PreemptionSignals signals;
   const double t_run = now_s();
   const int64_t step0 = st.global_step;
   double epoch_loss = 0, epoch_tfv = 0, epoch_t0 = now_s();

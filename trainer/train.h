@@ -1,11 +1,13 @@
 // train.h — the training run: startup checks, the epoch loop over the loader, validation, checkpoints,
 // preemption, logs. `jwm train` calls train_run.
-// defines: EpochEndHook, TrainOptions, TrainSummary, train_check_cache, train_run
+// defines: EpochEndHook, TrainOptions, TrainSummary, PreemptionSignals, train_check_cache, train_run
 //
 // Run directory (docs/training.md "Run directory"): config.json (resolved config, written once by rank 0),
 // norm_stats.json, train.jsonl (one record per iteration), val.jsonl (one per validation), epochs.csv (one
 // row per epoch), checkpoints/ (trainer/train_checkpoint.h).
 #pragma once
+#include <signal.h>
+
 #include <cstdint>
 #include <functional>
 #include <string>
@@ -37,6 +39,20 @@ struct TrainSummary {
   bool preempted = false;   // stopped by SIGTERM/SIGUSR1 (or stop_after_steps) with a checkpoint written
   double last_loss = 0;
   std::string last_checkpoint;
+};
+
+// While alive, SIGTERM/SIGUSR1 (Slurm's preemption signals; mpirun forwards SIGUSR1 to every rank) set a flag
+// instead of killing the process: train_run polls it after every step; evaluation ranks start no new epoch.
+class PreemptionSignals {
+ public:
+  PreemptionSignals();
+  ~PreemptionSignals();
+  PreemptionSignals(const PreemptionSignals&) = delete;
+  PreemptionSignals& operator=(const PreemptionSignals&) = delete;
+  static int received();  // the last signal caught since construction, 0 if none
+
+ private:
+  struct sigaction old_term_ {}, old_usr1_ {};
 };
 
 // The cache's token grid, width, action and proprio dims agree with the config (predictor.action_dim =

@@ -70,7 +70,7 @@ done
 # ---- evaluation slower than training: it skips to the newest epoch and says so; the last epoch is evaluated
 SLOW=(--set data.cache="$T/cache.h5" --set predictor.depth=1 --set optimization.epochs=6
       --set optimization.iterations_per_epoch=1 --set optimization.global_batch=2 --set training.val_every=0
-      --set eval.episodes=3 --set eval.samples=48 --set eval.elites=4 --set eval.iterations=6)
+      --set eval.episodes=2 --set eval.samples=48 --set eval.elites=4 --set eval.iterations=6)
 $MPI -n 3 "$JWM" train --config "$CFG" "${SLOW[@]}" --eval-ranks 1 --run-dir "$T/s" > "$T/s.log" 2>&1 \
   || fail "slow-eval run: $(tail -5 "$T/s.log")"
 if grep -q "eval: fell behind training: skipped epochs" "$T/s.log"; then
@@ -127,7 +127,8 @@ for args in "-n 2 --eval-ranks 2" "-n 2 --eval-ranks -1" "-n 1 --eval-ranks 1"; 
   [ -e "$T/bad" ] && fail "$args: created the run directory"
 done
 ok "bad --eval-ranks: $(grep -m1 'jwm: error' "$T/err.txt")"
-err=$("$JWM" train --config "$CFG" "${SMALL[@]}" --set eval.window=5 --eval-ranks 0 --run-dir "$T/w0" 2>&1 > /dev/null) \
+err=$("$JWM" train --config "$CFG" "${SMALL[@]}" --set optimization.epochs=1 --set optimization.iterations_per_epoch=1 \
+  --set training.val_every=0 --set eval.window=5 --eval-ranks 0 --run-dir "$T/w0" 2>&1 > /dev/null) \
   || fail "an eval section with --eval-ranks 0 must be ignored: $err"
 err=$($MPI -n 2 "$JWM" train --config "$CFG" "${SMALL[@]}" --set eval.window=5 --eval-ranks 1 --run-dir "$T/bad" 2>&1 > /dev/null) \
   && fail "eval.window 5 accepted"
