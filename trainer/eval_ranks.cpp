@@ -136,6 +136,7 @@ struct EvalSide {
       }
       fs::rename(tmp, p);
     });
+    if (!err.empty()) send_status();  // training stops at its next step
     std::optional<int64_t> pending;
     int64_t skip_from = -1, skip_to = -1;
     // a resumed run: the checkpoint it resumes from may not have been evaluated yet (the job ended first)

@@ -97,24 +97,27 @@ $MPI -n 3 "$JWM" train --config "$CFG" "${BAD[@]}" --eval-ranks 1 --run-dir "$T/
 grep -q "stopping after step .*(the evaluation ranks failed)" "$T/f.log" || fail "training did not stop for the failure"
 [ "$(wc -l < "$T/f/train.jsonl")" -lt 200 ] || fail "training ran all 200 steps despite the failed evaluation"
 
-# ---- SIGUSR1 through mpirun: both sides stop, exit 0; --resume evaluates the epoch left behind
+# ---- SIGUSR1 through mpirun (2 training + 2 evaluation ranks): both sides stop, exit 0; --resume evaluates the
+# epoch left behind
 LONG=(--set data.cache="$T/cache.h5" --set predictor.depth=1 --set optimization.epochs=400
       --set optimization.iterations_per_epoch=1 --set optimization.global_batch=2 --set training.val_every=0
-      --set eval.episodes=1 --set eval.samples=16 --set eval.elites=4 --set eval.iterations=2)
-$MPI -n 3 "$JWM" train --config "$CFG" "${LONG[@]}" --eval-ranks 1 --run-dir "$T/u" > "$T/u1.log" 2>&1 &
+      --set eval.episodes=2 --set eval.samples=16 --set eval.elites=4 --set eval.iterations=2)
+$MPI -n 4 "$JWM" train --config "$CFG" "${LONG[@]}" --eval-ranks 2 --run-dir "$T/u" > "$T/u1.log" 2>&1 &
 BG=$!
 for _ in $(seq 1 150); do [ -s "$T/u/eval/epochs.csv" ] && [ "$(wc -l < "$T/u/train.jsonl")" -ge 3 ] && break; sleep 0.2; done
 kill -USR1 $BG
-wait $BG && ok "SIGUSR1 with an evaluation rank: exit 0" || fail "SIGUSR1: exit status $? $(tail -3 "$T/u1.log")"
+wait $BG && ok "SIGUSR1 with two evaluation ranks: exit 0" || fail "SIGUSR1: exit status $? $(tail -3 "$T/u1.log")"
 BG=
 grep -q "stopping after step" "$T/u1.log" || fail "SIGUSR1: no stop message"
 last=$(readlink "$T/u/checkpoints/latest")  # epoch-NNNN: every step ends a one-iteration epoch
 e=$((10#${last#epoch-}))
 cut -d, -f1 "$T/u/eval/epochs.csv" | grep -qx "$e" && fail "epoch $e evaluated before the stop (evaluation faster than training?)"
-$MPI -n 3 "$JWM" train --run-dir "$T/u" --resume --eval-ranks 1 --stop-after-steps 1 > "$T/u2.log" 2>&1 \
+$MPI -n 4 "$JWM" train --run-dir "$T/u" --resume --eval-ranks 2 --stop-after-steps 1 > "$T/u2.log" 2>&1 \
   || fail "resume with --eval-ranks: $(tail -3 "$T/u2.log")"
 cut -d, -f1 "$T/u/eval/epochs.csv" | grep -qx "$e" && ok "--resume evaluated $last, left unevaluated by the stopped job" \
   || fail "--resume did not evaluate $last: table $(cut -d, -f1 "$T/u/eval/epochs.csv" | tr '\n' ' ')"
+# no --config on resume: the saved eval/config.json (2 episodes), not the default 8
+[ "$(grep "^$e," "$T/u/eval/epochs.csv" | cut -d, -f4)" = 2 ] || fail "resumed evaluation did not use eval/config.json"
 
 # ---- bad --eval-ranks: one line (the same on every rank), non-zero exit, nothing written
 for args in "-n 2 --eval-ranks 2" "-n 2 --eval-ranks -1" "-n 1 --eval-ranks 1"; do
