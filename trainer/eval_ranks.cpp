@@ -90,7 +90,6 @@ struct EvalSide {
   const Comm& world;
   Comm& ev;
   int train_root = 0;
-  const RunConfig& rc;
   const TrainOptions& opt;
   const EvalRanksOptions& e;
   fs::path run, table;
@@ -247,7 +246,7 @@ TrainSummary train_with_eval_ranks(const Comm& world, const RunConfig& rc, const
     err = train_side(world, mine, n_train, rc, opt, sum);
   } else {
     PreemptionSignals signals;  // not killed by a preemption signal; no new epoch after one
-    EvalSide side{world, mine, 0, rc, opt, e, fs::path(opt.run_dir), fs::path(opt.run_dir) / "eval" / "epochs.csv"};
+    EvalSide side{world, mine, 0, opt, e, fs::path(opt.run_dir), fs::path(opt.run_dir) / "eval" / "epochs.csv"};
     err = mine.is_root() ? side.run_leader() : side.run_follower();
   }
   Comm::Request done = world.ibarrier();
