@@ -19,6 +19,7 @@
 #include "base/rng.h"
 #include "bench/bench_util.h"
 #include "eval/plan/unroll.h"
+#include "trainer/run_config.h"
 #include "bench/cli.h"
 
 #include <CLI/CLI.hpp>
@@ -30,6 +31,8 @@ struct PlanBenchOpts {
   std::string cases = "all", precision = "fp32";
   int64_t paper_k = 4, cpu_k = 32, horizon = 6, window = 2, samples = 300, iterations = 30;
   bool json = false, no_pytorch = false;
+  std::string config;             // a run config: its predictor replaces the built-in CPU-scale shape
+  std::vector<std::string> sets;  // section.key=value overrides of config
 };
 
 double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
@@ -97,7 +100,12 @@ void bench_planner_run(const PlanBenchOpts& o) {
   };
   std::vector<Case> cases;
   if (o.cases == "all" || o.cases == "paper") cases.push_back({"paper", bench_paper_config("adaln"), o.paper_k});
-  if (o.cases == "all" || o.cases == "cpu") cases.push_back({"cpu", bench_cpu_config("adaln"), o.cpu_k});
+  if (o.cases == "all" || o.cases == "cpu") {
+    // the CPU-scale shape is the run config's predictor when one is given (what `jwm train` would train)
+    const PredictorConfig cpu = o.config.empty() ? bench_cpu_config("adaln") : run_config_load(o.config, o.sets).predictor;
+    cases.push_back({"cpu", cpu, o.cpu_k});
+  }
+  JWM_CHECK(o.sets.empty() || !o.config.empty(), "bench planner: --set needs --config");
   JWM_CHECK(!cases.empty(), "--case '{}': expected paper, cpu or all", o.cases);
   JWM_CHECK(o.horizon >= 1 && o.window >= 1 && o.paper_k >= 1 && o.cpu_k >= 1 && o.samples >= 1 && o.iterations >= 1,
             "bench planner: horizon, window, candidates, samples, iterations must be >= 1");
@@ -164,6 +172,8 @@ void bench_planner_register(CLI::App& bench) {
   s->add_option("--iterations", o->iterations, "J for the plan_s extrapolation")->capture_default_str();
   s->add_flag("--json", o->json, "one JSON object per case on stdout");
   s->add_flag("--no-pytorch", o->no_pytorch, "skip the PyTorch reference");
+  s->add_option("--config", o->config, "run config whose predictor is the CPU-scale case (default: built-in D=256 shape)");
+  s->add_option("--set", o->sets, "override a key of --config: --set predictor.grid_h=4 (repeatable)");
   s->callback([o] { bench_planner_run(*o); });
 }
 
