@@ -13,6 +13,20 @@
 namespace jwm {
 namespace {
 
+// Free space of the ball centre in qpos coordinates (environments.md §2.2: walls at integer world
+// coordinates, world = qpos + 1.2, ball radius 0.1), widened by kFreeTol for the soft contacts' penetration
+// (~0.0015 at rest, more during an impact). A start state outside it would begin inside a wall.
+constexpr double kFreeTol = 0.05;
+constexpr double kFreeLo = 0.4 - kFreeTol, kFreeHi = 3.2 + kFreeTol;
+constexpr double kBlockXLo = 1.2 + kFreeTol, kBlockXHi = 2.4 - kFreeTol, kBlockYHi = 2.4 - kFreeTol;
+// Velocities are clipped to ±5 before every step; a state beyond ±100 is not one the maze produces.
+constexpr double kStateVelMax = 100;
+
+bool pointmaze_in_free_space(double x, double y) {
+  if (x < kFreeLo || x > kFreeHi || y < kFreeLo || y > kFreeHi) return false;
+  return !(x > kBlockXLo && x < kBlockXHi && y < kBlockYHi);
+}
+
 class PointMazeEnv final : public Env {
  public:
   PointMazeEnv() : m_(mujoco_model_from_xml(pointmaze_mjcf())), d_(mj_makeData(m_.get())) {
@@ -51,6 +65,13 @@ class PointMazeEnv final : public Env {
   void set_state(std::span<const double> s) override {
     JWM_CHECK(s.size() == 4, "pointmaze: state has {} values, expected 4 (x, y, vx, vy)", s.size());
     for (double v : s) JWM_CHECK(std::isfinite(v), "pointmaze: state has a non-finite value ({})", v);
+    JWM_CHECK(pointmaze_in_free_space(s[0], s[1]),
+              "pointmaze: state position ({}, {}) is inside a wall or outside the maze: expected x, y in [{}, {}] and "
+              "not inside the inner block x in ({}, {}), y < {}",
+              s[0], s[1], kFreeLo, kFreeHi, kBlockXLo, kBlockXHi, kBlockYHi);
+    for (int i = 2; i < 4; ++i)
+      JWM_CHECK(std::abs(s[i]) <= kStateVelMax, "pointmaze: state velocity {} out of range: expected |v| <= {}", s[i],
+                kStateVelMax);
     d_->qpos[0] = s[0];
     d_->qpos[1] = s[1];
     d_->qvel[0] = s[2];
@@ -62,7 +83,8 @@ class PointMazeEnv final : public Env {
 
   void step(std::span<const double> a) override {
     JWM_CHECK(a.size() == 2, "pointmaze: action has {} values, expected 2", a.size());
-    for (double v : a) JWM_CHECK(!std::isnan(v), "pointmaze: action has a NaN value");
+    // Finite actions are clipped to [-1, 1] as the reference does (np.clip in step); non-finite ones are refused.
+    for (double v : a) JWM_CHECK(std::isfinite(v), "pointmaze: action has a non-finite value ({})", v);
     // clip_velocity() goes through set_state, i.e. with an mj_forward.
     d_->qvel[0] = std::clamp(d_->qvel[0], -kPointMazeVelClip, kPointMazeVelClip);
     d_->qvel[1] = std::clamp(d_->qvel[1], -kPointMazeVelClip, kPointMazeVelClip);

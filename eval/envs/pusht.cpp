@@ -26,6 +26,9 @@ constexpr int kSubsteps = 10;  // 10 Hz control
 constexpr double kKp = 100, kKv = 20;
 constexpr double kAgentRadius = 15;
 constexpr int kCanvas = 512;
+constexpr double kPosMax = 512;      // positions accepted in [-512, 1024]: the arena plus one width each side
+constexpr double kVelMax = 1e5;      // px/s; the PD controller with |a| <= kActionMax stays far below
+constexpr double kActionMax = 10;    // units of 100 px: two arena widths
 // Block polygons in body coordinates (add_tee with scale 30); the stem reuses the bar's moment (3000 total).
 constexpr double kBar[4][2] = {{-60, 30}, {60, 30}, {60, 0}, {-60, 0}};
 constexpr double kStem[4][2] = {{-15, 30}, {-15, 120}, {15, 120}, {15, 30}};
@@ -80,6 +83,13 @@ class PushTSim {
   void set(std::span<const double> s) {  // (7)
     JWM_CHECK(s.size() == 7, "pusht: state has {} values, expected 7", s.size());
     for (double v : s) JWM_CHECK(std::isfinite(v), "pusht: state contains a non-finite value");
+    for (int i : {0, 1, 2, 3})
+      JWM_CHECK(s[i] >= -kPosMax && s[i] <= kCanvas + kPosMax,
+                "pusht: state position {} = {} out of range: expected [{}, {}] (the 512-px arena plus one width)", i, s[i],
+                -kPosMax, kCanvas + kPosMax);
+    for (int i : {5, 6})
+      JWM_CHECK(std::abs(s[i]) <= kVelMax, "pusht: state velocity {} = {} out of range: expected |v| <= {} px/s", i, s[i],
+                kVelMax);
     destroy();
     space_ = cpSpaceNew();
     cpSpaceSetGravity(space_, cpv(0, 0));
@@ -113,6 +123,11 @@ class PushTSim {
 
   void step(double ax, double ay) {
     JWM_CHECK(std::isfinite(ax) && std::isfinite(ay), "pusht: action ({}, {}) is not finite", ax, ay);
+    // The reference does not clip (its Box([0,0],[512,512]) is unused); a target more than kActionMax·100 px
+    // away is refused instead: Chipmunk aborts on the velocities such a target produces (~1e308).
+    JWM_CHECK(std::abs(ax) <= kActionMax && std::abs(ay) <= kActionMax,
+              "pusht: action ({}, {}) out of range: expected |a| <= {} (a target within {} px; not clipped)", ax, ay,
+              kActionMax, 100 * kActionMax);
     const cpVect p0 = cpBodyGetPosition(agent_);
     const cpVect target = cpv(p0.x + 100 * ax, p0.y + 100 * ay);
     for (int i = 0; i < kSubsteps; ++i) {
@@ -121,6 +136,8 @@ class PushTSim {
       cpBodySetVelocity(agent_, cpv(v.x + kDt * acc.x, v.y + kDt * acc.y));
       cpSpaceStep(space_, kDt);
     }
+    const cpVect p1 = cpBodyGetPosition(agent_);
+    JWM_CHECK(std::isfinite(p1.x) && std::isfinite(p1.y), "pusht: simulation diverged (agent position not finite)");
   }
 
   // Contact segments of the last step (every arbiter involves the block: the kinematic agent never touches

@@ -22,6 +22,11 @@ void check_finite(std::span<const double> v, const char* what) {
   for (double x : v) JWM_CHECK(std::isfinite(x), "wall: {} has a non-finite value ({})", what, x);
 }
 
+// The reference never clips Wall actions (its declared Box(-1,1) is unused, data reach |a| ≈ 2), so neither
+// do we; but a component beyond ±kWallActionMax moves the dot over 30 arena widths in one step, and near
+// ±1e308 the proposed position overflows to inf and the wall test returns NaN. Such actions are refused.
+constexpr double kWallActionMax = 1000;
+
 class WallEnv final : public Env {
  public:
   WallEnv() {
@@ -38,6 +43,10 @@ class WallEnv final : public Env {
   void set_state(std::span<const double> s) override {
     JWM_CHECK(s.size() == 2, "wall: state has {} values, expected 2 (x, y)", s.size());
     check_finite(s, "state");
+    JWM_CHECK(!wall_in_solid(s[0], s[1]),
+              "wall: state ({}, {}) is inside a wall or outside the arena: expected a free position, x and y in "
+              "({}, {}) and not in the wall x in [{}, {}] outside the door y in [{}, {}]",
+              s[0], s[1], kWallBorderLo, kWallBorderHi, kWallLeftFace, kWallRightFace, kWallDoorLo, kWallDoorHi);
     p_ = {s[0], s[1]};
   }
   std::vector<double> state() const override { return {p_.x, p_.y}; }
@@ -45,7 +54,13 @@ class WallEnv final : public Env {
   void step(std::span<const double> a) override {
     JWM_CHECK(a.size() == 2, "wall: action has {} values, expected 2", a.size());
     check_finite(a, "action");
-    p_ = wall_step(p_, a[0], a[1]);
+    for (double x : a)
+      JWM_CHECK(std::abs(x) <= kWallActionMax, "wall: action component {} out of range: expected |a| <= {} (not clipped)",
+                x, kWallActionMax);
+    const WallPos q = wall_step(p_, a[0], a[1]);
+    JWM_CHECK(std::isfinite(q.x) && std::isfinite(q.y), "wall: step from ({}, {}) by ({}, {}) gave a non-finite position",
+              p_.x, p_.y, a[0], a[1]);
+    p_ = q;
   }
   void render(uint8_t* rgb, int h, int w) override {
     JWM_CHECK(h > 0 && w > 0, "wall: render size {}x{} must be positive", h, w);

@@ -64,4 +64,15 @@ check_bad "not a number" --env wall --init-state "20,abc" --actions "$T/wall.csv
 check_bad "unknown env" --env nope --seed 1 --actions "$T/wall.csv"
 printf '' > "$T/empty.csv"
 check_bad "empty CSV" --env wall --seed 1 --actions "$T/empty.csv"
+# Environments validate actions and states at their API (before: Chipmunk aborted on 1e308 leaving an
+# empty .partial; Wall wrote NaN states; start states inside a wall were accepted).
+printf '1e308,0\n' > "$T/huge.csv"
+check_bad "pusht action 1e308" --env pusht --seed 1 --actions "$T/huge.csv"
+grep -q "out of range" "$T/e.txt" || fail "pusht 1e308: error does not say out of range: $(cat "$T/e.txt")"
+check_bad "wall action 1e308" --env wall --init-state "20,30" --actions "$T/huge.csv"
+check_bad "wall start inside the wall" --env wall --init-state "32,10" --actions "$T/wall.csv"
+check_bad "wall start at 1e300" --env wall --init-state "1e300,30" --actions "$T/wall.csv"
+printf 'inf,0\n' > "$T/inf.csv"
+check_bad "pointmaze action inf" --env pointmaze --seed 1 --actions "$T/inf.csv"
+check_bad "pointmaze start inside the block" --env pointmaze --init-state "1.8,1.0,0,0" --actions "$T/wall.csv"
 echo "PASS"

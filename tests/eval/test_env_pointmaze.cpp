@@ -8,6 +8,7 @@
 #include <random>
 #include <vector>
 
+#include "base/check.h"
 #include "eval/datagen.h"
 #include "eval/envs/env.h"
 #include "eval/envs/mujoco_render.h"
@@ -300,6 +301,25 @@ TEST(MujocoRenderer, FixedCameraByNameAndIdAndFlip) {
   EXPECT_GT(rows / n, 24);
   EXPECT_THROW(r.render_camera(a.data(), d.get(), "nope", 48, 64, false), std::exception);
   EXPECT_THROW(r.render_camera(a.data(), d.get(), 0, 96, 64, false), std::exception);  // larger than created for
+}
+
+// Finite actions are clipped to [-1, 1] as the reference; ±inf (silently clipped before) is refused, and
+// start states inside the inner block or outside the maze are refused.
+TEST(PointMazeEnv, RefusesNonFiniteActionsAndStatesInsideWalls) {
+  auto env = env_make("pointmaze");
+  const double s[4] = {0.75, 2.5, 0, 0};
+  env->set_state(s);
+  EXPECT_THROW(env->step(std::vector<double>{INFINITY, 0}), Error);
+  EXPECT_THROW(env->step(std::vector<double>{0, -INFINITY}), Error);
+  EXPECT_EQ(env->state(), (std::vector<double>{0.75, 2.5, 0, 0}));
+  for (auto [x, y] : {std::pair{1.8, 1.0}, std::pair{1e300, 1.0}, std::pair{0.2, 1.0}, std::pair{1.0, 3.4}}) {
+    const double b[4] = {x, y, 0, 0};
+    EXPECT_THROW(env->set_state(b), Error) << x << "," << y;
+  }
+  const double fast[4] = {0.75, 2.5, 1e6, 0};
+  EXPECT_THROW(env->set_state(fast), Error);
+  const double top_row[4] = {1.8, 2.8, 0, 0};  // above the inner block: free
+  EXPECT_NO_THROW(env->set_state(top_row));
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <random>
 
+#include "base/check.h"
 #include "eval/datagen.h"
 #include "eval/envs/pusht_env.h"
 
@@ -254,6 +255,29 @@ TEST(PushT, DataPolicyEpisodeLengthsAndDeterminism) {
     varied |= l != lens[0];
   }
   EXPECT_TRUE(varied);
+}
+
+// The reference does not clip Push-T actions; we refuse |a| > 10 (a target 1000 px away) instead. Before,
+// 1e308 aborted the process inside Chipmunk ("Body's velocity is invalid") and 1e20 sent the agent to 3e21.
+TEST(PushT, RefusesHugeActionsAndOutOfArenaStates) {
+  auto env = env_make("pusht");
+  env->reset(3);
+  const auto before = env->state();
+  for (double big : {1e308, 1e20, -10.5}) {
+    EXPECT_THROW(env->step(std::vector<double>{big, 0}), Error) << big;
+    EXPECT_EQ(env->state(), before);
+  }
+  env->step(std::vector<double>{10, -10});
+  for (double v : env->state()) EXPECT_TRUE(std::isfinite(v));
+  std::vector<double> s = before;
+  s[0] = 1e300;
+  EXPECT_THROW(env->set_state(s), Error);
+  s = before;
+  s[3] = -600;
+  EXPECT_THROW(env->set_state(s), Error);
+  s = before;
+  s[6] = 1e9;
+  EXPECT_THROW(env->set_state(s), Error);
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 #include <random>
 #include <vector>
 
+#include "base/check.h"
 #include "eval/datagen.h"
 #include "eval/envs/env.h"
 #include "eval/envs/mt19937_numpy.h"
@@ -427,6 +428,26 @@ TEST(WallEnv, DeterministicBySeedAndDataPolicyStatistics) {
     const double mean = s1[d] / n, sd = std::sqrt(s2[d] / n - mean * mean);
     EXPECT_NEAR(sd, 0.75, 0.03) << d;
   }
+}
+
+// Actions are not clipped (as the reference) but refused beyond ±1000 with a one-line error; before this
+// check 1e308 overflowed the proposed position and wrote a NaN state.
+TEST(WallEnv, RefusesHugeActionsAndStatesInsideWalls) {
+  auto env = env_make("wall");
+  const double start[2] = {16, 30};
+  env->set_state(start);
+  for (double big : {1e308, -1e20, 1000.5}) {
+    EXPECT_THROW(env->step(std::vector<double>{big, 0.5}), Error) << big;
+    EXPECT_EQ(env->state(), (std::vector<double>{16, 30})) << "a refused action must not move the dot";
+  }
+  env->step(std::vector<double>{1000, 0});  // the largest accepted action: stopped by the wall, finite
+  for (double v : env->state()) EXPECT_TRUE(std::isfinite(v));
+  for (auto [x, y] : {std::pair{32.0, 10.0}, std::pair{1e300, 30.0}, std::pair{2.0, 30.0}, std::pair{30.0, 64.0}}) {
+    const double s[2] = {x, y};
+    EXPECT_THROW(env->set_state(s), Error) << x << "," << y;
+  }
+  const double door[2] = {32, 30};  // inside the wall's x-range but in the door: free
+  EXPECT_NO_THROW(env->set_state(door));
 }
 
 }  // namespace
