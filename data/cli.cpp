@@ -1,6 +1,7 @@
 // cli.cpp — the data library's subcommands: `jwm cache` (feature cache) and `jwm import-droid`.
 #include <cstdlib>
 
+#include "base/file_identity.h"
 #include "comm/comm.h"
 #include "data/droid_import.h"
 #include "data/feature_cache.h"
@@ -54,6 +55,7 @@ void register_cache(CLI::App& app) {
     FeatureCacheOptions o;
     o.data = a->data;
     o.out = a->out;
+    file_check_not_input("--out", a->out, {{"--data", a->data}, {"--weights", a->weights}});
     o.dtype = feature_dtype_parse(a->dtype);
     o.compress = a->compress;
     o.batch = a->batch;

@@ -15,6 +15,7 @@
 #include <nlohmann/json.hpp>
 
 #include "base/check.h"
+#include "base/file_identity.h"
 #include "base/half.h"
 #include "base/progress.h"
 #include "base/sha256.h"
@@ -468,7 +469,9 @@ void parts_merge(const std::string& dir, const FeatureCacheOptions& o, const Tra
 void feature_cache_build(Comm& comm, FrameEncoder& enc, const FeatureCacheOptions& o) {
   JWM_CHECK(o.compress >= 0 && o.compress <= 9, "--compress {}: expected 0..9", o.compress);
   JWM_CHECK(o.batch >= 1, "--batch {}: expected >= 1", o.batch);
-  JWM_CHECK(!o.out.empty() && o.out != o.data, "--out '{}': expected a path different from --data", o.out);
+  JWM_CHECK(!o.out.empty(), "--out: expected an output path");
+  // By identity, not path string: "./v.h5", "../d/v.h5" or a symlink all name the dataset itself.
+  file_check_not_input("--out", o.out, {{"--data", o.data}});
   const EncoderIdentity id = enc.identity();
   JWM_CHECK(id.grid_h > 0 && id.grid_w > 0 && id.width > 0, "encoder {}: token grid {}x{} and width {} must be > 0",
             id.name, id.grid_h, id.grid_w, id.width);

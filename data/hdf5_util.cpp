@@ -7,6 +7,7 @@
 #include <mutex>
 
 #include "base/check.h"
+#include "base/file_identity.h"
 
 namespace jwm::h5 {
 namespace {
@@ -175,6 +176,7 @@ Loc file_create(const std::string& path) {
 Loc file_open(const std::string& path, bool writable) {
   silence_errors();
   JWM_CHECK(std::filesystem::exists(path), "{}: file not found", path);
+  file_check_regular("HDF5 file", path);  // before H5Fis_hdf5 opens it: a FIFO would block forever
   JWM_CHECK(H5Fis_hdf5(path.c_str()) > 0, "{}: not an HDF5 file (corrupt or truncated header)", path);
   Handle f(H5Fopen(path.c_str(), writable ? H5F_ACC_RDWR : H5F_ACC_RDONLY, H5P_DEFAULT));
   JWM_CHECK(f.valid(), "{}: cannot open HDF5 file{} (truncated or corrupt?)", path, writable ? " for writing" : "");

@@ -14,6 +14,7 @@
 #include <sstream>
 
 #include "base/check.h"
+#include "base/file_identity.h"
 
 namespace fs = std::filesystem;
 
@@ -66,6 +67,7 @@ std::vector<double> replay_parse_list(const std::string& text, const std::string
 }
 
 std::vector<double> replay_read_actions(const std::string& path, int width, int64_t& rows) {
+  file_check_regular("--actions", path);
   std::ifstream f(path);
   JWM_CHECK(f.good(), "{}: cannot open the actions CSV", path);
   std::vector<double> out;
@@ -105,6 +107,9 @@ void replay_run(const ReplayOptions& o) {
   auto env = env_make(o.env);
   const EnvSpec sp = env->spec();
   JWM_CHECK(!o.out_csv.empty(), "env-replay: --out is required");
+  file_check_not_input("env-replay: --out", o.out_csv, {{"--actions", o.actions_csv}});
+  if (!o.frames_mp4.empty())
+    file_check_not_input("env-replay: --frames", o.frames_mp4, {{"--actions", o.actions_csv}}, {".partial.mp4"});
   JWM_CHECK(!o.init_state.empty() || o.seed.has_value(), "env-replay: give --init-state or --seed");
   if (!o.init_state.empty())
     JWM_CHECK(static_cast<int>(o.init_state.size()) == sp.state_dim,

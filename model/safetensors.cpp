@@ -16,6 +16,7 @@
 #include <set>
 
 #include "base/check.h"
+#include "base/file_identity.h"
 #include "base/half.h"
 
 static_assert(std::endian::native == std::endian::little, "safetensors data is little-endian; this host is not");
@@ -82,6 +83,7 @@ std::string st_shape_str(const std::vector<int64_t>& shape) {
 }
 
 SafetensorsFile::SafetensorsFile(const std::string& path) : path_(path) {
+  file_check_regular("safetensors file", path);  // before open(): O_RDONLY on a FIFO blocks forever
   int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   JWM_CHECK(fd >= 0, "{}: cannot open safetensors file ({})", path, std::strerror(errno));
   struct stat st{};

@@ -5,6 +5,7 @@
 #include <cstdio>
 
 #include "base/check.h"
+#include "base/file_identity.h"
 #include "model/predictor.h"
 #include "tools/cli.h"
 
@@ -19,6 +20,7 @@ struct ModelInfoOpts {
 
 void model_info_run(const ModelInfoOpts& o) {
   YAML::Node root;
+  file_check_regular("--config", o.config);  // before YAML::LoadFile: a FIFO would block forever
   try {
     root = YAML::LoadFile(o.config);
   } catch (const YAML::BadFile&) {

@@ -139,7 +139,24 @@ expect_error "bad dtype option" "fp8" -- "$JWM" cache --data "$T/traj.h5" --out 
 head -c 3000 "$T/traj.h5" > "$T/trunc.h5"
 expect_error "truncated dataset" "trunc.h5" -- "$JWM" cache --data "$T/trunc.h5" --out "$T/o6.h5" --quiet
 expect_error "import-droid missing input" "$T/no_droid" -- "$JWM" import-droid --in "$T/no_droid" --out "$T/o7.h5" --quiet
-for i in 1 2 3 4 5 6 7; do
+# Inputs and outputs compared by file identity: "./", "..", a symlink and a hard link to the dataset are all
+# refused and leave it byte-identical (before: the guard compared path strings and overwrote the dataset).
+cp "$T/traj.h5" "$T/keep.h5"
+mkdir -p "$T/sub"
+ln -sf "$T/traj.h5" "$T/traj_link.h5"
+ln -f "$T/traj.h5" "$T/traj_hard.h5"
+for alias in "$T/./traj.h5" "$T/sub/../traj.h5" "$T/traj_link.h5" "$T/traj_hard.h5"; do
+  expect_error "--out aliases --data ($alias)" "same file as --data" -- "$JWM" cache --data "$T/traj.h5" --out "$alias" --quiet
+done
+(cd "$T" && "$JWM" cache --data traj.h5 --out ./traj.h5 --quiet 2> "$T/err") && fail "cache --out ./traj.h5 succeeded"
+cmp -s "$T/traj.h5" "$T/keep.h5" && ok "the dataset survived every alias" || fail "the dataset was modified through an alias"
+rm -f "$T/traj_link.h5" "$T/traj_hard.h5"
+# A FIFO as --data or --weights is refused at once instead of blocking forever.
+mkfifo "$T/fifo"
+expect_error "FIFO as --data" "FIFO" -- timeout 20 "$JWM" cache --data "$T/fifo" --out "$T/o8.h5" --quiet
+expect_error "FIFO as --weights" "FIFO" -- timeout 20 "$JWM" cache --data "$T/traj.h5" --out "$T/o9.h5" \
+  --encoder dinov2_vits14 --weights "$T/fifo" --quiet
+for i in 1 2 3 4 5 6 7 8 9; do
   [ -e "$T/o$i.h5" ] && fail "bad input $i left $T/o$i.h5"
 done
 

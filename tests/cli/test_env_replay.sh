@@ -75,4 +75,18 @@ check_bad "wall start at 1e300" --env wall --init-state "1e300,30" --actions "$T
 printf 'inf,0\n' > "$T/inf.csv"
 check_bad "pointmaze action inf" --env pointmaze --seed 1 --actions "$T/inf.csv"
 check_bad "pointmaze start inside the block" --env pointmaze --init-state "1.8,1.0,0,0" --actions "$T/wall.csv"
+# The output is compared with the actions CSV by file identity (before: --out a.csv overwrote the actions).
+cp "$T/wall.csv" "$T/acts.csv"
+ln -sf "$T/acts.csv" "$T/acts_link.csv"
+for alias in "$T/acts.csv" "$T/./acts.csv" "$T/f_wall/../acts.csv" "$T/acts_link.csv"; do
+  if "$JWM" env-replay --env wall --init-state "20,20" --actions "$T/acts.csv" --out "$alias" 2> "$T/e.txt"; then
+    fail "--out $alias (the actions CSV) succeeded"
+  fi
+  grep -q "same file as --actions" "$T/e.txt" || fail "alias $alias: unexpected error $(cat "$T/e.txt")"
+done
+cmp -s "$T/wall.csv" "$T/acts.csv" || fail "the actions CSV was overwritten through an alias"
+mkfifo "$T/fifo.csv"
+timeout 20 "$JWM" env-replay --env wall --init-state "20,20" --actions "$T/fifo.csv" --out "$T/ff.csv" 2> "$T/e.txt" \
+  && fail "a FIFO as --actions succeeded"
+grep -q "FIFO" "$T/e.txt" || fail "FIFO --actions: expected a FIFO error, got: $(cat "$T/e.txt")"
 echo "PASS"

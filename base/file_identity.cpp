@@ -1,0 +1,45 @@
+// file_identity.cpp — device + inode comparisons for input/output guards and the regular-file check.
+// defines: file_id, file_check_regular, file_check_not_input
+#include "base/file_identity.h"
+
+#include <sys/stat.h>
+
+#include <cerrno>
+#include <cstring>
+
+#include "base/check.h"
+
+namespace jwm {
+
+std::optional<FileId> file_id(const std::string& path) {
+  struct stat st {};
+  if (path.empty() || ::stat(path.c_str(), &st) != 0) return std::nullopt;
+  return FileId{static_cast<uint64_t>(st.st_dev), static_cast<uint64_t>(st.st_ino)};
+}
+
+void file_check_regular(const std::string& what, const std::string& path) {
+  struct stat st {};
+  JWM_CHECK(!path.empty(), "{}: expected a file path, got an empty one", what);
+  JWM_CHECK(::stat(path.c_str(), &st) == 0, "{} {}: cannot open: {}", what, path, std::strerror(errno));
+  const char* kind = S_ISFIFO(st.st_mode) ? "a FIFO" : S_ISDIR(st.st_mode) ? "a directory" : S_ISCHR(st.st_mode) ? "a character device"
+                     : S_ISBLK(st.st_mode) ? "a block device" : S_ISSOCK(st.st_mode) ? "a socket" : "not a regular file";
+  JWM_CHECK(S_ISREG(st.st_mode), "{} {}: is {}: expected a regular file", what, path, kind);
+}
+
+void file_check_not_input(const std::string& out_what, const std::string& out,
+                          std::initializer_list<std::pair<const char*, std::string>> inputs,
+                          std::initializer_list<const char*> temp_suffixes) {
+  for (const auto& [in_what, in] : inputs) {
+    if (in.empty()) continue;
+    const auto in_id = file_id(in);
+    if (!in_id) continue;  // a missing input is reported by its reader
+    JWM_CHECK(file_id(out) != in_id, "{} {}: is the same file as {} {}: expected a different output path", out_what,
+              out, in_what, in);
+    for (const char* suf : temp_suffixes)
+      JWM_CHECK(file_id(out + suf) != in_id,
+                "{} {}: its temporary {}{} is the same file as {} {}: expected a different output path", out_what, out,
+                out, suf, in_what, in);
+  }
+}
+
+}  // namespace jwm
