@@ -219,13 +219,18 @@ FeatureCacheReader::FeatureCacheReader(const std::string& path) : impl_(new Impl
   in.provenance = h5::attr_read_str(f, "provenance");
   JWM_CHECK(in.n_episodes > 0, "{}: key /: attribute 'n_episodes': expected > 0, got {}", path, in.n_episodes);
   m.episodes = h5::group_open(f, "episodes");
+  const int64_t stored = h5::group_count(m.episodes);
+  JWM_CHECK(in.n_episodes <= stored, "{}: key /: attribute 'n_episodes' = {}, but /episodes holds {} groups", path,
+            in.n_episodes, stored);
   m.lengths.resize(static_cast<std::size_t>(in.n_episodes));
   int64_t frames = 0;
+  bool unchecked = false;
   for (int64_t i = 0; i < in.n_episodes; ++i) {
     h5::Loc g = h5::group_open(m.episodes, episode_name(i));
     int64_t T = h5::attr_read_i64(g, "length");
     JWM_CHECK(T > 0, "{}: key {}: attribute 'length': expected > 0, got {}", path, g.key, T);
     h5::dset_expect(g, "features", storage_dtype(in.dtype), {T, in.n_tokens, in.width});
+    if (i == 0) unchecked = !h5::dset_info(g, "features").checksum;
     h5::dset_expect(g, "actions", h5::Dtype::f32, {T, in.action_dim});
     h5::dset_expect(g, "proprio", h5::Dtype::f32, {T, in.proprio_dim});
     h5::dset_expect(g, "state", h5::Dtype::f32, {T, in.state_dim});
@@ -234,6 +239,11 @@ FeatureCacheReader::FeatureCacheReader(const std::string& path) : impl_(new Impl
   }
   JWM_CHECK(frames == in.n_frames, "{}: key /: attribute 'n_frames' = {}, but the episodes hold {} frames", path,
             in.n_frames, frames);
+  if (unchecked)
+    std::fprintf(stderr,
+                 "jwm: warning: %s: its feature datasets carry no Fletcher-32 checksum (written before jwm added "
+                 "them): corruption cannot be detected; re-run jwm cache to get checked reads\n",
+                 path.c_str());
 }
 
 FeatureCacheReader::~FeatureCacheReader() = default;
@@ -245,6 +255,21 @@ int64_t FeatureCacheReader::episode_length(int64_t ep) const {
   return impl_->lengths[static_cast<std::size_t>(ep)];
 }
 
+// Index of the first NaN/Inf in x[0, n), or -1. The all-finite pass is a branch-free OR over exponent
+// bits, which the compiler vectorizes; only a failing block is scanned again.
+static int64_t first_non_finite(const float* x, int64_t n) {
+  uint32_t any = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    uint32_t b;
+    std::memcpy(&b, x + i, 4);
+    any |= static_cast<uint32_t>((b & 0x7f800000u) == 0x7f800000u);
+  }
+  if (!any) return -1;
+  for (int64_t i = 0; i < n; ++i)
+    if (!std::isfinite(x[i])) return i;
+  return -1;
+}
+
 void FeatureCacheReader::read_features(float* out, int64_t ep, const std::vector<int64_t>& frames) const {
   const FeatureCacheInfo& in = impl_->info;
   const int64_t T = episode_length(ep);
@@ -254,11 +279,18 @@ void FeatureCacheReader::read_features(float* out, int64_t ep, const std::vector
   const int64_t n = static_cast<int64_t>(frames.size()) * in.n_tokens * in.width;
   if (in.dtype == FeatureDtype::f32) {
     h5::dset_read_rows(g, "features", h5::Dtype::f32, frames, out);
-    return;
+  } else {
+    std::vector<uint16_t> raw(static_cast<std::size_t>(n));  // (B, N, E) stored bits
+    h5::dset_read_rows(g, "features", storage_dtype(in.dtype), frames, raw.data());
+    to_f32(out, raw.data(), n, in.dtype);
   }
-  std::vector<uint16_t> raw(static_cast<std::size_t>(n));  // (B, N, E) stored bits
-  h5::dset_read_rows(g, "features", storage_dtype(in.dtype), frames, raw.data());
-  to_f32(out, raw.data(), n, in.dtype);
+  // Once per block read: a NaN/Inf feature would silently poison training.
+  if (const int64_t bad = first_non_finite(out, n); bad >= 0) {
+    const int64_t per_frame = static_cast<int64_t>(in.n_tokens) * in.width;
+    JWM_FAIL("{}: key {}/features: episode {} frame {} holds a non-finite feature ({}): expected finite values; "
+             "the cache is damaged, rebuild it",
+             in.path, g.key, ep, frames[static_cast<std::size_t>(bad / per_frame)], out[bad]);
+  }
 }
 
 void FeatureCacheReader::read_episode_features(float* out, int64_t ep) const {

@@ -117,6 +117,12 @@ Handle scalar_attr_for_write(const Loc& loc, const std::string& name, hid_t type
   return a;
 }
 
+// Why an H5Dread failed, as far as we can tell: with a checksum, a mismatch is the likely cause.
+std::string read_failure_cause(const DsetInfo& info) {
+  return info.checksum ? "Fletcher-32 checksum mismatch or corrupt chunk (the file is damaged)"
+                       : "file truncated or corrupt (this dataset carries no checksum)";
+}
+
 }  // namespace
 
 void Handle::reset() {
@@ -347,6 +353,8 @@ Handle dset_create(const Loc& parent, const std::string& name, const DsetSpec& s
     if (spec.deflate > 0)
       JWM_CHECK(H5Pset_deflate(dcpl.get(), static_cast<unsigned>(spec.deflate)) >= 0,
                 "{}: key {}: cannot set deflate {}", parent.file, key, spec.deflate);
+    // Checksum of the stored (compressed) chunk: a flipped byte anywhere in the data fails the read.
+    JWM_CHECK(H5Pset_fletcher32(dcpl.get()) >= 0, "{}: key {}: cannot set the Fletcher-32 filter", parent.file, key);
   }
   // Never fill then overwrite: we always write every element, and the fill pass costs a full write.
   H5Pset_fill_time(dcpl.get(), H5D_FILL_TIME_NEVER);
@@ -388,6 +396,12 @@ void DsetWriter::write_rows(int64_t row0, int64_t n, const void* data) {
             "{}: key {}: write failed (disk full?)", file_, key_);
 }
 
+int64_t group_count(const Loc& g) {
+  H5G_info_t gi{};
+  JWM_CHECK(H5Gget_info(g.id(), &gi) >= 0, "{}: key {}: cannot read the group (corrupt file?)", g.file, g.key);
+  return static_cast<int64_t>(gi.nlinks);
+}
+
 DsetInfo dset_info(const Loc& parent, const std::string& name) {
   Handle d = open_dset(parent, name);
   Handle t(H5Dget_type(d.get()));
@@ -399,6 +413,18 @@ DsetInfo dset_info(const Loc& parent, const std::string& name) {
   JWM_CHECK(rank >= 0, "{}: key {}: cannot read shape", parent.file, parent.child_key(name));
   info.dims.resize(static_cast<std::size_t>(rank));
   H5Sget_simple_extent_dims(sp.get(), info.dims.data(), nullptr);
+  Handle dcpl(H5Dget_create_plist(d.get()));
+  if (dcpl.valid()) {
+    info.chunked = H5Pget_layout(dcpl.get()) == H5D_CHUNKED;
+    const int nf = H5Pget_nfilters(dcpl.get());
+    for (int i = 0; i < nf; ++i) {
+      unsigned flags = 0, cd[8];
+      size_t ncd = 8;
+      if (H5Pget_filter2(dcpl.get(), static_cast<unsigned>(i), &flags, &ncd, cd, 0, nullptr, nullptr) ==
+          H5Z_FILTER_FLETCHER32)
+        info.checksum = true;
+    }
+  }
   return info;
 }
 
@@ -424,7 +450,7 @@ void dset_read(const Loc& parent, const std::string& name, Dtype dtype, void* ou
   if (any_zero) return;
   Handle d = open_dset(parent, name);
   JWM_CHECK(H5Dread(d.get(), mem_type(dtype), H5S_ALL, H5S_ALL, H5P_DEFAULT, out) >= 0,
-            "{}: key {}: read failed (file truncated or corrupt)", parent.file, key);
+            "{}: key {}: read failed: {}", parent.file, key, read_failure_cause(info));
 }
 
 void dset_read_rows(const Loc& parent, const std::string& name, Dtype dtype, const std::vector<int64_t>& rows,
@@ -452,7 +478,7 @@ void dset_read_rows(const Loc& parent, const std::string& name, Dtype dtype, con
     H5Sselect_hyperslab(fsp.get(), H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr);
     Handle msp(H5Screate_simple(static_cast<int>(count.size()), count.data(), nullptr));
     JWM_CHECK(H5Dread(d.get(), mem_type(dtype), msp.get(), fsp.get(), H5P_DEFAULT, dst) >= 0,
-              "{}: key {}: read failed (file truncated or corrupt)", parent.file, key);
+              "{}: key {}: read failed: {}", parent.file, key, read_failure_cause(info));
     dst += row_bytes * (j - i);
     i = j;
   }

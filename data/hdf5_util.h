@@ -81,6 +81,7 @@ struct DsetSpec {
   std::vector<hsize_t> dims;
   std::vector<hsize_t> chunk;  // empty: contiguous
   int deflate = 0;             // 0..9, needs chunk
+  // Chunked datasets always carry HDF5's Fletcher-32 checksum (after deflate), verified by every read.
 };
 // Creates and writes a whole dataset from data (layout = dims, C order, element type = spec.dtype).
 void dset_write(const Loc& parent, const std::string& name, const DsetSpec& spec, const void* data);
@@ -101,7 +102,11 @@ class DsetWriter {
 struct DsetInfo {
   Dtype dtype;
   std::vector<hsize_t> dims;
+  bool chunked = false;
+  bool checksum = false;  // has the Fletcher-32 filter (files jwm wrote before it added them do not)
 };
+// Number of links (children) of a group.
+int64_t group_count(const Loc& g);
 // Shape/type of an existing dataset; fails naming the key if missing or of an unsupported type.
 DsetInfo dset_info(const Loc& parent, const std::string& name);
 // Checks dtype and rank, and each dims[i] against expect[i] unless expect[i] < 0; returns the dims.

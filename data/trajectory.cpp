@@ -2,6 +2,7 @@
 #include "data/trajectory.h"
 
 #include <algorithm>
+#include <cstdio>
 #include <filesystem>
 #include <set>
 
@@ -167,12 +168,21 @@ TrajectoryReader::TrajectoryReader(const std::string& path) : impl_(new Impl) {
             in.width);
   m.episodes = h5::group_open(f, "episodes");
   // Validate every episode's layout up front: a malformed file fails at open, not mid-training.
+  // Before allocating per-episode tables: a crafted count must not become a multi-GiB allocation.
+  const int64_t stored = h5::group_count(m.episodes);
+  JWM_CHECK(in.n_episodes <= stored, "{}: key /: attribute 'n_episodes' = {}, but /episodes holds {} groups", path,
+            in.n_episodes, stored);
   m.lengths.resize(static_cast<std::size_t>(in.n_episodes));
   for (int64_t i = 0; i < in.n_episodes; ++i) {
     h5::Loc g = h5::group_open(m.episodes, episode_name(i));
     int64_t T = h5::attr_read_i64(g, "length");
     JWM_CHECK(T > 0, "{}: key {}: attribute 'length': expected > 0, got {}", path, g.key, T);
     h5::dset_expect(g, "frames", h5::Dtype::u8, {T, in.height, in.width, 3});
+    if (i == 0 && !h5::dset_info(g, "frames").checksum)
+      std::fprintf(stderr,
+                   "jwm: warning: %s: its datasets carry no Fletcher-32 checksum (written before jwm added them, or "
+                   "by another tool): corruption cannot be detected\n",
+                   path.c_str());
     h5::dset_expect(g, "actions", h5::Dtype::f32, {T, in.action_dim});
     h5::dset_expect(g, "proprio", h5::Dtype::f32, {T, in.proprio_dim});
     h5::dset_expect(g, "state", h5::Dtype::f32, {T, in.state_dim});

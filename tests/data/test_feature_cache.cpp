@@ -432,15 +432,27 @@ TEST(FeatureCache, HalfBitsMatchNumpyAndTorch) {
       // Our reader's decoding equals the scalar reference decoders (model/safetensors.h) on every value.
       FeatureCacheReader r(out);
       std::vector<float> got(enc.vals_.size());
-      r.read_features(got.data(), 1, {3});
       std::vector<uint16_t> bits(enc.vals_.size());
       h5::Loc f = h5::file_open(out, false);
       h5::dset_read_rows(h5::group_open(h5::group_open(f, "episodes"), "000001"), "features",
                          std::string(dt) == "fp16" ? h5::Dtype::f16 : h5::Dtype::u16, {3}, bits.data());
+      bool any_inf = false;
+      for (uint16_t b : bits) any_inf |= std::string(dt) == "fp16" && (b & 0x7c00) == 0x7c00;
+      if (any_inf) {
+        // Values beyond ±65504 are stored as ±inf in fp16; the training reader refuses them, naming the episode.
+        try {
+          r.read_features(got.data(), 1, {3});
+          ADD_FAILURE() << "a non-finite fp16 feature was read without complaint";
+        } catch (const Error& e) {
+          EXPECT_NE(std::string(e.what()).find("episode 1 frame 3"), std::string::npos) << e.what();
+        }
+      } else {
+        r.read_features(got.data(), 1, {3});
+      }
       int subnormal = 0;
       for (std::size_t k = 0; k < bits.size(); ++k) {
         const float want = std::string(dt) == "fp16" ? f16_to_f32(bits[k]) : bf16_to_f32(bits[k]);
-        EXPECT_EQ(std::bit_cast<uint32_t>(got[k]), std::bit_cast<uint32_t>(want)) << dt << " value " << k;
+        if (!any_inf) EXPECT_EQ(std::bit_cast<uint32_t>(got[k]), std::bit_cast<uint32_t>(want)) << dt << " value " << k;
         subnormal += std::string(dt) == "fp16" && (bits[k] & 0x7c00) == 0 && (bits[k] & 0x3ff) != 0;
       }
       if (std::string(dt) == "fp16") {
