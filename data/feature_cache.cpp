@@ -463,7 +463,21 @@ void parts_merge(const std::string& dir, const FeatureCacheOptions& o, const Tra
   const std::string tmp = o.out + ".partial";
   int64_t n_frames = 0;
   {
-    h5::Loc f = h5::file_create(tmp);
+    // HDF5 1.10 crashes inside H5Ocopy when the disk fills mid-copy, so the space is checked first.
+  {
+    uintmax_t need = 0;
+    std::error_code ec;
+    for (int64_t i = 0; i < in.n_episodes; ++i) {
+      const uintmax_t sz = fs::file_size(part_path(dir, i), ec);
+      if (!ec) need += sz;  // a missing part is reported below
+    }
+    const fs::path parent = fs::absolute(o.out).parent_path();
+    const fs::space_info sp = fs::space(parent, ec);
+    JWM_CHECK(ec || sp.available >= need + need / 16 + (1u << 20),
+              "{}: not enough free space to merge the cache: need about {} MiB, {} MiB available in {}", o.out,
+              (need + need / 16) >> 20, sp.available >> 20, parent.string());
+  }
+  h5::Loc f = h5::file_create(tmp);
     h5::attr_write_str(f, "format", kCacheFormat);
     h5::attr_write_i64(f, "format_version", kCacheVersion);
     h5::attr_write_i64(f, "complete", 0);
@@ -488,12 +502,22 @@ void parts_merge(const std::string& dir, const FeatureCacheOptions& o, const Tra
       n_frames += src.episode_length(i);
     }
     h5::attr_write_i64(f, "n_frames", n_frames);
-    h5::attr_write_i64(f, "complete", 1);
-    h5::file_flush(f);
+    try {
+      h5::attr_write_i64(f, "complete", 1);  // last, and removed again below if anything after it fails
+      h5::file_flush(f);
+    } catch (...) {
+      std::error_code ec;
+      fs::remove(tmp, ec);
+      throw;
+    }
   }
   std::error_code ec;
   fs::rename(tmp, o.out, ec);
-  JWM_CHECK(!ec, "{}: cannot rename from {}: {}", o.out, tmp, ec.message());
+  if (ec) {
+    std::error_code ec2;
+    fs::remove(tmp, ec2);
+    JWM_FAIL("{}: cannot rename from {}: {}", o.out, tmp, ec.message());
+  }
 }
 
 }  // namespace
@@ -502,6 +526,7 @@ void feature_cache_build(Comm& comm, FrameEncoder& enc, const FeatureCacheOption
   JWM_CHECK(o.compress >= 0 && o.compress <= 9, "--compress {}: expected 0..9", o.compress);
   JWM_CHECK(o.batch >= 1, "--batch {}: expected >= 1", o.batch);
   JWM_CHECK(!o.out.empty(), "--out: expected an output path");
+  JWM_CHECK(!fs::is_directory(o.out), "--out {}: is a directory: expected a file path for the cache", o.out);
   // By identity, not path string: "./v.h5", "../d/v.h5" or a symlink all name the dataset itself.
   file_check_not_input("--out", o.out, {{"--data", o.data}});
   const EncoderIdentity id = enc.identity();

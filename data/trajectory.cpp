@@ -118,13 +118,20 @@ void TrajectoryWriter::finalize() {
   JWM_CHECK(static_cast<int64_t>(m.written.size()) == n, "{}: finalize: {} episodes written, expected {}", m.path,
             m.written.size(), n);
   h5::attr_write_i64(m.file, "n_episodes", n);
-  h5::attr_write_i64(m.file, "complete", 1);
-  h5::file_flush(m.file);
-  m.episodes = h5::Loc{};
-  m.file = h5::Loc{};
   std::error_code ec;
-  std::filesystem::rename(m.partial, m.path, ec);
-  JWM_CHECK(!ec, "{}: cannot rename {} to it: {}", m.path, m.partial, ec.message());
+  try {
+    // The complete mark goes last; if anything after it fails (a full disk at flush, a rename onto a
+    // directory) the marked file is removed so nothing that looks complete is left behind.
+    h5::attr_write_i64(m.file, "complete", 1);
+    h5::file_flush(m.file);
+    m.episodes = h5::Loc{};
+    m.file = h5::Loc{};
+    std::filesystem::rename(m.partial, m.path, ec);
+    JWM_CHECK(!ec, "{}: cannot rename {} to it: {}", m.path, m.partial, ec.message());
+  } catch (...) {
+    std::filesystem::remove(m.partial, ec);
+    throw;
+  }
   m.finalized = true;
 }
 

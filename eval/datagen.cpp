@@ -135,6 +135,7 @@ void datagen_run(Comm& comm, const DatagenOptions& o) {
   }
   JWM_CHECK(o.format == "h5", "gen-data: --format '{}': expected h5 or droid", o.format);
   JWM_CHECK(!o.out.empty(), "gen-data: --out is required");
+  JWM_CHECK(!std::filesystem::is_directory(o.out), "gen-data: --out {}: is a directory: expected a file path", o.out);
   JWM_CHECK(o.episodes == -1 || o.episodes > 0, "gen-data: --episodes {}: expected a positive count", o.episodes);
   JWM_CHECK(o.steps == -1 || o.steps >= 2, "gen-data: --steps {}: expected at least 2 frames per episode", o.steps);
 

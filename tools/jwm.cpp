@@ -3,6 +3,7 @@
 // and a non-zero exit code.
 #include <CLI/CLI.hpp>
 #include <cstdio>
+#include <cstdlib>
 #include <exception>
 
 #include "tools/cli.h"
@@ -18,7 +19,10 @@ int main(int argc, char** argv) {
     return app.exit(e);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "jwm: error: %s\n", e.what());
-    return 1;
+    std::fflush(nullptr);
+    // Skip atexit handlers: after a failed write (full disk) HDF5 keeps a half-closed file in its ID table
+    // and its library shutdown segfaults on it (H5F__close_cb). Everything worth keeping is flushed.
+    std::_Exit(1);
   }
   return 0;
 }
