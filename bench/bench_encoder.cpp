@@ -27,6 +27,7 @@
 #include <string>
 #include <vector>
 
+#include "base/cli_checks.h"
 #include "base/check.h"
 #include "eval/envs/wall_sim.h"
 #include "model/encoder.h"
@@ -306,9 +307,9 @@ void bench_encoder_register(CLI::App& bench) {
   auto o = std::make_shared<BenchEncOpts>();
   CLI::App* s = bench.add_subcommand("encoder", "DINOv2-S/14 @224 frames/s and fraction of GEMM peak vs PyTorch");
   s->add_flag("--json", o->json, "one JSON object per case on stdout");
-  s->add_option("--batch", o->batch, "frames per encode call")->check(CLI::PositiveNumber);
-  s->add_option("--reps", o->reps, "timed repetitions (best is reported)")->check(CLI::PositiveNumber);
-  s->add_option("--threads", o->threads, "OpenMP threads for jwm and PyTorch")->check(CLI::PositiveNumber);
+  s->add_option("--batch", o->batch, "frames per encode call")->check(cli_int_in(1, 4096));
+  s->add_option("--reps", o->reps, "timed repetitions (best is reported)")->check(cli_int_in(1, 1000000));
+  s->add_option("--threads", o->threads, "OpenMP threads for jwm and PyTorch")->check(cli_int_in(1, 1024));
   s->add_flag("--no-pytorch", o->no_pytorch, "skip the PyTorch reference");
   s->add_option("--source-dir", o->source_dir, "repository root (for tests/reference/dino_ref.py)");
   s->callback([o] { bench_encoder_run(*o); });
@@ -317,8 +318,8 @@ void bench_encoder_register(CLI::App& bench) {
   CLI::App* t = bench.add_subcommand("encoder-monotonicity", "Embedding vs true distance on Wall frames (docs/encoders.md)");
   t->group("");  // hidden: a measurement for the docs, not a speed benchmark
   t->add_flag("--json", m->json, "one JSON object per candidate encoder on stdout");
-  t->add_option("--goals", m->goals, "goals drawn by the Wall evaluation sampler (seeds 0..goals-1)")->check(CLI::PositiveNumber);
-  t->add_option("--step", m->step, "lattice step of dot positions, px")->check(CLI::PositiveNumber);
+  t->add_option("--goals", m->goals, "goals drawn by the Wall evaluation sampler (seeds 0..goals-1)")->check(cli_int_in(1, 1000000));
+  t->add_option("--step", m->step, "lattice step of dot positions, px")->check(cli_real_in(0.01, 65));
   t->callback([m] { monotonicity_run(*m); });
 }
 

@@ -10,6 +10,7 @@
 #include <random>
 #include <tuple>
 
+#include "base/cli_checks.h"
 #include "base/check.h"
 #include "eval/envs/env.h"
 #include "tools/cli.h"
@@ -44,7 +45,7 @@ void bench_envs_register(CLI::App& bench) {
   auto steps = std::make_shared<int64_t>(2000);
   CLI::App* c = bench.add_subcommand("envs", "Environment steps/s with and without rendering, per environment");
   c->add_flag("--json", *json, "one JSON object per case on stdout");
-  c->add_option("--steps", *steps, "environment steps per case")->capture_default_str();
+  c->add_option("--steps", *steps, "environment steps per case")->capture_default_str()->check(cli_int_in(1, 1000000000));
   c->callback([json, steps] {
     JWM_CHECK(*steps > 0, "bench envs: --steps {}: expected a positive count", *steps);
     if (!*json) std::printf("%-10s %-12s %14s %10s\n", "env", "mode", "steps/s", "vs step");

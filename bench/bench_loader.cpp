@@ -23,6 +23,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 
+#include "base/cli_checks.h"
 #include "base/check.h"
 #include "comm/comm.h"
 #include "data/feature_cache.h"
@@ -339,16 +340,16 @@ void bench_loader_register(CLI::App& bench) {
   auto o = std::make_shared<BenchLoaderOpts>();
   CLI::App* c = bench.add_subcommand("loader", "Training loader throughput at paper shapes vs the predictor's step time");
   c->add_flag("--json", o->json, "One JSON object per case on stdout");
-  c->add_option("--step-ms", o->step_ms, "Predictor training step time to compare against (ms)")->capture_default_str();
-  c->add_option("--batches", o->batches, "Timed batches per case")->capture_default_str();
-  c->add_option("--batch", o->batch, "Batch size (per rank)")->capture_default_str();
-  c->add_option("--frames", o->frames, "Frames per slice (W+1)")->capture_default_str();
-  c->add_option("--tokens", o->tokens, "Tokens per frame (N)")->capture_default_str();
-  c->add_option("--width", o->width, "Feature width (E)")->capture_default_str();
-  c->add_option("--frameskip", o->frameskip, "Frameskip f")->capture_default_str();
-  c->add_option("--episodes", o->episodes, "Synthetic episodes")->capture_default_str();
-  c->add_option("--episode-len", o->episode_len, "Synthetic episode length")->capture_default_str();
-  c->add_option("--prefetch", o->prefetch, "Batches prefetched ahead")->capture_default_str();
+  c->add_option("--step-ms", o->step_ms, "Predictor training step time to compare against (ms)")->capture_default_str()->check(cli_real_in(1e-3, 1e7));
+  c->add_option("--batches", o->batches, "Timed batches per case")->capture_default_str()->check(cli_int_in(1, 1000000));
+  c->add_option("--batch", o->batch, "Batch size (per rank)")->capture_default_str()->check(cli_int_in(1, 65536));
+  c->add_option("--frames", o->frames, "Frames per slice (W+1)")->capture_default_str()->check(cli_int_in(2, 1024));
+  c->add_option("--tokens", o->tokens, "Tokens per frame (N)")->capture_default_str()->check(cli_int_in(1, 65536));
+  c->add_option("--width", o->width, "Feature width (E)")->capture_default_str()->check(cli_int_in(1, 65536));
+  c->add_option("--frameskip", o->frameskip, "Frameskip f")->capture_default_str()->check(cli_int_in(1, 1000));
+  c->add_option("--episodes", o->episodes, "Synthetic episodes")->capture_default_str()->check(cli_int_in(1, 1000000));
+  c->add_option("--episode-len", o->episode_len, "Synthetic episode length")->capture_default_str()->check(cli_int_in(1, 10000000));
+  c->add_option("--prefetch", o->prefetch, "Batches prefetched ahead")->capture_default_str()->check(cli_int_in(1, 1024));
   c->add_option("--cache", o->cache, "Also bench this feature cache (jwm cache output)");
   c->callback([o] {
     MpiSession mpi(nullptr, nullptr);  // feature_cache_build takes a Comm; works with and without mpirun

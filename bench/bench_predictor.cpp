@@ -21,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "base/cli_checks.h"
 #include "base/check.h"
 #include "model/adamw.h"
 #include "model/predictor.h"
@@ -328,9 +329,9 @@ void bench_predictor_register(CLI::App& bench) {
   s->add_option("--precision", o->precisions, "fp32, bf16 or fp32,bf16")->capture_default_str();
   s->add_option("--variant", o->variant, "predictor variant")->capture_default_str();
   s->add_option("--config", o->config, "benchmark the 'predictor' section of this YAML config instead (case 'config')");
-  s->add_option("--batch", o->batch, "batch for --config")->capture_default_str();
-  s->add_option("--iters", o->iters, "timed iterations per case (median reported)")->capture_default_str();
-  s->add_option("--torch-iters", o->torch_iters, "timed iterations of the PyTorch reference")->capture_default_str();
+  s->add_option("--batch", o->batch, "batch for --config")->capture_default_str()->check(cli_int_in(1, 1 << 16));
+  s->add_option("--iters", o->iters, "timed iterations per case (median reported)")->capture_default_str()->check(cli_int_in(1, 1000000));
+  s->add_option("--torch-iters", o->torch_iters, "timed iterations of the PyTorch reference")->capture_default_str()->check(cli_int_in(1, 1000000));
   s->add_flag("--no-pytorch", o->no_pytorch, "skip the PyTorch reference");
   s->add_flag("--json", o->json, "one JSON object per measured case on stdout (table goes to stderr)");
   s->add_flag("--mem-probe", o->mem_probe, "internal: run one training step of the first case and print peak RSS")

@@ -2,6 +2,7 @@
 #include <cstdlib>
 
 #include "base/file_identity.h"
+#include "base/cli_checks.h"
 #include "comm/comm.h"
 #include "data/droid_import.h"
 #include "data/feature_cache.h"
@@ -41,10 +42,10 @@ void register_cache(CLI::App& app) {
   c->add_option("--out", a->out, "Feature cache to write (.h5)")->required();
   c->add_option("--encoder", a->encoder, "Frozen encoder name")->capture_default_str();
   c->add_option("--weights", a->weights, "Weight file (model.safetensors) for DINO encoders");
-  c->add_option("--resolution", a->resolution, "Encoder input resolution (0: the encoder's default)");
+  c->add_option("--resolution", a->resolution, "Encoder input resolution (0: the encoder's default)")->check(cli_int_in(1, 4096, 0));
   c->add_option("--dtype", a->dtype, "Feature storage: fp32, fp16 or bf16")->capture_default_str();
-  c->add_option("--compress", a->compress, "Deflate level 0..9 of the feature datasets")->capture_default_str();
-  c->add_option("--batch", a->batch, "Frames per encoder call")->capture_default_str();
+  c->add_option("--compress", a->compress, "Deflate level 0..9 of the feature datasets")->capture_default_str()->check(cli_int_in(0, 9));
+  c->add_option("--batch", a->batch, "Frames per encoder call")->capture_default_str()->check(cli_int_in(1, 4096));
   c->add_option("--stop-after", a->stop_after,
                 "Testing: stop (exit 1) after each rank encoded this many episodes; rerun to resume "
                 "(also JWM_CACHE_STOP_AFTER)");
@@ -80,8 +81,8 @@ void register_import_droid(CLI::App& app) {
   c->add_option("--in", o->in, "Episode directory, a tree of them, or a list file of episode directories")->required();
   c->add_option("--out", o->out, "Trajectory dataset to write (.h5)")->required();
   c->add_option("--camera", o->camera, "Exterior camera: left (ext1) or right (ext2)")->capture_default_str();
-  c->add_option("--fps", o->fps, "Target frame rate (step = ceil(video fps / fps))")->capture_default_str();
-  c->add_option("--size", o->size, "Resize frames to size x size (0: keep the video's size)")->capture_default_str();
+  c->add_option("--fps", o->fps, "Target frame rate (step = ceil(video fps / fps))")->capture_default_str()->check(cli_real_in(1e-3, 1000));
+  c->add_option("--size", o->size, "Resize frames to size x size (0: keep the video's size)")->capture_default_str()->check(cli_int_in(0, 4096));
   c->add_flag("--skip-bad", o->skip_bad, "Skip unreadable episodes (reported on stderr) instead of failing");
   c->add_flag("--quiet", *quiet, "No progress output");
   c->callback([o, quiet] {

@@ -4,6 +4,7 @@
 #include <memory>
 
 #include "comm/comm.h"
+#include "base/cli_checks.h"
 #include "eval/datagen.h"
 #include "eval/replay.h"
 #include "tools/cli.h"
@@ -18,11 +19,11 @@ void eval_register_cli(CLI::App& app) {
     c->add_option("--env", o->env, "wall | pointmaze | pusht | tabletop")->required();
     c->add_option("--out", o->out, "output .h5 file (or a directory for --format droid)")->required();
     c->add_option("--format", o->format, "h5 (trajectory format) or droid (tabletop only)")->capture_default_str();
-    c->add_option("--episodes", o->episodes, "number of episodes (-1: the reference size)")->capture_default_str();
-    c->add_option("--steps", o->steps, "frames per episode (-1: the env's reference length)")->capture_default_str();
-    c->add_option("--seed", o->seed, "dataset seed")->capture_default_str();
-    c->add_option("--render-size", o->render_size, "square frame size (-1: the env's native size)")->capture_default_str();
-    c->add_option("--noise", o->noise, "scripted-expert action noise (-1: the env's default schedule)")->capture_default_str();
+    c->add_option("--episodes", o->episodes, "number of episodes (-1: the reference size)")->capture_default_str()->check(cli_int_in(1, 10000000, -1));
+    c->add_option("--steps", o->steps, "frames per episode (-1: the env's reference length)")->capture_default_str()->check(cli_int_in(2, 1000000, -1));
+    c->add_option("--seed", o->seed, "dataset seed")->capture_default_str()->check(cli_int_in(0, INT64_MAX));
+    c->add_option("--render-size", o->render_size, "square frame size (-1: the env's native size)")->capture_default_str()->check(cli_int_in(1, 2048, -1));
+    c->add_option("--noise", o->noise, "scripted-expert action noise (-1: the env's default schedule)")->capture_default_str()->check(cli_real_in(0, 1000, -1));
     c->add_flag("--no-progress", *no_progress, "no progress bar");
     c->callback([o, no_progress] {
       MpiSession mpi(nullptr, nullptr);
@@ -39,12 +40,12 @@ void eval_register_cli(CLI::App& app) {
     CLI::App* c = app.add_subcommand("env-replay", "Step an environment through a CSV of actions; write visited states (CSV) and frames");
     c->add_option("--env", o->env, "environment name")->required();
     c->add_option("--init-state", *init, "initial state \"x,y,...\" (the env's full state)");
-    c->add_option("--seed", *seed, "start from env.reset(seed) instead of --init-state");
+    c->add_option("--seed", *seed, "start from env.reset(seed) instead of --init-state")->check(cli_int_in(0, INT64_MAX));
     c->add_option("--actions", o->actions_csv, "CSV, one env action per row (optional header)")->required();
     c->add_option("--out", o->out_csv, "states CSV to write")->required();
     c->add_option("--frames", o->frames_mp4, "also write the frames as an mp4 video");
     c->add_option("--frames-dir", o->frames_dir, "also write the frames as PNGs into this directory");
-    c->add_option("--render-size", o->render_size, "square frame size (-1: native)")->capture_default_str();
+    c->add_option("--render-size", o->render_size, "square frame size (-1: native)")->capture_default_str()->check(cli_int_in(1, 2048, -1));
     c->callback([o, init, seed] {
       ReplayOptions opts = *o;
       JWM_CHECK(init->empty() || *seed < 0, "env-replay: give either --init-state or --seed, not both");

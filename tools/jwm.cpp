@@ -16,7 +16,10 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // --help and friends exit 0 through CLI11; every real parse error is one line, like the others.
+    if (e.get_exit_code() == 0) return app.exit(e);
+    std::fprintf(stderr, "jwm: error: %s\n", e.what());
+    return e.get_exit_code();
   } catch (const std::exception& e) {
     std::fprintf(stderr, "jwm: error: %s\n", e.what());
     std::fflush(nullptr);

@@ -6,6 +6,7 @@
 
 #include "base/check.h"
 #include "base/file_identity.h"
+#include "base/cli_checks.h"
 #include "model/predictor.h"
 #include "tools/cli.h"
 
@@ -58,9 +59,9 @@ void trainer_register_cli(CLI::App& app) {
   auto o = std::make_shared<ModelInfoOpts>();
   CLI::App* s = app.add_subcommand("model-info", "Print a predictor config's parameter table and arena sizes");
   s->add_option("--config", o->config, "YAML run config with a 'predictor' section")->required();
-  s->add_option("--batch", o->batch, "training batch per rank")->capture_default_str();
-  s->add_option("--candidates", o->candidates, "CEM candidates evaluated at once")->capture_default_str();
-  s->add_option("--window", o->window, "predictor context window at planning time")->capture_default_str();
+  s->add_option("--batch", o->batch, "training batch per rank")->capture_default_str()->check(cli_int_in(1, 1 << 20));
+  s->add_option("--candidates", o->candidates, "CEM candidates evaluated at once")->capture_default_str()->check(cli_int_in(1, 1 << 20));
+  s->add_option("--window", o->window, "predictor context window at planning time")->capture_default_str()->check(cli_int_in(1, 4096));
   s->add_flag("--tensors", o->tensors, "list every tensor with shape, decay flag and offset");
   s->callback([o] { model_info_run(*o); });
 }
