@@ -52,3 +52,7 @@ foreach(t ${cli_tests})
     set_tests_properties(cli_${name} PROPERTIES RESOURCE_LOCK slurm TIMEOUT 1800)
   endif()
 endforeach()
+
+# Provenance of the hard-coded Wall/PointMaze sampler and numpy fixtures: re-run the Python re-typing and
+# require every number to match the C++ tests (a missing /usr/bin/python3 fails; it does not skip).
+add_test(NAME reference_env_fixtures COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/reference/env_fixtures.py --check)

@@ -33,7 +33,6 @@ for spec in wall:2 pointmaze:2 pusht:2 tabletop:7; do
   printf '%s\n%s\n%s\n' "$row" "$row" "$row" > "$T/a_$env.csv"
   if ! "$JWM" env-replay --env "$env" --seed 3 --actions "$T/a_$env.csv" --out "$T/s_$env.csv" \
       --frames-dir "$T/f_$env" --render-size 32 2> "$T/err_$env.txt"; then
-    grep -q "not implemented" "$T/err_$env.txt" && { echo "skip $env: not implemented"; continue; }
     fail "$env replay failed: $(cat "$T/err_$env.txt")"
   fi
   [ "$(wc -l < "$T/s_$env.csv")" -eq 5 ] || fail "$env: expected header + 4 state rows"

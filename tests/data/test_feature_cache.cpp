@@ -360,7 +360,8 @@ TEST(FeatureCache, SourceContentHash) {
   }
   EXPECT_NE(trajectory_content_hash(c), ha);
 
-  if (!fs::exists("/usr/bin/python3")) return;
+  // The independent implementation is the point of this test: a missing interpreter is a failure.
+  ASSERT_TRUE(fs::exists("/usr/bin/python3")) << "/usr/bin/python3 (with h5py, numpy) is required by this test";
   std::string script = tmp_dir() + "/hash.py";
   std::ofstream(script) << R"(import sys, h5py, hashlib, struct, numpy as np
 f = h5py.File(sys.argv[1], 'r'); a = f.attrs
@@ -416,7 +417,7 @@ class ValuesEncoder : public FrameEncoder {
 
 // Stored fp16/bf16 bits equal numpy's float16 and torch's bfloat16 conversions (both round to nearest even).
 TEST(FeatureCache, HalfBitsMatchNumpyAndTorch) {
-  if (!fs::exists("/usr/bin/python3")) GTEST_SKIP();
+  ASSERT_TRUE(fs::exists("/usr/bin/python3")) << "/usr/bin/python3 (numpy, torch) is required by this test";
   std::string data = make_dataset("bits.h5");
   ValuesEncoder enc;
   std::string ref = tmp_dir() + "/bits_ref.bin";

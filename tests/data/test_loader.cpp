@@ -4,6 +4,9 @@
 #include "tests/test_util.h"
 #include <gtest/gtest.h>
 
+#include <chrono>
+#include <future>
+
 #include <atomic>
 #include <filesystem>
 #include <unistd.h>
@@ -255,11 +258,25 @@ TEST(Loader, ShutdownWhileTheQueueIsFullOrEmpty) {
   LoaderConfig c;
   c.sampler.global_batch = 2;
   c.prefetch = 1;
-  for (int rep = 0; rep < 20; ++rep) {
-    Loader l(src, idx, norm_stats_identity(2, 3), c);
-    if (rep % 2) l.next();
-  }  // each destructor joins a thread that is blocked on a full queue or mid-assembly
-  SUCCEED();
+  // Each destructor joins a thread that is blocked on a full queue or mid-assembly. A join that never
+  // returns is the failure mode, so the loop runs under a deadline; batches taken must be whole.
+  auto run = std::async(std::launch::async, [&] {
+    int64_t taken = 0;
+    for (int rep = 0; rep < 20; ++rep) {
+      Loader l(src, idx, norm_stats_identity(2, 3), c);
+      if (rep % 2) {
+        const Batch b = l.next();
+        EXPECT_EQ(b.B, 2);
+        EXPECT_EQ(b.refs.size(), 2u);
+        EXPECT_EQ(b.z.size(), static_cast<size_t>(b.B) * b.T * b.N * b.E);
+        ++taken;
+      }
+    }
+    return taken;
+  });
+  ASSERT_EQ(run.wait_for(std::chrono::seconds(60)), std::future_status::ready)
+      << "a Loader destructor did not return within 60 s (shutdown deadlock)";
+  EXPECT_EQ(run.get(), 10);
 }
 
 TEST(Loader, NoFullBatchIsAnError) {

@@ -59,10 +59,15 @@ TEST(PointMazeEnv, FreeMotionMatchesClosedFormAndClipsActions) {
     EXPECT_NEAR(s[3], vy, 1e-9) << t;
     EXPECT_NEAR(s[0], 2.8, 1e-12);
   }
-  // The reference's sanity value: from rest, u = (1, 0) gives v = 1.185 after one env step.
-  double x1 = 0, v1 = 0;
-  free_step(x1, v1, 1);
-  EXPECT_NEAR(v1, 1.18516, 1e-5);
+  // The reference's sanity value, on the environment itself: from rest, u = (1, 0) gives v = 1.185
+  // after one env step (environments.md §2.3, measured with mujoco-py).
+  auto e0 = env_make("pointmaze");
+  const double rest[4] = {0.6, 1.0, 0, 0};  // left arm, free along +x for one step
+  e0->set_state(rest);
+  const double right[2] = {1, 0};
+  e0->step(right);
+  EXPECT_NEAR(e0->state()[2], 1.18516, 1e-5);
+  EXPECT_NEAR(e0->state()[3], 0, 1e-12);
 
   // Actions beyond ±1 are clipped: (7, -3) behaves exactly like (1, -1).
   auto e1 = env_make("pointmaze"), e2 = env_make("pointmaze");
