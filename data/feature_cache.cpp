@@ -70,6 +70,29 @@ std::string combine_hashes(const std::array<uint8_t, 32>& schema, const std::vec
   return hex(h.digest());
 }
 
+// What every rank compares before working on one dataset: cheap (two episodes and 128 KiB read) yet it
+// differs for any two files that are not copies: size, schema, lengths, head/tail bytes, first/last episode.
+std::string source_identity(const std::string& path, const TrajectoryReader& src) {
+  Sha256 h;
+  std::error_code ec;
+  hash_pod(h, static_cast<uint64_t>(fs::file_size(path, ec)));
+  const auto schema = hash_schema(src.info());
+  h.update(schema.data(), 32);
+  for (int64_t i = 0; i < src.n_episodes(); ++i) hash_pod(h, src.episode_length(i));
+  if (std::FILE* f = std::fopen(path.c_str(), "rb")) {
+    std::vector<uint8_t> buf(64 << 10);
+    h.update(buf.data(), std::fread(buf.data(), 1, buf.size(), f));
+    if (std::fseek(f, -static_cast<long>(buf.size()), SEEK_END) == 0)
+      h.update(buf.data(), std::fread(buf.data(), 1, buf.size(), f));
+    std::fclose(f);
+  }
+  for (int64_t i : {int64_t{0}, src.n_episodes() - 1}) {
+    const auto d = hash_episode(src.read_episode(i));
+    h.update(d.data(), 32);
+  }
+  return hex(h.digest());
+}
+
 // out (n) float32 from stored elements of type d.
 void to_f32(float* out, const void* src, int64_t n, FeatureDtype d) {
   if (d == FeatureDtype::f32) {
@@ -540,13 +563,28 @@ void feature_cache_build(Comm& comm, FrameEncoder& enc, const FeatureCacheOption
   const TrajectoryInfo& in = src.info();
   const int64_t n_ep = in.n_episodes;
   auto mine = [&](int64_t i) { return i % comm.size() == comm.rank(); };
+  std::string err;
+
+  // 0. Every rank must read the same dataset: with node-local disks one path can name different files,
+  // and each rank hashes only its own episodes below, so a mix would go unnoticed. Ranks compare an
+  // identity (file size, schema, episode lengths, head and tail bytes, first and last episode content).
+  err = capture([&] {
+    const std::string ident = source_identity(o.data, src);
+    const std::vector<std::string> all = comm.allgather(ident);
+    for (int r = 1; r < comm.size(); ++r)
+      JWM_CHECK(all[static_cast<std::size_t>(r)] == all[0],
+                "--data {}: rank {} reads a different file than rank 0 at this path (size or content differs; "
+                "node-local copies?): expected every rank to see the same dataset",
+                o.data, r);
+  });
+  rethrow_any(comm, err);
 
   // 1. Source content hash: each rank hashes its episodes, then all digests are shared.
   std::vector<std::array<uint8_t, 32>> digests(static_cast<std::size_t>(n_ep));
   int64_t my_frames = 0;
   for (int64_t i = 0; i < n_ep; ++i)
     if (mine(i)) my_frames += src.episode_length(i);
-  std::string err = capture([&] {
+  err = capture([&] {
     ProgressBar hp(show, "cache: hashing ", my_frames, "frames");
     for (int64_t i = 0; i < n_ep; ++i)
       if (mine(i)) {

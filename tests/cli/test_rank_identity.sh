@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# test_rank_identity.sh — under `mpirun -np 2`, ranks that see different files behind the same relative path
+# (per-rank working directories standing in for node-local disks) must refuse with one error on every rank
+# instead of writing a cache mixed from both; identical copies are accepted.
+# Usage: bash test_rank_identity.sh <path-to-jwm> <source-dir>
+set -u
+JWM=$1
+export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1 OMP_WAIT_POLICY=passive
+command -v mpirun > /dev/null || { echo "FAIL: mpirun missing (apt-get install openmpi-bin)"; exit 1; }
+T=$(mktemp -d /tmp/jwm_test_rank_identity.XXXXXX)
+trap 'rm -rf "$T"' EXIT
+fails=0
+fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
+mkdir -p "$T/r0" "$T/r1"
+"$JWM" gen-data --env wall --episodes 4 --steps 8 --seed 1 --out "$T/r0/d.h5" --no-progress 2> /dev/null || fail "gen-data 1"
+"$JWM" gen-data --env wall --episodes 4 --steps 8 --seed 2 --out "$T/r1/d.h5" --no-progress 2> /dev/null || fail "gen-data 2"
+cat > "$T/run.sh" <<EOF2
+cd "$T/r\$OMPI_COMM_WORLD_RANK" && exec "$JWM" cache --data d.h5 --out "$T/\$1" --quiet
+EOF2
+if timeout 300 mpirun --oversubscribe -n 2 bash "$T/run.sh" mix.h5 > /dev/null 2> "$T/err"; then
+  fail "two different files behind one path: exited 0"
+fi
+grep -q "rank 1 reads a different file" "$T/err" || fail "no rank-identity error: $(cat "$T/err")"
+[ -e "$T/mix.h5" ] && fail "a mixed cache was written"
+cp "$T/r0/d.h5" "$T/r1/d.h5"  # identical copies on both "nodes": fine
+timeout 300 mpirun --oversubscribe -n 2 bash "$T/run.sh" same.h5 > /dev/null 2> "$T/err2" || fail "identical copies refused: $(cat "$T/err2")"
+[ -e "$T/same.h5" ] || fail "no cache from identical copies"
+if [ $fails -ne 0 ]; then echo "$fails failure(s)"; exit 1; fi
+echo "all passed"
