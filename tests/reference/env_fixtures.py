@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
-"""env_fixtures.py — re-creates the hard-coded Wall and PointMaze fixtures of tests/eval/test_env_wall.cpp
-and tests/eval/test_env_pointmaze.cpp from the reference samplers re-typed in Python (numpy RandomState).
+"""env_fixtures.py — re-creates the hard-coded Wall and PointMaze fixtures of tests/eval/envs/test_env_wall.cpp
+and tests/eval/envs/test_env_pointmaze.cpp from the reference samplers re-typed in Python (numpy RandomState).
 
 Run: /usr/bin/python3 tests/reference/env_fixtures.py            (prints the rows as C++ initializers)
      /usr/bin/python3 tests/reference/env_fixtures.py --check    (exit 1 unless they equal the tests' rows)
@@ -69,7 +69,7 @@ def main():
         return 0
     # --check: every number must appear (to the last bit) in the C++ test sources.
     root = __file__.rsplit("/tests/", 1)[0]
-    src = open(root + "/tests/eval/test_env_wall.cpp").read() + open(root + "/tests/eval/test_env_pointmaze.cpp").read()
+    src = open(root + "/tests/eval/envs/test_env_wall.cpp").read() + open(root + "/tests/eval/envs/test_env_pointmaze.cpp").read()
     nums = [float(m) for m in re.findall(r"-?\d+\.\d+(?:e-?\d+)?", src)]
     bad = 0
     for row in r["wall"] + r["maze"]:
