@@ -1,7 +1,7 @@
 // cli.h — the bench library's subcommands, registered by the jwm executable (tools/jwm.cpp).
 // defines: bench_register_cli
 //
-// jwm bench {predictor,encoder,loader,envs}.
+// jwm bench {predictor,encoder,loader,envs,train}.
 // Callbacks run inside CLI11's parse(), so main()'s handler turns their errors into one line.
 #pragma once
 
@@ -17,4 +17,5 @@ void bench_predictor_register(CLI::App& bench);
 void bench_encoder_register(CLI::App& bench);
 void bench_loader_register(CLI::App& bench);
 void bench_envs_register(CLI::App& bench);
+void bench_train_register(CLI::App& bench);
 }  // namespace jwm
