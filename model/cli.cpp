@@ -10,6 +10,7 @@
 #include "base/file_identity.h"
 #include "model/cli.h"
 #include "model/predictor.h"
+#include "model/predictor_plan.h"
 
 namespace jwm {
 
@@ -53,6 +54,11 @@ void model_info_run(const ModelInfoOpts& o) {
   auto pl = predictor_acts_make<float>(c, o.candidates, o.window, false, /*allocate=*/false);
   std::printf("planning   (K=%lld, window=%lld): %s\n", (long long)o.candidates, (long long)o.window,
               predictor_arena_summary(c, t.total, false, false, pl.floats, "planning").c_str());
+  // the planning forward runs the candidates in cache-sized chunks (model/predictor_plan.h): its arena is a chunk's
+  const int64_t chunk = plan_chunk_default(c, o.candidates, o.window);
+  auto pc = predictor_acts_make<float>(c, chunk, o.window, false, /*allocate=*/false);
+  std::printf("planning, chunked (%lld candidates per chunk): %s\n", (long long)chunk,
+              predictor_arena_summary(c, t.total, false, false, pc.floats, "planning chunk").c_str());
 }
 }  // namespace
 
