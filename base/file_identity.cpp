@@ -1,5 +1,5 @@
 // file_identity.cpp — device + inode comparisons for input/output guards and the regular-file check.
-// defines: file_id, file_check_regular, file_check_not_input
+// defines: file_id, file_check_regular, file_check_not_input, file_check_dir_not_input
 #include "base/file_identity.h"
 
 #include <sys/stat.h>
@@ -39,6 +39,24 @@ void file_check_not_input(const std::string& out_what, const std::string& out,
       JWM_CHECK(file_id(out + suf) != in_id,
                 "{} {}: its temporary {}{} is the same file as {} {}: expected a different output path", out_what, out,
                 out, suf, in_what, in);
+  }
+}
+
+void file_check_dir_not_input(const std::string& out_what, const std::string& out_dir,
+                              const std::vector<std::string>& names,
+                              const std::vector<std::pair<std::string, std::string>>& inputs) {
+  const auto dir_id = file_id(out_dir);
+  for (const auto& [in_what, in] : inputs) {
+    if (in.empty()) continue;
+    const auto in_id = file_id(in);
+    if (!in_id) continue;  // a missing input is reported by its reader
+    JWM_CHECK(!dir_id || *dir_id != *in_id, "{} {}: is the same directory as {} {}: expected a different output directory",
+              out_what, out_dir, in_what, in);
+    if (!dir_id) continue;  // files in a directory that does not exist yet cannot alias anything
+    for (const auto& n : names)
+      for (const std::string& p : {out_dir + "/" + n, out_dir + "/" + n + ".partial"})
+        JWM_CHECK(file_id(p) != in_id, "{} {}: would write {}, which is the same file as {} {}: expected a different output directory",
+                  out_what, out_dir, p, in_what, in);
   }
 }
 

@@ -1,12 +1,13 @@
 // file_identity.h — inputs and outputs compared by file identity (device + inode after resolving links),
 // never by path string; inputs checked to be regular files before anything opens (and blocks on) them.
-// defines: FileId, file_id, file_check_regular, file_check_not_input
+// defines: FileId, file_id, file_check_regular, file_check_not_input, file_check_dir_not_input
 #pragma once
 #include <cstdint>
 #include <initializer_list>
 #include <optional>
 #include <string>
 #include <utility>
+#include <vector>
 
 namespace jwm {
 
@@ -27,5 +28,12 @@ void file_check_regular(const std::string& what, const std::string& path);
 void file_check_not_input(const std::string& out_what, const std::string& out,
                           std::initializer_list<std::pair<const char*, std::string>> inputs,
                           std::initializer_list<const char*> temp_suffixes = {".partial"});
+
+// For a command that writes the files `names` into the directory out_dir: refuses an out_dir that is an
+// input directory itself (e.g. `jwm eval --out` naming the --checkpoint directory) and any out_dir/name
+// (or its ".partial") that is the same file as an input. Inputs may be files or directories.
+void file_check_dir_not_input(const std::string& out_what, const std::string& out_dir,
+                              const std::vector<std::string>& names,
+                              const std::vector<std::pair<std::string, std::string>>& inputs);
 
 }  // namespace jwm

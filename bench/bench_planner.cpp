@@ -16,6 +16,7 @@
 #include <nlohmann/json.hpp>
 
 #include "base/check.h"
+#include "base/cli_checks.h"
 #include "base/rng.h"
 #include "bench/bench_util.h"
 #include "eval/plan/unroll.h"
@@ -156,12 +157,12 @@ void bench_planner_register(CLI::App& bench) {
   CLI::App* s = bench.add_subcommand("planner", "CEM unroll (paper and CPU-scale shapes) vs GEMM peak and a PyTorch CEM");
   s->add_option("--case", o->cases, "paper, cpu or all")->capture_default_str();
   s->add_option("--precision", o->precision, "fp32 or bf16")->capture_default_str();
-  s->add_option("--paper-candidates", o->paper_k, "candidates measured at the paper shape")->capture_default_str();
-  s->add_option("--cpu-candidates", o->cpu_k, "candidates measured at the CPU-scale shape")->capture_default_str();
-  s->add_option("--horizon", o->horizon, "model steps per candidate (H)")->capture_default_str();
-  s->add_option("--window", o->window, "predictor context window W^p")->capture_default_str();
-  s->add_option("--samples", o->samples, "N for the plan_s extrapolation")->capture_default_str();
-  s->add_option("--iterations", o->iterations, "J for the plan_s extrapolation")->capture_default_str();
+  s->add_option("--paper-candidates", o->paper_k, "candidates measured at the paper shape")->capture_default_str()->check(cli_int_in(1, 1 << 20));
+  s->add_option("--cpu-candidates", o->cpu_k, "candidates measured at the CPU-scale shape")->capture_default_str()->check(cli_int_in(1, 1 << 20));
+  s->add_option("--horizon", o->horizon, "model steps per candidate (H)")->capture_default_str()->check(cli_int_in(1, 4096));
+  s->add_option("--window", o->window, "predictor context window W^p")->capture_default_str()->check(cli_int_in(1, 4096));
+  s->add_option("--samples", o->samples, "N for the plan_s extrapolation")->capture_default_str()->check(cli_int_in(1, 1 << 20));
+  s->add_option("--iterations", o->iterations, "J for the plan_s extrapolation")->capture_default_str()->check(cli_int_in(1, 1000000));
   s->add_flag("--json", o->json, "one JSON object per case on stdout");
   s->add_flag("--no-pytorch", o->no_pytorch, "skip the PyTorch reference");
   s->callback([o] { bench_planner_run(*o); });

@@ -446,10 +446,11 @@ void bench_predictor_register(CLI::App& bench) {
   auto o = std::make_shared<Opts>();
   CLI::App* s = bench.add_subcommand("predictor", "Predictor training step and inference forward vs GEMM peak and PyTorch");
   s->add_option("--case", o->cases, "paper, cpu, plan (plan-paper, plan-cpu), all, or attn (the attention alone)")->capture_default_str();
-  s->add_option("--plan-candidates", o->plan_candidates, "plan case: candidates")->capture_default_str();
-  s->add_option("--plan-window", o->plan_window, "plan case: frames")->capture_default_str();
+  s->add_option("--plan-candidates", o->plan_candidates, "plan case: candidates")->capture_default_str()->check(cli_int_in(1, 1 << 20));
+  s->add_option("--plan-window", o->plan_window, "plan case: frames")->capture_default_str()->check(cli_int_in(1, 4096));
   s->add_option("--plan-chunk", o->plan_chunk, "plan case: candidates per chunk (0: plan_chunk_default)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(cli_int_in(0, 1 << 20));
   s->add_option("--precision", o->precisions, "fp32, bf16 or fp32,bf16")->capture_default_str();
   s->add_option("--variant", o->variant, "predictor variant")->capture_default_str();
   s->add_option("--config", o->config, "benchmark the 'predictor' section of this YAML config instead (case 'config')");

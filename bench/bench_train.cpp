@@ -27,6 +27,7 @@
 #include "comm/comm.h"
 #include "data/loader.h"
 #include "base/check.h"
+#include "base/cli_checks.h"
 #include "bench/cli.h"
 #include "trainer/step.h"
 
@@ -209,8 +210,8 @@ void bench_train_register(CLI::App& bench) {
   auto o = std::make_shared<Opts>();
   CLI::App* s = bench.add_subcommand("train", "Training step split, all-reduce overlap and weak scaling 1 -> 2 ranks");
   s->add_option("--case", o->cases, "cpu, paper or all")->capture_default_str();
-  s->add_option("--iters", o->iters, "timed steps per run (median)")->capture_default_str();
-  s->add_option("--batch", o->batch, "batch per rank")->capture_default_str();
+  s->add_option("--iters", o->iters, "timed steps per run (median)")->capture_default_str()->check(cli_int_in(1, 1000000));
+  s->add_option("--batch", o->batch, "batch per rank")->capture_default_str()->check(cli_int_in(1, 1 << 16));
   s->add_flag("--json", o->json, "one JSON object per (case, ranks) on stdout");
   s->add_flag("--worker", o->worker, "internal: one timed run under mpirun")->group("");
   s->add_option("--worker-case", o->worker_case, "internal")->group("");

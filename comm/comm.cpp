@@ -4,8 +4,12 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <climits>
+#include <cstdio>
 #include <cstring>
+
+#include "base/sha256.h"
 
 namespace jwm {
 
@@ -215,6 +219,33 @@ std::string Comm::recv(int src, int tag) const {
   std::string b(std::size_t(count), '\0');
   MPI_CHECK(MPI_Recv(b.data(), count, MPI_BYTE, src, tag, comm_, MPI_STATUS_IGNORE));
   return b;
+}
+
+void comm_agree_file(const Comm& comm, const std::string& what, const std::string& path) {
+  std::string digest;
+  comm.error_agree(error_capture([&] {
+    std::FILE* f = std::fopen(path.c_str(), "rb");
+    JWM_CHECK(f, "{} {}: cannot open: {}", what, path, std::strerror(errno));
+    Sha256 h;
+    std::vector<uint8_t> buf(64 << 10);
+    std::fseek(f, 0, SEEK_END);
+    const int64_t size = std::ftell(f);
+    h.update(&size, sizeof size);
+    std::fseek(f, 0, SEEK_SET);
+    h.update(buf.data(), std::fread(buf.data(), 1, buf.size(), f));
+    if (size > int64_t(buf.size()) && std::fseek(f, -static_cast<long>(buf.size()), SEEK_END) == 0)
+      h.update(buf.data(), std::fread(buf.data(), 1, buf.size(), f));
+    std::fclose(f);
+    digest = sha256_hex(h.digest());
+  }));
+  const std::vector<std::string> all = comm.allgather(digest);
+  comm.error_agree(error_capture([&] {
+    for (int r = 1; r < comm.size(); ++r)
+      JWM_CHECK(all[std::size_t(r)] == all[0],
+                "{} {}: rank {} reads a different file than rank 0 at this path (size or content differs; "
+                "node-local copies?): expected every rank to see the same file",
+                what, path, r);
+  }));
 }
 
 }  // namespace jwm

@@ -1,6 +1,7 @@
 // comm.h — the one handle through which jwm talks MPI, and the one home of its protocol: typed collectives,
 // typed point-to-point messages and cross-rank error agreement. Passed explicitly as Comm&; no global MPI state.
-// defines: jwm::MpiSession, jwm::Comm, jwm::Comm::Request, error_capture, comm_run_agreed, MPI_CHECK
+// defines: jwm::MpiSession, jwm::Comm, jwm::Comm::Request, error_capture, comm_run_agreed, comm_agree_file,
+//          MPI_CHECK
 //
 // A Comm wraps an MPI communicator (MPI_COMM_WORLD by default). Everything is blocking unless named i…
 // (isend/iprobe). Counts above INT_MAX (MPI counts are int) are moved in chunks of at most max_chunk()
@@ -140,5 +141,12 @@ template <class F>
 void comm_run_agreed(const Comm& comm, F&& f) {
   comm.error_agree(error_capture(static_cast<F&&>(f)));
 }
+
+// Every rank must read the same file: with node-local disks one path can name different files on different
+// nodes, and a run that mixes them returns garbage with exit 0. Each rank digests size + first and last
+// 64 KiB of `path` (cheap for any size; HDF5 and safetensors keep their headers at the start) and compares
+// with rank 0; a mismatch fails on every rank: "<what> <path>: rank r reads a different file than rank 0".
+// Collective. A missing/unreadable file fails too (on every rank, naming it).
+void comm_agree_file(const Comm& comm, const std::string& what, const std::string& path);
 
 }  // namespace jwm

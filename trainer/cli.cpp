@@ -7,6 +7,8 @@
 #include <nlohmann/json.hpp>
 
 #include "base/check.h"
+#include "base/file_identity.h"
+#include "base/cli_checks.h"
 #include "comm/comm.h"
 #include "model/predictor.h"
 #include "trainer/cli.h"
@@ -45,6 +47,11 @@ void train_cli_run(const TrainArgs& a) {
     rc = run_config_load(a.config, a.sets);
   }
   if (a.debug) run_config_apply_debug(rc);
+  // By identity: a --config or data.cache that is one of the files the run writes would be overwritten.
+  // (A resumed run reads config.json rather than writing it.)
+  std::vector<std::string> written{"norm_stats.json", "train.jsonl", "val.jsonl", "epochs.csv"};
+  if (!a.resume) written.push_back("config.json");
+  file_check_dir_not_input("--run-dir", a.run_dir, written, {{"--config", a.config}, {"data.cache", rc.cache}});
   TrainOptions o;
   o.run_dir = a.run_dir;
   o.resume = a.resume;
@@ -69,7 +76,8 @@ void trainer_register_cli(CLI::App& app) {
   t->add_flag("--debug", ta->debug, "Shrink the run to seconds (depth <= 2, 2 epochs x 4 iterations, batch <= 4)");
   t->add_flag("--quiet", ta->quiet, "No progress output");
   t->add_option("--stop-after-steps", ta->stop_after_steps,
-                "Testing: stop as if preempted after this many steps (checkpoint, exit 0)");
+                "Testing: stop as if preempted after this many steps (checkpoint, exit 0)")
+      ->check(cli_int_in(0, INT64_MAX, -1));
   t->callback([ta] { train_cli_run(*ta); });
 
 }

@@ -126,10 +126,11 @@ void validate(RunConfig& c, Shadow& s, const std::string& where) {
   need(s.frames >= 2 && s.frames <= p.frames, "data.frames", std::to_string(s.frames),
        fmt::format("2..predictor.frames ({}) (W+1 frames per training slice)", p.frames).c_str());
   d.train.frames = s.frames;
-  need(d.train.frameskip >= 1, "data.frameskip", std::to_string(d.train.frameskip), "≥ 1");
-  need(d.val_frames >= 2, "data.val_frames", std::to_string(d.val_frames), "≥ 2");
+  need(d.train.frameskip >= 1 && d.train.frameskip <= 1000, "data.frameskip", std::to_string(d.train.frameskip),
+       "1..1000");
+  need(d.val_frames >= 2 && d.val_frames <= 4096, "data.val_frames", std::to_string(d.val_frames), "2..4096");
   need(d.split_ratio > 0 && d.split_ratio < 1, "data.split_ratio", fmt::format("{}", d.split_ratio), "in (0, 1)");
-  need(d.max_attempts >= 1, "data.max_attempts", std::to_string(d.max_attempts), "≥ 1");
+  need(d.max_attempts >= 1 && d.max_attempts <= 1000000, "data.max_attempts", std::to_string(d.max_attempts), "1..10^6");
   need(c.prefetch >= 1 && c.prefetch <= 64, "data.prefetch", std::to_string(c.prefetch), "1..64");
   auto finite_pos = [&](double v, const char* key, bool allow_zero) {
     need(std::isfinite(v) && (allow_zero ? v >= 0 : v > 0), key, fmt::format("{}", v),
@@ -142,10 +143,12 @@ void validate(RunConfig& c, Shadow& s, const std::string& where) {
   finite_pos(o.clip_grad, "optimization.clip_grad", true);
   need(o.beta1 >= 0 && o.beta1 < 1, "optimization.beta1", fmt::format("{}", o.beta1), "in [0, 1)");
   need(o.beta2 >= 0 && o.beta2 < 1, "optimization.beta2", fmt::format("{}", o.beta2), "in [0, 1)");
-  need(o.epochs >= 1, "optimization.epochs", std::to_string(o.epochs), "≥ 1");
-  need(o.iterations_per_epoch >= 0, "optimization.iterations_per_epoch", std::to_string(o.iterations_per_epoch),
-       "≥ 0 (0: from the data)");
-  need(o.global_batch >= 1, "optimization.global_batch", std::to_string(o.global_batch), "≥ 1");
+  // Upper bounds keep sizes far from overflow and from a bare std::bad_alloc (batch tables are allocated from them).
+  need(o.epochs >= 1 && o.epochs <= 1000000, "optimization.epochs", std::to_string(o.epochs), "1..10^6");
+  need(o.iterations_per_epoch >= 0 && o.iterations_per_epoch <= 1000000000, "optimization.iterations_per_epoch",
+       std::to_string(o.iterations_per_epoch), "0..10^9 (0: from the data)");
+  need(o.global_batch >= 1 && o.global_batch <= (1 << 20), "optimization.global_batch", std::to_string(o.global_batch),
+       "1..2^20");
   need(t.rollout_steps >= 1 && t.rollout_steps <= s.frames - 1, "training.rollout_steps",
        std::to_string(t.rollout_steps), fmt::format("1..data.frames−1 ({})", s.frames - 1).c_str());
   need(t.rollout_window >= 1 && t.rollout_window <= p.frames, "training.rollout_window",
@@ -154,7 +157,7 @@ void validate(RunConfig& c, Shadow& s, const std::string& where) {
        "'" + t.rollout_prefixes + "'", "random or first");
   need(t.precision == "fp32" || t.precision == "bf16", "training.precision", "'" + t.precision + "'", "fp32 or bf16");
   need(t.val_every >= 0, "training.val_every", std::to_string(t.val_every), "≥ 0 (0: no validation)");
-  need(t.val_batch >= 1, "training.val_batch", std::to_string(t.val_batch), "≥ 1");
+  need(t.val_batch >= 1 && t.val_batch <= (1 << 20), "training.val_batch", std::to_string(t.val_batch), "1..2^20");
   need(t.val_steps >= 1 && t.val_steps <= d.val_frames - 1, "training.val_steps", std::to_string(t.val_steps),
        fmt::format("1..data.val_frames−1 ({})", d.val_frames - 1).c_str());
   need(std::isfinite(t.val_action_noise) && t.val_action_noise >= 0, "training.val_action_noise",

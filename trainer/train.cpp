@@ -193,6 +193,7 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
     cache = std::make_unique<FeatureCacheReader>(rc.cache);
     train_check_cache(cache->info(), rc);
   });
+  comm_agree_file(comm, "data.cache", rc.cache);  // node-local copies must be the same cache on every rank
   FeatureCacheSliceSource src(*cache);
   TrainingData td;
   all_do(comm, [&] { td = training_data_prepare(src, rc.data, (run / "norm_stats.json").string(), comm.is_root()); });

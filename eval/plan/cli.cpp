@@ -21,6 +21,8 @@
 #include "eval/plan/plan_cli.h"
 #include "eval/plan/rollout.h"
 #include "base/check.h"
+#include "base/file_identity.h"
+#include "base/cli_checks.h"
 #include "model/encoder_pyramid.h"
 
 namespace jwm {
@@ -114,6 +116,9 @@ void sweep_register(CLI::App& app) {
       globfree(&g);
     }
     JWM_CHECK(!ckpts.empty(), "--checkpoints '{}': no checkpoint directory matches", o->checkpoints);
+    for (const auto& ck : ckpts)
+      file_check_dir_not_input("--out", o->out, {"sweep.csv", "sweep.md"},
+                               {{"--checkpoints", ck}, {"--config", o->config}, {"--encoder-weights", o->encoder_weights}});
     std::sort(ckpts.begin(), ckpts.end());
     const YAML::Node base = plan_load_eval_section(o->config, o->sets);
     const auto planners = split_list(o->planners, "--planners"), objectives = split_list(o->objectives, "--objectives");
@@ -133,6 +138,7 @@ void sweep_register(CLI::App& app) {
             const std::string cell = (std::filesystem::path(o->out) / name /
                                       fmt::format("{}_{}_a{}", pl, objective_kind_name(cfg.objective.kind), cfg.objective.alpha))
                                          .string();
+            comm_agree_file(comm, "--checkpoints", ck + "/model.safetensors");
             PlanModel pm = plan_model_load(ck, cfg, o->encoder_weights);
             EvalRunOptions ro;
             ro.out_dir = cell, ro.model = pm.wm->describe();
@@ -167,7 +173,7 @@ void rollout_register(CLI::App& app) {
   c->add_option("--checkpoint", o->checkpoint, "checkpoint directory")->required();
   c->add_option("--inputs", o->inputs, "HDF5 with z (B,N,E), q (B,Q) raw proprio, actions (B,L,A) normalized")->required();
   c->add_option("--out", o->out, "HDF5 to write: vis (B,L,N,E), prop (B,L,Pq)")->required();
-  c->add_option("--window", o->window, "predictor context window W^p")->capture_default_str();
+  c->add_option("--window", o->window, "predictor context window W^p")->capture_default_str()->check(cli_int_in(1, 4096));
   c->callback([o] { rollout_run(*o); });
 }
 
@@ -184,18 +190,22 @@ void action_score_register(CLI::App& app) {
   c->add_option("--checkpoint", o->checkpoint, "checkpoint directory")->required();
   c->add_option("--data", o->data, "validation trajectories (jwm import-droid output)")->required();
   c->add_option("--out", o->out, "output directory (action_score.csv)")->required();
-  c->add_option("--episodes", o->episodes, "episodes")->capture_default_str();
-  c->add_option("--seed", o->seed, "clip-choice seed")->capture_default_str();
-  c->add_option("--window", o->window, "predictor context window W^p")->capture_default_str();
+  c->add_option("--episodes", o->episodes, "episodes")->capture_default_str()->check(cli_int_in(1, 10000000));
+  c->add_option("--seed", o->seed, "clip-choice seed")->capture_default_str()->check(cli_int_in(0, INT64_MAX));
+  c->add_option("--window", o->window, "predictor context window W^p")->capture_default_str()->check(cli_int_in(1, 4096));
   c->add_option("--encoder-weights", o->encoder_weights, "DINO encoder weights if the checkpoint needs them");
   c->callback([o] {
     MpiSession mpi(nullptr, nullptr);
     Comm comm;
     JWM_CHECK(o->episodes >= 1, "--episodes {}: expected >= 1", o->episodes);
+    file_check_dir_not_input("--out", o->out, {"action_score.csv"},
+                             {{"--checkpoint", o->checkpoint}, {"--data", o->data}, {"--encoder-weights", o->encoder_weights}});
     ActionScoreConfig ac = action_score_defaults();
     ac.episodes = o->episodes, ac.seed = o->seed;
     EvalConfig ec = eval_config_defaults("tabletop-reach");  // only the model-building keys matter here
     ec.window = o->window, ec.memory_mb = o->memory_mb, ec.planner = ac.planner, ec.act_steps = 1, ec.horizon = ac.horizon;
+    comm_agree_file(comm, "--checkpoint", o->checkpoint + "/model.safetensors");
+    comm_agree_file(comm, "--data", o->data);
     PlanModel pm = plan_model_load(o->checkpoint, ec, o->encoder_weights);
     TrajectoryReader val(o->data);
     const ActionScoreResult r = action_score_run(comm, *pm.wm, val, ac, o->out);
@@ -224,7 +234,8 @@ void plan_register_cli(CLI::App& app) {
   c->add_option("--encoder-weights", o->encoder_weights, "DINO encoder weights (model.safetensors) if the checkpoint's encoder needs them");
   c->add_option("--out", o->out, "output directory (records, episodes.csv, eval.csv)")->required();
   c->add_option("--set", o->sets, "override one eval key: --set planner=cmaes --set episodes=12 (repeatable)");
-  c->add_option("--stop-after", o->stop_after, "each rank stops after this many episodes (testing resumption)");
+  c->add_option("--stop-after", o->stop_after, "each rank stops after this many episodes (testing resumption)")
+      ->check(cli_int_in(1, INT64_MAX, -1));
   c->add_flag("--no-progress", o->no_progress, "no per-episode lines on stderr");
   c->callback([o] {
     MpiSession mpi(nullptr, nullptr);
@@ -233,6 +244,10 @@ void plan_register_cli(CLI::App& app) {
     if (!o->env.empty()) n["env"] = o->env;
     const EvalConfig cfg = eval_config_from_yaml(n, o->config.empty() ? "eval" : o->config + ": eval");
     JWM_CHECK(o->oracle != !o->checkpoint.empty(), "eval: give exactly one of --checkpoint or --oracle");
+    // By identity: --out naming the checkpoint (e.g. through checkpoints/latest) would write into it.
+    file_check_dir_not_input("--out", o->out, {"eval_config.json", "episodes.csv", "eval.csv"},
+                             {{"--checkpoint", o->checkpoint}, {"--config", o->config}, {"--stats", o->stats},
+                              {"--encoder-weights", o->encoder_weights}, {"goal_dataset", cfg.goal_dataset}});
     EvalRunOptions ro;
     ro.out_dir = o->out, ro.progress = !o->no_progress, ro.stop_after = o->stop_after;
     std::unique_ptr<WorldModel> wm;
@@ -242,9 +257,11 @@ void plan_register_cli(CLI::App& app) {
       st = o->stats.empty() ? plan_reference_stats(cfg.env) : norm_stats_read(o->stats);
       wm = oracle_model_make(cfg.env, pyramid_encoder_make(PyramidConfig{}), st, cfg.frameskip, cfg.render_size);
     } else {
+      comm_agree_file(comm, "--checkpoint", o->checkpoint + "/model.safetensors");
       PlanModel pm = plan_model_load(o->checkpoint, cfg, o->encoder_weights);
       wm = std::move(pm.wm), st = pm.stats, run = pm.cfg;
     }
+    if (!cfg.goal_dataset.empty()) comm_agree_file(comm, "goal_dataset", cfg.goal_dataset);
     ro.model = wm->describe();
     const EvalSummary s = eval_run(comm, run, *wm, st, ro);
     if (comm.is_root())

@@ -71,19 +71,21 @@ EvalConfig eval_config_defaults(const std::string& env) {
 
 void eval_config_check(const EvalConfig& c, const std::string& where) {
   check_env_name(c.env, where);
-  JWM_CHECK(c.episodes >= 1, "{}: episodes = {}: expected >= 1", where, c.episodes);
-  JWM_CHECK(c.frameskip >= 1, "{}: frameskip = {}: expected >= 1", where, c.frameskip);
-  JWM_CHECK(c.goal_H >= 1, "{}: goal_H = {}: expected >= 1", where, c.goal_H);
-  JWM_CHECK(c.max_steps >= 1, "{}: max_steps = {}: expected >= 1", where, c.max_steps);
-  JWM_CHECK(c.horizon >= 1, "{}: horizon = {}: expected >= 1", where, c.horizon);
+  // Upper bounds: sizes are multiplied into buffer lengths; far beyond any real run, far from overflow.
+  JWM_CHECK(c.episodes >= 1 && c.episodes <= 10000000, "{}: episodes = {}: expected 1..10^7", where, c.episodes);
+  JWM_CHECK(c.frameskip >= 1 && c.frameskip <= 1000, "{}: frameskip = {}: expected 1..1000", where, c.frameskip);
+  JWM_CHECK(c.goal_H >= 1 && c.goal_H <= 1000000, "{}: goal_H = {}: expected 1..10^6", where, c.goal_H);
+  JWM_CHECK(c.max_steps >= 1 && c.max_steps <= 10000000, "{}: max_steps = {}: expected 1..10^7", where, c.max_steps);
+  JWM_CHECK(c.horizon >= 1 && c.horizon <= 4096, "{}: horizon = {}: expected 1..4096", where, c.horizon);
   JWM_CHECK(c.act_steps >= 1 && c.act_steps <= c.horizon, "{}: act_steps = {}: expected 1..horizon ({})", where,
             c.act_steps, c.horizon);
-  JWM_CHECK(c.window >= 1, "{}: window = {}: expected >= 1", where, c.window);
-  JWM_CHECK(std::isfinite(c.memory_mb) && c.memory_mb > 0, "{}: memory_mb = {}: expected finite > 0", where, c.memory_mb);
+  JWM_CHECK(c.window >= 1 && c.window <= 4096, "{}: window = {}: expected 1..4096", where, c.window);
+  JWM_CHECK(std::isfinite(c.memory_mb) && c.memory_mb > 0 && c.memory_mb <= 1e8, "{}: memory_mb = {}: expected (0, 1e8]",
+            where, c.memory_mb);
   JWM_CHECK(std::isfinite(c.objective.alpha) && c.objective.alpha >= 0, "{}: alpha = {}: expected finite >= 0", where,
             c.objective.alpha);
-  JWM_CHECK(c.render_size == -1 || c.render_size >= 8, "{}: render_size = {}: expected -1 (native) or >= 8", where,
-            c.render_size);
+  JWM_CHECK(c.render_size == -1 || (c.render_size >= 8 && c.render_size <= 2048),
+            "{}: render_size = {}: expected -1 (native) or 8..2048", where, c.render_size);
   if (c.goal_source == GoalSource::dset)
     JWM_CHECK(!c.goal_dataset.empty(), "{}: goal_source dset needs key 'goal_dataset' (a trajectory .h5)", where);
   if (c.goal_source == GoalSource::expert)

@@ -32,8 +32,8 @@ const char* planner_kind_name(PlannerKind k) {
 
 void planner_config_check(const PlannerConfig& c, const std::string& where) {
   auto finite_pos = [](double v) { return std::isfinite(v) && v > 0; };
-  JWM_CHECK(c.samples >= 2, "{}: samples = {}: expected >= 2", where, c.samples);
-  JWM_CHECK(c.iterations >= 1, "{}: iterations = {}: expected >= 1", where, c.iterations);
+  JWM_CHECK(c.samples >= 2 && c.samples <= (1 << 20), "{}: samples = {}: expected 2..2^20", where, c.samples);
+  JWM_CHECK(c.iterations >= 1 && c.iterations <= 1000000, "{}: iterations = {}: expected 1..10^6", where, c.iterations);
   if (c.kind == PlannerKind::cem)
     JWM_CHECK(c.elites >= 2 && c.elites <= c.samples, "{}: elites = {}: expected 2..samples ({})", where, c.elites,
               c.samples);
@@ -42,7 +42,8 @@ void planner_config_check(const PlannerConfig& c, const std::string& where) {
   JWM_CHECK(c.momentum_sigma >= 0 && c.momentum_sigma < 1, "{}: momentum_sigma = {}: expected [0, 1)", where,
             c.momentum_sigma);
   for (double m : c.max_norms) JWM_CHECK(finite_pos(m), "{}: max_norms value {}: expected finite > 0", where, m);
-  JWM_CHECK(c.gd_iterations >= 1, "{}: gd_iterations = {}: expected >= 1", where, c.gd_iterations);
+  JWM_CHECK(c.gd_iterations >= 1 && c.gd_iterations <= 1000000, "{}: gd_iterations = {}: expected 1..10^6", where,
+            c.gd_iterations);
   JWM_CHECK(finite_pos(c.lr), "{}: lr = {}: expected a finite value > 0", where, c.lr);
   JWM_CHECK(std::isfinite(c.action_noise) && c.action_noise >= 0, "{}: action_noise = {}: expected finite >= 0", where,
             c.action_noise);

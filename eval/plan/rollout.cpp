@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "base/check.h"
+#include "base/file_identity.h"
 #include "data/checkpoint.h"
 #include "data/hdf5_util.h"
 #include "eval/plan/unroll.h"
@@ -13,6 +14,10 @@
 namespace jwm {
 
 void rollout_run(const RolloutOptions& o) {
+  // By identity, not path string: "./in.h5" or a symlink to the inputs must not be overwritten.
+  file_check_not_input("--out", o.out,
+                       {{"--inputs", o.inputs}, {"--checkpoint", o.checkpoint + "/model.safetensors"},
+                        {"--checkpoint", o.checkpoint + "/model.json"}, {"--checkpoint", o.checkpoint + "/norm_stats.json"}});
   const ModelCheckpoint ck = model_checkpoint_read(o.checkpoint);
   const PredictorConfig& c = ck.w.cfg;
   const int64_t wmax = std::min<int64_t>(ck.meta.train_frames, c.frames) - 1;
@@ -61,12 +66,20 @@ void rollout_run(const RolloutOptions& o) {
   const std::string tmp = o.out + ".partial";
   {
     const h5::Loc f = h5::file_create(tmp);
-    h5::dset_write(f, "vis", {h5::Dtype::f32, {hsize_t(B), hsize_t(L), hsize_t(c.N), hsize_t(c.encoder_dim)}, {}, 0}, vis.data());
-    if (Pq) h5::dset_write(f, "prop", {h5::Dtype::f32, {hsize_t(B), hsize_t(L), hsize_t(Pq)}, {}, 0}, prop.data());
+    // Chunked per sample so each dataset carries HDF5's Fletcher-32 checksum (hdf5_util adds it to chunked sets).
+    const hsize_t Bh = hsize_t(B), Lh = hsize_t(L), Nh = hsize_t(c.N), Eh = hsize_t(c.encoder_dim);
+    h5::dset_write(f, "vis", {h5::Dtype::f32, {Bh, Lh, Nh, Eh}, {1, Lh, Nh, Eh}, 0}, vis.data());
+    if (Pq) h5::dset_write(f, "prop", {h5::Dtype::f32, {Bh, Lh, hsize_t(Pq)}, {1, Lh, hsize_t(Pq)}, 0}, prop.data());
     h5::attr_write_str(f, "checkpoint", o.checkpoint);
     h5::attr_write_i64(f, "window", o.window);
   }
-  std::filesystem::rename(tmp, o.out);
+  std::error_code ec;
+  std::filesystem::rename(tmp, o.out, ec);
+  if (ec) {
+    std::error_code ec2;
+    std::filesystem::remove(tmp, ec2);
+    JWM_FAIL("{}: cannot rename from {}: {}", o.out, tmp, ec.message());
+  }
 }
 
 }  // namespace jwm

@@ -59,6 +59,44 @@ for v in 9223372036854775807 0 -1; do
   bad --batch "$v" "$JWM" model-info --config "$CFG"
   bad --candidates "$v" "$JWM" model-info --config "$CFG"
 done
+# Commands that came with the trainer and the planners.
+for v in -2 1e3 99999999999999999999; do
+  bad --stop-after-steps "$v" "$JWM" train --config "$SRC/configs/train/wall_cpu.yaml" --run-dir "$T/out_run"
+done
+bad --stop-after 0 "$JWM" eval --oracle --env wall --out "$T/out_eval"
+bad --window 0 "$JWM" rollout --checkpoint "$T" --inputs "$T/w.h5" --out "$T/out.h5"
+bad --episodes 0 "$JWM" action-score --checkpoint "$T" --data "$T/w.h5" --out "$T/out_as"
+bad --seed -1 "$JWM" action-score --checkpoint "$T" --data "$T/w.h5" --out "$T/out_as"
+for o in --paper-candidates --cpu-candidates --horizon --window --samples --iterations; do
+  bad "$o" 0 "$JWM" bench planner --no-pytorch
+done
+bad --iters 0 "$JWM" bench train
+bad --batch 99999999999 "$JWM" bench train
+bad --plan-candidates 0 "$JWM" bench predictor --case plan --no-pytorch
+bad --plan-chunk -1 "$JWM" bench predictor --case plan --no-pytorch
+# Config values given with --set: out of range, beyond int64 or non-finite is one line naming the key.
+badset() {  # badset <key> <command...> (the command already carries the bad --set)
+  local key=$1; shift
+  rm -rf "$T"/out*
+  timeout 60 "$@" > /dev/null 2> "$T/err"
+  local rc=$?
+  if [ $rc = 0 ]; then fail "$*: exited 0"; return; fi
+  [ $rc -ge 124 ] && fail "$*: exit $rc (crash or hang)"
+  [ "$(wc -l < "$T/err")" = 1 ] || fail "$*: expected one error line, got: $(cat "$T/err")"
+  grep -q -- "$key" "$T/err" || fail "$*: error does not name $key: $(cat "$T/err")"
+  ls "$T"/out*/*.csv > /dev/null 2>&1 && fail "$*: wrote results"
+}
+for v in 0 99999999999 99999999999999999999 1.5; do
+  badset episodes "$JWM" eval --oracle --env wall --out "$T/out_eval" --set episodes=$v
+done
+badset samples "$JWM" eval --oracle --env wall --out "$T/out_eval" --set samples=4294967296
+badset alpha "$JWM" eval --oracle --env wall --out "$T/out_eval" --set alpha=.nan
+badset memory_mb "$JWM" eval --oracle --env wall --out "$T/out_eval" --set memory_mb=1e300
+for kv in optimization.global_batch=1099511627776 optimization.epochs=0 optimization.lr=.inf \
+          optimization.global_batch=99999999999999999999 data.seed=-1; do
+  badset "${kv%%=*}" "$JWM" train --config "$SRC/configs/train/wall_cpu.yaml" --run-dir "$T/out_run" --set "$kv"
+done
+
 # In range still works, and model-info at the largest accepted sizes prints no negative number.
 "$JWM" model-info --config "$CFG" --batch 1048576 --candidates 1048576 > "$T/mi.txt" 2> "$T/mi.err" \
   || fail "model-info at the range limits: $(cat "$T/mi.err")"

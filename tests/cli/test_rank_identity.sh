@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # test_rank_identity.sh — under `mpirun -np 2`, ranks that see different files behind the same relative path
 # (per-rank working directories standing in for node-local disks) must refuse with one error on every rank
-# instead of writing a cache mixed from both; identical copies are accepted.
+# instead of writing a cache mixed from both (jwm cache) or training on both (jwm train, data.cache);
+# identical copies are accepted.
 # Usage: bash test_rank_identity.sh <path-to-jwm> <source-dir>
 set -u
 JWM=$1
@@ -25,5 +26,23 @@ grep -q "rank 1 reads a different file" "$T/err" || fail "no rank-identity error
 cp "$T/r0/d.h5" "$T/r1/d.h5"  # identical copies on both "nodes": fine
 timeout 300 mpirun --oversubscribe -n 2 bash "$T/run.sh" same.h5 > /dev/null 2> "$T/err2" || fail "identical copies refused: $(cat "$T/err2")"
 [ -e "$T/same.h5" ] || fail "no cache from identical copies"
+
+# jwm train and jwm eval read on every rank too: data.cache / the checkpoint behind one path must be one file.
+"$JWM" gen-data --env wall --episodes 12 --steps 45 --seed 1 --out "$T/r0/w.h5" --no-progress 2> /dev/null || fail "gen-data 3"
+"$JWM" gen-data --env wall --episodes 12 --steps 45 --seed 2 --out "$T/r1/w.h5" --no-progress 2> /dev/null || fail "gen-data 4"
+for r in 0 1; do
+  "$JWM" cache --data "$T/r$r/w.h5" --out "$T/r$r/c.h5" --encoder pyramid --quiet 2> /dev/null || fail "cache $r"
+done
+cat > "$T/train.sh" <<EOF2
+cd "$T/r\$OMPI_COMM_WORLD_RANK" && exec "$JWM" train --config "$2/configs/train/wall_cpu.yaml" --set data.cache=c.h5 \
+  --set predictor.depth=2 --set optimization.epochs=1 --set optimization.iterations_per_epoch=2 \
+  --set optimization.global_batch=4 --set training.val_every=0 --quiet --run-dir "$T/\$1"
+EOF2
+if timeout 300 mpirun --oversubscribe -n 2 bash "$T/train.sh" run_mix > /dev/null 2> "$T/err3"; then
+  fail "train on two different caches behind one path: exited 0"
+fi
+grep -q "data.cache c.h5: rank 1 reads a different file" "$T/err3" || fail "train: no rank-identity error: $(tail -3 "$T/err3")"
+ls "$T/run_mix/checkpoints"/epoch-* > /dev/null 2>&1 && fail "train wrote a checkpoint from mixed caches"
+
 if [ $fails -ne 0 ]; then echo "$fails failure(s)"; exit 1; fi
 echo "all passed"
