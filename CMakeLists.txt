@@ -12,6 +12,7 @@ project(jwm LANGUAGES C CXX)
 
 option(JWM_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(JWM_NATIVE "Compile for this machine's ISA (-march=native)" ON)
+option(JWM_FUZZ "Configure only the libFuzzer harnesses of tests/fuzz (clang, ASan+UBSan; scripts/fuzz.sh)" OFF)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -23,6 +24,12 @@ endif()
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 if(JWM_NATIVE)
   add_compile_options(-march=native)
+endif()
+
+if(JWM_FUZZ)  # a separate build tree (build-fuzz/): nothing else is configured, the normal build is untouched
+  include_directories(${CMAKE_SOURCE_DIR})
+  add_subdirectory(tests/fuzz)
+  return()
 endif()
 
 find_package(MPI REQUIRED COMPONENTS C)

@@ -334,14 +334,7 @@ void bench_predictor_run(const Opts& o) {
                        shape});
   }
   if (!o.config.empty()) {
-    YAML::Node root;
-    try {
-      root = YAML::LoadFile(o.config);
-    } catch (const YAML::Exception& e) {
-      JWM_FAIL("{}: cannot parse YAML: {}", o.config, e.what());
-    }
-    JWM_CHECK(root["predictor"], "{}: missing section 'predictor'", o.config);
-    PredictorConfig c = predictor_config_from_yaml(root["predictor"], o.config + ": predictor");
+    PredictorConfig c = predictor_config_load(o.config);
     cases.assign(1, {"config", c, o.batch, c.frames, o.config});
   }
   JWM_CHECK(!cases.empty() || o.cases == "attn", "--case '{}': expected paper, cpu, plan, attn or all", o.cases);

@@ -4,14 +4,11 @@
 
 #include <fmt/format.h>
 
-#include <cerrno>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
-#include <sstream>
 
 #include "base/check.h"
 #include "base/file_identity.h"
@@ -20,26 +17,6 @@ namespace fs = std::filesystem;
 
 namespace jwm {
 namespace {
-
-bool parse_number(const std::string& cell, double& v) {
-  size_t b = cell.find_first_not_of(" \t\r");
-  size_t e = cell.find_last_not_of(" \t\r");
-  if (b == std::string::npos) return false;
-  const std::string s = cell.substr(b, e - b + 1);
-  char* end = nullptr;
-  errno = 0;
-  v = std::strtod(s.c_str(), &end);
-  return end == s.c_str() + s.size() && errno == 0;
-}
-
-std::vector<std::string> split(const std::string& line) {
-  std::vector<std::string> out;
-  std::string cell;
-  std::istringstream ss(line);
-  while (std::getline(ss, cell, ',')) out.push_back(cell);
-  if (!line.empty() && line.back() == ',') out.push_back("");
-  return out;
-}
 
 // Removes a temporary output if replay_run leaves early.
 struct TempPath {
@@ -54,54 +31,6 @@ struct TempPath {
 };
 
 }  // namespace
-
-std::vector<double> replay_parse_list(const std::string& text, const std::string& what) {
-  std::vector<double> v;
-  for (const auto& cell : split(text)) {
-    double x;
-    JWM_CHECK(parse_number(cell, x), "{} '{}': '{}' is not a number", what, text, cell);
-    v.push_back(x);
-  }
-  JWM_CHECK(!v.empty(), "{}: empty list", what);
-  return v;
-}
-
-std::vector<double> replay_read_actions(const std::string& path, int width, int64_t& rows) {
-  file_check_regular("--actions", path);
-  std::ifstream f(path);
-  JWM_CHECK(f.good(), "{}: cannot open the actions CSV", path);
-  std::vector<double> out;
-  std::string line;
-  int64_t lineno = 0;
-  rows = 0;
-  while (std::getline(f, line)) {
-    ++lineno;
-    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
-    const auto cells = split(line);
-    std::vector<double> vals;
-    bool numeric = true;
-    for (const auto& c : cells) {
-      double x;
-      if (!parse_number(c, x)) {
-        numeric = false;
-        break;
-      }
-      vals.push_back(x);
-    }
-    if (!numeric) {
-      JWM_CHECK(rows == 0 && out.empty() && lineno == 1, "{}:{}: expected {} numbers per row, got '{}'", path, lineno,
-                width, line);
-      continue;  // header
-    }
-    JWM_CHECK(static_cast<int>(vals.size()) == width,
-              "{}:{}: expected {} action values per row (the env's action dim), got {}", path, lineno, width,
-              vals.size());
-    out.insert(out.end(), vals.begin(), vals.end());
-    ++rows;
-  }
-  JWM_CHECK(rows > 0, "{}: no action rows (expected rows of {} numbers)", path, width);
-  return out;
-}
 
 void replay_run(const ReplayOptions& o) {
   auto env = env_make(o.env);

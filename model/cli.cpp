@@ -22,17 +22,7 @@ struct ModelInfoOpts {
 };
 
 void model_info_run(const ModelInfoOpts& o) {
-  YAML::Node root;
-  file_check_regular("--config", o.config);  // before YAML::LoadFile: a FIFO would block forever
-  try {
-    root = YAML::LoadFile(o.config);
-  } catch (const YAML::BadFile&) {
-    JWM_FAIL("{}: cannot open config file", o.config);
-  } catch (const YAML::Exception& e) {
-    JWM_FAIL("{}: cannot parse YAML: {}", o.config, e.what());
-  }
-  JWM_CHECK(root["predictor"], "{}: missing section 'predictor'", o.config);
-  const PredictorConfig c = predictor_config_from_yaml(root["predictor"], o.config + ": predictor");
+  const PredictorConfig c = predictor_config_load(o.config);
   JWM_CHECK(o.window >= 1 && o.window <= c.frames, "--window {}: expected 1..frames ({})", o.window, c.frames);
   const ParamTable t = predictor_param_table(c);
   std::printf("predictor: %s\n", predictor_config_describe(c).c_str());

@@ -3,11 +3,16 @@
 
 #include <fmt/format.h>
 
+#include <sys/stat.h>
+
 #include <algorithm>
+#include <cerrno>
+#include <cstring>
 #include <set>
 #include <vector>
 
 #include "base/check.h"
+#include "base/file_identity.h"
 
 namespace jwm {
 
@@ -71,6 +76,25 @@ void predictor_config_finalize(PredictorConfig& c, const std::string& where) {
   if (c.pos == Pos::sincos)
     JWM_CHECK(c.C == 0, "{}: variant '{}' (sincos) supports no conditioning tokens: use proprio 'feature' or 'none'",
               where, c.variant);
+}
+
+YAML::Node config_load_yaml(const std::string& path) {
+  struct stat st {};
+  JWM_CHECK(::stat(path.c_str(), &st) == 0, "{}: cannot open config file: {}", path, std::strerror(errno));
+  file_check_regular("config", path);  // before YAML::LoadFile: a FIFO would block forever
+  try {
+    return YAML::LoadFile(path);
+  } catch (const YAML::BadFile&) {
+    JWM_FAIL("{}: cannot open config file", path);
+  } catch (const YAML::Exception& e) {
+    JWM_FAIL("{}: cannot parse YAML: {}", path, e.what());
+  }
+}
+
+PredictorConfig predictor_config_load(const std::string& path) {
+  const YAML::Node root = config_load_yaml(path);
+  JWM_CHECK(root.IsMap() && root["predictor"], "{}: missing section 'predictor'", path);
+  return predictor_config_from_yaml(root["predictor"], path + ": predictor");
 }
 
 PredictorConfig predictor_config_from_yaml(const YAML::Node& n, const std::string& where) {
@@ -140,6 +164,29 @@ PredictorConfig predictor_config_from_json(const nlohmann::json& j, const std::s
     else JWM_FAIL("{}: key '{}' has an unsupported JSON type", where, it.key());
   }
   return predictor_config_from_yaml(n, where);
+}
+
+void config_check_text(const std::string& v, const std::string& where, const std::string& key) {
+  // Strict UTF-8 (RFC 3629: no overlong forms, no surrogates, at most U+10FFFF), as the JSON writer demands.
+  const auto* s = reinterpret_cast<const unsigned char*>(v.data());
+  const std::size_t n = v.size();
+  for (std::size_t i = 0; i < n;) {
+    const unsigned c = s[i];
+    int len = 0;
+    unsigned lo = 0x80, hi = 0xbf;  // range of the first continuation byte
+    if (c < 0x80) len = 0;
+    else if (c >= 0xc2 && c <= 0xdf) len = 1;
+    else if (c >= 0xe0 && c <= 0xef) len = 2, lo = c == 0xe0 ? 0xa0 : 0x80, hi = c == 0xed ? 0x9f : 0xbf;
+    else if (c >= 0xf0 && c <= 0xf4) len = 3, lo = c == 0xf0 ? 0x90 : 0x80, hi = c == 0xf4 ? 0x8f : 0xbf;
+    else len = -1;
+    bool ok = len >= 0 && i + std::size_t(len) < n;  // the whole sequence is inside v
+    for (int k = 1; ok && k <= len; ++k) {
+      const unsigned b = s[i + std::size_t(k)];
+      ok = k == 1 ? b >= lo && b <= hi : (b >> 6) == 0x2;
+    }
+    JWM_CHECK(ok, "{}: key '{}': byte {} is not UTF-8: expected UTF-8 text", where, key, i);
+    i += std::size_t(len) + 1;
+  }
 }
 
 std::string config_closest_key(const std::string& key, const std::vector<std::string>& known) {

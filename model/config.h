@@ -1,6 +1,6 @@
 // config.h — the typed predictor configuration (docs/predictor.md), with loud validation.
-// defines: Cond, Pos, ProprioMode, PredictorConfig, predictor_config_{finalize,from_yaml,to_json,from_json},
-//          config_closest_key
+// defines: Cond, Pos, ProprioMode, PredictorConfig, predictor_config_{finalize,from_yaml,to_json,from_json,load},
+//          config_closest_key, config_load_yaml, config_check_text
 #pragma once
 #include <yaml-cpp/yaml.h>
 
@@ -45,6 +45,16 @@ PredictorConfig predictor_config_from_yaml(const YAML::Node& n, const std::strin
 nlohmann::json predictor_config_to_json(const PredictorConfig& c);
 PredictorConfig predictor_config_from_json(const nlohmann::json& j, const std::string& where);
 std::string predictor_config_describe(const PredictorConfig& c);
+
+// The one YAML file loader of every config (model-info, bench predictor, jwm train, jwm eval/sweep): the path
+// must be a regular file (a FIFO would block), and unreadable or malformed YAML is one line naming the file.
+YAML::Node config_load_yaml(const std::string& path);
+// The 'predictor' section of the YAML file `path` (config_load_yaml + predictor_config_from_yaml).
+PredictorConfig predictor_config_load(const std::string& path);
+
+// Throws "<where>: key '<key>': expected UTF-8 text" unless v is valid UTF-8: config strings are written back as
+// JSON (config.json, eval_config.json), whose writer throws on invalid UTF-8 (found by tests/fuzz).
+void config_check_text(const std::string& v, const std::string& where, const std::string& key);
 
 // The entry of `known` nearest to `key` by edit distance (for "unknown key 'x' (did you mean 'y'?)").
 std::string config_closest_key(const std::string& key, const std::vector<std::string>& known);

@@ -5,6 +5,7 @@ set -euo pipefail
 
 PKGS=(
   build-essential cmake ninja-build pkg-config git
+  clang libclang-rt-dev
   openmpi-bin libopenmpi-dev
   libdnnl-dev libeigen3-dev
   ocl-icd-opencl-dev opencl-c-headers

@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <exception>
 
+#include "base/check.h"
 #include "bench/cli.h"
 #include "data/cli.h"
 #include "eval/cli.h"
@@ -27,10 +28,11 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     // --help and friends exit 0 through CLI11; every real parse error is one line, like the others.
     if (e.get_exit_code() == 0) return app.exit(e);
-    std::fprintf(stderr, "jwm: error: %s\n", e.what());
+    std::fprintf(stderr, "jwm: error: %s\n", jwm::error_one_line(e.what()).c_str());
     return e.get_exit_code();
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "jwm: error: %s\n", e.what());
+    // jwm::Error is one line already; anything else (a library's exception) may quote raw input
+    std::fprintf(stderr, "jwm: error: %s\n", jwm::error_one_line(e.what()).c_str());
     std::fflush(nullptr);
     // Skip atexit handlers: after a failed write (full disk) HDF5 keeps a half-closed file in its ID table
     // and its library shutdown segfaults on it (H5F__close_cb). Everything worth keeping is flushed.

@@ -87,6 +87,7 @@ void set_from_yaml(const Field& f, const YAML::Node& v, const std::string& where
           } else if constexpr (std::is_same_v<T, std::string>) {
             JWM_CHECK(v.IsScalar(), "{}: key '{}': expected a string", where, name);
             *p = v.as<std::string>();
+            config_check_text(*p, where, name);
           } else if constexpr (std::is_same_v<T, double>) {
             *p = v.as<double>();
           } else {
@@ -204,14 +205,7 @@ RunConfig run_config_from_yaml(const YAML::Node& root, const std::string& where)
 }
 
 RunConfig run_config_load(const std::string& path, const std::vector<std::string>& sets) {
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(path);
-  } catch (const YAML::BadFile&) {
-    JWM_FAIL("{}: cannot open config file", path);
-  } catch (const YAML::Exception& e) {
-    JWM_FAIL("{}: cannot parse YAML: {}", path, e.what());
-  }
+  YAML::Node root = config_load_yaml(path);
   for (const auto& kv : sets) {
     const auto eq = kv.find('=');
     const auto dot = kv.find('.');

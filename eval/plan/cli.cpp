@@ -23,6 +23,7 @@
 #include "base/check.h"
 #include "base/file_identity.h"
 #include "base/cli_checks.h"
+#include "model/config.h"
 #include "model/encoder_pyramid.h"
 
 namespace jwm {
@@ -30,14 +31,8 @@ namespace jwm {
 YAML::Node plan_load_eval_section(const std::string& config, const std::vector<std::string>& sets) {
   YAML::Node eval(YAML::NodeType::Map);
   if (!config.empty()) {
-    YAML::Node root;
-    try {
-      root = YAML::LoadFile(config);
-    } catch (const YAML::BadFile&) {
-      JWM_FAIL("{}: cannot open config file", config);
-    } catch (const YAML::Exception& e) {
-      JWM_FAIL("{}: cannot parse YAML: {}", config, e.what());
-    }
+    const YAML::Node root = config_load_yaml(config);
+    JWM_CHECK(root.IsMap() || root.IsNull(), "{}: expected a mapping of sections", config);
     if (root["eval"]) eval = YAML::Clone(root["eval"]);
   }
   for (const auto& kv : sets) {

@@ -16,6 +16,7 @@
 #include "base/rng.h"
 #include "data/trajectory.h"
 #include "eval/envs/tabletop_env.h"
+#include "model/config.h"
 #include "base/check.h"
 
 namespace jwm {
@@ -156,6 +157,8 @@ EvalConfig eval_config_from_yaml(const YAML::Node& n, const std::string& where) 
   get("render_size", c.render_size);
   get("memory_mb", c.memory_mb);
   get("video_dir", c.video_dir);
+  config_check_text(c.goal_dataset, where, "goal_dataset");
+  config_check_text(c.video_dir, where, "video_dir");
   eval_config_check(c, where);
   return c;
 }

@@ -62,3 +62,18 @@ TEST(Config, JsonRoundTrip) {
   EXPECT_EQ(d.adaln_init_std, 0.0);
   EXPECT_EQ(d.F, 1000);
 }
+
+// Config strings are written back as JSON (config.json, eval_config.json); invalid UTF-8 made the JSON writer
+// throw "[json.exception.type_error.316] invalid UTF-8 byte" naming neither file nor key (found by tests/fuzz).
+TEST(Config, TextMustBeUtf8) {
+  EXPECT_NO_THROW(jwm::config_check_text("runs/wall α≥0 ✓ 𝛼.h5", "c.yaml", "data.cache"));
+  for (const std::string bad : {std::string("a\xb1"), std::string("\xc0\x80"), std::string("\xed\xa0\x80"),
+                                std::string("\xf4\x90\x80\x80"), std::string("\xe2\x82"), std::string("\xff")}) {
+    try {
+      jwm::config_check_text(bad, "c.yaml", "data.cache");
+      ADD_FAILURE() << "accepted invalid UTF-8 of " << bad.size() << " bytes";
+    } catch (const jwm::Error& e) {
+      EXPECT_NE(std::string(e.what()).find("c.yaml: key 'data.cache': byte"), std::string::npos) << e.what();
+    }
+  }
+}

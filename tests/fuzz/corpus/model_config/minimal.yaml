@@ -1,0 +1,4 @@
+predictor:
+  variant: adaln_zero
+  depth: 1
+  frames: 2

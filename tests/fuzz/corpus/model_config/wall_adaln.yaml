@@ -1,0 +1,14 @@
+# Wall JEPA-WM predictor shapes (jepa-wms-code.md §6.1), conditioning variant 'adaln' (docs/predictor.md).
+predictor:
+  variant: adaln
+  encoder_dim: 384          # DINOv2 ViT-S/14 features
+  depth: 6
+  heads: 16
+  frames: 4                 # W + 1 = 4 frames per training window
+  grid_h: 16
+  grid_w: 16
+  action_dim: 10            # 2-d actions x frameskip 5
+  proprio_dim: 2
+  proprio: feature
+  proprio_embed_dim: 16
+  embed_dim: 384

@@ -1,0 +1,66 @@
+#!/usr/bin/env bash
+# make_corpus.sh — (re)creates the seed corpus tests/fuzz/corpus/<harness>/ of the libFuzzer harnesses: small
+# valid inputs of every reader, written by jwm itself where jwm writes the format (trajectories, caches), by
+# tools/safetensors_io.py for safetensors, and copied from configs/ for the YAML loaders. Seeds stay small
+# (a few KiB) so mutations stay fast. Deterministic: same jwm, same bytes.
+# Usage: bash tests/fuzz/make_corpus.sh <path-to-jwm>
+set -euo pipefail
+JWM=$(realpath "$1")
+cd "$(dirname "$0")/../.."
+C=tests/fuzz/corpus
+T=$(mktemp -d /tmp/jwm_make_corpus.XXXXXX)
+trap 'rm -rf "$T"' EXIT
+export OMP_NUM_THREADS=1
+rm -rf "$C"
+mkdir -p "$C"/{safetensors,trajectory,feature_cache,model_config,run_config,actions_csv}
+
+# trajectories: two envs (2-d and 4-d proprio), 8x8 frames, 2 episodes of 3 steps; one deflated and one
+# without checksums (an h5py copy with the filters dropped: what files written before Fletcher-32 look like)
+"$JWM" gen-data --env wall --episodes 2 --steps 3 --render-size 8 --seed 1 --out "$C/trajectory/wall.h5" --no-progress
+"$JWM" gen-data --env pointmaze --episodes 1 --steps 2 --render-size 8 --seed 2 --out "$C/trajectory/pointmaze.h5" --no-progress
+/usr/bin/python3 - "$C/trajectory/wall.h5" "$C/trajectory/wall_unchecked.h5" <<'PY'
+import sys, h5py
+src, dst = sys.argv[1], sys.argv[2]
+with h5py.File(src, "r") as a, h5py.File(dst, "w", libver="earliest") as b:
+    for k, v in a.attrs.items(): b.attrs[k] = v
+    def copy(name, obj):
+        if isinstance(obj, h5py.Group):
+            g = b.require_group(name)
+            for k, v in obj.attrs.items(): g.attrs[k] = v
+        else:
+            d = b.create_dataset(name, data=obj[()], chunks=obj.chunks)
+            for k, v in obj.attrs.items(): d.attrs[k] = v
+    a.visititems(copy)
+PY
+
+# feature caches of those: pyramid encoder at resolution 8, fp32, and fp16 + deflate
+"$JWM" cache --data "$C/trajectory/wall.h5" --out "$C/feature_cache/f32.h5" --encoder pyramid --resolution 8 --quiet
+"$JWM" cache --data "$C/trajectory/pointmaze.h5" --out "$C/feature_cache/f16z.h5" --encoder pyramid --resolution 8 \
+  --dtype fp16 --compress 1 --quiet
+
+# safetensors: every float dtype the reader converts, an integer tensor, metadata, an empty tensor
+/usr/bin/python3 - "$C/safetensors" <<'PY'
+import sys, numpy as np, torch
+sys.path.insert(0, "tools")
+from safetensors_io import write_safetensors
+d = sys.argv[1]
+r = np.arange(6, dtype=np.float64).reshape(2, 3) / 7 - 0.3
+write_safetensors(f"{d}/floats.safetensors",
+                  [("a.weight", r, "F32"), ("b", r, "F16"), ("c", torch.tensor(r), "BF16"), ("d", r, "F64")],
+                  {"jwm.predictor_config": '{"variant": "adaln", "depth": 1}', "format": "pt"})
+write_safetensors(f"{d}/ints.safetensors", [("i", np.arange(4), "I64"), ("u", np.arange(3), "U8")], None)
+write_safetensors(f"{d}/empty.safetensors", [("e", np.zeros((0, 3)), "F32")], {}, metadata_last=True)
+PY
+
+# YAML: the shipped configs and a minimal one
+cp configs/predictor/wall_adaln.yaml configs/predictor/wall_sequence_rope.yaml "$C/model_config/"
+printf 'predictor:\n  variant: adaln_zero\n  depth: 1\n  frames: 2\n' > "$C/model_config/minimal.yaml"
+cp configs/train/wall_cpu.yaml "$C/run_config/"
+printf 'predictor: {variant: adaln, encoder_dim: 12, embed_dim: 16, depth: 1, heads: 2, frames: 3, grid_h: 2, grid_w: 2}\ndata: {cache: c.h5, encoder: pyramid, frames: 3}\noptimization: {lr: 1.0e-3, epochs: 1, global_batch: 2}\ntraining: {rollout_steps: 1, seed: 7}\n' \
+  > "$C/run_config/flow.yaml"
+
+# actions CSV: header + 2-d rows, 4-d rows, spaces/CR/exponents
+printf 'a0,a1\n0.1,-0.2\n1e-3,5\n' > "$C/actions_csv/header.csv"
+printf '1,2,3,4\n-1.5,0,0,2.25\n' > "$C/actions_csv/four.csv"
+printf ' 0.5 , 1 \r\n\n-2,3E+2\r\n' > "$C/actions_csv/spaces.csv"
+du -sh "$C"/* | sed 's|^|corpus: |'
