@@ -23,6 +23,7 @@
 #include <string>
 #include <vector>
 
+#include "base/cli_checks.h"
 #include "base/check.h"
 #include "bench/cli.h"
 #include "comm/comm.h"
@@ -333,14 +334,7 @@ void bench_predictor_run(const Opts& o) {
                        shape});
   }
   if (!o.config.empty()) {
-    YAML::Node root;
-    try {
-      root = YAML::LoadFile(o.config);
-    } catch (const YAML::Exception& e) {
-      JWM_FAIL("{}: cannot parse YAML: {}", o.config, e.what());
-    }
-    JWM_CHECK(root["predictor"], "{}: missing section 'predictor'", o.config);
-    PredictorConfig c = predictor_config_from_yaml(root["predictor"], o.config + ": predictor");
+    PredictorConfig c = predictor_config_load(o.config);
     cases.assign(1, {"config", c, o.batch, c.frames, o.config});
   }
   JWM_CHECK(!cases.empty() || o.cases == "attn", "--case '{}': expected paper, cpu, plan, attn or all", o.cases);
@@ -445,16 +439,17 @@ void bench_predictor_register(CLI::App& bench) {
   auto o = std::make_shared<Opts>();
   CLI::App* s = bench.add_subcommand("predictor", "Predictor training step and inference forward vs GEMM peak and PyTorch");
   s->add_option("--case", o->cases, "paper, cpu, plan (plan-paper, plan-cpu), all, or attn (the attention alone)")->capture_default_str();
-  s->add_option("--plan-candidates", o->plan_candidates, "plan case: candidates")->capture_default_str();
-  s->add_option("--plan-window", o->plan_window, "plan case: frames")->capture_default_str();
+  s->add_option("--plan-candidates", o->plan_candidates, "plan case: candidates")->capture_default_str()->check(cli_int_in(1, 1 << 20));
+  s->add_option("--plan-window", o->plan_window, "plan case: frames")->capture_default_str()->check(cli_int_in(1, 4096));
   s->add_option("--plan-chunk", o->plan_chunk, "plan case: candidates per chunk (0: plan_chunk_default)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(cli_int_in(0, 1 << 20));
   s->add_option("--precision", o->precisions, "fp32, bf16 or fp32,bf16")->capture_default_str();
   s->add_option("--variant", o->variant, "predictor variant")->capture_default_str();
   s->add_option("--config", o->config, "benchmark the 'predictor' section of this YAML config instead (case 'config')");
-  s->add_option("--batch", o->batch, "batch for --config")->capture_default_str();
-  s->add_option("--iters", o->iters, "timed iterations per case (median reported)")->capture_default_str();
-  s->add_option("--torch-iters", o->torch_iters, "timed iterations of the PyTorch reference")->capture_default_str();
+  s->add_option("--batch", o->batch, "batch for --config")->capture_default_str()->check(cli_int_in(1, 1 << 16));
+  s->add_option("--iters", o->iters, "timed iterations per case (median reported)")->capture_default_str()->check(cli_int_in(1, 1000000));
+  s->add_option("--torch-iters", o->torch_iters, "timed iterations of the PyTorch reference")->capture_default_str()->check(cli_int_in(1, 1000000));
   s->add_flag("--no-pytorch", o->no_pytorch, "skip the PyTorch reference");
   s->add_flag("--json", o->json, "one JSON object per measured case on stdout (table goes to stderr)");
   s->add_flag("--mem-probe", o->mem_probe, "internal: run one training step of the first case and print peak RSS")

@@ -14,8 +14,10 @@
 #include <nlohmann/json.hpp>
 
 #include "base/check.h"
+#include "base/file_identity.h"
 #include "base/half.h"
 #include "base/progress.h"
+#include "base/sha256.h"
 #include "data/feature_cache_format.h"
 #include "data/hdf5_util.h"
 #include "data/trajectory.h"
@@ -37,6 +39,32 @@ void write_identity(const h5::Loc& f, const EncoderIdentity& id) {
   h5::attr_write_i64(f, "width", id.width);
 }
 
+// What every rank compares before working on one dataset: cheap (two episodes and 128 KiB read) yet it
+// differs for any two files that are not copies: size, schema, lengths, head/tail bytes, first/last episode.
+std::string source_identity(const std::string& path, const TrajectoryReader& src) {
+  Sha256 h;
+  std::error_code ec;
+  const auto size = static_cast<uint64_t>(fs::file_size(path, ec));
+  h.update(&size, sizeof size);
+  const std::string schema = trajectory_content_hash(src.info(), {});  // schema only
+  h.update(schema.data(), schema.size());
+  for (int64_t i = 0; i < src.n_episodes(); ++i) {
+    const int64_t T = src.episode_length(i);
+    h.update(&T, sizeof T);
+  }
+  if (std::FILE* f = std::fopen(path.c_str(), "rb")) {
+    std::vector<uint8_t> buf(64 << 10);
+    h.update(buf.data(), std::fread(buf.data(), 1, buf.size(), f));
+    if (std::fseek(f, -static_cast<long>(buf.size()), SEEK_END) == 0)
+      h.update(buf.data(), std::fread(buf.data(), 1, buf.size(), f));
+    std::fclose(f);
+  }
+  for (int64_t i : {int64_t{0}, src.n_episodes() - 1}) {
+    const auto d = trajectory_episode_digest(src.read_episode(i));
+    h.update(d.data(), 32);
+  }
+  return sha256_hex(h.digest());
+}
 
 // What makes two cache runs "the same command": a resumed run must agree on all of it.
 nlohmann::json build_manifest(const EncoderIdentity& id, const FeatureCacheOptions& o, const std::string& source_hash,
@@ -175,6 +203,20 @@ void parts_merge(const std::string& dir, const FeatureCacheOptions& o, const Tra
   const std::string tmp = o.out + ".partial";
   int64_t n_frames = 0;
   {
+    // HDF5 1.10 crashes inside H5Ocopy when the disk fills mid-copy, so the space is checked first.
+    {
+      uintmax_t need = 0;
+      std::error_code ec;
+      for (int64_t i = 0; i < in.n_episodes; ++i) {
+        const uintmax_t sz = fs::file_size(part_path(dir, i), ec);
+        if (!ec) need += sz;  // a missing part is reported below
+      }
+      const fs::path parent = fs::absolute(o.out).parent_path();
+      const fs::space_info sp = fs::space(parent, ec);
+      JWM_CHECK(ec || sp.available >= need + need / 16 + (1u << 20),
+                "{}: not enough free space to merge the cache: need about {} MiB, {} MiB available in {}", o.out,
+                (need + need / 16) >> 20, sp.available >> 20, parent.string());
+    }
     h5::Loc f = h5::file_create(tmp);
     h5::attr_write_str(f, "format", kFeatureCacheFormat);
     h5::attr_write_i64(f, "format_version", kFeatureCacheVersion);
@@ -200,12 +242,22 @@ void parts_merge(const std::string& dir, const FeatureCacheOptions& o, const Tra
       n_frames += src.episode_length(i);
     }
     h5::attr_write_i64(f, "n_frames", n_frames);
-    h5::attr_write_i64(f, "complete", 1);
-    h5::file_flush(f);
+    try {
+      h5::attr_write_i64(f, "complete", 1);  // last, and removed again below if anything after it fails
+      h5::file_flush(f);
+    } catch (...) {
+      std::error_code ec;
+      fs::remove(tmp, ec);
+      throw;
+    }
   }
   std::error_code ec;
   fs::rename(tmp, o.out, ec);
-  JWM_CHECK(!ec, "{}: cannot rename from {}: {}", o.out, tmp, ec.message());
+  if (ec) {
+    std::error_code ec2;
+    fs::remove(tmp, ec2);
+    JWM_FAIL("{}: cannot rename from {}: {}", o.out, tmp, ec.message());
+  }
 }
 
 }  // namespace
@@ -213,7 +265,10 @@ void parts_merge(const std::string& dir, const FeatureCacheOptions& o, const Tra
 void feature_cache_build(Comm& comm, FrameEncoder& enc, const FeatureCacheOptions& o) {
   JWM_CHECK(o.compress >= 0 && o.compress <= 9, "--compress {}: expected 0..9", o.compress);
   JWM_CHECK(o.batch >= 1, "--batch {}: expected >= 1", o.batch);
-  JWM_CHECK(!o.out.empty() && o.out != o.data, "--out '{}': expected a path different from --data", o.out);
+  JWM_CHECK(!o.out.empty(), "--out: expected an output path");
+  JWM_CHECK(!fs::is_directory(o.out), "--out {}: is a directory: expected a file path for the cache", o.out);
+  // By identity, not path string: "./v.h5", "../d/v.h5" or a symlink all name the dataset itself.
+  file_check_not_input("--out", o.out, {{"--data", o.data}});
   const EncoderIdentity id = enc.identity();
   JWM_CHECK(id.grid_h > 0 && id.grid_w > 0 && id.width > 0, "encoder {}: token grid {}x{} and width {} must be > 0",
             id.name, id.grid_h, id.grid_w, id.width);
@@ -225,6 +280,20 @@ void feature_cache_build(Comm& comm, FrameEncoder& enc, const FeatureCacheOption
   const TrajectoryInfo& in = src.info();
   const int64_t n_ep = in.n_episodes;
   auto mine = [&](int64_t i) { return i % comm.size() == comm.rank(); };
+
+  // 0. Every rank must read the same dataset: with node-local disks one path can name different files,
+  // and each rank hashes only its own episodes below, so a mix would go unnoticed. Ranks compare an
+  // identity (file size, schema, episode lengths, head and tail bytes, first and last episode content).
+  std::string ident;
+  comm.error_agree(error_capture([&] { ident = source_identity(o.data, src); }));
+  const std::vector<std::string> all = comm.allgather(ident);
+  comm.error_agree(error_capture([&] {
+    for (int r = 1; r < comm.size(); ++r)
+      JWM_CHECK(all[static_cast<std::size_t>(r)] == all[0],
+                "--data {}: rank {} reads a different file than rank 0 at this path (size or content differs; "
+                "node-local copies?): expected every rank to see the same dataset",
+                o.data, r);
+  }));
 
   // 1. Source content hash: each rank hashes its episodes, then all digests are shared.
   std::vector<std::array<uint8_t, 32>> digests(static_cast<std::size_t>(n_ep));

@@ -6,6 +6,8 @@
 #include <cstdio>
 
 #include "base/check.h"
+#include "base/cli_checks.h"
+#include "base/file_identity.h"
 #include "model/cli.h"
 #include "model/predictor.h"
 #include "model/predictor_plan.h"
@@ -20,16 +22,7 @@ struct ModelInfoOpts {
 };
 
 void model_info_run(const ModelInfoOpts& o) {
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(o.config);
-  } catch (const YAML::BadFile&) {
-    JWM_FAIL("{}: cannot open config file", o.config);
-  } catch (const YAML::Exception& e) {
-    JWM_FAIL("{}: cannot parse YAML: {}", o.config, e.what());
-  }
-  JWM_CHECK(root["predictor"], "{}: missing section 'predictor'", o.config);
-  const PredictorConfig c = predictor_config_from_yaml(root["predictor"], o.config + ": predictor");
+  const PredictorConfig c = predictor_config_load(o.config);
   JWM_CHECK(o.window >= 1 && o.window <= c.frames, "--window {}: expected 1..frames ({})", o.window, c.frames);
   const ParamTable t = predictor_param_table(c);
   std::printf("predictor: %s\n", predictor_config_describe(c).c_str());
@@ -63,9 +56,9 @@ void model_register_cli(CLI::App& app) {
   auto o = std::make_shared<ModelInfoOpts>();
   CLI::App* s = app.add_subcommand("model-info", "Print a predictor config's parameter table and arena sizes");
   s->add_option("--config", o->config, "YAML run config with a 'predictor' section")->required();
-  s->add_option("--batch", o->batch, "training batch per rank")->capture_default_str();
-  s->add_option("--candidates", o->candidates, "CEM candidates evaluated at once")->capture_default_str();
-  s->add_option("--window", o->window, "predictor context window at planning time")->capture_default_str();
+  s->add_option("--batch", o->batch, "training batch per rank")->capture_default_str()->check(cli_int_in(1, 1 << 20));
+  s->add_option("--candidates", o->candidates, "CEM candidates evaluated at once")->capture_default_str()->check(cli_int_in(1, 1 << 20));
+  s->add_option("--window", o->window, "predictor context window at planning time")->capture_default_str()->check(cli_int_in(1, 4096));
   s->add_flag("--tensors", o->tensors, "list every tensor with shape, decay flag and offset");
   s->callback([o] { model_info_run(*o); });
 }

@@ -33,7 +33,6 @@ for spec in wall:2 pointmaze:2 pusht:2 tabletop:7; do
   printf '%s\n%s\n%s\n' "$row" "$row" "$row" > "$T/a_$env.csv"
   if ! "$JWM" env-replay --env "$env" --seed 3 --actions "$T/a_$env.csv" --out "$T/s_$env.csv" \
       --frames-dir "$T/f_$env" --render-size 32 2> "$T/err_$env.txt"; then
-    grep -q "not implemented" "$T/err_$env.txt" && { echo "skip $env: not implemented"; continue; }
     fail "$env replay failed: $(cat "$T/err_$env.txt")"
   fi
   [ "$(wc -l < "$T/s_$env.csv")" -eq 5 ] || fail "$env: expected header + 4 state rows"
@@ -64,4 +63,29 @@ check_bad "not a number" --env wall --init-state "20,abc" --actions "$T/wall.csv
 check_bad "unknown env" --env nope --seed 1 --actions "$T/wall.csv"
 printf '' > "$T/empty.csv"
 check_bad "empty CSV" --env wall --seed 1 --actions "$T/empty.csv"
+# Environments validate actions and states at their API (before: Chipmunk aborted on 1e308 leaving an
+# empty .partial; Wall wrote NaN states; start states inside a wall were accepted).
+printf '1e308,0\n' > "$T/huge.csv"
+check_bad "pusht action 1e308" --env pusht --seed 1 --actions "$T/huge.csv"
+grep -q "out of range" "$T/e.txt" || fail "pusht 1e308: error does not say out of range: $(cat "$T/e.txt")"
+check_bad "wall action 1e308" --env wall --init-state "20,30" --actions "$T/huge.csv"
+check_bad "wall start inside the wall" --env wall --init-state "32,10" --actions "$T/wall.csv"
+check_bad "wall start at 1e300" --env wall --init-state "1e300,30" --actions "$T/wall.csv"
+printf 'inf,0\n' > "$T/inf.csv"
+check_bad "pointmaze action inf" --env pointmaze --seed 1 --actions "$T/inf.csv"
+check_bad "pointmaze start inside the block" --env pointmaze --init-state "1.8,1.0,0,0" --actions "$T/wall.csv"
+# The output is compared with the actions CSV by file identity (before: --out a.csv overwrote the actions).
+cp "$T/wall.csv" "$T/acts.csv"
+ln -sf "$T/acts.csv" "$T/acts_link.csv"
+for alias in "$T/acts.csv" "$T/./acts.csv" "$T/f_wall/../acts.csv" "$T/acts_link.csv"; do
+  if "$JWM" env-replay --env wall --init-state "20,20" --actions "$T/acts.csv" --out "$alias" 2> "$T/e.txt"; then
+    fail "--out $alias (the actions CSV) succeeded"
+  fi
+  grep -q "same file as --actions" "$T/e.txt" || fail "alias $alias: unexpected error $(cat "$T/e.txt")"
+done
+cmp -s "$T/wall.csv" "$T/acts.csv" || fail "the actions CSV was overwritten through an alias"
+mkfifo "$T/fifo.csv"
+timeout 20 "$JWM" env-replay --env wall --init-state "20,20" --actions "$T/fifo.csv" --out "$T/ff.csv" 2> "$T/e.txt" \
+  && fail "a FIFO as --actions succeeded"
+grep -q "FIFO" "$T/e.txt" || fail "FIFO --actions: expected a FIFO error, got: $(cat "$T/e.txt")"
 echo "PASS"

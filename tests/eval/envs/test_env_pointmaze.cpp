@@ -8,6 +8,7 @@
 #include <random>
 #include <vector>
 
+#include "base/check.h"
 #include "eval/envs/env.h"
 #include "eval/envs/mujoco_render.h"
 #include "eval/envs/pointmaze_model.h"
@@ -58,10 +59,15 @@ TEST(PointMazeEnv, FreeMotionMatchesClosedFormAndClipsActions) {
     EXPECT_NEAR(s[3], vy, 1e-9) << t;
     EXPECT_NEAR(s[0], 2.8, 1e-12);
   }
-  // The reference's sanity value: from rest, u = (1, 0) gives v = 1.185 after one env step.
-  double x1 = 0, v1 = 0;
-  free_step(x1, v1, 1);
-  EXPECT_NEAR(v1, 1.18516, 1e-5);
+  // The reference's sanity value, on the environment itself: from rest, u = (1, 0) gives v = 1.185
+  // after one env step (environments.md §2.3, measured with mujoco-py).
+  auto e0 = env_make("pointmaze");
+  const double rest[4] = {0.6, 1.0, 0, 0};  // left arm, free along +x for one step
+  e0->set_state(rest);
+  const double right[2] = {1, 0};
+  e0->step(right);
+  EXPECT_NEAR(e0->state()[2], 1.18516, 1e-5);
+  EXPECT_NEAR(e0->state()[3], 0, 1e-12);
 
   // Actions beyond ±1 are clipped: (7, -3) behaves exactly like (1, -1).
   auto e1 = env_make("pointmaze"), e2 = env_make("pointmaze");
@@ -299,6 +305,25 @@ TEST(MujocoRenderer, FixedCameraByNameAndIdAndFlip) {
   EXPECT_GT(rows / n, 24);
   EXPECT_THROW(r.render_camera(a.data(), d.get(), "nope", 48, 64, false), std::exception);
   EXPECT_THROW(r.render_camera(a.data(), d.get(), 0, 96, 64, false), std::exception);  // larger than created for
+}
+
+// Finite actions are clipped to [-1, 1] as the reference; ±inf (silently clipped before) is refused, and
+// start states inside the inner block or outside the maze are refused.
+TEST(PointMazeEnv, RefusesNonFiniteActionsAndStatesInsideWalls) {
+  auto env = env_make("pointmaze");
+  const double s[4] = {0.75, 2.5, 0, 0};
+  env->set_state(s);
+  EXPECT_THROW(env->step(std::vector<double>{INFINITY, 0}), Error);
+  EXPECT_THROW(env->step(std::vector<double>{0, -INFINITY}), Error);
+  EXPECT_EQ(env->state(), (std::vector<double>{0.75, 2.5, 0, 0}));
+  for (auto [x, y] : {std::pair{1.8, 1.0}, std::pair{1e300, 1.0}, std::pair{0.2, 1.0}, std::pair{1.0, 3.4}}) {
+    const double b[4] = {x, y, 0, 0};
+    EXPECT_THROW(env->set_state(b), Error) << x << "," << y;
+  }
+  const double fast[4] = {0.75, 2.5, 1e6, 0};
+  EXPECT_THROW(env->set_state(fast), Error);
+  const double top_row[4] = {1.8, 2.8, 0, 0};  // above the inner block: free
+  EXPECT_NO_THROW(env->set_state(top_row));
 }
 
 }  // namespace
