@@ -4,16 +4,16 @@
 # (AdaLN, proprio, 2-step rollout) on 2 MPI ranks, then plan with CEM (L2, the paper's Wall budget) from the
 # trained checkpoint and print the success table.
 #   bash scripts/demo.sh [workdir]
-# Env: JWM_DEMO_EPOCHS (default 5), JWM_DEMO_EPISODES (default 8; the paper evaluates 96), JWM_DEMO_GRID (default 4:
-# the pyramid's 4x4 token grid, 4x cheaper to plan with than 8x8 at the same oracle success, docs/results.md)
+# Env: JWM_DEMO_EPOCHS (default 40), JWM_DEMO_EPISODES (default 48; the paper evaluates 96), JWM_DEMO_GRID (default 2:
+# the pyramid's 2x2 token grid: 16x cheaper to plan with than 8x8 at the same oracle success, docs/results.md)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
 BUILD="${JWM_BUILD_DIR:-build}"
 WORK="${1:-runs/demo}"
-EPOCHS="${JWM_DEMO_EPOCHS:-5}"
-GRID="${JWM_DEMO_GRID:-4}"
-EPISODES="${JWM_DEMO_EPISODES:-8}"
+EPOCHS="${JWM_DEMO_EPOCHS:-40}"
+GRID="${JWM_DEMO_GRID:-2}"
+EPISODES="${JWM_DEMO_EPISODES:-48}"
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_WAIT_POLICY=passive
 cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build "$BUILD" -j "$(nproc)"
