@@ -73,7 +73,6 @@ void register_cache(CLI::App& app) {
     eo.name = a->encoder;
     eo.weights = a->weights;
     eo.resolution = a->resolution;
-    JWM_CHECK(a->grid >= 0, "cache: --grid {}: expected 0 (default) or a grid size >= 1", a->grid);
     eo.grid = a->grid;
     std::unique_ptr<FrameEncoder> enc = encoder_make(eo);
     feature_cache_build(comm, *enc, o);

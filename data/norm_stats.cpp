@@ -122,11 +122,7 @@ void feature_stats_compute(NormStats& s, const SliceSource& src, const std::vect
 
 void feature_stats_apply(const NormStats& s, float* z, int64_t frames) {
   if (s.feature_mean.empty()) return;
-  const int64_t D = int64_t(s.feature_mean.size());
-  const float* m = s.feature_mean.data();
-  const float* sd = s.feature_std.data();
-  for (int64_t f = 0; f < frames; ++f)
-    for (int64_t d = 0; d < D; ++d) z[f * D + d] = (z[f * D + d] - m[d]) / sd[d];
+  norm_stats_apply(z, s.feature_mean, s.feature_std, frames, int64_t(s.feature_mean.size()));
 }
 
 void feature_stats_unapply(const NormStats& s, float* z, int64_t frames) {

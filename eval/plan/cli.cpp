@@ -276,7 +276,6 @@ void plan_register_cli(CLI::App& app) {
     EvalConfig run = cfg;
     if (o->oracle) {
       st = o->stats.empty() ? plan_reference_stats(cfg.env) : norm_stats_read(o->stats);
-      JWM_CHECK(o->grid >= 1 && o->grid <= 64, "eval: --grid {}: expected 1..64", o->grid);
       PyramidConfig pc;
       pc.grid = o->grid;
       wm = oracle_model_make(cfg.env, pyramid_encoder_make(pc), st, cfg.frameskip, cfg.render_size);

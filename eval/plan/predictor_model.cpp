@@ -119,9 +119,9 @@ class PredictorModel final : public WorldModel {
     if (st_.feature_mean.empty()) {
       cost = obj(sv.data() + V, sp.data() + Pq, L, dv.data() + V, dp.data() + Pq);
     } else {  // objective on raw features: z_raw = z·σ + μ, so d/dz = σ · d/dz_raw
-      std::vector<float> raw(sv.begin() + V, sv.end());  // (L, V)
-      feature_stats_unapply(st_, raw.data(), L);
-      cost = obj(raw.data(), sp.data() + Pq, L, dv.data() + V, dp.data() + Pq);
+      raw_.assign(sv.begin() + V, sv.end());  // (L, V)
+      feature_stats_unapply(st_, raw_.data(), L);
+      cost = obj(raw_.data(), sp.data() + Pq, L, dv.data() + V, dp.data() + Pq);
       for (int64_t t = 0; t < L; ++t)
         for (int64_t d = 0; d < V; ++d) dv[std::size_t((t + 1) * V + d)] *= st_.feature_std[std::size_t(d)];
     }
@@ -138,6 +138,7 @@ class PredictorModel final : public WorldModel {
   WmDims d_;
   std::unique_ptr<PredictorActs<float>> inf_, tr_;
   std::vector<float> seq_v_, seq_p_;
+  std::vector<float> raw_;  // (L, N·E) un-standardized predictions for the objective (unroll_grad)
   UnrollScratch<float> scratch_;
 };
 

@@ -51,9 +51,6 @@ void rollout_run(const RolloutOptions& o) {
   std::vector<float> sv(static_cast<std::size_t>(B * F * V)), sp(static_cast<std::size_t>(B * F * std::max<int64_t>(Pq, 1)));
   std::vector<float> qe(static_cast<std::size_t>(B * std::max<int64_t>(Pq, 1)));
   if (Pq) predictor_encode_proprio(mm, qe.data(), ck.w, q.data(), B);
-  JWM_CHECK(ck.meta.stats.feature_mean.empty() || int64_t(ck.meta.stats.feature_mean.size()) == V,
-            "{}: feature statistics have {} entries, the predictor expects {}", o.checkpoint,
-            ck.meta.stats.feature_mean.size(), V);
   feature_stats_apply(ck.meta.stats, z.data(), B);  // inputs and outputs are raw features, as the encoder gives
   for (int64_t b = 0; b < B; ++b) {
     std::copy(z.begin() + b * V, z.begin() + (b + 1) * V, sv.begin() + b * F * V);
