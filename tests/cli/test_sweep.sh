@@ -18,10 +18,8 @@ fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
 ok() { echo "ok: $*"; }
 MPI="mpirun --oversubscribe"
 
-"$JWM" gen-data --env wall --out "$T/wall.h5" --episodes 16 --steps 30 --seed 1 --no-progress > "$T/gen.log" 2>&1 \
-  || { echo "FAIL: gen-data: $(cat "$T/gen.log")"; exit 1; }
-"$JWM" cache --data "$T/wall.h5" --out "$T/cache.h5" --encoder pyramid --quiet > "$T/cache.log" 2>&1 \
-  || { echo "FAIL: cache: $(cat "$T/cache.log")"; exit 1; }
+. "$SRC/tests/cli/wall_cache.sh"
+wall_cache_make "$T" 16 30 1
 "$JWM" train --config "$SRC/configs/train/wall_cpu.yaml" --set data.cache="$T/cache.h5" --set predictor.depth=1 \
   --set optimization.epochs=2 --set optimization.iterations_per_epoch=2 --set optimization.global_batch=2 \
   --set training.val_every=0 --run-dir "$T/run" --quiet > "$T/train.log" 2>&1 \

@@ -16,10 +16,8 @@ fails=0
 fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
 ok() { echo "ok: $*"; }
 
-"$JWM" gen-data --env wall --out "$T/wall.h5" --episodes 64 --steps 50 --seed 7 --quiet > "$T/gen.log" 2>&1 \
-  || { echo "FAIL: gen-data: $(cat "$T/gen.log")"; exit 1; }
-"$JWM" cache --data "$T/wall.h5" --out "$T/cache.h5" --encoder pyramid --quiet > "$T/cache.log" 2>&1 \
-  || { echo "FAIL: cache: $(cat "$T/cache.log")"; exit 1; }
+. "$SRC/tests/cli/wall_cache.sh"
+wall_cache_make "$T" 64 50 7
 
 "$JWM" train --config "$SRC/configs/train/wall_cpu.yaml" --set data.cache="$T/cache.h5" --set predictor.depth=2 \
   --set optimization.epochs=1 --set optimization.iterations_per_epoch=700 --set optimization.global_batch=8 \
