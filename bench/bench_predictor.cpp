@@ -281,7 +281,7 @@ void bench_attention(int iters, const std::vector<Precision>& precs, double* pea
           if (json) {
             nlohmann::json j{{"case", "attn"}, {"shape", sh.name}, {"pass", what}, {"precision", precision_name(p)},
                              {"impl", impl}, {"threads", omp_get_max_threads()}, {"ms", best * 1e3}, {"gflops", gf},
-                             {"gflop_per_iter", fl / 1e9}, {"peak_gflops", peak[int(p)]},
+                             {"gflop_per_iter", fl / 1e9}, {"peak_gflops", peak[int(p)]}, {"bf16_native", matmul_bf16_native()},
                              {"fraction_of_peak", gf / peak[int(p)]}};
             std::printf("%s\n", j.dump().c_str());
             std::fflush(stdout);
@@ -358,7 +358,8 @@ void bench_predictor_run(const Opts& o) {
   double peak[2];
   for (Precision p : precs) {
     peak[int(p)] = matmul_measure_peak_gflops(p, 2048, 5);
-    log(fmt::format("GEMM peak ({}): {:.1f} GFLOP/s  [2048^3 oneDNN matmul, best of 5]", precision_name(p), peak[int(p)]));
+    log(fmt::format("GEMM peak ({}): {:.1f} GFLOP/s  [2048^3 oneDNN matmul, best of 5]{}", precision_name(p), peak[int(p)],
+                    p == Precision::bf16 && !matmul_bf16_native() ? "  (no bf16 kernels on this CPU: bf16 is emulated in fp32)" : ""));
   }
   log("(fraction of peak uses the best peak measured so far; the peak is re-measured before every case)");
   if (o.cases == "attn") {
@@ -410,7 +411,7 @@ void bench_predictor_run(const Opts& o) {
                            {"ms", m.ms},
                            {"gflops", m.gflops},
                            {"gflop_per_iter", m.flops_per_iter / 1e9},
-                           {"peak_gflops", peak[int(p)]},
+                           {"peak_gflops", peak[int(p)]}, {"bf16_native", matmul_bf16_native()},
                            {"fraction_of_peak", frac},
                            {"pytorch_ms", torch_ms > 0 ? nlohmann::json(torch_ms) : nlohmann::json(nullptr)},
                            {"speedup_vs_pytorch", speedup > 0 ? nlohmann::json(speedup) : nlohmann::json(nullptr)},

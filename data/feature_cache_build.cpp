@@ -191,6 +191,7 @@ void part_write(const std::string& p, FrameEncoder& enc, const FeatureCacheOptio
     h5::attr_write_i64(f, "complete", 1);
     h5::file_flush(f);
   }
+  h5::file_seal(tmp);
   std::error_code ec;
   fs::rename(tmp, p, ec);
   JWM_CHECK(!ec, "{}: cannot rename from {}: {}", p, tmp, ec.message());
@@ -250,6 +251,13 @@ void parts_merge(const std::string& dir, const FeatureCacheOptions& o, const Tra
       fs::remove(tmp, ec);
       throw;
     }
+  }
+  try {
+    h5::file_seal(tmp);
+  } catch (...) {
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    throw;
   }
   std::error_code ec;
   fs::rename(tmp, o.out, ec);

@@ -1,13 +1,29 @@
 // hdf5_util.cpp — RAII + checked HDF5 helpers (see hdf5_util.h).
 #include "data/hdf5_util.h"
 
+#include <fcntl.h>
+#include <poll.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
+#include <chrono>
+#include <csignal>
 #include <cstring>
 #include <filesystem>
 #include <mutex>
+#include <set>
+#include <thread>
 
 #include "base/check.h"
+#include "base/digest64.h"
 #include "base/file_identity.h"
+
+// libFuzzer (via the sanitizers) registers a death callback that writes a crash artifact; a probe child must
+// not run it (its death is an expected outcome reported by the parent). Null outside sanitized builds.
+extern "C" void __sanitizer_set_death_callback(void (*)(void)) __attribute__((weak));
 
 namespace jwm::h5 {
 namespace {
@@ -123,6 +139,228 @@ std::string read_failure_cause(const DsetInfo& info) {
                        : "file truncated or corrupt (this dataset carries no checksum)";
 }
 
+
+// ---- the seal (first 32 bytes of the 512-byte user block) ----
+constexpr hsize_t kSealBytes = 512;
+constexpr unsigned char kHdf5Signature[8] = {0x89, 'H', 'D', 'F', '\r', '\n', 0x1a, '\n'};
+constexpr char kSealMagic[8] = {'J', 'W', 'M', 'S', 'E', 'A', 'L', '1'};
+struct SealRecord {
+  char magic[8];
+  uint64_t size;    // file size when sealed
+  uint64_t digest;  // Digest64 of bytes [512, size)
+  uint64_t check;   // Digest64 of the 24 bytes above: a damaged record is "not sealed", never a false mismatch
+};
+static_assert(sizeof(SealRecord) == 32);
+
+uint64_t seal_record_check(const SealRecord& r) {
+  Digest64 d(0x5EA1);
+  d.update(&r, offsetof(SealRecord, check));
+  return d.digest();
+}
+SealRecord seal_record_make(uint64_t size, uint64_t digest) {
+  SealRecord r;
+  std::memcpy(r.magic, kSealMagic, 8);
+  r.size = size, r.digest = digest;
+  r.check = seal_record_check(r);
+  return r;
+}
+bool seal_record_valid(const SealRecord& r) {
+  return std::memcmp(r.magic, kSealMagic, 8) == 0 && r.check == seal_record_check(r);
+}
+bool seal_read(const std::string& path, SealRecord* r) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return false;
+  const bool ok = ::pread(fd, r, sizeof *r, 0) == ssize_t(sizeof *r);
+  ::close(fd);
+  return ok;
+}
+void seal_clear(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDWR | O_CLOEXEC);
+  JWM_CHECK(fd >= 0, "{}: cannot open for writing: {}", path, std::strerror(errno));
+  const SealRecord zero{};
+  const bool ok = ::pwrite(fd, &zero, sizeof zero, 0) == ssize_t(sizeof zero);
+  ::close(fd);
+  JWM_CHECK(ok, "{}: cannot remove the seal before writing", path);
+}
+
+// ---- the isolated probe ----
+// Runs in the forked child only: walks every object the way the readers will and returns "" or what is
+// damaged. Errors (not crashes) in objects it cannot even open are left to the parent's own checks.
+struct Walker {
+  std::set<haddr_t> seen;  // object addresses: corrupt files can hold hard-link cycles
+  std::string bad;
+  std::vector<unsigned char> buf;
+
+  bool attrs(hid_t obj, const std::string& key) {
+    H5O_info_t oi;
+    if (H5Oget_info2(obj, &oi, H5O_INFO_NUM_ATTRS) < 0) return fail(key, "cannot read its object header");
+    for (hsize_t i = 0; i < oi.num_attrs; ++i) {
+      Handle a(H5Aopen_by_idx(obj, ".", H5_INDEX_NAME, H5_ITER_INC, i, H5P_DEFAULT, H5P_DEFAULT));
+      if (!a.valid()) return fail(key, fmt::format("cannot open attribute {}", i));
+      Handle t(H5Aget_type(a.get())), sp(H5Aget_space(a.get()));
+      if (!t.valid() || !sp.valid()) return fail(key, fmt::format("attribute {}: unreadable type or shape", i));
+      const hssize_t n = H5Sget_simple_extent_npoints(sp.get());
+      const std::size_t es = H5Tget_size(t.get());
+      if (n < 0 || es == 0 || double(n) * double(es) > double(64 << 20)) continue;  // refused by the readers
+      buf.resize(std::size_t(n) * es + 16);
+      if (H5Aread(a.get(), t.get(), buf.data()) < 0) return fail(key, fmt::format("attribute {}: unreadable", i));
+      if (H5Tis_variable_str(t.get()) > 0) {  // free what the library allocated
+        H5Dvlen_reclaim(t.get(), sp.get(), H5P_DEFAULT, buf.data());
+      }
+    }
+    return true;
+  }
+  bool fail(const std::string& key, const std::string& what) {
+    bad = fmt::format("key {}: {} (damaged file)", key, what);
+    return false;
+  }
+  bool dataset(hid_t d, const std::string& key) {
+    Handle t(H5Dget_type(d)), sp(H5Dget_space(d)), pl(H5Dget_create_plist(d));
+    if (!t.valid() || !sp.valid() || !pl.valid()) return fail(key, "unreadable type, shape or layout");
+    const int nf = H5Pget_nfilters(pl.get());
+    for (int i = 0; i < nf; ++i) {
+      unsigned flags = 0, cd[8];
+      size_t ncd = 8;
+      char name[64];
+      unsigned fc = 0;
+      if (H5Pget_filter2(pl.get(), unsigned(i), &flags, &ncd, cd, sizeof name, name, &fc) < 0)
+        return fail(key, "unreadable filter pipeline");
+    }
+    if (H5Pget_layout(pl.get()) == H5D_CHUNKED) {
+      hsize_t cdims[32];
+      if (H5Pget_chunk(pl.get(), 32, cdims) < 0) return fail(key, "unreadable chunk shape");
+    }
+    (void)H5Dget_storage_size(d);
+    const int rank = H5Sget_simple_extent_ndims(sp.get());
+    if (rank < 0 || rank > 32) return fail(key, "unreadable shape");
+    if (H5Tget_class(t.get()) == H5T_VLEN || H5Tis_variable_str(t.get()) > 0) return true;  // jwm writes none
+    const std::size_t es = H5Tget_size(t.get());
+    hsize_t dims[32] = {};
+    H5Sget_simple_extent_dims(sp.get(), dims, nullptr);
+    if (rank == 0) {
+      buf.resize(es + 16);
+      return H5Dread(d, t.get(), H5S_ALL, H5S_ALL, H5P_DEFAULT, buf.data()) >= 0 || fail(key, "unreadable value");
+    }
+    double row = double(es);
+    for (int k = 1; k < rank; ++k) row *= double(dims[k]);
+    if (row == 0 || dims[0] == 0) return true;
+    if (row > double(256 << 20)) return true;  // rows this large are refused by the readers' shape checks
+    const hsize_t per = std::max<hsize_t>(1, hsize_t(double(32 << 20) / row));
+    for (hsize_t r0 = 0; r0 < dims[0]; r0 += per) {
+      hsize_t start[32] = {}, count[32];
+      std::copy(dims, dims + rank, count);
+      start[0] = r0, count[0] = std::min(per, dims[0] - r0);
+      Handle fsp(H5Scopy(sp.get())), msp(H5Screate_simple(rank, count, nullptr));
+      if (H5Sselect_hyperslab(fsp.get(), H5S_SELECT_SET, start, nullptr, count, nullptr) < 0) return fail(key, "bad shape");
+      buf.resize(std::size_t(double(count[0]) * row) + 16);
+      if (H5Dread(d, t.get(), msp.get(), fsp.get(), H5P_DEFAULT, buf.data()) < 0)
+        return fail(key, fmt::format("rows {}..{} unreadable (checksum mismatch or damaged storage)", r0, r0 + count[0]));
+    }
+    return true;
+  }
+  bool object(hid_t parent, const std::string& name, const std::string& key, int depth) {
+    if (depth > 64) return fail(key, "groups nested deeper than 64");
+    Handle o(H5Oopen(parent, name.c_str(), H5P_DEFAULT));
+    if (!o.valid()) return fail(key, "cannot open");
+    H5O_info_t oi;
+    if (H5Oget_info2(o.get(), &oi, H5O_INFO_BASIC) < 0) return fail(key, "cannot read its object header");
+    if (!seen.insert(oi.addr).second) return true;
+    if (!attrs(o.get(), key)) return false;
+    if (oi.type == H5O_TYPE_DATASET) return dataset(o.get(), key);
+    if (oi.type != H5O_TYPE_GROUP) return true;
+    H5G_info_t gi;
+    if (H5Gget_info(o.get(), &gi) < 0) return fail(key, "cannot list the group");
+    for (hsize_t i = 0; i < gi.nlinks; ++i) {
+      char nm[1024];
+      const ssize_t n = H5Lget_name_by_idx(o.get(), ".", H5_INDEX_NAME, H5_ITER_INC, i, nm, sizeof nm, H5P_DEFAULT);
+      if (n < 0 || n >= ssize_t(sizeof nm)) return fail(key, fmt::format("link {}: unreadable name", i));
+      H5L_info_t li;
+      if (H5Lget_info(o.get(), nm, &li, H5P_DEFAULT) < 0) return fail(key, fmt::format("link '{}': unreadable", nm));
+      if (li.type != H5L_TYPE_HARD) continue;  // soft and external links: the readers follow none
+      const std::string child = fmt::format("{}/{}", key == "/" ? "" : key, nm);
+      if (!object(o.get(), nm, child, depth + 1)) return false;
+    }
+    return true;
+  }
+};
+
+std::string probe_walk(const std::string& path) {
+  if (H5Fis_hdf5(path.c_str()) <= 0) return "";  // the parent reports "not an HDF5 file"
+  Handle f(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT));
+  if (!f.valid()) return "";  // the parent reports "cannot open"
+  Walker w;
+  w.object(f.get(), ".", "/", 0);
+  return w.bad;
+}
+
+struct Probe {
+  std::string crash;   // the library crashed or hung in the child
+  std::string damage;  // the walk found an unreadable object
+};
+
+Probe probe_isolated(const std::string& path) {
+  int fds[2];
+  JWM_CHECK(::pipe2(fds, O_CLOEXEC) == 0, "{}: cannot create a pipe for the HDF5 probe: {}", path, std::strerror(errno));
+  std::fflush(nullptr);  // the child leaves by _exit, but buffered output must not be written twice
+  const pid_t pid = ::fork();
+  if (pid < 0) {
+    ::close(fds[0]), ::close(fds[1]);
+    JWM_FAIL("{}: cannot fork the HDF5 probe: {}", path, std::strerror(errno));
+  }
+  if (pid == 0) {
+    ::close(fds[0]);
+    if (__sanitizer_set_death_callback) __sanitizer_set_death_callback(nullptr);
+    for (int sig : {SIGSEGV, SIGBUS, SIGABRT, SIGFPE, SIGILL}) std::signal(sig, SIG_DFL);
+    std::string r = "ok";
+    try {
+      r += probe_walk(path);
+    } catch (...) {
+    }
+    r.resize(std::min<std::size_t>(r.size(), 1000));
+    (void)!::write(fds[1], r.data(), r.size());
+    ::_exit(0);
+  }
+  ::close(fds[1]);
+  // A damaged file can also make the library loop: allow a minute plus the time of a slow full read.
+  std::error_code ec;
+  const uintmax_t size = std::filesystem::file_size(path, ec);
+  const auto limit = std::chrono::seconds(60 + (ec ? 0 : int64_t(size >> 24)));  // 16 MB/s
+  const auto t0 = std::chrono::steady_clock::now();
+  int status = 0;
+  pid_t done = 0;
+  std::string msg;
+  char b[1024];
+  for (;;) {
+    pollfd pf{fds[0], POLLIN, 0};
+    if (::poll(&pf, 1, 20) > 0) {
+      const ssize_t n = ::read(fds[0], b, sizeof b);
+      if (n > 0) msg.append(b, std::size_t(n));
+    }
+    done = ::waitpid(pid, &status, WNOHANG);
+    if (done == pid || (done < 0 && errno != EINTR)) break;
+    if (std::chrono::steady_clock::now() - t0 > limit) {
+      ::kill(pid, SIGKILL);
+      ::waitpid(pid, &status, 0);
+      ::close(fds[0]);
+      return {fmt::format("HDF5 did not finish reading the file within {} s (damaged metadata?)", limit.count()), ""};
+    }
+  }
+  for (ssize_t n; (n = ::read(fds[0], b, sizeof b)) > 0;) msg.append(b, std::size_t(n));
+  ::close(fds[0]);
+  if (done == pid && WIFEXITED(status) && WEXITSTATUS(status) == 0 && msg.rfind("ok", 0) == 0) return {"", msg.substr(2)};
+  const std::string how = done == pid && WIFSIGNALED(status) ? fmt::format("signal {}", WTERMSIG(status))
+                                                              : fmt::format("status {}", WEXITSTATUS(status));
+  return {fmt::format("damaged metadata: the HDF5 library crashed ({}) reading it in a separate process", how), ""};
+}
+
+// For a file that failed its seal: what a probe finds, as a suffix of the error.
+std::string probe_detail(const std::string& path) {
+  const Probe p = probe_isolated(path);
+  if (!p.crash.empty()) return "; " + p.crash;
+  if (!p.damage.empty()) return "; " + p.damage;
+  return "";
+}
+
 }  // namespace
 
 void Handle::reset() {
@@ -174,15 +412,54 @@ void silence_errors() {
 
 Loc file_create(const std::string& path) {
   silence_errors();
-  Handle f(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT));
+  Handle fcpl(H5Pcreate(H5P_FILE_CREATE));
+  JWM_CHECK(fcpl.valid() && H5Pset_userblock(fcpl.get(), kSealBytes) >= 0, "{}: cannot set the HDF5 user block", path);
+  Handle f(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, fcpl.get(), H5P_DEFAULT));
   JWM_CHECK(f.valid(), "{}: cannot create HDF5 file (directory missing or not writable?)", path);
   return Loc{std::move(f), path, "/"};
+}
+
+void file_seal(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDWR | O_CLOEXEC);
+  JWM_CHECK(fd >= 0, "{}: cannot open to seal: {}", path, std::strerror(errno));
+  struct stat st {};
+  unsigned char head[kSealBytes + 8] = {};
+  const bool ok = ::fstat(fd, &st) == 0 && ::pread(fd, head, sizeof head, 0) == ssize_t(sizeof head);
+  if (!ok || std::memcmp(head + kSealBytes, kHdf5Signature, 8) != 0) {
+    ::close(fd);
+    JWM_FAIL("{}: cannot seal: expected an HDF5 file with jwm's {}-byte user block", path, kSealBytes);
+  }
+  const SealRecord r = seal_record_make(uint64_t(st.st_size), digest64_file_range(path, kSealBytes, uint64_t(st.st_size)));
+  const bool wrote = ::pwrite(fd, &r, sizeof r, 0) == ssize_t(sizeof r);
+  const int e = errno;
+  ::close(fd);
+  JWM_CHECK(wrote, "{}: cannot write the seal: {}", path, std::strerror(e));
+}
+
+bool file_is_sealed(const std::string& path) {
+  SealRecord r;
+  return seal_read(path, &r) && seal_record_valid(r);
 }
 
 Loc file_open(const std::string& path, bool writable) {
   silence_errors();
   JWM_CHECK(std::filesystem::exists(path), "{}: file not found", path);
-  file_check_regular("HDF5 file", path);  // before H5Fis_hdf5 opens it: a FIFO would block forever
+  file_check_regular("HDF5 file", path);  // before anything opens it: a FIFO would block forever
+  SealRecord r;
+  if (seal_read(path, &r) && seal_record_valid(r)) {
+    const uint64_t size = std::filesystem::file_size(path);
+    if (size != r.size) {
+      JWM_FAIL("{}: damaged: {} bytes, but jwm sealed it at {} bytes (truncated or appended to){}", path, size,
+               r.size, probe_detail(path));
+    }
+    if (digest64_file_range(path, kSealBytes, size) != r.digest)
+      JWM_FAIL("{}: damaged: its content does not match the digest jwm sealed it with{}", path, probe_detail(path));
+    if (writable) seal_clear(path);
+  } else {
+    const Probe p = probe_isolated(path);
+    JWM_CHECK(p.crash.empty(), "{}: {} (this file carries no jwm seal)", path, p.crash);
+    JWM_CHECK(p.damage.empty(), "{}: {}", path, p.damage);
+  }
   JWM_CHECK(H5Fis_hdf5(path.c_str()) > 0, "{}: not an HDF5 file (corrupt or truncated header)", path);
   Handle f(H5Fopen(path.c_str(), writable ? H5F_ACC_RDWR : H5F_ACC_RDONLY, H5P_DEFAULT));
   JWM_CHECK(f.valid(), "{}: cannot open HDF5 file{} (truncated or corrupt?)", path, writable ? " for writing" : "");

@@ -56,8 +56,22 @@ std::size_t dtype_size(Dtype d);
 
 void silence_errors();  // idempotent; called by every opener below
 
+// Files jwm creates start with a 512-byte user block that HDF5 skips. When a file is finished, file_seal
+// writes into it a digest of every byte after it (base/digest64.h). file_open never hands a damaged file to
+// libhdf5, which can crash on damaged metadata (1.10.8: SEGV in H5Dread, heap overflow under H5Aexists;
+// tests/fuzz/known-hdf5):
+//   sealed file    → the digest is checked first (a full read at memory speed); a mismatch is one line,
+//                    naming the first damaged object when a probe finds one;
+//   unsealed file  → (written before the seal, by h5py, or a .partial) a probe walks it in a forked child
+//                    first — every group, attribute and dataset read whole — and a crash there is one line
+//                    in the parent ("damaged metadata"), not a crash of jwm.
+// Opening a sealed file writable removes the seal (the file is about to change).
 Loc file_create(const std::string& path);                  // truncates
 Loc file_open(const std::string& path, bool writable);     // fails naming the file if not HDF5
+// Seals the closed file `path` (made by file_create); every handle to it must be closed.
+void file_seal(const std::string& path);
+// True if `path` carries a seal (valid or not); for tests and `jwm` diagnostics.
+bool file_is_sealed(const std::string& path);
 void file_flush(const Loc& f);
 
 bool exists(const Loc& loc, const std::string& name);      // direct child link

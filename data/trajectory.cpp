@@ -127,6 +127,7 @@ void TrajectoryWriter::finalize() {
     h5::file_flush(m.file);
     m.episodes = h5::Loc{};
     m.file = h5::Loc{};
+    h5::file_seal(m.partial);
     std::filesystem::rename(m.partial, m.path, ec);
     JWM_CHECK(!ec, "{}: cannot rename {} to it: {}", m.path, m.partial, ec.message());
   } catch (...) {

@@ -430,6 +430,23 @@ void pack_x2_bf16(uint16_t* dst, const float* src, int64_t rows, int64_t Lp, int
 }
 #endif
 
+// bf16 mode on a CPU without AVX512-BF16: the fp32 kernels on operands rounded to bf16 at the points where the
+// native kernels round them (products of bf16 values are exact in fp32): bf16's numbers, not its speed.
+template <class T>
+bool emulate_bf16(const MatmulCtx& mm) {
+#if defined(JWM_FUSED_BF16)
+  (void)mm;
+  return false;
+#else
+  return std::is_same_v<T, float> && mm.precision == Precision::bf16;
+#endif
+}
+template <class T>
+void round_bf16(T* x, int64_t n) {
+  if constexpr (std::is_same_v<T, float>)
+    for (int64_t i = 0; i < n; ++i) x[i] = bf16_round(x[i]);
+}
+
 template <class T>
 bool use_bf16(const MatmulCtx& mm) {
 #if defined(JWM_FUSED_BF16)
@@ -451,9 +468,10 @@ void attention_fused_forward(MatmulCtx& mm, T* out, T* lse, const T* q, const T*
             T_, S, Dh);
   const double t0 = now_s();
   const Geometry g(T_, S, Dh, causal);
-  const int64_t D = H * Dh, L = g.L, Dhp = g.Dhp, Rt = g.qt.Rt, Lkp = g.Lkp, Lqp = g.Lqp, Dq2 = round_up(Dh, 2);
+  const int64_t D = H * Dh, L = g.L, Dhp = g.Dhp, Rt = g.qt.Rt, Lkp = g.Lkp, Lqp = g.Lqp;
+  [[maybe_unused]] const int64_t Dq2 = round_up(Dh, 2);  // bf16 kernels only
   const T scale = T(1.0 / std::sqrt(double(Dh)));
-  const bool bf = use_bf16<T>(mm);
+  const bool bf = use_bf16<T>(mm), emu = emulate_bf16<T>(mm);
 #pragma omp parallel for schedule(dynamic, 1)  // a (b, h) per task: balanced under load, same bits
   for (int64_t bh = 0; bh < B * H; ++bh) {
     const int64_t b = bh / H, h = bh % H;
@@ -472,6 +490,7 @@ void attention_fused_forward(MatmulCtx& mm, T* out, T* lse, const T* q, const T*
       pack_rows(Qp, qh, L, Lqp, Dh, Dhp, scale);
       pack_transposed(KT, kh, L, Lkp, Dh);
       pack_rows(Vp, vh, L, Lkp, Dh, Dhp, T(1));
+      if (emu) round_bf16(Qp, int64_t(nQ + nK + nV));  // q·scale, k, v: as pack_rows_bf16 / pack_*2_bf16
     } else {
 #if defined(JWM_FUSED_BF16)
       if constexpr (std::is_same_v<T, float>) {
@@ -508,6 +527,7 @@ void attention_fused_forward(MatmulCtx& mm, T* out, T* lse, const T* q, const T*
             if (j0 > 0) scale_row(oacc + r * Dhp, Dhp, alpha);
           }
           if (!bf) {
+            if (emu) round_bf16(sc, Rt * kBc);  // P, as row_to_bf16 (the row sums above stay fp32)
             k_ax(oacc, Dhp, sc, kBc, Vp + j0 * Dhp, Dhp, Rt, Dhp, jbp);
           } else {
 #if defined(JWM_FUSED_BF16)
@@ -540,16 +560,18 @@ void attention_fused_backward(MatmulCtx& mm, T* dq, T* dk, T* dv, const T* dout,
             T_, S, Dh);
   const double t0 = now_s();
   const Geometry g(T_, S, Dh, causal);
-  const int64_t D = H * Dh, L = g.L, Dhp = g.Dhp, Rt = g.qt.Rt, Lkp = g.Lkp, Lqp = g.Lqp, Dq2 = round_up(Dh, 2);
+  const int64_t D = H * Dh, L = g.L, Dhp = g.Dhp, Rt = g.qt.Rt, Lkp = g.Lkp, Lqp = g.Lqp;
+  [[maybe_unused]] const int64_t Dq2 = round_up(Dh, 2);  // bf16 kernels only
   const T scale = T(1.0 / std::sqrt(double(Dh)));
   // bf16 mode: the score recomputation (same kernel as the forward, so the same scores the lse was taken of),
   // dP = dO·Vᵀ and dQ = dS·K use the bf16 dot products; dV and dK (reductions over query rows) stay fp32.
-  const bool bf = use_bf16<T>(mm);
+  const bool bf = use_bf16<T>(mm), emu = emulate_bf16<T>(mm);
 #pragma omp parallel for schedule(dynamic, 1)  // a (b, h) per task: balanced under load, same bits
   for (int64_t bh = 0; bh < B * H; ++bh) {
     const int64_t b = bh / H, h = bh % H;
     const std::size_t nQ = std::size_t(Lqp * Dhp), nT = std::size_t(Dh * Lkp), nP = std::size_t(Lkp * Dhp);
-    T* Qp = thread_scratch<T>(2 * nQ + 2 * nT + 3 * nP + std::size_t(2 * Rt * kBc + Rt * Dhp + Lqp));
+    const std::size_t nE = emu ? 2 * nQ + std::size_t(Rt * kBc) : 0;  // emulated bf16: rounded q, dO, dS
+    T* Qp = thread_scratch<T>(2 * nQ + 2 * nT + 3 * nP + std::size_t(2 * Rt * kBc + Rt * Dhp + Lqp) + nE);
     T* dOp = Qp + nQ;              // (Lqp, Dhp) dout of this head
     T* KT = dOp + nQ;              // (Dh, Lkp)
     T* VT = KT + nT;               // (Dh, Lkp)
@@ -560,6 +582,9 @@ void attention_fused_backward(MatmulCtx& mm, T* dq, T* dk, T* dv, const T* dout,
     T* dp = sc + Rt * kBc;         // (Rt, kBc) dP → dS
     T* dQa = dp + Rt * kBc;        // (Rt, Dhp)
     T* delta = dQa + Rt * Dhp;     // (Lqp) Δ_i = Σ_d dO_id · O_id
+    T* QpR = delta + Lqp;          // (Lqp, Dhp) emulated bf16 only: bf16(scale·q) for the score recomputation
+    T* dOpR = QpR + nQ;            // (Lqp, Dhp) bf16(dO) for dP
+    T* dSr = dOpR + nQ;            // (Rt, kBc) bf16(dS) for dQ
     const T *qh = q + bh * L * Dh, *kh = k + bh * L * Dh, *vh = v + bh * L * Dh;
     pack_rows(Qp, qh, L, Lqp, Dh, Dhp, scale);
     if (!bf) {
@@ -581,8 +606,14 @@ void attention_fused_backward(MatmulCtx& mm, T* dq, T* dk, T* dv, const T* dout,
       }
       delta[l] = s;
     }
+    if (emu) {  // the operands the native kernels round; Qp, dOp and dS keep fp32 for dK and dV as there
+      round_bf16(KT, int64_t(2 * nT + nP));  // KT, VT, Kp
+      std::copy(Qp, Qp + nQ, QpR), round_bf16(QpR, int64_t(nQ));
+      std::copy(dOp, dOp + nQ, dOpR), round_bf16(dOpR, int64_t(nQ));
+    }
     // bf16 packs: q rows, dO rows, kᵀ and vᵀ pair-interleaved over the head width, k pair-interleaved over tokens
-    uint16_t *Qb = nullptr, *dOb = nullptr, *KT2 = nullptr, *VT2 = nullptr, *K2 = nullptr, *dSb = nullptr;
+    [[maybe_unused]] uint16_t *Qb = nullptr, *dOb = nullptr, *KT2 = nullptr, *VT2 = nullptr, *K2 = nullptr,
+                     *dSb = nullptr;
 #if defined(JWM_FUSED_BF16)
     if constexpr (std::is_same_v<T, float>)
       if (bf) {
@@ -607,8 +638,8 @@ void attention_fused_backward(MatmulCtx& mm, T* dq, T* dk, T* dv, const T* dout,
         for (int64_t j0 = 0; j0 < nk; j0 += kBc) {
           const int64_t jb = std::min(kBc, nk - j0), jbp = round_up(jb, 16);
           if (!bf) {
-            k_abt(sc, kBc, Qp + i0 * Dhp, Dhp, KT + j0, Lkp, Rt, jbp, Dh);
-            k_abt(dp, kBc, dOp + i0 * Dhp, Dhp, VT + j0, Lkp, Rt, jbp, Dh);
+            k_abt(sc, kBc, (emu ? QpR : Qp) + i0 * Dhp, Dhp, KT + j0, Lkp, Rt, jbp, Dh);
+            k_abt(dp, kBc, (emu ? dOpR : dOp) + i0 * Dhp, Dhp, VT + j0, Lkp, Rt, jbp, Dh);
           } else {
 #if defined(JWM_FUSED_BF16)
             if constexpr (std::is_same_v<T, float>) {
@@ -625,7 +656,8 @@ void attention_fused_backward(MatmulCtx& mm, T* dq, T* dk, T* dv, const T* dout,
           }
           k_atx(dVa + j0 * Dhp, Dhp, sc, kBc, dOp + i0 * Dhp, Dhp, jbp, Dhp, nr);
           if (!bf) {
-            k_ax(dQa, Dhp, dp, kBc, Kp + j0 * Dhp, Dhp, Rt, Dhp, jbp);
+            if (emu) std::copy(dp, dp + Rt * kBc, dSr), round_bf16(dSr, Rt * kBc);
+            k_ax(dQa, Dhp, emu ? dSr : dp, kBc, Kp + j0 * Dhp, Dhp, Rt, Dhp, jbp);
           } else {
 #if defined(JWM_FUSED_BF16)
             if constexpr (std::is_same_v<T, float>) {

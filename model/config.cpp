@@ -91,6 +91,11 @@ YAML::Node config_load_yaml(const std::string& path) {
   }
 }
 
+std::string config_key(const YAML::Node& key, const std::string& where) {
+  JWM_CHECK(key.IsScalar(), "{}: key '{}': expected a plain string key", where, YAML::Dump(key));
+  return key.Scalar();
+}
+
 PredictorConfig predictor_config_load(const std::string& path) {
   const YAML::Node root = config_load_yaml(path);
   JWM_CHECK(root.IsMap() && root["predictor"], "{}: missing section 'predictor'", path);
@@ -105,7 +110,7 @@ PredictorConfig predictor_config_from_yaml(const YAML::Node& n, const std::strin
                                            "proprio_dim", "proprio_embed_dim", "ln_eps"};
   PredictorConfig c;
   for (const auto& kv : n) {
-    const std::string key = kv.first.as<std::string>();
+    const std::string key = config_key(kv.first, where);
     JWM_CHECK(known.count(key), "{}: unknown key '{}' (closest valid key: '{}')", where, key,
               config_closest_key(key, std::vector<std::string>(known.begin(), known.end())));
     try {

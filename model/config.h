@@ -1,6 +1,6 @@
 // config.h — the typed predictor configuration (docs/predictor.md), with loud validation.
 // defines: Cond, Pos, ProprioMode, PredictorConfig, predictor_config_{finalize,from_yaml,to_json,from_json,load},
-//          config_closest_key, config_load_yaml, config_check_text
+//          config_closest_key, config_load_yaml, config_key, config_check_text
 #pragma once
 #include <yaml-cpp/yaml.h>
 
@@ -49,6 +49,9 @@ std::string predictor_config_describe(const PredictorConfig& c);
 // The one YAML file loader of every config (model-info, bench predictor, jwm train, jwm eval/sweep): the path
 // must be a regular file (a FIFO would block), and unreadable or malformed YAML is one line naming the file.
 YAML::Node config_load_yaml(const std::string& path);
+// The text of a mapping key; a key that is not a plain scalar (`[a]: 1`, `{a: 1}: 2`, `? [a]`) is one line
+// naming `where` (yaml-cpp would throw a bad-conversion exception that names no file; found by tests/fuzz).
+std::string config_key(const YAML::Node& key, const std::string& where);
 // The 'predictor' section of the YAML file `path` (config_load_yaml + predictor_config_from_yaml).
 PredictorConfig predictor_config_load(const std::string& path);
 

@@ -71,7 +71,10 @@ class DinoEncoder final : public FrameEncoder {
 
   void encode(float* out, const uint8_t* rgb, int64_t B, int H, int W) override {
     JWM_CHECK(H > 0 && W > 0, "encoder {}: frame size must be positive, got {}x{}", a_.name, H, W);
-    const int64_t chunk = 8;  // frames per forward: bounds the activation memory (~L·(8E + F + H·L) floats each)
+    // One frame per forward: every matmul then has the same shape (M = L token rows) whatever B is, so a frame's
+    // features cannot depend on the frames that share its call (oneDNN's AVX2 kernels sum differently for
+    // other M; the feature cache splits frames over ranks and must be identical for any split).
+    const int64_t chunk = 1;
     for (int64_t b0 = 0; b0 < B; b0 += chunk) {
       const int64_t Bc = std::min(chunk, B - b0);
       forward(out + b0 * N_ * a_.width, rgb + b0 * static_cast<int64_t>(H) * W * 3, Bc, H, W);

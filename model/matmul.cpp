@@ -46,9 +46,27 @@ struct MatmulCtx::Impl {
   dnnl::stream strm{eng};
   std::map<Key, Entry> cache;
   std::vector<uint16_t> abuf, bbuf;  // bf16 packed inputs, grown to the largest view seen
+  std::vector<float> afbuf, bfbuf;   // bf16-rounded inputs in fp32 (emulated bf16), likewise
 };
 
 MatmulCtx::MatmulCtx(Precision p) : precision(p), impl(std::make_unique<Impl>()) {}
+
+bool matmul_bf16_native() {
+  // oneDNN 2.x implements bf16 matmul only from AVX-512 (avx512_core) up; elsewhere creating the primitive
+  // fails, and the bf16 mode is emulated (see matmul.h).
+  static const bool native = [] {
+    try {
+      dnnl::engine eng(dnnl::engine::kind::cpu, 0);
+      using dt = dnnl::memory::data_type;
+      dnnl::memory::desc a({1, 16, 16}, dt::bf16, {256, 16, 1}), c({1, 16, 16}, dt::f32, {256, 16, 1});
+      dnnl::matmul::primitive_desc pd(dnnl::matmul::desc(a, a, c), eng);
+      return true;
+    } catch (const dnnl::error&) {
+      return false;
+    }
+  }();
+  return native;
+}
 MatmulCtx::~MatmulCtx() = default;
 
 float bf16_round(float x) { return bf16_to_f32(f32_to_bf16(x)); }
@@ -59,11 +77,12 @@ void bf16_round_inplace(float* x, int64_t n) {
 
 // Packs the strided view (batch, R, Cc) with strides (sb, sr, sc) into a dense bf16 buffer that keeps the
 // view's stride order (row-major if sr >= sc, else column-major), and returns the dense strides.
-static void pack_bf16(std::vector<uint16_t>& dst, const float* src, int64_t batch, int64_t R, int64_t Cc, int64_t sb,
-                      int64_t sr, int64_t sc, int64_t& db, int64_t& dr, int64_t& dc) {
+template <class Out, class Conv>
+static void pack_rounded(std::vector<Out>& dst, Conv conv, const float* src, int64_t batch, int64_t R, int64_t Cc,
+                         int64_t sb, int64_t sr, int64_t sc, int64_t& db, int64_t& dr, int64_t& dc) {
   const int64_t n = batch * R * Cc;
   if (int64_t(dst.size()) < n) dst.resize(std::size_t(n));
-  uint16_t* d = dst.data();
+  Out* d = dst.data();
   const bool row_major = sr >= sc;
   db = R * Cc;
   dr = row_major ? Cc : 1;
@@ -74,9 +93,17 @@ static void pack_bf16(std::vector<uint16_t>& dst, const float* src, int64_t batc
   for (int64_t b = 0; b < batch; ++b)
     for (int64_t o = 0; o < outer; ++o) {
       const float* s = src + b * sb + o * so;
-      uint16_t* t = d + b * db + o * inner;
-      for (int64_t i = 0; i < inner; ++i) t[i] = f32_to_bf16(s[i * si]);
+      Out* t = d + b * db + o * inner;
+      for (int64_t i = 0; i < inner; ++i) t[i] = conv(s[i * si]);
     }
+}
+static void pack_bf16(std::vector<uint16_t>& dst, const float* src, int64_t batch, int64_t R, int64_t Cc, int64_t sb,
+                      int64_t sr, int64_t sc, int64_t& db, int64_t& dr, int64_t& dc) {
+  pack_rounded(dst, [](float x) { return f32_to_bf16(x); }, src, batch, R, Cc, sb, sr, sc, db, dr, dc);
+}
+static void pack_bf16_as_f32(std::vector<float>& dst, const float* src, int64_t batch, int64_t R, int64_t Cc,
+                             int64_t sb, int64_t sr, int64_t sc, int64_t& db, int64_t& dr, int64_t& dc) {
+  pack_rounded(dst, [](float x) { return bf16_round(x); }, src, batch, R, Cc, sb, sr, sc, db, dr, dc);
 }
 
 void matmul_strided(MatmulCtx& mm, float* C, int64_t sCb, int64_t ldc, const float* A, int64_t sAb, int64_t sAm,
@@ -86,7 +113,8 @@ void matmul_strided(MatmulCtx& mm, float* C, int64_t sCb, int64_t ldc, const flo
   JWM_CHECK(!(bias && alpha != 1.0f), "matmul: bias with alpha != 1 is not supported");
   auto& I = *mm.impl;
   const auto t_start = std::chrono::steady_clock::now();
-  const bool bf = mm.precision == Precision::bf16;
+  const bool emulate = mm.precision == Precision::bf16 && !matmul_bf16_native();
+  const bool bf = mm.precision == Precision::bf16 && !emulate;
   const void* Ap = A;
   const void* Bp = B;
   if (bf) {
@@ -94,6 +122,13 @@ void matmul_strided(MatmulCtx& mm, float* C, int64_t sCb, int64_t ldc, const flo
     pack_bf16(I.bbuf, B, batch, K, N, sBb, sBk, sBn, sBb, sBk, sBn);
     Ap = I.abuf.data();
     Bp = I.bbuf.data();
+  } else if (emulate) {
+    // the same inputs as the native path (bf16-rounded), held in fp32: a product of two bf16 values is exact
+    // in fp32, so this is bf16 × bf16 with fp32 accumulation, as the native kernels compute it
+    pack_bf16_as_f32(I.afbuf, A, batch, M, K, sAb, sAm, sAk, sAb, sAm, sAk);
+    pack_bf16_as_f32(I.bfbuf, B, batch, K, N, sBb, sBk, sBn, sBb, sBk, sBn);
+    Ap = I.afbuf.data();
+    Bp = I.bfbuf.data();
   }
   if (batch == 1) {
     // a unit batch dim must still look outermost, or oneDNN reads the layout as permuted ("bca") and
@@ -180,6 +215,7 @@ void matmul_strided(MatmulCtx& mm, double* C, int64_t sCb, int64_t ldc, const do
 }
 
 double matmul_measure_peak_gflops(Precision p, int64_t size, int reps) {
+  if (p == Precision::bf16 && !matmul_bf16_native()) p = Precision::fp32;  // emulated bf16 runs the fp32 kernels
   MatmulCtx mm(Precision::fp32);
   auto& I = *mm.impl;
   using dt = dnnl::memory::data_type;

@@ -9,7 +9,9 @@
 // and cached in the MatmulCtx (Note [Primitives once per shape]).
 //
 // Precision::bf16 rounds A and B to bf16 (round-to-nearest-even) into ctx scratch and multiplies with
-// fp32 accumulation and fp32 output; parameters stay fp32 masters (see docs/performance.md).
+// fp32 accumulation and fp32 output; parameters stay fp32 masters (see docs/performance.md). On CPUs
+// without bf16 matmul kernels in oneDNN (below AVX-512) the mode is emulated: the same bf16-rounded inputs,
+// multiplied by the fp32 kernels (exact products, fp32 accumulation) — the numbers of bf16, not its speed.
 #pragma once
 #include <cstdint>
 #include <memory>
@@ -68,12 +70,15 @@ void matmul_ref(T* C, int64_t sCb, int64_t ldc, const T* A, int64_t sAb, int64_t
                 int64_t sBb, int64_t sBk, int64_t sBn, const T* bias, int64_t batch, int64_t M, int64_t N, int64_t K,
                 T alpha, bool accumulate);
 
+// True if oneDNN multiplies bf16 natively on this CPU (else Precision::bf16 is emulated in fp32).
+bool matmul_bf16_native();
+
 // Round-to-nearest-even fp32 → bf16 → fp32 (what the bf16 mode does to matmul inputs).
 float bf16_round(float x);
 void bf16_round_inplace(float* x, int64_t n);
 
 // GEMM peak this machine reaches through oneDNN for the precision: best of `reps` runs of an
-// (M×K)·(K×N) product with M = N = K = size. Returns GFLOP/s.
+// (M×K)·(K×N) product with M = N = K = size. Returns GFLOP/s. Where bf16 is emulated, its peak is fp32's.
 double matmul_measure_peak_gflops(Precision p, int64_t size = 2048, int reps = 5);
 
 }  // namespace jwm

@@ -179,7 +179,7 @@ RunConfig run_config_from_yaml(const YAML::Node& root, const std::string& where)
   const std::vector<std::string> secs(std::begin(kSections), std::end(kSections));
   bool have_predictor = false;
   for (const auto& kv : root) {
-    const std::string sec = kv.first.as<std::string>();
+    const std::string sec = config_key(kv.first, where);
     if (sec == "eval") continue;  // read by `jwm eval` and `jwm train --eval-ranks` (run_config_yaml)
     JWM_CHECK(std::find(secs.begin(), secs.end(), sec) != secs.end(),
               "{}: unknown section '{}' (closest valid section: '{}')", where, sec, config_closest_key(sec, secs));
@@ -192,7 +192,7 @@ RunConfig run_config_from_yaml(const YAML::Node& root, const std::string& where)
     JWM_CHECK(kv.second.IsMap(), "{}: section '{}': expected a mapping of keys", where, sec);
     const auto keys = section_keys(fs, sec);
     for (const auto& e : kv.second) {
-      const std::string key = e.first.as<std::string>();
+      const std::string key = config_key(e.first, where + ": " + sec);
       const Field* f = nullptr;
       for (const auto& x : fs)
         if (sec == x.section && key == x.key) f = &x;

@@ -108,6 +108,7 @@ void DroidEpisodeWriter::finish(const std::string& extra_json) {
     f64(act, "gripper_position", m.act_grip, {T});
     h5::file_flush(f);
   }
+  h5::file_seal(h5path);
 
   nlohmann::json j = nlohmann::json::parse(extra_json.empty() ? "{}" : extra_json);
   j["uuid"] = m.uuid;

@@ -104,10 +104,10 @@ EvalConfig eval_config_from_yaml(const YAML::Node& n, const std::string& where) 
       "action_noise", "init",    "adam_betas",  "adam_eps",     "adam_reference_quirk", "objective", "alpha",
       "sum_all",   "render_size", "memory_mb",  "video_dir"};
   for (const auto& kv : n) {
-    const std::string k = kv.first.as<std::string>();
-    JWM_CHECK(known.count(k), "{}: unknown key '{}' (known: {})", where, k, fmt::join(known, ", "));
+    const std::string k = config_key(kv.first, where);
+    JWM_CHECK(known.count(k), "{}: unknown key '{}' (closest valid key: '{}')", where, k,
+              config_closest_key(k, std::vector<std::string>(known.begin(), known.end())));
   }
-  EvalConfig c = eval_config_defaults(n["env"] ? n["env"].as<std::string>() : std::string("wall"));
   auto get = [&](const char* key, auto& dst) {
     if (!n[key]) return;
     try {
@@ -116,6 +116,9 @@ EvalConfig eval_config_from_yaml(const YAML::Node& n, const std::string& where) 
       JWM_FAIL("{}: key '{}' = '{}': wrong type", where, key, YAML::Dump(n[key]));
     }
   };
+  std::string env = "wall";
+  get("env", env);
+  EvalConfig c = eval_config_defaults(env);
   std::string s;
   get("episodes", c.episodes);
   get("seed", c.seed);

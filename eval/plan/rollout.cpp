@@ -75,6 +75,7 @@ void rollout_run(const RolloutOptions& o) {
     h5::attr_write_str(f, "checkpoint", o.checkpoint);
     h5::attr_write_i64(f, "window", o.window);
   }
+  h5::file_seal(tmp);
   std::error_code ec;
   std::filesystem::rename(tmp, o.out, ec);
   if (ec) {

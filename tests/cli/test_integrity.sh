@@ -64,6 +64,14 @@ with h5py.File(sys.argv[1], "r+") as f:
     d = f["episodes/000002/features"]
     v = d[...]; v[:, 0, 7] = np.nan; d[...] = v  # every frame of episode 2: any slice of it hits one
 EOF2
+# Changed after jwm sealed it: refused as damaged before HDF5 reads it (data/hdf5_util.h file_seal).
+"$JWM" bench loader --cache "$T/nan.h5" --batches 5 --batch 2 --frames 2 --tokens 4 --width 8 --episodes 2 \
+    --episode-len 12 --json > /dev/null 2> "$T/sealed.err" && fail "a cache changed after sealing was read"
+grep -q "nan.h5: damaged: its content does not match the digest jwm sealed it with" "$T/sealed.err" \
+  && ok "a cache changed after sealing is refused" || fail "changed sealed cache: $(cat "$T/sealed.err")"
+# Without the seal (as a cache written before seals), the training reader's finiteness check must catch it.
+$PY -c "
+import sys; f = open(sys.argv[1], 'r+b'); f.write(bytes(32)); f.close()" "$T/nan.h5"
 if "$JWM" bench loader --cache "$T/nan.h5" --batches 50 --batch 2 --frames 2 --tokens 4 --width 8 --episodes 2 \
     --episode-len 12 --json > /dev/null 2> "$T/nan.err"; then
   fail "a cache with a NaN feature was read for training without complaint"

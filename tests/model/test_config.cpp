@@ -52,6 +52,9 @@ TEST(Config, BadInputNamesTheKey) {
             std::string::npos);
   EXPECT_NE(expect_error("{proprio: token, proprio_embed_dim: 16}").find("proprio_embed_dim = width D"), std::string::npos);
   EXPECT_NE(expect_error("{proprio: sideways}").find("'proprio' = 'sideways'"), std::string::npos);
+  // keys that are not plain strings (a sequence, a mapping): one line, not yaml-cpp's bad-conversion exception
+  EXPECT_NE(expect_error("{[depth]: 6}").find("expected a plain string key"), std::string::npos);
+  EXPECT_NE(expect_error("{? {a: 1} : 6}").find("expected a plain string key"), std::string::npos);
 }
 
 TEST(Config, JsonRoundTrip) {

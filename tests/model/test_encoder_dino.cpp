@@ -218,7 +218,7 @@ TEST(EncoderDino, FrameResultIndependentOfBatchComposition) {
     auto enc = dino_encoder_make(tiny(fam, v2 ? 0 : 4, PosInterp::hub_offset),
                                  golden(v2 ? "dino_v2_tiny.safetensors" : "dino_v3_tiny.safetensors"), v2 ? 56 : 64);
     const int64_t n = enc->identity().grid_h * enc->identity().grid_w * enc->identity().width;
-    const int B = 11, H = 40, W = 30;  // 11 frames: one full internal chunk of 8 plus a tail of 3
+    const int B = 11, H = 40, W = 30;  // 11 frames: several calls of each internal shape
     std::vector<uint8_t> f(static_cast<size_t>(B) * H * W * 3);
     for (size_t i = 0; i < f.size(); ++i) f[i] = static_cast<uint8_t>((i * 2654435761u) >> 23);
     std::vector<float> all(B * n), one(n);

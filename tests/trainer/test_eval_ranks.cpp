@@ -48,6 +48,15 @@ TEST(EvalRanks, ConfigErrorsNameTheKey) {
   EXPECT_NE(error_of([&] { eval_ranks_config(YAML::Load("{planer: cem}"), "wall", rc, "run.yaml"); })
                 .find("run.yaml: eval: unknown key 'planer'"),
             std::string::npos);
+  EXPECT_NE(error_of([&] { eval_ranks_config(YAML::Load("{planer: cem}"), "wall", rc, "run.yaml"); })
+                .find("closest valid key: 'planner'"),
+            std::string::npos);
+  EXPECT_NE(error_of([&] { eval_ranks_config(YAML::Load("{[window]: 2}"), "wall", rc, "run.yaml"); })
+                .find("expected a plain string key"),
+            std::string::npos);
+  EXPECT_NE(error_of([&] { eval_ranks_config(YAML::Load("{env: [wall]}"), "wall", rc, "run.yaml"); })
+                .find("key 'env'"),
+            std::string::npos);
   EXPECT_NE(error_of([&] { eval_ranks_config(YAML::Node(), "droid", rc, "run.yaml"); })
                 .find("eval.env not given and the cache's environment 'droid' is not an evaluation task"),
             std::string::npos);

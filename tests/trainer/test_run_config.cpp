@@ -39,6 +39,12 @@ TEST(RunConfig, UnknownKeysNameTheClosestValidOne) {
             std::string::npos);
   EXPECT_NE(error_of([] { parse("predictor: {variant: adaln, dpeth: 2}\n"); }).find("closest valid key: 'depth'"),
             std::string::npos);
+  // keys that are not plain strings, as a section and inside one (found by tests/fuzz)
+  EXPECT_NE(error_of([] { parse(std::string(kMin) + "[training]: {}\n"); }).find("expected a plain string key"),
+            std::string::npos);
+  EXPECT_NE(error_of([] { parse(std::string(kMin) + "training: {? [seed] : 1}\n"); })
+                .find("run.yaml: training: key '[seed]': expected a plain string key"),
+            std::string::npos);
 }
 
 TEST(RunConfig, BadValuesNameKeyAndExpectation) {

@@ -1,0 +1,2 @@
+predictor:
+  [depth]: 6

@@ -1,0 +1,2 @@
+predictor: {variant: adaln}
+training: {? {a: 1} : 1}
