@@ -11,6 +11,7 @@
 #include <cerrno>
 #include <chrono>
 #include <csignal>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <mutex>
@@ -298,7 +299,21 @@ struct Probe {
   std::string damage;  // the walk found an unreadable object
 };
 
-Probe probe_isolated(const std::string& path) {
+// Seconds a probe may take before the file counts as damaged: a damaged file can make the library loop.
+// JWM_H5_PROBE_SECONDS (a positive integer; default 60) is the base; a slow full read (16 MB/s) is added.
+int64_t probe_base_seconds() {
+  static const int64_t s = [] {
+    const char* e = std::getenv("JWM_H5_PROBE_SECONDS");
+    if (!e || !*e) return int64_t(60);
+    char* end = nullptr;
+    const long long v = std::strtoll(e, &end, 10);
+    JWM_CHECK(*end == 0 && v >= 1 && v <= 86400, "JWM_H5_PROBE_SECONDS='{}': expected an integer in 1..86400", e);
+    return int64_t(v);
+  }();
+  return s;
+}
+
+Probe probe_isolated(const std::string& path, int64_t base_seconds) {
   int fds[2];
   JWM_CHECK(::pipe2(fds, O_CLOEXEC) == 0, "{}: cannot create a pipe for the HDF5 probe: {}", path, std::strerror(errno));
   std::fflush(nullptr);  // the child leaves by _exit, but buffered output must not be written twice
@@ -321,10 +336,9 @@ Probe probe_isolated(const std::string& path) {
     ::_exit(0);
   }
   ::close(fds[1]);
-  // A damaged file can also make the library loop: allow a minute plus the time of a slow full read.
   std::error_code ec;
   const uintmax_t size = std::filesystem::file_size(path, ec);
-  const auto limit = std::chrono::seconds(60 + (ec ? 0 : int64_t(size >> 24)));  // 16 MB/s
+  const auto limit = std::chrono::seconds(base_seconds + (ec ? 0 : int64_t(size >> 24)));  // + 16 MB/s
   const auto t0 = std::chrono::steady_clock::now();
   int status = 0;
   pid_t done = 0;
@@ -355,7 +369,8 @@ Probe probe_isolated(const std::string& path) {
 
 // For a file that failed its seal: what a probe finds, as a suffix of the error.
 std::string probe_detail(const std::string& path) {
-  const Probe p = probe_isolated(path);
+  // the file is refused either way: spend at most a few seconds looking for the damaged object
+  const Probe p = probe_isolated(path, std::min<int64_t>(5, probe_base_seconds()));
   if (!p.crash.empty()) return "; " + p.crash;
   if (!p.damage.empty()) return "; " + p.damage;
   return "";
@@ -456,7 +471,7 @@ Loc file_open(const std::string& path, bool writable) {
       JWM_FAIL("{}: damaged: its content does not match the digest jwm sealed it with{}", path, probe_detail(path));
     if (writable) seal_clear(path);
   } else {
-    const Probe p = probe_isolated(path);
+    const Probe p = probe_isolated(path, probe_base_seconds());
     JWM_CHECK(p.crash.empty(), "{}: {} (this file carries no jwm seal)", path, p.crash);
     JWM_CHECK(p.damage.empty(), "{}: {}", path, p.damage);
   }

@@ -64,7 +64,9 @@ void silence_errors();  // idempotent; called by every opener below
 //                    naming the first damaged object when a probe finds one;
 //   unsealed file  → (written before the seal, by h5py, or a .partial) a probe walks it in a forked child
 //                    first — every group, attribute and dataset read whole — and a crash there is one line
-//                    in the parent ("damaged metadata"), not a crash of jwm.
+//                    in the parent ("damaged metadata"), not a crash of jwm. A probe that runs longer than
+//                    JWM_H5_PROBE_SECONDS (default 60) plus 1 s per 16 MB (libhdf5 can loop on damaged
+//                    metadata) is killed and the file refused the same way.
 // Opening a sealed file writable removes the seal (the file is about to change).
 Loc file_create(const std::string& path);                  // truncates
 Loc file_open(const std::string& path, bool writable);     // fails naming the file if not HDF5

@@ -29,6 +29,9 @@ TMPDIR=$( [ -d /dev/shm ] && [ -w /dev/shm ] && echo /dev/shm || echo "${TMPDIR:
 export TMPDIR
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1:symbolize=1}
 export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$PWD/tests/fuzz/lsan.supp:print_suppressions=0}
+# A damaged HDF5 file can make libhdf5 loop; jwm's probe gives up after JWM_H5_PROBE_SECONDS (60 by default,
+# data/hdf5_util.h) and reports the file as damaged: below libFuzzer's -timeout, so a loop is a clean refusal.
+export JWM_H5_PROBE_SECONDS=${JWM_H5_PROBE_SECONDS:-3}
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}
 summary="$B/fuzz-summary.txt"
 printf '%-14s %8s %12s %8s %8s %8s %s\n' harness seconds executions cov ft corpus result > "$summary"

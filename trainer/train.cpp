@@ -237,6 +237,26 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
       JWM_CHECK(all[std::size_t(r)] == all[0], "rank {}: resolved config / parameter table hash {} differs from rank 0's {}",
                 r, all[std::size_t(r)].substr(0, 12), all[0].substr(0, 12));
   }
+  if (ck) {
+    // Every rank read the checkpoint itself; the parameters were just broadcast, but the optimizer moments and
+    // the data position were not: a rank that read another checkpoint at the same path (node-local run
+    // directories, a copy left behind) would step differently, silently. Compare all of it with rank 0.
+    Sha256 h;
+    const int64_t pos[4] = {st.global_step, st.epoch, st.step_in_epoch, ck->opt.step};
+    h.update(pos, sizeof pos);
+    h.update(ck->opt.m.data(), ck->opt.m.size() * sizeof(float));
+    h.update(ck->opt.v.data(), ck->opt.v.size() * sizeof(float));
+    h.update(ck->model.w.params.data(), ck->model.w.params.size() * sizeof(float));
+    const auto all = comm.allgather(sha256_hex(h.digest()));
+    comm.error_agree(error_capture([&] {  // one error on every rank, not a hang of the others
+      for (int r = 1; r < comm.size(); ++r)
+        JWM_CHECK(all[std::size_t(r)] == all[0],
+                  "--resume {}: rank {} read a different checkpoint than rank 0 at this path (parameters, optimizer "
+                  "state or step differ; node-local run directories?): expected every rank to see the same run "
+                  "directory",
+                  ck->dir, r);
+    }));
+  }
 
   TrainStep step(comm, rc, w, b_local);
   if (ck) step.optimizer() = ck->opt;

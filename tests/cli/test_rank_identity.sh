@@ -44,5 +44,29 @@ fi
 grep -q "data.cache c.h5: rank 1 reads a different file" "$T/err3" || fail "train: no rank-identity error: $(tail -3 "$T/err3")"
 ls "$T/run_mix/checkpoints"/epoch-* > /dev/null 2>&1 && fail "train wrote a checkpoint from mixed caches"
 
+# jwm train --resume: every rank reads <run>/checkpoints/latest itself. Node-local run directories holding
+# different checkpoints (here: one rank's latest points at epoch 1, the other's at epoch 2) must be refused.
+cp "$T/r0/c.h5" "$T/r1/c.h5"
+cat > "$T/train2.sh" <<EOF2
+cd "$T/r\$OMPI_COMM_WORLD_RANK" && exec "$JWM" train --config "$2/configs/train/wall_cpu.yaml" --set data.cache=c.h5 \
+  --set predictor.depth=2 --set optimization.epochs=2 --set optimization.iterations_per_epoch=2 \
+  --set optimization.global_batch=4 --set training.val_every=0 --quiet --run-dir run
+EOF2
+cat > "$T/resume.sh" <<EOF2
+cd "$T/r\$OMPI_COMM_WORLD_RANK" && exec "$JWM" train --resume --quiet --run-dir run
+EOF2
+(cd "$T/r0" && timeout 300 mpirun --oversubscribe -n 2 bash "$T/train2.sh" > /dev/null 2> "$T/err4") \
+  || fail "train for resume: $(tail -3 "$T/err4")"
+rm -rf "$T/r1/run" && cp -a "$T/r0/run" "$T/r1/run"  # identical copies first: a resume must accept them
+timeout 300 mpirun --oversubscribe -n 2 bash "$T/resume.sh" > /dev/null 2> "$T/err5" \
+  || fail "resume from identical run copies refused: $(tail -3 "$T/err5")"
+e1=$(basename "$(ls -d "$T/r0/run/checkpoints"/epoch-* | head -1)")
+ln -sfn "$e1" "$T/r0/run/checkpoints/latest"  # rank 0 sees epoch 1, rank 1 the last epoch
+if timeout 300 mpirun --oversubscribe -n 2 bash "$T/resume.sh" > /dev/null 2> "$T/err6"; then
+  fail "resume from different checkpoints behind one path: exited 0"
+fi
+grep -q "rank 1 read a different checkpoint than rank 0" "$T/err6" \
+  || fail "resume: no rank-identity error: $(tail -3 "$T/err6")"
+
 if [ $fails -ne 0 ]; then echo "$fails failure(s)"; exit 1; fi
 echo "all passed"

@@ -19,6 +19,7 @@ predictor:
 data:
   cache: wall_pyramid.h5
   encoder: pyramid
+  standardize_features: true   # pyramid features are dominated by the static scene (data/norm_stats.h)
   frameskip: 5
   val_frames: 8
   split_ratio: 0.9
