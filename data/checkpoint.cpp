@@ -7,9 +7,11 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 
 #include "base/check.h"
+#include "base/digest64.h"
 #include "model/predictor_io.h"
 #include "model/safetensors.h"
 
@@ -65,6 +67,58 @@ EncoderIdentity encoder_identity_from_json(const nlohmann::json& j, const std::s
   return id;
 }
 
+void checkpoint_checksums_write(const std::string& dir) {
+  namespace fs = std::filesystem;
+  nlohmann::json files = nlohmann::json::object();
+  for (const auto& e : fs::directory_iterator(dir)) {
+    const std::string name = e.path().filename().string();
+    if (!e.is_regular_file() || name == "checksums.json" || name == ".checksums.json.partial") continue;
+    const uint64_t size = e.file_size();
+    files[name] = {{"size", size}, {"digest64", fmt::format("{:016x}", digest64_file_range(e.path().string(), 0, size))}};
+  }
+  const nlohmann::json j{{"format", "jwm-checksums"}, {"format_version", 1}, {"files", files}};
+  const std::string tmp = dir + "/.checksums.json.partial", fin = dir + "/checksums.json";
+  {
+    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
+    JWM_CHECK(f, "{}: cannot open for writing", tmp);
+    f << j.dump(2) << "\n";
+    f.flush();
+    JWM_CHECK(f, "{}: write failed (disk full?)", tmp);
+  }
+  fsync_path(tmp);
+  std::error_code ec;
+  fs::rename(tmp, fin, ec);
+  JWM_CHECK(!ec, "{}: cannot rename from {}: {}", fin, tmp, ec.message());
+}
+
+bool checkpoint_checksums_verify(const std::string& dir) {
+  const std::string path = dir + "/checksums.json";
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) return false;
+  nlohmann::json j;
+  try {
+    std::ifstream f(path);
+    j = nlohmann::json::parse(f);
+    JWM_CHECK(j.at("format").get<std::string>() == "jwm-checksums", "{}: format is not 'jwm-checksums'", path);
+    for (const auto& [name, e] : j.at("files").items()) {
+      const std::string p = dir + "/" + name;
+      JWM_CHECK(name.find('/') == std::string::npos && name != ".." && name != ".", "{}: file name '{}': expected a "
+                "file of the checkpoint directory", path, name);
+      JWM_CHECK(::stat(p.c_str(), &st) == 0 && S_ISREG(st.st_mode), "{}: missing, but {} lists it", p, path);
+      const uint64_t size = e.at("size").get<uint64_t>();
+      JWM_CHECK(uint64_t(st.st_size) == size, "{}: damaged: {} bytes, {} lists {} (truncated or changed)", p,
+                st.st_size, path, size);
+      const std::string want = e.at("digest64").get<std::string>();
+      JWM_CHECK(fmt::format("{:016x}", digest64_file_range(p, 0, size)) == want,
+                "{}: damaged: its content does not match the digest in {} (changed after the checkpoint was written)", p,
+                path);
+    }
+  } catch (const nlohmann::json::exception& e) {
+    JWM_FAIL("{}: malformed: {}", path, e.what());
+  }
+  return true;
+}
+
 void model_checkpoint_write(const std::string& dir, const PredictorWeights<float>& w, const ModelCheckpointMeta& m) {
   struct stat st {};
   JWM_CHECK(::stat(dir.c_str(), &st) == 0 && S_ISDIR(st.st_mode), "{}: checkpoint directory does not exist", dir);
@@ -89,6 +143,7 @@ void model_checkpoint_write(const std::string& dir, const PredictorWeights<float
     JWM_CHECK(f, "{}: write failed (disk full?)", meta);
   }
   for (const auto* p : {&model, &stats, &meta}) fsync_path(*p);
+  checkpoint_checksums_write(dir);
 }
 
 ModelCheckpoint model_checkpoint_read(const std::string& dir) {
@@ -99,6 +154,7 @@ ModelCheckpoint model_checkpoint_read(const std::string& dir) {
     JWM_CHECK(::stat(p->c_str(), &st) == 0, "{}: missing (incomplete or not a jwm checkpoint directory)", *p);
     JWM_CHECK(S_ISREG(st.st_mode), "{}: not a regular file", *p);
   }
+  checkpoint_checksums_verify(dir);  // before any file is parsed: a damaged byte is named as damage
   nlohmann::json j;
   {
     std::ifstream f(meta);

@@ -1,6 +1,7 @@
 // checkpoint.h — the model part of a checkpoint directory: what planning and evaluation need to use a trained
 // predictor (weights, dimensions, normalization statistics, encoder identity, data geometry).
 // defines: ModelCheckpointMeta, ModelCheckpoint, model_checkpoint_write, model_checkpoint_read,
+//          checkpoint_checksums_write, checkpoint_checksums_verify,
 //          encoder_identity_to_json, encoder_identity_from_json
 //
 // A directory holds (docs/data-formats.md "Checkpoints"):
@@ -43,6 +44,13 @@ void model_checkpoint_write(const std::string& dir, const PredictorWeights<float
 // shape, finite weights, statistics whose lengths match the predictor (A = frameskip · A_env, Q), and an encoder
 // identity whose grid and width match the predictor. One-line errors naming the file and the key.
 ModelCheckpoint model_checkpoint_read(const std::string& dir);
+
+// <dir>/checksums.json: the size and Digest64 (base/digest64.h) of every regular file of the checkpoint
+// directory but itself, written last (model_checkpoint_write; train_checkpoint_write again after its files).
+void checkpoint_checksums_write(const std::string& dir);
+// Checks every file checksums.json lists (one line naming the damaged file); false if the directory has no
+// checksums.json (checkpoints written before it), true if all match. model_checkpoint_read calls it first.
+bool checkpoint_checksums_verify(const std::string& dir);
 
 nlohmann::json encoder_identity_to_json(const EncoderIdentity& id);
 EncoderIdentity encoder_identity_from_json(const nlohmann::json& j, const std::string& where);

@@ -68,6 +68,18 @@ template <class T>
 PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_t T_, bool train, bool allocate) {
   JWM_CHECK(B > 0 && T_ > 0 && T_ <= c.frames, "predictor activations: B={} T={}: expected B > 0 and 0 < T <= frames={}",
             B, T_, c.frames);
+  {
+    // Every size below is at most rows B·T·S × a width ≤ wmax × (depth + 8) tensors × sizeof(T): bounded once in
+    // floating point, no int64 product below can overflow (model-info --batch 2^63−1 printed negative sizes).
+    const int64_t wmax = std::max({6 * c.D, c.F, c.encoder_dim, c.embed_dim, c.proprio_embed_dim, c.action_dim,
+                                   c.proprio_dim, c.Aout, int64_t(1)});
+    const long double bound = (long double)B * (long double)T_ * (long double)std::max<int64_t>(c.S, 1) *
+                              (long double)wmax * (long double)(c.depth + 8) * (long double)sizeof(T);
+    JWM_CHECK(bound < 0x1p62L,
+              "predictor activations: B={} T={} at width D={}, depth {}: about {:.3g} bytes, expected < 2^62 (batch or "
+              "candidates too large)",
+              B, T_, c.D, c.depth, double(bound));
+  }
   PredictorActs<T> a;
   a.B = B, a.Tf = T_, a.train = train;
   const int64_t D = c.D, F = c.F, L = T_ * c.S, M = B * L, BT = B * T_, BTN = BT * c.N;

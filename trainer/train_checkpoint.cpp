@@ -91,6 +91,7 @@ std::string train_checkpoint_write(const std::string& run_dir, const std::string
   const std::string sp = (tmp / "trainer_state.json").string();
   write_text(sp, sj.dump(2) + "\n");
   fsync_path(sp, false);
+  checkpoint_checksums_write(tmp.string());  // again, now over the optimizer and trainer state too
   fsync_path(tmp.string(), true);
 
   if (const char* c = std::getenv("JWM_TRAIN_CRASH_IN_CHECKPOINT"); c && name == c) ::kill(::getpid(), SIGKILL);

@@ -87,6 +87,7 @@ TEST(Checkpoint, RefusesNonFiniteWeightsOnWriteAndRead) {
   // a file whose weights were corrupted to inf after writing is refused on read, naming the tensor
   w.params[std::size_t(w.table.at("predictor_norm.weight").offset)] = INFINITY;
   predictor_save(d.path + "/model.safetensors", w);
+  fs::remove(d.path + "/checksums.json");  // (with it, the change is refused as damage: ChecksumsCatchAnyChange)
   const auto e = test::error_of([&] { model_checkpoint_read(d.path); });
   EXPECT_NE(e.find("predictor_norm.weight"), std::string::npos) << e;
   EXPECT_NE(e.find("non-finite"), std::string::npos) << e;
@@ -99,6 +100,7 @@ TEST(Checkpoint, ValidationErrorsNameFileAndKey) {
     Dir d;
     model_checkpoint_write(d.path, w, meta_for(c));
     spoil(d.path);
+    fs::remove(d.path + "/checksums.json");  // the reader's own checks, as for checkpoints written before checksums
     const auto e = test::error_of([&] { model_checkpoint_read(d.path); });
     EXPECT_NE(e.find(needle), std::string::npos) << "expected '" << needle << "' in: " << e;
   };
@@ -128,8 +130,46 @@ TEST(Checkpoint, ValidationErrorsNameFileAndKey) {
     c2.depth = 2;
     predictor_config_finalize(c2);
     predictor_save(d.path + "/model.safetensors", predictor_weights_make<float>(c2, false, 1));
+    checkpoint_checksums_write(d.path);
     EXPECT_EQ(model_checkpoint_read(d.path).w.cfg.depth, 2);
   }
   EXPECT_NE(test::error_of([] { model_checkpoint_read("/nonexistent/ckpt"); }).find("not a checkpoint directory"),
             std::string::npos);
+}
+
+TEST(Checkpoint, ChecksumsCatchAnyChange) {
+  // a flipped low mantissa bit keeps every weight finite and every shape right: only the checksum can see it
+  const auto c = small();
+  const auto w = predictor_weights_make<float>(c, false, 11);
+  auto spoiled = [&](const std::function<void(const std::string&)>& spoil) {
+    Dir d;
+    model_checkpoint_write(d.path, w, meta_for(c));
+    EXPECT_TRUE(checkpoint_checksums_verify(d.path));
+    spoil(d.path);
+    return test::error_of([&] { model_checkpoint_read(d.path); });
+  };
+  std::string e = spoiled([](const std::string& p) {
+    std::fstream f(p + "/model.safetensors", std::ios::in | std::ios::out | std::ios::binary);
+    f.seekg(0, std::ios::end);
+    const auto n = static_cast<std::streamoff>(f.tellg());
+    f.seekg(n - 4);
+    char b = 0;
+    f.read(&b, 1);
+    b ^= 1;
+    f.seekp(n - 4);
+    f.write(&b, 1);
+  });
+  EXPECT_NE(e.find("model.safetensors: damaged: its content does not match the digest in"), std::string::npos) << e;
+  e = spoiled([](const std::string& p) { edit_json(p + "/model.json", [](auto& j) { j["step"] = 121; }); });
+  EXPECT_NE(e.find("model.json: damaged"), std::string::npos) << e;
+  e = spoiled([](const std::string& p) { fs::resize_file(p + "/norm_stats.json", 10); });
+  EXPECT_NE(e.find("norm_stats.json: damaged: 10 bytes"), std::string::npos) << e;
+  e = spoiled([](const std::string& p) { std::ofstream(p + "/checksums.json") << "{ nope"; });
+  EXPECT_NE(e.find("checksums.json: malformed"), std::string::npos) << e;
+  // without checksums.json (written before it) the reader's own checks still run, and nothing is refused
+  Dir d;
+  model_checkpoint_write(d.path, w, meta_for(c));
+  fs::remove(d.path + "/checksums.json");
+  EXPECT_FALSE(checkpoint_checksums_verify(d.path));
+  EXPECT_EQ(model_checkpoint_read(d.path).w.params, w.params);
 }

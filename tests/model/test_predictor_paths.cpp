@@ -3,6 +3,7 @@
 
 #include <cstdio>
 #include <cstring>
+#include <limits>
 #include <random>
 
 #include "base/check.h"
@@ -11,6 +12,7 @@
 #include "model/predictor.h"
 #include "model/predictor_io.h"
 #include "model/safetensors.h"
+#include "tests/test_util.h"
 
 using namespace jwm;
 
@@ -54,6 +56,19 @@ TEST(PredictorPaths, PaperParameterCount) {
     EXPECT_GE(e.offset, t.block_begin[std::size_t(i)]);
     EXPECT_LE(e.offset + e.numel, t.block_begin[std::size_t(i) + 1]);
   }
+}
+
+TEST(PredictorPaths, ActivationSizesCannotOverflow) {
+  // a batch whose activation table would overflow int64 is a named error, never negative or wrapped sizes
+  PredictorConfig c;  // paper Wall shape
+  predictor_config_finalize(c);
+  for (int64_t B : {int64_t(1) << 40, int64_t(1) << 50, std::numeric_limits<int64_t>::max()}) {
+    const std::string e = test::error_of([&] { predictor_acts_make<float>(c, B, c.frames, true, false); });
+    EXPECT_NE(e.find("expected < 2^62 (batch or candidates too large)"), std::string::npos) << B << ": " << e;
+  }
+  // the largest batch model-info accepts (2^20) is sized, not refused, and its total is positive
+  const auto a = predictor_acts_make<float>(c, int64_t(1) << 20, c.frames, true, false);
+  EXPECT_GT(a.floats, int64_t(0));
 }
 
 TEST(PredictorPaths, InitFollowsReference) {
