@@ -81,3 +81,6 @@ endforeach()
 # Provenance of the hard-coded Wall/PointMaze sampler and numpy fixtures: re-run the Python re-typing and
 # require every number to match the C++ tests (a missing /usr/bin/python3 fails; it does not skip).
 add_test(NAME reference_env_fixtures COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/reference/env_fixtures.py --check)
+# Provenance of the PyTorch-derived Wall step rows and render checksums (test_env_wall.cpp): the torch 1.13
+# transcription of DotWall.step / rendering must reproduce every number exactly.
+add_test(NAME reference_wall_fixtures COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/reference/wall_fixtures.py --check)

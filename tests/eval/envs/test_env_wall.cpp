@@ -154,6 +154,8 @@ TEST(WallStep, MatchesTorchTranscriptionOfCheckWallIntersect) {
   // Fixture: environments.md §1.3 transcribed op by op in PyTorch 1.13 (float64 tensors, torch.sign, torch.norm,
   // torch.clamp, as DINO-WM's DotWall.step), run by /usr/bin/python3 on random (p, a) near the walls, door and
   // borders: 30 steps that hit something, 10 free ones. Columns: px, py, ax, ay, expected x, expected y.
+  // Re-created by tests/reference/wall_fixtures.py (ctest reference_wall_fixtures): the inputs are read from
+  // these rows (their RNG was not recorded), the expected columns recomputed and compared exactly.
   const double rows[][6] = {
       {4.8889868400604497, 50.697197407482271, 0.27619230506984682, -1.5089327515702649, 5.4413714502001431, 47.679331904341744},
       {53.796119891339096, 55.565133897087264, -0.69006318099402542, -0.086881260891533516, 52.415993529351042, 55.391371375304196},
@@ -290,6 +292,8 @@ TEST(WallRender, LayoutAndDotCentroid) {
 // DotWall._render_walls/_render_dot/channels_to_img (float64 dot position) and, for 224, of
 // F.interpolate(bilinear, align_corners=False) + round() on that uint8 image — computed with torch 1.13
 // (/usr/bin/python3). Exact equality means every pixel agrees with the reference formulas.
+// Re-created by tests/reference/wall_fixtures.py (ctest reference_wall_fixtures), which reads the positions
+// from MatchesTorchTranscriptionPixelForPixel, renders, checksums the HWC bytes and compares.
 std::pair<uint64_t, uint64_t> image_checksum(const std::vector<uint8_t>& a) {
   uint64_t sum = 0, weighted = 0;
   for (size_t i = 0; i < a.size(); ++i) {
