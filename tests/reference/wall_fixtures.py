@@ -217,10 +217,15 @@ def parse_rows(src):
     render_body = test_body(src, "WallRender, MatchesTorchTranscriptionPixelForPixel")
     rend = [(float(m.group(1)), float(m.group(2))) + tuple(int(m.group(k)) for k in range(3, 7))
             for m in re.finditer(r"\{(%s), (%s), (\d+)u?, (\d+)u?, (\d+)u?, (\d+)u?\}," % (NUM, NUM), render_body)]
-    if not step or not rend:
-        raise SystemExit("wall_fixtures: no rows parsed (step %d, render %d): has the test's layout changed?"
-                         % (len(step), len(rend)))
-    return step, rend
+    # the exact single-coordinate checks of the inset test: EXPECT_EQ(wall_step({px, py}, ax, ay).x, value);
+    inset_body = test_body(src, "WallStep, MiddleWallInsetIsFloat32AsInTheReference")
+    inset = [(float(m.group(1)), float(m.group(2)), float(m.group(3)), float(m.group(4)), m.group(5), float(m.group(6)))
+             for m in re.finditer(r"EXPECT_EQ\(wall_step\(\{(%s), (%s)\}, (%s), (%s)\)\.([xy]), (%s)\);" % ((NUM,) * 5),
+                                  inset_body)]
+    if not step or not rend or len(inset) < 4:
+        raise SystemExit("wall_fixtures: no rows parsed (step %d, render %d, inset %d): has the test's layout changed?"
+                         % (len(step), len(rend), len(inset)))
+    return step, rend, inset
 
 
 def cu(v):
@@ -230,7 +235,7 @@ def cu(v):
 def main():
     root = __file__.rsplit("/tests/", 1)[0]
     src = open(root + "/tests/eval/envs/test_env_wall.cpp").read()
-    step_rows, render_rows = parse_rows(src)
+    step_rows, render_rows, inset_rows = parse_rows(src)
     check = "--check" in sys.argv
 
     bad = 0
@@ -247,6 +252,18 @@ def main():
             print("step row (%r, %r) + 2*(%r, %r): got (%r, %r), test has (%r, %r); diff (%.3g, %.3g)"
                   % (*r[0:4], x, y, r[4], r[5], x - r[4], y - r[5]))
 
+    inset_ok = 0
+    for r in inset_rows:  # the float32 inset off the middle wall, the double one off the borders
+        q = wall_step(torch.tensor(r[0:2], dtype=torch.float64), torch.tensor(r[2:4], dtype=torch.float64))
+        got = q[0 if r[4] == "x" else 1].item()
+        if not check:
+            print("EXPECT_EQ(wall_step({%r, %r}, %r, %r).%s, %.17g);" % (*r[0:5], got))
+        elif got == r[5]:
+            inset_ok += 1
+        else:
+            bad += 1
+            print("inset (%r, %r) + 2*(%r, %r): %s = %r, test has %r" % (*r[0:5], got, r[5]))
+
     render_ok = 0
     for r in render_rows:
         s65 = checksum(render(r[0:2], 65))
@@ -262,8 +279,9 @@ def main():
                 print("render (%r, %r) at %d: got %s, test has %s" % (r[0], r[1], size, got, tuple(want)))
     if not check:
         return 0
-    print("step rows: %d/%d match; render checksums: %d/%d match; %s"
-          % (step_ok, len(step_rows), render_ok, 2 * len(render_rows), "fixtures match" if not bad else
+    print("step rows: %d/%d match; inset checks: %d/%d match; render checksums: %d/%d match; %s"
+          % (step_ok, len(step_rows), inset_ok, len(inset_rows), render_ok, 2 * len(render_rows),
+             "fixtures match" if not bad else
              "fixtures DIFFER (%d)" % bad))
     return 1 if bad else 0
 
