@@ -323,10 +323,10 @@ void predictor_encode_proprio(MatmulCtx& mm, T* qe_tok, const PredictorWeights<T
 template <class T>
 void predictor_backward(MatmulCtx& mm, PredictorActs<T>& acts, PredictorWeights<T>& w, const T* dvis, const T* dprop,
                         const T* dqe_extra, T* dz, T* da, T* dq, int64_t B, int64_t T_,
-                        const GradReadyFn* on_ready) {
+                        const GradReadyFn* on_ready, bool weight_grads) {
   const PredictorConfig& c = w.cfg;
   JWM_CHECK(acts.train, "predictor backward: these activations were made for inference (train=false)");
-  JWM_CHECK(!w.grads.empty(), "predictor backward: weights were made without gradients");
+  JWM_CHECK(!weight_grads || !w.grads.empty(), "predictor backward: weights were made without gradients");
   JWM_CHECK(B > 0 && B <= acts.B && T_ > 0 && T_ <= acts.Tf, "predictor backward: B={} T={} exceeds B={} T={}", B, T_,
             acts.B, acts.Tf);
   const int64_t D = c.D, P = c.embed_dim, E = c.encoder_dim, N = c.N, S = c.S, L = T_ * S, M = B * L, BT = B * T_,
@@ -335,7 +335,11 @@ void predictor_backward(MatmulCtx& mm, PredictorActs<T>& acts, PredictorWeights<
   JWM_CHECK(!per_token || !dqe_extra,
             "predictor backward: after predictor_forward_qe the proprio embeddings are inputs; dqe_extra must be null");
   const auto& p = w.p;
-  auto& g = w.g;
+  // without weight gradients every gradient pointer is null: linear_backward and layernorm_backward then skip
+  // their weight and bias terms (the input-gradient products are the same calls, so the same bits)
+  PredictorParams<T> none{};
+  none.blocks.resize(std::size_t(c.depth), BlockParams<T>{});
+  const PredictorParams<T>& g = weight_grads ? w.g : none;
   const int64_t qoff = P, aoff = P + (c.proprio == ProprioMode::feature ? Qe : 0);
   const int64_t ptok = c.cond == Cond::sequence ? 1 : 0;
 
@@ -490,7 +494,7 @@ std::string predictor_arena_summary(const PredictorConfig& c, int64_t param_floa
                                         const T*, const T*, int64_t, int64_t);                                     \
   template void predictor_encode_proprio<T>(MatmulCtx&, T*, const PredictorWeights<T>&, const T*, int64_t);        \
   template void predictor_backward<T>(MatmulCtx&, PredictorActs<T>&, PredictorWeights<T>&, const T*, const T*,      \
-                                      const T*, T*, T*, T*, int64_t, int64_t, const GradReadyFn*);                 \
+                                      const T*, T*, T*, T*, int64_t, int64_t, const GradReadyFn*, bool);           \
   template LossParts predictor_loss_tf<T>(const PredictorConfig&, const T*, const T*, const T*, const T*, T*, T*, T*, \
                                           int64_t, int64_t, double);
 JWM_PRED_INSTANTIATE(float)

@@ -96,9 +96,11 @@ void predictor_encode_proprio(MatmulCtx& mm, T* qe_tok, const PredictorWeights<T
 // so the gradient all-reduce can start block by block while the backward continues (comm/grad_reduce.h).
 using GradReadyFn = std::function<void(int64_t begin, int64_t end)>;
 template <class T>
+// weight_grads = false: input gradients only (dz, da, dq) — no weight-gradient GEMM or reduction runs (about
+// half the backward's FLOPs) and w.grads may be empty; what the gradient planners need (eval/plan/unroll.h).
 void predictor_backward(MatmulCtx& mm, PredictorActs<T>& acts, PredictorWeights<T>& w, const T* dvis, const T* dprop,
                         const T* dqe_extra, T* dz, T* da, T* dq, int64_t B, int64_t T_,
-                        const GradReadyFn* on_ready = nullptr);
+                        const GradReadyFn* on_ready = nullptr, bool weight_grads = true);
 
 struct LossParts {
   double total = 0, visual = 0, proprio = 0;

@@ -28,7 +28,8 @@ PlanModel plan_model_from_weights(const PredictorWeights<float>& w, const ModelC
             "encoder mismatch: the checkpoint was trained on features of {}, but this encoder is {}",
             meta.encoder.describe(), enc->identity().describe());
   const bool grads = c.planner.kind == PlannerKind::gd || c.planner.kind == PlannerKind::adam;
-  PredictorWeights<float> wc = predictor_weights_make<float>(w.cfg, grads, 0);
+  // no gradient arena: the gradient planners differentiate the unroll w.r.t. actions only (weight_grads = false)
+  PredictorWeights<float> wc = predictor_weights_make<float>(w.cfg, false, 0);
   JWM_CHECK(wc.params.size() == w.params.size(), "checkpoint weights: {} floats, the table has {}", w.params.size(),
             wc.params.size());
   std::copy(w.params.begin(), w.params.end(), wc.params.begin());  // in place: wc.p keeps pointing into wc.params

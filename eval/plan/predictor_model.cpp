@@ -47,7 +47,6 @@ class PredictorModel final : public WorldModel {
     if (c.proprio != ProprioMode::none)
       JWM_CHECK(int64_t(st.proprio_mean.size()) == c.proprio_dim,
                 "normalization has {} proprio dims, the predictor expects {}", st.proprio_mean.size(), c.proprio_dim);
-    if (o.gradients) JWM_CHECK(!w_.grads.empty(), "predictor model: gradients requested but weights have none");
     JWM_CHECK(st.feature_mean.empty() || int64_t(st.feature_mean.size()) == c.N * c.encoder_dim,
               "feature statistics have {} entries, the predictor expects {} tokens x {} features", st.feature_mean.size(),
               c.N, c.encoder_dim);

@@ -25,7 +25,7 @@ struct PredictorModelOptions {
 // Candidates per inference chunk: the largest B ≤ S whose activations (B, W^p) fit memory_mb (at least 1).
 int64_t predictor_model_chunk(const PredictorConfig& c, int64_t S, int64_t window, double memory_mb);
 
-// weights: with grads when o.gradients (predictor_backward accumulates into them; they are scratch here).
+// weights: with or without a gradient arena (the unroll's backward forms input gradients only).
 std::unique_ptr<WorldModel> predictor_model_make(PredictorWeights<float> weights, std::unique_ptr<FrameEncoder> encoder,
                                                  const NormStats& stats, const PredictorModelOptions& o);
 

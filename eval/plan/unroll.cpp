@@ -74,7 +74,7 @@ void predictor_unroll_backward(MatmulCtx& mm, PredictorActs<T>& acts, PredictorW
     if (Pq) std::memcpy(s.dprop.data() + (Tw - 1) * Pq, dseq_p + (h + 1) * Pq, sizeof(T) * std::size_t(Pq));
     std::fill(s.dz.begin(), s.dz.end(), T(0)), std::fill(s.dq.begin(), s.dq.end(), T(0)), std::fill(s.da.begin(), s.da.end(), T(0));
     predictor_backward(mm, acts, w, s.dvis.data(), Pq ? s.dprop.data() : (const T*)nullptr, (const T*)nullptr, s.dz.data(),
-                       s.da.data(), Pq ? s.dq.data() : (T*)nullptr, int64_t(1), Tw);
+                       s.da.data(), Pq ? s.dq.data() : (T*)nullptr, int64_t(1), Tw, nullptr, /*weight_grads=*/false);
     for (int64_t j = 0; j < Tw; ++j) {
       const int64_t fr = f0 + j;  // sequence frame fr, paired with action fr
       for (int64_t k = 0; k < A; ++k) da[fr * A + k] += s.da[std::size_t(j * A + k)];

@@ -33,8 +33,8 @@ void predictor_unroll_forward(MatmulCtx& mm, PredictorActs<T>& acts, const Predi
 // One sequence (B = 1) after predictor_unroll_forward filled seq_v/seq_p. dseq_v (L+1, N·E), dseq_p (L+1, Pq): on
 // entry the cost's gradient w.r.t. each frame; on exit also the gradient that flowed back through later steps.
 // da (L, A) receives (+=) d cost / d actions. Each step's training activations are recomputed just before its
-// backward (acts: training activations, capacity ≥ (1, W)), so memory does not grow with L. Weight gradients are
-// accumulated into w.grads as scratch (predictor_backward always forms them).
+// backward (acts: training activations, capacity ≥ (1, W)), so memory does not grow with L. No weight gradient
+// is formed (predictor_backward with weight_grads = false): w.grads may be empty.
 template <class T>
 void predictor_unroll_backward(MatmulCtx& mm, PredictorActs<T>& acts, PredictorWeights<T>& w, const T* seq_v,
                                const T* seq_p, const T* actions, int64_t L, int64_t W, T* dseq_v, T* dseq_p, T* da,

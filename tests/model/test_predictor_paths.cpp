@@ -170,6 +170,45 @@ TEST_P(PathsByVariant, PerTokenProprioEntryEqualsRawProprioEntry) {
   }
 }
 
+TEST_P(PathsByVariant, InputGradientsWithoutWeightGradientsAreTheSame) {
+  // the planners' backward (weight_grads = false) must give exactly the input gradients of the full backward,
+  // on weights that have no gradient arena at all
+  const auto pm = GetParam() == "sequence_rope" ? ProprioMode::token : ProprioMode::feature;
+  const auto c = small(GetParam(), pm);
+  const int64_t B = 2, T = 3, BT = B * T;
+  const int64_t nprop = pm == ProprioMode::feature ? BT * c.N * c.proprio_embed_dim : BT * c.D;
+  auto z = rnd(std::size_t(BT * c.N * c.encoder_dim), 1), a = rnd(std::size_t(BT * c.action_dim), 2),
+       q = rnd(std::size_t(BT * c.proprio_dim), 3);
+  auto dvis = rnd(std::size_t(BT * c.N * c.encoder_dim), 7), dprop = rnd(std::size_t(nprop), 8);
+  auto full = predictor_weights_make<float>(c, true, 5), bare = predictor_weights_make<float>(c, false, 5);
+  // perturb the zero-initialized AdaLN modulation so every path carries gradient
+  for (std::size_t i = 0; i < full.params.size(); ++i)
+    full.params[i] = bare.params[i] = full.params[i] + 0.05f * float(std::sin(0.37 * double(i)));
+  ASSERT_TRUE(bare.grads.empty());
+  MatmulCtx mm;
+  std::vector<float> dz[2], da[2], dq[2];
+  for (int k = 0; k < 2; ++k) {
+    auto& w = k == 0 ? full : bare;
+    auto acts = predictor_acts_make<float>(c, B, T, true);
+    predictor_forward(mm, acts, w, z.data(), a.data(), q.data(), B, T);
+    dz[k].assign(z.size(), 0.0f), da[k].assign(a.size(), 0.0f), dq[k].assign(q.size(), 0.0f);
+    predictor_backward(mm, acts, w, dvis.data(), dprop.data(), (const float*)nullptr, dz[k].data(), da[k].data(),
+                       dq[k].data(), B, T, nullptr, /*weight_grads=*/k == 0);
+  }
+  EXPECT_EQ(dz[0], dz[1]);
+  EXPECT_EQ(da[0], da[1]);
+  EXPECT_EQ(dq[0], dq[1]);
+  EXPECT_GT(max_abs_diff(da[0].data(), std::vector<float>(da[0].size(), 0.0f).data(), int64_t(da[0].size())), 0.0);
+  // and the full backward on gradient-less weights is still refused
+  auto acts = predictor_acts_make<float>(c, B, T, true);
+  predictor_forward(mm, acts, bare, z.data(), a.data(), q.data(), B, T);
+  EXPECT_NE(test::error_of([&] {
+              predictor_backward(mm, acts, bare, dvis.data(), dprop.data(), (const float*)nullptr, dz[1].data(),
+                                 da[1].data(), dq[1].data(), B, T);
+            }).find("weights were made without gradients"),
+            std::string::npos);
+}
+
 TEST_P(PathsByVariant, FrameCausal) {
   // predictions for frames < t do not depend on inputs at frames ≥ t
   const auto c = small(GetParam());
