@@ -149,6 +149,15 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
   const std::string cfg_hash = run_config_hash(rc);
   const nlohmann::json cfg_json = run_config_to_json(rc);
 
+  // ---- cache and startup checks: before any compute, and before the run directory is made (a refused run
+  // leaves nothing behind)
+  std::unique_ptr<FeatureCacheReader> cache;
+  all_do(comm, [&] {
+    cache = std::make_unique<FeatureCacheReader>(rc.cache);
+    train_check_cache(cache->info(), rc);
+  });
+  comm_agree_file(comm, "data.cache", rc.cache);  // node-local copies must be the same cache on every rank
+
   // ---- run directory: fresh (no checkpoint) unless resuming; writable; resolved config saved/compared
   root_do(comm, [&] {
     std::error_code ec;
@@ -188,13 +197,6 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
   });
   if (comm.is_root() && opt.progress) std::printf("resolved config:\n%s\n", cfg_json.dump(2).c_str());
 
-  // ---- cache and startup checks (before any compute)
-  std::unique_ptr<FeatureCacheReader> cache;
-  all_do(comm, [&] {
-    cache = std::make_unique<FeatureCacheReader>(rc.cache);
-    train_check_cache(cache->info(), rc);
-  });
-  comm_agree_file(comm, "data.cache", rc.cache);  // node-local copies must be the same cache on every rank
   FeatureCacheSliceSource src(*cache);
   TrainingData td;
   all_do(comm, [&] { td = training_data_prepare(src, rc.data, (run / "norm_stats.json").string(), comm.is_root()); });

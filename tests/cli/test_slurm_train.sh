@@ -26,10 +26,8 @@ fails=0
 fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
 ok() { echo "ok: $*"; }
 
-"$JWM" gen-data --env wall --out "$T/wall.h5" --episodes 24 --steps 45 --seed 1 --no-progress > "$T/gen.log" 2>&1 \
-  || { echo "FAIL: gen-data: $(cat "$T/gen.log")"; exit 1; }
-"$JWM" cache --data "$T/wall.h5" --out "$T/cache.h5" --encoder pyramid --quiet > "$T/cache.log" 2>&1 \
-  || { echo "FAIL: cache: $(cat "$T/cache.log")"; exit 1; }
+. "$SRC/tests/cli/wall_cache.sh"
+wall_cache_make "$T" 24 45 1
 CFG="$SRC/configs/train/wall_cpu.yaml"
 [ -f "$CFG" ] || { echo "FAIL: $CFG missing"; exit 1; }
 EPOCHS=9 ITERS=10  # 90 steps, long enough to be stopped mid-run (and most likely mid-epoch: a step-N checkpoint)

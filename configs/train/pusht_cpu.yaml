@@ -1,0 +1,39 @@
+# Push-T (Chipmunk) at CPU scale: the model of configs/train/wall_cpu.yaml with this task's action and proprio
+# dims — the paper's JEPA-WM objective and optimizer (jepa-wms-code.md §6.1) on features of the
+# built-in `pyramid` encoder (8x8 tokens, width 12). Make the cache with:
+#   jwm gen-data --env pusht --out pusht.h5 && jwm cache --data pusht.h5 --out pusht_pyramid.h5 --encoder pyramid
+# then: mpirun -n 2 jwm train --config configs/train/pusht_cpu.yaml --run-dir runs/pusht_cpu
+predictor:
+  variant: adaln
+  encoder_dim: 12           # pyramid features
+  embed_dim: 48
+  depth: 3
+  heads: 4                  # D = 48 + 16 = 64, Dh = 16
+  frames: 4                 # W + 1
+  grid_h: 8
+  grid_w: 8
+  action_dim: 10            # 2-d actions x frameskip 5
+  proprio: feature
+  proprio_dim: 4
+  proprio_embed_dim: 16
+data:
+  cache: pusht_pyramid.h5
+  encoder: pyramid
+  standardize_features: true   # pyramid features are dominated by the static scene (data/norm_stats.h)
+  frameskip: 5
+  val_frames: 8
+  split_ratio: 0.9
+  seed: 234
+optimization:
+  lr: 5.0e-4
+  weight_decay: 1.0e-7
+  final_weight_decay: 1.0e-6
+  clip_grad: 1.0
+  epochs: 10
+  global_batch: 16
+training:
+  rollout_steps: 2
+  rollout_window: 3
+  val_every: 100
+  val_batch: 4
+  val_steps: 6
