@@ -14,6 +14,11 @@ namespace jwm {
 struct Error : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
+// An error every rank of a job raises together (comm's error_agree). `jwm` prints it on every rank; a rank that
+// exited at once would make mpirun kill the others before they print theirs, so the exit is held back briefly.
+struct AgreedError : Error {
+  using Error::Error;
+};
 
 // Control characters escaped (newline as \n, others as \xNN): messages quote values read from files and
 // options, and an error must stay one line whatever bytes it quotes (found by tests/fuzz: a YAML parse error

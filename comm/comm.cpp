@@ -151,8 +151,8 @@ void Comm::error_agree(const std::string& my_error) const {
   for (int r = 0; r < size_; ++r) {
     const std::string& m = all[std::size_t(r)];
     if (m.empty()) continue;
-    if (r == rank_) throw Error(m);
-    throw Error(fmt::format("rank {}: {}", r, m));
+    if (r == rank_) throw AgreedError(m);
+    throw AgreedError(fmt::format("rank {}: {}", r, m));
   }
 }
 
