@@ -4,7 +4,7 @@
   1. TEST(WallStep, MatchesTorchTranscriptionOfCheckWallIntersect): expected (x, y) after one step, and
   2. TEST(WallRender, MatchesTorchTranscriptionPixelForPixel): checksums of the 65×65 and 224×224 renders,
 
-from a PyTorch 1.13 transcription of the reference (DINO-WM / JEPA-WMs DotWall; /work/shared/reference/
+from a PyTorch 1.13 transcription of the reference (DINO-WM / JEPA-WMs DotWall; ../shared/reference/
 environments.md §1.3 dynamics, §1.4 rendering; jepa-wms-code.md §5.1).
 
 Run: /usr/bin/python3 tests/reference/wall_fixtures.py            (prints the rows as C++ initializers)
