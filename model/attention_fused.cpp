@@ -1,6 +1,7 @@
 // attention_fused.cpp — attention_fused_forward / attention_fused_backward (Note [Fused attention]).
-// Generic loops for double (the finite-difference path) and AVX-512 micro-kernels for float, on the same
-// tiling, packing, masking and online-softmax code, so the double tests exercise the float path's structure.
+// Generic loops for double (the finite-difference path) and AVX-512 / AVX2 micro-kernels for float (model/simd.h),
+// on the same tiling, packing, masking and online-softmax code, so the double tests exercise the float path's
+// structure.
 #include "model/attention_fused.h"
 
 #include <omp.h>
@@ -12,14 +13,12 @@
 #include <type_traits>
 #include <vector>
 
-#if defined(__AVX512F__)
-#include <immintrin.h>
-#endif
 
 #include "base/check.h"
 #include "base/half.h"
 #include "model/fastmath.h"
 #include "model/matmul.h"
+#include "model/simd.h"
 
 namespace jwm {
 
@@ -84,47 +83,58 @@ void gen_atx(T* C, int64_t ldc, const T* A, int64_t lda, const T* X, int64_t ldx
     }
 }
 
-#if defined(__AVX512F__)
-template <int MR, int NC>
+#if defined(JWM_SIMD_W)
+// Vector micro-kernels in model/simd.h's vf (AVX-512 or AVX2). Column counts are multiples of 16 (the padding
+// of Geometry), so a 16-column unit is 16 / kSimdW registers. Tile shapes keep accumulators + operands within
+// the 32 zmm / 16 ymm registers: AVX-512 8 rows × 32 columns (16 accumulators), AVX2 4 rows × 16 columns (8).
+constexpr int kV16 = 16 / kSimdW;  // registers per 16 columns
+
+template <int MR, int NV>
 inline void f_abt_tile(float* C, int64_t ldc, const float* A, int64_t lda, const float* Bt, int64_t ldb, int64_t K) {
-  __m512 acc[MR][NC];
+  vf acc[MR][NV];
   for (int r = 0; r < MR; ++r)
-    for (int c = 0; c < NC; ++c) acc[r][c] = _mm512_setzero_ps();
+    for (int c = 0; c < NV; ++c) acc[r][c] = vzero();
   for (int64_t k = 0; k < K; ++k) {
-    __m512 b[NC];
-    for (int c = 0; c < NC; ++c) b[c] = _mm512_loadu_ps(Bt + k * ldb + 16 * c);
+    vf b[NV];
+    for (int c = 0; c < NV; ++c) b[c] = vload(Bt + k * ldb + kSimdW * c);
     for (int r = 0; r < MR; ++r) {
-      const __m512 a = _mm512_set1_ps(A[r * lda + k]);
-      for (int c = 0; c < NC; ++c) acc[r][c] = _mm512_fmadd_ps(a, b[c], acc[r][c]);
+      const vf a = vset1(A[r * lda + k]);
+      for (int c = 0; c < NV; ++c) acc[r][c] = vfma(a, b[c], acc[r][c]);
     }
   }
   for (int r = 0; r < MR; ++r)
-    for (int c = 0; c < NC; ++c) _mm512_storeu_ps(C + r * ldc + 16 * c, acc[r][c]);
+    for (int c = 0; c < NV; ++c) vstore(C + r * ldc + kSimdW * c, acc[r][c]);
 }
 void f_abt(float* C, int64_t ldc, const float* A, int64_t lda, const float* Bt, int64_t ldb, int64_t M, int64_t N,
            int64_t K) {
-  for (int64_t m = 0; m < M; m += 8) {
-    int64_t n = 0;
-    for (; n + 32 <= N; n += 32) f_abt_tile<8, 2>(C + m * ldc + n, ldc, A + m * lda, lda, Bt + n, ldb, K);
-    if (n < N) f_abt_tile<8, 1>(C + m * ldc + n, ldc, A + m * lda, lda, Bt + n, ldb, K);
+  if constexpr (kSimdW == 16) {
+    for (int64_t m = 0; m < M; m += 8) {
+      int64_t n = 0;
+      for (; n + 32 <= N; n += 32) f_abt_tile<8, 2>(C + m * ldc + n, ldc, A + m * lda, lda, Bt + n, ldb, K);
+      if (n < N) f_abt_tile<8, 1>(C + m * ldc + n, ldc, A + m * lda, lda, Bt + n, ldb, K);
+    }
+  } else {
+    for (int64_t m = 0; m < M; m += 4)
+      for (int64_t n = 0; n < N; n += 16)
+        f_abt_tile<4, kV16>(C + m * ldc + n, ldc, A + m * lda, lda, Bt + n, ldb, K);
   }
 }
 
 template <int MR, int NV>
 inline void f_ax_tile(float* C, int64_t ldc, const float* A, int64_t lda, const float* X, int64_t ldx, int64_t K) {
-  __m512 acc[MR][NV];
+  vf acc[MR][NV];
   for (int r = 0; r < MR; ++r)
-    for (int v = 0; v < NV; ++v) acc[r][v] = _mm512_loadu_ps(C + r * ldc + 16 * v);
+    for (int v = 0; v < NV; ++v) acc[r][v] = vload(C + r * ldc + kSimdW * v);
   for (int64_t k = 0; k < K; ++k) {
-    __m512 x[NV];
-    for (int v = 0; v < NV; ++v) x[v] = _mm512_loadu_ps(X + k * ldx + 16 * v);
+    vf x[NV];
+    for (int v = 0; v < NV; ++v) x[v] = vload(X + k * ldx + kSimdW * v);
     for (int r = 0; r < MR; ++r) {
-      const __m512 a = _mm512_set1_ps(A[r * lda + k]);
-      for (int v = 0; v < NV; ++v) acc[r][v] = _mm512_fmadd_ps(a, x[v], acc[r][v]);
+      const vf a = vset1(A[r * lda + k]);
+      for (int v = 0; v < NV; ++v) acc[r][v] = vfma(a, x[v], acc[r][v]);
     }
   }
   for (int r = 0; r < MR; ++r)
-    for (int v = 0; v < NV; ++v) _mm512_storeu_ps(C + r * ldc + 16 * v, acc[r][v]);
+    for (int v = 0; v < NV; ++v) vstore(C + r * ldc + kSimdW * v, acc[r][v]);
 }
 template <int MR, int NV>
 void f_ax_rows(float* C, int64_t ldc, const float* A, int64_t lda, const float* X, int64_t ldx, int64_t M, int64_t K) {
@@ -133,32 +143,42 @@ void f_ax_rows(float* C, int64_t ldc, const float* A, int64_t lda, const float* 
 void f_ax(float* C, int64_t ldc, const float* A, int64_t lda, const float* X, int64_t ldx, int64_t M, int64_t N,
           int64_t K) {
   for (int64_t n = 0; n < N;) {
-    const int64_t nv = std::min<int64_t>((N - n) / 16, 4);
-    switch (nv) {
-      case 1: f_ax_rows<8, 1>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
-      case 2: f_ax_rows<8, 2>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
-      case 3: f_ax_rows<4, 3>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
-      default: f_ax_rows<4, 4>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
+    if constexpr (kSimdW == 16) {
+      const int64_t nv = std::min<int64_t>((N - n) / 16, 4);
+      switch (nv) {
+        case 1: f_ax_rows<8, 1>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
+        case 2: f_ax_rows<8, 2>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
+        case 3: f_ax_rows<4, 3>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
+        default: f_ax_rows<4, 4>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
+      }
+      n += 16 * nv;
+    } else {
+      if (N - n >= 32) {
+        f_ax_rows<2, 4>(C + n, ldc, A, lda, X + n, ldx, M, K);
+        n += 32;
+      } else {
+        f_ax_rows<4, 2>(C + n, ldc, A, lda, X + n, ldx, M, K);
+        n += 16;
+      }
     }
-    n += 16 * nv;
   }
 }
 
 template <int JR, int NV>
 inline void f_atx_tile(float* C, int64_t ldc, const float* A, int64_t lda, const float* X, int64_t ldx, int64_t K) {
-  __m512 acc[JR][NV];
+  vf acc[JR][NV];
   for (int j = 0; j < JR; ++j)
-    for (int v = 0; v < NV; ++v) acc[j][v] = _mm512_loadu_ps(C + j * ldc + 16 * v);
+    for (int v = 0; v < NV; ++v) acc[j][v] = vload(C + j * ldc + kSimdW * v);
   for (int64_t r = 0; r < K; ++r) {
-    __m512 x[NV];
-    for (int v = 0; v < NV; ++v) x[v] = _mm512_loadu_ps(X + r * ldx + 16 * v);
+    vf x[NV];
+    for (int v = 0; v < NV; ++v) x[v] = vload(X + r * ldx + kSimdW * v);
     for (int j = 0; j < JR; ++j) {
-      const __m512 a = _mm512_set1_ps(A[r * lda + j]);
-      for (int v = 0; v < NV; ++v) acc[j][v] = _mm512_fmadd_ps(a, x[v], acc[j][v]);
+      const vf a = vset1(A[r * lda + j]);
+      for (int v = 0; v < NV; ++v) acc[j][v] = vfma(a, x[v], acc[j][v]);
     }
   }
   for (int j = 0; j < JR; ++j)
-    for (int v = 0; v < NV; ++v) _mm512_storeu_ps(C + j * ldc + 16 * v, acc[j][v]);
+    for (int v = 0; v < NV; ++v) vstore(C + j * ldc + kSimdW * v, acc[j][v]);
 }
 template <int JR, int NV>
 void f_atx_cols(float* C, int64_t ldc, const float* A, int64_t lda, const float* X, int64_t ldx, int64_t M, int64_t K) {
@@ -167,33 +187,26 @@ void f_atx_cols(float* C, int64_t ldc, const float* A, int64_t lda, const float*
 void f_atx(float* C, int64_t ldc, const float* A, int64_t lda, const float* X, int64_t ldx, int64_t M, int64_t N,
            int64_t K) {
   for (int64_t n = 0; n < N;) {
-    const int64_t nv = std::min<int64_t>((N - n) / 16, 4);
-    switch (nv) {
-      case 1: f_atx_cols<8, 1>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
-      case 2: f_atx_cols<8, 2>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
-      case 3: f_atx_cols<4, 3>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
-      default: f_atx_cols<4, 4>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
+    if constexpr (kSimdW == 16) {
+      const int64_t nv = std::min<int64_t>((N - n) / 16, 4);
+      switch (nv) {
+        case 1: f_atx_cols<8, 1>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
+        case 2: f_atx_cols<8, 2>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
+        case 3: f_atx_cols<4, 3>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
+        default: f_atx_cols<4, 4>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
+      }
+      n += 16 * nv;
+    } else {
+      if (N - n >= 32) {
+        f_atx_cols<2, 4>(C + n, ldc, A, lda, X + n, ldx, M, K);
+        n += 32;
+      } else {
+        f_atx_cols<4, 2>(C + n, ldc, A, lda, X + n, ldx, M, K);
+        n += 16;
+      }
     }
-    n += 16 * nv;
   }
 }
-
-// exp_fast of model/fastmath.h on 16 lanes (same constants, so fp32 results match the scalar softmax's).
-inline __m512 exp512(__m512 x) {
-  x = _mm512_min_ps(_mm512_max_ps(x, _mm512_set1_ps(-87.3f)), _mm512_set1_ps(88.7f));
-  const __m512 n = _mm512_roundscale_ps(_mm512_mul_ps(x, _mm512_set1_ps(1.44269504088896341f)),
-                                        _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
-  __m512 r = _mm512_fnmadd_ps(n, _mm512_set1_ps(0.693145751953125f), x);
-  r = _mm512_fnmadd_ps(n, _mm512_set1_ps(1.428606765330187e-06f), r);
-  __m512 p = _mm512_set1_ps(1.3981999507e-3f);
-  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(8.3334519073e-3f));
-  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(4.1665795894e-2f));
-  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.6666665459e-1f));
-  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(5.0000001201e-1f));
-  p = _mm512_fmadd_ps(_mm512_mul_ps(p, r), r, _mm512_add_ps(r, _mm512_set1_ps(1.0f)));
-  return _mm512_scalef_ps(p, n);
-}
-inline __mmask16 valid_mask(int64_t left) { return left >= 16 ? __mmask16(0xFFFF) : __mmask16((1u << left) - 1u); }
 #endif
 
 #if defined(__AVX512BF16__)
@@ -280,21 +293,21 @@ inline void row_to_bf16(uint16_t* dst, const float* src, int64_t n) {
 
 template <class T>
 void k_abt(T* C, int64_t ldc, const T* A, int64_t lda, const T* Bt, int64_t ldb, int64_t M, int64_t N, int64_t K) {
-#if defined(__AVX512F__)
+#if defined(JWM_SIMD_W)
   if constexpr (std::is_same_v<T, float>) return f_abt(C, ldc, A, lda, Bt, ldb, M, N, K);
 #endif
   gen_abt(C, ldc, A, lda, Bt, ldb, M, N, K);
 }
 template <class T>
 void k_ax(T* C, int64_t ldc, const T* A, int64_t lda, const T* X, int64_t ldx, int64_t M, int64_t N, int64_t K) {
-#if defined(__AVX512F__)
+#if defined(JWM_SIMD_W)
   if constexpr (std::is_same_v<T, float>) return f_ax(C, ldc, A, lda, X, ldx, M, N, K);
 #endif
   gen_ax(C, ldc, A, lda, X, ldx, M, N, K);
 }
 template <class T>
 void k_atx(T* C, int64_t ldc, const T* A, int64_t lda, const T* X, int64_t ldx, int64_t M, int64_t N, int64_t K) {
-#if defined(__AVX512F__)
+#if defined(JWM_SIMD_W)
   if constexpr (std::is_same_v<T, float>) return f_atx(C, ldc, A, lda, X, ldx, M, N, K);
 #endif
   gen_atx(C, ldc, A, lda, X, ldx, M, N, K);
@@ -304,21 +317,20 @@ void k_atx(T* C, int64_t ldc, const T* A, int64_t lda, const T* X, int64_t ldx, 
 // exp(s − m_new) (0 on masked columns); returns the rescale factor exp(m_old − m_new) of earlier blocks.
 template <class T>
 T online_row(T* s, int64_t jbp, int64_t jb, T& m, T& l) {
-#if defined(__AVX512F__)
+#if defined(JWM_SIMD_W)
   if constexpr (std::is_same_v<T, float>) {
-    __m512 mx = _mm512_set1_ps(-INFINITY);
-    for (int64_t c = 0; c < jbp; c += 16)
-      mx = _mm512_mask_max_ps(mx, valid_mask(jb - c), mx, _mm512_loadu_ps(s + c));
-    const float mnew = std::max(m, _mm512_reduce_max_ps(mx));
-    const __m512 vm = _mm512_set1_ps(mnew);
-    __m512 sum = _mm512_setzero_ps();
-    for (int64_t c = 0; c < jbp; c += 16) {
-      const __m512 p = _mm512_maskz_mov_ps(valid_mask(jb - c), exp512(_mm512_sub_ps(_mm512_loadu_ps(s + c), vm)));
-      _mm512_storeu_ps(s + c, p);
-      sum = _mm512_add_ps(sum, p);
+    vf mx = vset1(-INFINITY);
+    for (int64_t c = 0; c < jbp; c += kSimdW) mx = vmax_first(mx, vload(s + c), jb - c);
+    const float mnew = std::max(m, vhmax(mx));
+    const vf vm = vset1(mnew);
+    vf sum = vzero();
+    for (int64_t c = 0; c < jbp; c += kSimdW) {
+      const vf p = vkeep(vexp(vsub(vload(s + c), vm)), jb - c);
+      vstore(s + c, p);
+      sum = vadd(sum, p);
     }
     const float alpha = exp_fast(m - mnew);
-    l = l * alpha + _mm512_reduce_add_ps(sum);
+    l = l * alpha + vhsum(sum);
     m = mnew;
     return alpha;
   }
@@ -339,13 +351,13 @@ T online_row(T* s, int64_t jbp, int64_t jb, T& m, T& l) {
 // Backward on one row: p = exp(s − lse) (0 on masked columns) into s; dp ← p ⊙ (dp − Δ).
 template <class T>
 void recompute_row(T* s, T* dp, int64_t jbp, int64_t jb, T lse, T delta) {
-#if defined(__AVX512F__)
+#if defined(JWM_SIMD_W)
   if constexpr (std::is_same_v<T, float>) {
-    const __m512 vl = _mm512_set1_ps(lse), vd = _mm512_set1_ps(delta);
-    for (int64_t c = 0; c < jbp; c += 16) {
-      const __m512 p = _mm512_maskz_mov_ps(valid_mask(jb - c), exp512(_mm512_sub_ps(_mm512_loadu_ps(s + c), vl)));
-      _mm512_storeu_ps(s + c, p);
-      _mm512_storeu_ps(dp + c, _mm512_mul_ps(p, _mm512_sub_ps(_mm512_loadu_ps(dp + c), vd)));
+    const vf vl = vset1(lse), vd = vset1(delta);
+    for (int64_t c = 0; c < jbp; c += kSimdW) {
+      const vf p = vkeep(vexp(vsub(vload(s + c), vl)), jb - c);
+      vstore(s + c, p);
+      vstore(dp + c, vmul(p, vsub(vload(dp + c), vd)));
     }
     return;
   }
