@@ -17,6 +17,7 @@
 #include "base/check.h"
 #include "base/half.h"
 #include "model/fastmath.h"
+#include "model/layers.h"
 #include "model/matmul.h"
 #include "model/simd.h"
 
@@ -40,10 +41,10 @@ struct QueryTiles {
 
 // Per-thread packing buffers, grown on demand and kept (workers of the OpenMP pool persist).
 template <class T>
-T* thread_scratch(std::size_t n) {
-  thread_local std::vector<T> buf;
-  if (buf.size() < n) buf.resize(n);
-  return buf.data();
+T* thread_scratch(std::size_t n, int slot = 0) {
+  thread_local std::vector<T> buf[2];  // slot 0: packs and tiles, slot 1: gathered head rows
+  if (buf[slot].size() < n) buf[slot].resize(n);
+  return buf[slot].data();
 }
 
 // ---------------------------------------------------------------------------------------------------
@@ -469,13 +470,29 @@ bool use_bf16(const MatmulCtx& mm) {
 #endif
 }
 
+// The (L, Dh) rows of one (b, h) of a view: a pointer into it when they are contiguous and unrotated, else
+// gathered (and rotated) into dst — per head, in cache, instead of a split and a RoPE pass over all of q, k, v.
+template <class T>
+const T* head_rows(T* dst, const T* base, const AttnQkv<T>& in, int64_t b, int64_t h, int64_t L, int64_t Dh,
+                   bool rotate) {
+  const T* src = base + b * in.sb + h * in.sh;
+  rotate = rotate && in.rope_cs;
+  if (in.sl == Dh && !rotate) return src;
+  for (int64_t l = 0; l < L; ++l) {
+    T* r = dst + l * Dh;
+    std::memcpy(r, src + l * in.sl, sizeof(T) * std::size_t(Dh));
+    if (rotate) rope_row(r, in.rope_cs + l * 3 * in.rope_d, in.rope_sn + l * 3 * in.rope_d, in.rope_d, false);
+  }
+  return dst;
+}
+
 }  // namespace
 
 int64_t attention_fused_stats_size(int64_t B, int64_t H, int64_t T_, int64_t S) { return B * H * T_ * S; }
 
 template <class T>
-void attention_fused_forward(MatmulCtx& mm, T* out, T* lse, const T* q, const T* k, const T* v, int64_t B, int64_t H,
-                             int64_t T_, int64_t S, int64_t Dh, bool causal) {
+void attention_fused_forward(MatmulCtx& mm, T* out, T* lse, const AttnQkv<T>& in, int64_t B, int64_t H, int64_t T_,
+                             int64_t S, int64_t Dh, bool causal) {
   JWM_CHECK(B > 0 && H > 0 && T_ > 0 && S > 0 && Dh > 0, "fused attention: bad dims B={} H={} T={} S={} Dh={}", B, H,
             T_, S, Dh);
   const double t0 = now_s();
@@ -496,7 +513,10 @@ void attention_fused_forward(MatmulCtx& mm, T* out, T* lse, const T* q, const T*
     T* oacc = sc + Rt * kBc;        // (Rt, Dhp) unnormalized output
     T* mrow = oacc + Rt * Dhp;      // (Rt) running max
     T* lrow = mrow + Rt;            // (Rt) running sum
-    const T *qh = q + bh * L * Dh, *kh = k + bh * L * Dh, *vh = v + bh * L * Dh;  // (L, Dh) each
+    T* rows = thread_scratch<T>(std::size_t(3 * L * Dh), 1);  // (3, L, Dh) gathered heads, if needed
+    const T* qh = head_rows(rows, in.q, in, b, h, L, Dh, true);  // (L, Dh) each
+    const T* kh = head_rows(rows + L * Dh, in.k, in, b, h, L, Dh, true);
+    const T* vh = head_rows(rows + 2 * L * Dh, in.v, in, b, h, L, Dh, false);
     Bf16Packs pk;
     if (!bf) {
       pack_rows(Qp, qh, L, Lqp, Dh, Dhp, scale);
@@ -566,8 +586,8 @@ void attention_fused_forward(MatmulCtx& mm, T* out, T* lse, const T* q, const T*
 
 template <class T>
 void attention_fused_backward(MatmulCtx& mm, T* dq, T* dk, T* dv, const T* dout, const T* out, const T* lse,
-                              const T* q, const T* k, const T* v, int64_t B, int64_t H, int64_t T_, int64_t S,
-                              int64_t Dh, bool causal) {
+                              const AttnQkv<T>& in, int64_t B, int64_t H, int64_t T_, int64_t S, int64_t Dh,
+                              bool causal) {
   JWM_CHECK(B > 0 && H > 0 && T_ > 0 && S > 0 && Dh > 0, "fused attention: bad dims B={} H={} T={} S={} Dh={}", B, H,
             T_, S, Dh);
   const double t0 = now_s();
@@ -597,7 +617,10 @@ void attention_fused_backward(MatmulCtx& mm, T* dq, T* dk, T* dv, const T* dout,
     T* QpR = delta + Lqp;          // (Lqp, Dhp) emulated bf16 only: bf16(scale·q) for the score recomputation
     T* dOpR = QpR + nQ;            // (Lqp, Dhp) bf16(dO) for dP
     T* dSr = dOpR + nQ;            // (Rt, kBc) bf16(dS) for dQ
-    const T *qh = q + bh * L * Dh, *kh = k + bh * L * Dh, *vh = v + bh * L * Dh;
+    T* rows = thread_scratch<T>(std::size_t(3 * L * Dh), 1);  // (3, L, Dh) gathered heads, if needed
+    const T* qh = head_rows(rows, in.q, in, b, h, L, Dh, true);
+    const T* kh = head_rows(rows + L * Dh, in.k, in, b, h, L, Dh, true);
+    const T* vh = head_rows(rows + 2 * L * Dh, in.v, in, b, h, L, Dh, false);
     pack_rows(Qp, qh, L, Lqp, Dh, Dhp, scale);
     if (!bf) {
       pack_transposed(KT, kh, L, Lkp, Dh);
@@ -700,15 +723,15 @@ void attention_fused_backward(MatmulCtx& mm, T* dq, T* dk, T* dv, const T* dout,
   mm.stats.attention_seconds += now_s() - t0;
 }
 
-template void attention_fused_forward<float>(MatmulCtx&, float*, float*, const float*, const float*, const float*,
-                                             int64_t, int64_t, int64_t, int64_t, int64_t, bool);
-template void attention_fused_forward<double>(MatmulCtx&, double*, double*, const double*, const double*,
-                                              const double*, int64_t, int64_t, int64_t, int64_t, int64_t, bool);
+template void attention_fused_forward<float>(MatmulCtx&, float*, float*, const AttnQkv<float>&, int64_t, int64_t,
+                                             int64_t, int64_t, int64_t, bool);
+template void attention_fused_forward<double>(MatmulCtx&, double*, double*, const AttnQkv<double>&, int64_t, int64_t,
+                                              int64_t, int64_t, int64_t, bool);
 template void attention_fused_backward<float>(MatmulCtx&, float*, float*, float*, const float*, const float*,
-                                              const float*, const float*, const float*, const float*, int64_t,
-                                              int64_t, int64_t, int64_t, int64_t, bool);
+                                              const float*, const AttnQkv<float>&, int64_t, int64_t, int64_t, int64_t,
+                                              int64_t, bool);
 template void attention_fused_backward<double>(MatmulCtx&, double*, double*, double*, const double*, const double*,
-                                               const double*, const double*, const double*, const double*, int64_t,
-                                               int64_t, int64_t, int64_t, int64_t, bool);
+                                               const double*, const AttnQkv<double>&, int64_t, int64_t, int64_t,
+                                               int64_t, int64_t, bool);
 
 }  // namespace jwm

@@ -25,19 +25,56 @@ namespace jwm {
 
 struct MatmulCtx;
 
+// Where one call reads q, k and v: element (b, h, l, j) of q at q[b·sb + h·sh + l·sl + j], k and v alike, so the
+// attention reads the qkv GEMM's output (B, L, 3, H, Dh) in place (attn_qkv_packed) instead of a split copy.
+// With rope tables (rope_tables_get of model/layers.h), q and k rows are rotated as rope_forward does while the
+// kernel packs them: the (B, H, L, Dh) rotated copies never exist.
+template <class T>
+struct AttnQkv {
+  const T *q, *k, *v;
+  int64_t sb, sh, sl;
+  const T *rope_cs = nullptr, *rope_sn = nullptr;  // (L, 3, d) each, or null: no rotation
+  int64_t rope_d = 0;
+};
+// q, k, v (B, H, L, Dh), already rotated
+template <class T>
+AttnQkv<T> attn_qkv_heads(const T* q, const T* k, const T* v, int64_t H, int64_t L, int64_t Dh) {
+  return {q, k, v, H * L * Dh, L * Dh, Dh};
+}
+// qkv (B, L, 3·H·Dh) as the qkv linear writes it
+template <class T>
+AttnQkv<T> attn_qkv_packed(const T* qkv, int64_t H, int64_t L, int64_t Dh) {
+  const int64_t D = H * Dh;
+  return {qkv, qkv + D, qkv + 2 * D, L * 3 * D, Dh, 3 * D};
+}
+
 // lse (B, H, L): row log-sum-exp of the scaled scores; the whole backward cache of the attention.
 int64_t attention_fused_stats_size(int64_t B, int64_t H, int64_t T_, int64_t S);
 
 // out (B, L, H·Dh) = softmax(q kᵀ / √Dh, frame-causal) v, q, k, v (B, H, L, Dh), L = T·S.
 // lse (B, H, L) written when non-null (training). causal=false: full attention over all L tokens.
 template <class T>
+void attention_fused_forward(MatmulCtx& mm, T* out, T* lse, const AttnQkv<T>& in, int64_t B, int64_t H, int64_t T_,
+                             int64_t S, int64_t Dh, bool causal);
+template <class T>
 void attention_fused_forward(MatmulCtx& mm, T* out, T* lse, const T* q, const T* k, const T* v, int64_t B, int64_t H,
-                             int64_t T_, int64_t S, int64_t Dh, bool causal);
+                             int64_t T_, int64_t S, int64_t Dh, bool causal) {
+  attention_fused_forward(mm, out, lse, attn_qkv_heads(q, k, v, H, T_ * S, Dh), B, H, T_, S, Dh, causal);
+}
 
 // dq, dk, dv (B, H, L, Dh) += gradients, from dout (B, L, H·Dh), the forward output out (B, L, H·Dh) and lse.
+// The inputs as the forward read them (same view, same rotation); the outputs are the gradients of the rotated
+// q and k (apply rope_backward for the unrotated ones).
+template <class T>
+void attention_fused_backward(MatmulCtx& mm, T* dq, T* dk, T* dv, const T* dout, const T* out, const T* lse,
+                              const AttnQkv<T>& in, int64_t B, int64_t H, int64_t T_, int64_t S, int64_t Dh,
+                              bool causal);
 template <class T>
 void attention_fused_backward(MatmulCtx& mm, T* dq, T* dk, T* dv, const T* dout, const T* out, const T* lse,
                               const T* q, const T* k, const T* v, int64_t B, int64_t H, int64_t T_, int64_t S,
-                              int64_t Dh, bool causal);
+                              int64_t Dh, bool causal) {
+  attention_fused_backward(mm, dq, dk, dv, dout, out, lse, attn_qkv_heads(q, k, v, H, T_ * S, Dh), B, H, T_, S, Dh,
+                           causal);
+}
 
 }  // namespace jwm

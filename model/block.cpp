@@ -59,19 +59,41 @@ static void frame_affine(T* out, const T* u, const T* mod, int64_t scale_off, bo
   }
 }
 
+// The fused attention's view of the qkv rows, with the RoPE tables when the block rotates.
+template <class T>
+static AttnQkv<T> block_qkv_view(const T* qkv, const BlockDims& d) {
+  const int64_t Dh = d.D / d.H;
+  AttnQkv<T> in = attn_qkv_packed(qkv, d.H, d.T * d.S, Dh);
+  if (d.rope) {
+    rope_tables_get(&in.rope_cs, &in.rope_sn, d.T, d.C, d.GH, d.GW, Dh);
+    in.rope_d = rope_width(Dh);
+  }
+  return in;
+}
+
 template <class T>
 void block_forward(MatmulCtx& mm, BlockCache<T>& c, T* x, const BlockParams<T>& p, const T* mod, const T* ls1,
                    const T* ls2, const BlockDims& d, bool train) {
   const int64_t L = d.T * d.S, M = d.B * L, D = d.D, F = d.F, Dh = D / d.H;
   if (train) std::memcpy(c.x_in, x, sizeof(T) * std::size_t(M * D));
-  layernorm_forward(c.ln1, c.mean1, c.rstd1, x, p.norm1_w, p.norm1_b, M, D, d.eps);
-  if (mod) frame_affine(c.h1, c.ln1, mod, /*scale=*/D, true, /*shift=*/0, d);
+  // AdaLN: the LayerNorm and its modulation [shift, scale] in one pass; inference writes h only (ln1 = h1)
+  if (mod)
+    layernorm_modulate_forward(train ? c.ln1 : nullptr, c.h1, c.mean1, c.rstd1, x, p.norm1_w, p.norm1_b, mod + D,
+                               mod, 6 * D, d.S, M, D, d.eps);
+  else
+    layernorm_forward(c.ln1, c.mean1, c.rstd1, x, p.norm1_w, p.norm1_b, M, D, d.eps);
   const T* h1 = mod ? c.h1 : c.ln1;
   linear_forward(mm, c.qkv, h1, p.qkv_w, p.qkv_b, M, D, 3 * D);
-  qkv_split_forward(c.q, c.k, c.v, c.qkv, d.B, L, d.H, Dh);
-  if (d.rope) {
-    rope_forward(c.q, d.B, d.H, d.T, d.C, d.GH, d.GW, Dh);
-    rope_forward(c.k, d.B, d.H, d.T, d.C, d.GH, d.GW, Dh);
+  // The fused attention reads q, k, v out of the qkv rows and rotates them as it packs each head; the split
+  // copies exist only for the reference attention (the oracle) and a custom rotation (DINOv3 encoder).
+  const bool split = mm.attention_reference || d.qk_rotate;
+  if (split) {
+    JWM_CHECK(c.q && c.k && c.v, "block: the reference attention and custom rotations need q, k, v buffers");
+    qkv_split_forward(c.q, c.k, c.v, c.qkv, d.B, L, d.H, Dh);
+    if (d.rope) {
+      rope_forward(c.q, d.B, d.H, d.T, d.C, d.GH, d.GW, Dh);
+      rope_forward(c.k, d.B, d.H, d.T, d.C, d.GH, d.GW, Dh);
+    }
   }
   if (d.qk_rotate) {
     JWM_CHECK(!train, "block: a custom q/k rotation is inference-only");
@@ -85,14 +107,20 @@ void block_forward(MatmulCtx& mm, BlockCache<T>& c, T* x, const BlockParams<T>& 
   if (mm.attention_reference) {  // the test oracle: needs probability-sized caches
     JWM_CHECK(c.prob, "block: the reference attention needs a probability/scores buffer");
     attention_forward(mm, c.ao, c.prob, c.q, c.k, c.v, d.B, d.H, d.T, d.S, Dh, d.causal, /*keep=*/train);
-  } else {
+  } else if (split) {
     attention_fused_forward(mm, c.ao, train ? c.prob : nullptr, c.q, c.k, c.v, d.B, d.H, d.T, d.S, Dh, d.causal);
+  } else {
+    attention_fused_forward(mm, c.ao, train ? c.prob : nullptr, block_qkv_view(c.qkv, d), d.B, d.H, d.T, d.S, Dh,
+                            d.causal);
   }
   linear_forward(mm, c.po, c.ao, p.proj_w, p.proj_b, M, D, D);
   residual_add(x, c.po, mod, 2 * D, ls1, d);
   if (train) std::memcpy(c.xa, x, sizeof(T) * std::size_t(M * D));
-  layernorm_forward(c.ln2, c.mean2, c.rstd2, x, p.norm2_w, p.norm2_b, M, D, d.eps);
-  if (mod) frame_affine(c.h2, c.ln2, mod, /*scale=*/4 * D, true, /*shift=*/3 * D, d);
+  if (mod)
+    layernorm_modulate_forward(train ? c.ln2 : nullptr, c.h2, c.mean2, c.rstd2, x, p.norm2_w, p.norm2_b, mod + 4 * D,
+                               mod + 3 * D, 6 * D, d.S, M, D, d.eps);
+  else
+    layernorm_forward(c.ln2, c.mean2, c.rstd2, x, p.norm2_w, p.norm2_b, M, D, d.eps);
   const T* h2 = mod ? c.h2 : c.ln2;
   linear_forward(mm, c.f1, h2, p.fc1_w, p.fc1_b, M, D, F);
   gelu_forward(c.g1, c.f1, M * F);
@@ -120,12 +148,11 @@ void block_backward(MatmulCtx& mm, T* dx, T* dmod, const BlockParams<T>& g, cons
   gelu_backward(s.df, s.dg, c.f1, M * F);
   zero(s.dh, M * D);
   linear_backward(mm, s.dh, g.fc1_w, g.fc1_b, s.df, h2, p.fc1_w, M, D, F);
-  if (mod) {
-    frame_reduce(dmod, 4 * D, s.dh, c.ln2, d);                   // d scale_mlp
-    frame_reduce(dmod, 3 * D, s.dh, static_cast<const T*>(nullptr), d);  // d shift_mlp
-    frame_affine(s.dh, s.dh, mod, 4 * D, true, -1, d);               // d ln2 = dh ⊙ (1 + scale_mlp)
-  }
-  layernorm_backward(dx, g.norm2_w, g.norm2_b, s.dh, c.xa, p.norm2_w, c.mean2, c.rstd2, M, D);  // dx: grad of xa
+  if (mod)  // d scale_mlp, d shift_mlp, and the LayerNorm backward of dh ⊙ (1 + scale_mlp), in one pass
+    layernorm_modulate_backward(dx, g.norm2_w, g.norm2_b, dmod + 4 * D, dmod + 3 * D, s.dh, c.xa, p.norm2_w, c.mean2,
+                                c.rstd2, c.ln2, mod + 4 * D, 6 * D, d.S, M, D);
+  else
+    layernorm_backward(dx, g.norm2_w, g.norm2_b, s.dh, c.xa, p.norm2_w, c.mean2, c.rstd2, M, D);  // dx: grad of xa
 
   // ---- attention branch: xa = x_in + gate_msa ⊙ po
   const T* dpo = dx;
@@ -142,7 +169,8 @@ void block_backward(MatmulCtx& mm, T* dx, T* dmod, const BlockParams<T>& g, cons
   if (mm.attention_reference)
     attention_backward(mm, s.dq, s.dk, s.dv, s.attn, s.dh, c.prob, c.q, c.k, c.v, d.B, d.H, d.T, d.S, Dh, d.causal);
   else
-    attention_fused_backward(mm, s.dq, s.dk, s.dv, s.dh, c.ao, c.prob, c.q, c.k, c.v, d.B, d.H, d.T, d.S, Dh, d.causal);
+    attention_fused_backward(mm, s.dq, s.dk, s.dv, s.dh, c.ao, c.prob, block_qkv_view(c.qkv, d), d.B, d.H, d.T, d.S,
+                             Dh, d.causal);
   if (d.rope) {
     rope_backward(s.dq, d.B, d.H, d.T, d.C, d.GH, d.GW, Dh);
     rope_backward(s.dk, d.B, d.H, d.T, d.C, d.GH, d.GW, Dh);
@@ -151,12 +179,11 @@ void block_backward(MatmulCtx& mm, T* dx, T* dmod, const BlockParams<T>& g, cons
   qkv_split_backward(s.dqkv, s.dq, s.dk, s.dv, d.B, L, d.H, Dh);
   zero(s.dh, M * D);
   linear_backward(mm, s.dh, g.qkv_w, g.qkv_b, s.dqkv, h1, p.qkv_w, M, D, 3 * D);  // dh: grad of h1
-  if (mod) {
-    frame_reduce(dmod, D, s.dh, c.ln1, d);                        // d scale_msa
-    frame_reduce(dmod, 0, s.dh, static_cast<const T*>(nullptr), d);  // d shift_msa
-    frame_affine(s.dh, s.dh, mod, D, true, -1, d);
-  }
-  layernorm_backward(dx, g.norm1_w, g.norm1_b, s.dh, c.x_in, p.norm1_w, c.mean1, c.rstd1, M, D);  // dx: grad of x_in
+  if (mod)
+    layernorm_modulate_backward(dx, g.norm1_w, g.norm1_b, dmod + D, dmod, s.dh, c.x_in, p.norm1_w, c.mean1, c.rstd1,
+                                c.ln1, mod + D, 6 * D, d.S, M, D);
+  else
+    layernorm_backward(dx, g.norm1_w, g.norm1_b, s.dh, c.x_in, p.norm1_w, c.mean1, c.rstd1, M, D);  // dx: grad of x_in
 }
 
 template void block_forward<float>(MatmulCtx&, BlockCache<float>&, float*, const BlockParams<float>&, const float*,

@@ -6,11 +6,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <type_traits>
 #include <vector>
 
 #include "base/check.h"
 #include "model/fastmath.h"
 #include "model/matmul.h"
+#include "model/simd.h"
 
 namespace jwm {
 
@@ -55,68 +57,91 @@ void linear_backward(MatmulCtx& mm, T* dinp, T* dw, T* db, const T* dout, const 
 // ---------------------------------------------------------------------------------------------------
 // layernorm — reference: https://pytorch.org/docs/stable/generated/torch.nn.LayerNorm.html (biased variance)
 
+// One row: y = (x − μ)·rstd ⊙ w + b, statistics in double (simd reductions: a fixed lane order, so the same
+// bits for any thread count).
+template <class T>
+static inline void ln_row_forward(T* y, T& mu_out, T& rs_out, const T* x, const T* w, const T* b, int64_t C,
+                                  double eps) {
+  double s = 0;
+#pragma omp simd reduction(+ : s)
+  for (int64_t c = 0; c < C; ++c) s += double(x[c]);
+  const double mu = s / double(C);
+  double v = 0;
+#pragma omp simd reduction(+ : v)
+  for (int64_t c = 0; c < C; ++c) {
+    const double d = double(x[c]) - mu;
+    v += d * d;
+  }
+  const double rs = 1.0 / std::sqrt(v / double(C) + eps);
+  const T mu_t = T(mu), rs_t = T(rs);
+#pragma omp simd
+  for (int64_t c = 0; c < C; ++c) {
+    const T n = (x[c] - mu_t) * rs_t;
+    y[c] = w ? n * w[c] + (b ? b[c] : T(0)) : n;
+  }
+  mu_out = mu_t, rs_out = rs_t;
+}
+
 template <class T>
 void layernorm_forward(T* out, T* mean, T* rstd, const T* inp, const T* w, const T* b, int64_t M, int64_t C,
                        double eps) {
 #pragma omp parallel for schedule(static)
   for (int64_t m = 0; m < M; ++m) {
-    const T* x = inp + m * C;
-    double s = 0;
-    for (int64_t c = 0; c < C; ++c) s += double(x[c]);
-    const double mu = s / double(C);
-    double v = 0;
-    for (int64_t c = 0; c < C; ++c) {
-      const double d = double(x[c]) - mu;
-      v += d * d;
-    }
-    const double rs = 1.0 / std::sqrt(v / double(C) + eps);
-    T* y = out + m * C;
-    const T mu_t = T(mu), rs_t = T(rs);
-    for (int64_t c = 0; c < C; ++c) {
-      T n = (x[c] - mu_t) * rs_t;
-      y[c] = w ? n * w[c] + (b ? b[c] : T(0)) : n;
-    }
-    if (mean) mean[m] = mu_t;
-    if (rstd) rstd[m] = rs_t;
+    T mu, rs;
+    ln_row_forward(out + m * C, mu, rs, inp + m * C, w, b, C, eps);
+    if (mean) mean[m] = mu;
+    if (rstd) rstd[m] = rs;
   }
 }
 
 template <class T>
-void layernorm_backward(T* dinp, T* dw, T* db, const T* dout, const T* inp, const T* w, const T* mean, const T* rstd,
-                        int64_t M, int64_t C) {
-  // dx = rstd · (g − mean(g) − n·mean(g·n)), g = dy ⊙ w, n = normalized input
-  const int nt = omp_get_max_threads();
-  std::vector<double> pw((dw ? std::size_t(nt) * std::size_t(C) : 0), 0.0), pb((db ? std::size_t(nt) * std::size_t(C) : 0), 0.0);
-#pragma omp parallel num_threads(nt)
-  {
-    const int t = omp_get_thread_num();
-    const int64_t m0 = M * t / nt, m1 = M * (t + 1) / nt;
-    double* pwt = dw ? pw.data() + std::size_t(t) * std::size_t(C) : nullptr;
-    double* pbt = db ? pb.data() + std::size_t(t) * std::size_t(C) : nullptr;
-    for (int64_t m = m0; m < m1; ++m) {
-      const T* x = inp + m * C;
-      const T* dy = dout + m * C;
-      const T mu = mean[m], rs = rstd[m];
-      double sg = 0, sgn = 0;
-      for (int64_t c = 0; c < C; ++c) {
-        const T n = (x[c] - mu) * rs;
-        const T g = w ? dy[c] * w[c] : dy[c];
-        sg += double(g);
-        sgn += double(g) * double(n);
-        if (pwt) pwt[c] += double(dy[c]) * double(n);
-        if (pbt) pbt[c] += double(dy[c]);
-      }
-      if (dinp) {
-        const T mg = T(sg / double(C)), mgn = T(sgn / double(C));
-        T* dx = dinp + m * C;
-        for (int64_t c = 0; c < C; ++c) {
-          const T n = (x[c] - mu) * rs;
-          const T g = w ? dy[c] * w[c] : dy[c];
-          dx[c] += rs * (g - mg - n * mgn);
-        }
-      }
+void layernorm_modulate_forward(T* ln, T* h, T* mean, T* rstd, const T* inp, const T* w, const T* b, const T* scale,
+                                const T* shift, int64_t mod_stride, int64_t rows_per_frame, int64_t M, int64_t C,
+                                double eps) {
+#pragma omp parallel for schedule(static)
+  for (int64_t m = 0; m < M; ++m) {
+    T* y = ln ? ln + m * C : h + m * C;  // inference: LN into h, modulated in place (same values as training)
+    T mu, rs;
+    ln_row_forward(y, mu, rs, inp + m * C, w, b, C, eps);
+    if (mean) mean[m] = mu;
+    if (rstd) rstd[m] = rs;
+    const int64_t f = m / rows_per_frame;
+    const T* sc = scale + f * mod_stride;
+    const T* sh = shift + f * mod_stride;
+    T* o = h + m * C;
+#pragma omp simd
+    for (int64_t c = 0; c < C; ++c) o[c] = y[c] * (T(1) + sc[c]) + sh[c];
+  }
+}
+
+// One row of the backward: dx += rstd · (g − mean(g) − n·mean(g·n)), g = dy ⊙ w, n = normalized input;
+// pw, pb (C) += dy ⊙ n, dy (this thread's partial sums of dw, db; null: not wanted).
+template <class T>
+static inline void ln_row_backward(T* dx, double* pw, double* pb, const T* dy, const T* x, const T* w, T mu, T rs,
+                                   int64_t C) {
+  double sg = 0, sgn = 0;
+  for (int64_t c = 0; c < C; ++c) {
+    const T n = (x[c] - mu) * rs;
+    const T g = w ? dy[c] * w[c] : dy[c];
+    sg += double(g);
+    sgn += double(g) * double(n);
+    if (pw) pw[c] += double(dy[c]) * double(n);
+    if (pb) pb[c] += double(dy[c]);
+  }
+  if (dx) {
+    const T mg = T(sg / double(C)), mgn = T(sgn / double(C));
+    for (int64_t c = 0; c < C; ++c) {
+      const T n = (x[c] - mu) * rs;
+      const T g = w ? dy[c] * w[c] : dy[c];
+      dx[c] += rs * (g - mg - n * mgn);
     }
   }
+}
+
+// dw, db += the per-thread partials pw, pb (nt, C), summed in thread order.
+template <class T>
+static void ln_partials_add(T* dw, T* db, const std::vector<double>& pw, const std::vector<double>& pb, int nt,
+                            int64_t C) {
   for (int64_t c = 0; c < C; ++c) {
     double sw = 0, sb = 0;
     for (int t = 0; t < nt; ++t) {
@@ -126,6 +151,59 @@ void layernorm_backward(T* dinp, T* dw, T* db, const T* dout, const T* inp, cons
     if (dw) dw[c] += T(sw);
     if (db) db[c] += T(sb);
   }
+}
+
+template <class T>
+void layernorm_backward(T* dinp, T* dw, T* db, const T* dout, const T* inp, const T* w, const T* mean, const T* rstd,
+                        int64_t M, int64_t C) {
+  const int nt = omp_get_max_threads();
+  std::vector<double> pw((dw ? std::size_t(nt) * std::size_t(C) : 0), 0.0), pb((db ? std::size_t(nt) * std::size_t(C) : 0), 0.0);
+#pragma omp parallel num_threads(nt)
+  {
+    const int t = omp_get_thread_num();
+    const int64_t m0 = M * t / nt, m1 = M * (t + 1) / nt;
+    double* pwt = dw ? pw.data() + std::size_t(t) * std::size_t(C) : nullptr;
+    double* pbt = db ? pb.data() + std::size_t(t) * std::size_t(C) : nullptr;
+    for (int64_t m = m0; m < m1; ++m)
+      ln_row_backward(dinp ? dinp + m * C : nullptr, pwt, pbt, dout + m * C, inp + m * C, w, mean[m], rstd[m], C);
+  }
+  ln_partials_add(dw, db, pw, pb, nt, C);
+}
+
+template <class T>
+void layernorm_modulate_backward(T* dinp, T* dw, T* db, T* dscale, T* dshift, const T* dh, const T* inp, const T* w,
+                                 const T* mean, const T* rstd, const T* ln, const T* scale, int64_t mod_stride,
+                                 int64_t rows_per_frame, int64_t M, int64_t C) {
+  const int nt = omp_get_max_threads();
+  const int64_t nf = M / rows_per_frame;
+  JWM_CHECK(nf * rows_per_frame == M, "layernorm_modulate_backward: {} rows are not whole frames of {}", M,
+            rows_per_frame);
+  std::vector<double> pw((dw ? std::size_t(nt) * std::size_t(C) : 0), 0.0), pb((db ? std::size_t(nt) * std::size_t(C) : 0), 0.0);
+#pragma omp parallel num_threads(nt)
+  {
+    // whole frames per thread: a frame's modulation gradient is summed by one thread, in row order
+    const int t = omp_get_thread_num();
+    const int64_t f0 = nf * t / nt, f1 = nf * (t + 1) / nt;
+    double* pwt = dw ? pw.data() + std::size_t(t) * std::size_t(C) : nullptr;
+    double* pbt = db ? pb.data() + std::size_t(t) * std::size_t(C) : nullptr;
+    std::vector<T> dln(static_cast<std::size_t>(C));  // (C) one row's gradient of the LayerNorm output
+    for (int64_t f = f0; f < f1; ++f) {
+      const T* sc = scale + f * mod_stride;
+      T* dsc = dscale + f * mod_stride;
+      T* dsh = dshift + f * mod_stride;
+      for (int64_t m = f * rows_per_frame; m < (f + 1) * rows_per_frame; ++m) {
+        const T* g = dh + m * C;
+        const T* y = ln + m * C;
+        for (int64_t c = 0; c < C; ++c) {
+          dsc[c] += g[c] * y[c];
+          dsh[c] += g[c];
+          dln[std::size_t(c)] = g[c] * (T(1) + sc[c]);
+        }
+        ln_row_backward(dinp ? dinp + m * C : nullptr, pwt, pbt, dln.data(), inp + m * C, w, mean[m], rstd[m], C);
+      }
+    }
+  }
+  ln_partials_add(dw, db, pw, pb, nt, C);
 }
 
 // ---------------------------------------------------------------------------------------------------
@@ -144,9 +222,28 @@ static inline float erf_fast(float x) {
 static inline double erf_any(double x) { return std::erf(x); }
 static inline float erf_any(float x) { return erf_fast(x); }
 
+// Elementwise float loops run on model/simd.h vectors in parallel chunks; the tail (< kSimdW) and double take
+// the scalar formula (the same arithmetic up to FMA contraction).
+constexpr int64_t kEltChunk = 8192;
+
 template <class T>
 void gelu_forward(T* out, const T* inp, int64_t n) {
   const T r2 = T(0.70710678118654752440);
+#if defined(JWM_SIMD_W)
+  if constexpr (std::is_same_v<T, float>) {
+#pragma omp parallel for schedule(static)
+    for (int64_t i0 = 0; i0 < n; i0 += kEltChunk) {
+      const int64_t i1 = std::min(n, i0 + kEltChunk);
+      int64_t i = i0;
+      for (; i + kSimdW <= i1; i += kSimdW) {
+        const vf x = vload(inp + i);
+        vstore(out + i, vmul(vmul(vset1(0.5f), x), vadd(vset1(1.0f), verf(vmul(x, vset1(r2))))));
+      }
+      for (; i < i1; ++i) out[i] = 0.5f * inp[i] * (1.0f + erf_fast(inp[i] * r2));
+    }
+    return;
+  }
+#endif
 #pragma omp parallel for simd schedule(static)
   for (int64_t i = 0; i < n; ++i) {
     const T x = inp[i];
@@ -157,6 +254,26 @@ void gelu_forward(T* out, const T* inp, int64_t n) {
 template <class T>
 void gelu_backward(T* dinp, const T* dout, const T* inp, int64_t n) {
   const T r2 = T(0.70710678118654752440), c = T(0.39894228040143267794);  // 1/√2, 1/√(2π)
+#if defined(JWM_SIMD_W)
+  if constexpr (std::is_same_v<T, float>) {
+#pragma omp parallel for schedule(static)
+    for (int64_t i0 = 0; i0 < n; i0 += kEltChunk) {
+      const int64_t i1 = std::min(n, i0 + kEltChunk);
+      int64_t i = i0;
+      for (; i + kSimdW <= i1; i += kSimdW) {
+        const vf x = vload(inp + i);
+        const vf cdf = vmul(vset1(0.5f), vadd(vset1(1.0f), verf(vmul(x, vset1(r2)))));
+        const vf pdf = vmul(vset1(c), vexp(vmul(vmul(vset1(-0.5f), x), x)));
+        vstore(dinp + i, vfma(vload(dout + i), vfma(x, pdf, cdf), vload(dinp + i)));
+      }
+      for (; i < i1; ++i) {
+        const float x = inp[i];
+        dinp[i] += dout[i] * (0.5f * (1.0f + erf_fast(x * r2)) + x * (c * exp_fast(-0.5f * x * x)));
+      }
+    }
+    return;
+  }
+#endif
 #pragma omp parallel for simd schedule(static)
   for (int64_t i = 0; i < n; ++i) {
     const T x = inp[i];
@@ -352,7 +469,7 @@ static const RopeTables<T>& rope_tables(int64_t T_, int64_t C, int64_t GH, int64
 template <class T>
 static void rope_apply(T* x, int64_t B, int64_t H, int64_t T_, int64_t C, int64_t GH, int64_t GW, int64_t Dh,
                        bool transpose) {
-  const int64_t d = 2 * ((Dh / 3) / 2);
+  const int64_t d = rope_width(Dh);
   if (d == 0) return;
   const int64_t L = T_ * (C + GH * GW);
   const RopeTables<T>& tab = rope_tables<T>(T_, C, GH, GW, d);
@@ -360,25 +477,19 @@ static void rope_apply(T* x, int64_t B, int64_t H, int64_t T_, int64_t C, int64_
   const T* sn_all = tab.sn.data();
 #pragma omp parallel for collapse(2) schedule(static)
   for (int64_t bh = 0; bh < B * H; ++bh)
-    for (int64_t l = 0; l < L; ++l) {
-      T* r = x + (bh * L + l) * Dh;
-      for (int s = 0; s < 3; ++s) {
-        T* u = r + s * d;
-        const T* c = cs_all + (l * 3 + s) * d;
-        const T* sv = sn_all + (l * 3 + s) * d;
-        for (int64_t j = 0; j < d; j += 2) {
-          const T a = u[j], bb = u[j + 1];
-          if (!transpose) {
-            // out_k = x_k·C_k + y_k·S_k with y = (−x_{2j+1}, x_{2j})
-            u[j] = a * c[j] - bb * sv[j];
-            u[j + 1] = bb * c[j + 1] + a * sv[j + 1];
-          } else {
-            u[j] = a * c[j] + bb * sv[j + 1];
-            u[j + 1] = bb * c[j + 1] - a * sv[j];
-          }
-        }
-      }
-    }
+    for (int64_t l = 0; l < L; ++l) rope_row(x + (bh * L + l) * Dh, cs_all + l * 3 * d, sn_all + l * 3 * d, d, transpose);
+}
+
+template <class T>
+void rope_tables_get(const T** cs, const T** sn, int64_t T_, int64_t C, int64_t GH, int64_t GW, int64_t Dh) {
+  const int64_t d = rope_width(Dh);
+  if (d == 0) {
+    *cs = *sn = nullptr;
+    return;
+  }
+  const RopeTables<T>& tab = rope_tables<T>(T_, C, GH, GW, d);
+  *cs = tab.cs.data();
+  *sn = tab.sn.data();
 }
 
 template <class T>
@@ -431,6 +542,10 @@ void qkv_split_backward(T* dqkv, const T* dq, const T* dk, const T* dv, int64_t 
   template void linear_backward<T>(MatmulCtx&, T*, T*, T*, const T*, const T*, const T*, int64_t, int64_t, int64_t);  \
   template void layernorm_forward<T>(T*, T*, T*, const T*, const T*, const T*, int64_t, int64_t, double);            \
   template void layernorm_backward<T>(T*, T*, T*, const T*, const T*, const T*, const T*, const T*, int64_t, int64_t); \
+  template void layernorm_modulate_forward<T>(T*, T*, T*, T*, const T*, const T*, const T*, const T*, const T*,     \
+                                              int64_t, int64_t, int64_t, int64_t, double);                          \
+  template void layernorm_modulate_backward<T>(T*, T*, T*, T*, T*, const T*, const T*, const T*, const T*, const T*, \
+                                               const T*, const T*, int64_t, int64_t, int64_t, int64_t);             \
   template void gelu_forward<T>(T*, const T*, int64_t);                                                              \
   template void gelu_backward<T>(T*, const T*, const T*, int64_t);                                                   \
   template void silu_forward<T>(T*, const T*, int64_t);                                                              \
@@ -441,6 +556,7 @@ void qkv_split_backward(T* dqkv, const T* dq, const T* dk, const T* dv, int64_t 
                                       int64_t, int64_t, int64_t, int64_t, int64_t, bool);                            \
   template void rope_forward<T>(T*, int64_t, int64_t, int64_t, int64_t, int64_t, int64_t, int64_t);                  \
   template void rope_backward<T>(T*, int64_t, int64_t, int64_t, int64_t, int64_t, int64_t, int64_t);                 \
+  template void rope_tables_get<T>(const T**, const T**, int64_t, int64_t, int64_t, int64_t, int64_t);               \
   template void qkv_split_forward<T>(T*, T*, T*, const T*, int64_t, int64_t, int64_t, int64_t);                      \
   template void qkv_split_backward<T>(T*, const T*, const T*, const T*, int64_t, int64_t, int64_t, int64_t);
 

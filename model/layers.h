@@ -32,6 +32,20 @@ template <class T>
 void layernorm_backward(T* dinp, T* dw, T* db, const T* dout, const T* inp, const T* w, const T* mean, const T* rstd,
                         int64_t M, int64_t C);
 
+// LayerNorm and the AdaLN modulation in one pass over inp (M, C): ln = LN(inp) ⊙ w + b, then
+// h = ln ⊙ (1 + scale) + shift, where scale and shift are the rows of the row's frame f = m / rows_per_frame
+// (scale + f·mod_stride, C values each). ln may be null (inference keeps h only); h is the same either way.
+template <class T>
+void layernorm_modulate_forward(T* ln, T* h, T* mean, T* rstd, const T* inp, const T* w, const T* b, const T* scale,
+                                const T* shift, int64_t mod_stride, int64_t rows_per_frame, int64_t M, int64_t C,
+                                double eps);
+// Its backward in one pass, from dh (M, C): dscale, dshift (frame rows as above) += Σ_frame dh ⊙ ln, Σ dh; then the
+// LayerNorm backward of dln = dh ⊙ (1 + scale): dinp += …, dw, db += … (as layernorm_backward).
+template <class T>
+void layernorm_modulate_backward(T* dinp, T* dw, T* db, T* dscale, T* dshift, const T* dh, const T* inp, const T* w,
+                                 const T* mean, const T* rstd, const T* ln, const T* scale, int64_t mod_stride,
+                                 int64_t rows_per_frame, int64_t M, int64_t C);
+
 // Exact (erf) GELU, torch.nn.GELU(approximate='none').
 template <class T>
 void gelu_forward(T* out, const T* inp, int64_t n);
@@ -68,6 +82,32 @@ template <class T>
 void rope_forward(T* x, int64_t B, int64_t H, int64_t T_, int64_t C, int64_t GH, int64_t GW, int64_t Dh);
 template <class T>
 void rope_backward(T* dx, int64_t B, int64_t H, int64_t T_, int64_t C, int64_t GH, int64_t GW, int64_t Dh);
+
+// The rotation of one token's row r (Dh) in place: cs, sn (3, d) are its rows of the tables below.
+template <class T>
+inline void rope_row(T* r, const T* cs, const T* sn, int64_t d, bool transpose) {
+  for (int s = 0; s < 3; ++s) {
+    T* u = r + s * d;
+    const T* c = cs + s * d;
+    const T* sv = sn + s * d;
+    for (int64_t j = 0; j < d; j += 2) {
+      const T a = u[j], bb = u[j + 1];
+      if (!transpose) {
+        // out_k = x_k·C_k + y_k·S_k with y = (−x_{2j+1}, x_{2j})
+        u[j] = a * c[j] - bb * sv[j];
+        u[j + 1] = bb * c[j + 1] + a * sv[j + 1];
+      } else {
+        u[j] = a * c[j] + bb * sv[j + 1];
+        u[j + 1] = bb * c[j + 1] - a * sv[j];
+      }
+    }
+  }
+}
+// The tables rope_forward uses: cos and sin (L, 3, d) each, d = rope_width(Dh) (0: RoPE leaves x unchanged).
+// They belong to the calling thread (built once per grid); pass the pointers, not the call, into parallel code.
+inline int64_t rope_width(int64_t Dh) { return 2 * ((Dh / 3) / 2); }
+template <class T>
+void rope_tables_get(const T** cs, const T** sn, int64_t T_, int64_t C, int64_t GH, int64_t GW, int64_t Dh);
 
 // qkv (B, L, 3, H, Dh) → q, k, v (B, H, L, Dh), and the accumulating reverse.
 template <class T>

@@ -119,7 +119,7 @@ PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_
   T* shared_qkv = nullptr;
   T* shared_po = nullptr;
   T* shared_f2 = nullptr;
-  take(&shared_qkv, "block qkv (shared)", M * 3 * D);
+  take(&shared_qkv, "block qkv (shared)", train ? 0 : M * 3 * D);
   if (train && !adaln) {
     take(&shared_po, "block proj out (shared)", M * D);
     take(&shared_f2, "block fc2 out (shared)", M * D);
@@ -132,9 +132,8 @@ PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_
       take(&b.rstd1, "block caches", M);
       take(&b.ln1, "block caches", M * D);
       take(&b.h1, "block caches", adaln ? M * D : 0);
-      take(&b.q, "block caches", M * D);
-      take(&b.k, "block caches", M * D);
-      take(&b.v, "block caches", M * D);
+      // the qkv rows, not split q, k, v: the fused attention reads (and rotates) them in place, both passes
+      take(&b.qkv, "block caches", M * 3 * D);
       take(&b.prob, "attention row stats", prob);
       take(&b.ao, "block caches", M * D);
       take(&b.po, "block caches", adaln ? M * D : 0);
@@ -148,9 +147,6 @@ PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_
       take(&b.f2, "block caches", adaln ? M * D : 0);
     } else {
       take(&b.ln1, "block scratch", M * D);
-      take(&b.q, "block scratch", M * D);
-      take(&b.k, "block scratch", M * D);
-      take(&b.v, "block scratch", M * D);
       take(&b.prob, "attention scores scratch", prob);
       take(&b.ao, "block scratch", M * D);
       take(&b.f1, "block scratch", M * F);
@@ -190,7 +186,7 @@ PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_
     slot_add(a.slots, r.name, r.n);
   }
   for (auto& b : a.blocks) {
-    b.qkv = shared_qkv;
+    if (!train) b.qkv = shared_qkv;
     if (train) {
       if (!adaln) {
         b.h1 = b.ln1, b.h2 = b.ln2, b.po = shared_po, b.f2 = shared_f2;

@@ -3,8 +3,8 @@
 // written once against these functions and choose their tile shapes from kSimdW (16 zmm vs 16 ymm registers
 // decide how many accumulators fit). Without either ISA JWM_SIMD_W is undefined and callers keep their generic
 // loops. vexp is exp_fast of model/fastmath.h lane-wise (same constants, same rounding: equal results).
-// defines: JWM_SIMD_W, vf, kSimdW, vzero, vset1, vload, vstore, vadd, vsub, vmul, vmax, vfma, vexp, vkeep,
-//          vmax_first, vhmax, vhsum
+// defines: JWM_SIMD_W, vf, kSimdW, vzero, vset1, vload, vstore, vadd, vsub, vmul, vdiv, vmax, vmin, vfma, vabs,
+//          vcopysign, vexp, verf, vkeep, vmax_first, vhmax, vhsum
 #pragma once
 #include <cstdint>
 
@@ -37,6 +37,12 @@ inline vf vkeep(vf v, int64_t left) { return _mm512_maskz_mov_ps(lanes_below(lef
 inline vf vmax_first(vf acc, vf v, int64_t left) {  // max on the first `left` lanes only
   return _mm512_mask_max_ps(acc, lanes_below(left), acc, v);
 }
+inline vf vdiv(vf a, vf b) { return _mm512_div_ps(a, b); }
+inline vf vabs(vf x) { return _mm512_castsi512_ps(_mm512_andnot_si512(_mm512_set1_epi32(INT32_MIN), _mm512_castps_si512(x))); }
+inline vf vcopysign(vf mag, vf sgn) {  // |mag| with the sign of sgn (mag ≥ 0)
+  return _mm512_castsi512_ps(_mm512_or_si512(_mm512_castps_si512(mag),
+                                             _mm512_and_si512(_mm512_set1_epi32(INT32_MIN), _mm512_castps_si512(sgn))));
+}
 inline float vhmax(vf v) { return _mm512_reduce_max_ps(v); }
 inline float vhsum(vf v) { return _mm512_reduce_add_ps(v); }
 #elif defined(__AVX2__) && defined(__FMA__)
@@ -65,6 +71,9 @@ inline vf lanes_below(int64_t left) {
 }
 inline vf vkeep(vf v, int64_t left) { return _mm256_and_ps(lanes_below(left), v); }
 inline vf vmax_first(vf acc, vf v, int64_t left) { return _mm256_blendv_ps(acc, _mm256_max_ps(acc, v), lanes_below(left)); }
+inline vf vdiv(vf a, vf b) { return _mm256_div_ps(a, b); }
+inline vf vabs(vf x) { return _mm256_andnot_ps(_mm256_set1_ps(-0.0f), x); }
+inline vf vcopysign(vf mag, vf sgn) { return _mm256_or_ps(mag, _mm256_and_ps(_mm256_set1_ps(-0.0f), sgn)); }
 inline float vhmax(vf v) {
   __m128 m = _mm_max_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
   m = _mm_max_ps(m, _mm_movehl_ps(m, m));
@@ -93,6 +102,18 @@ inline vf vexp(vf x) {
   p = vfma(p, r, vset1(5.0000001201e-1f));
   p = vfma(vmul(p, r), r, vadd(r, vset1(1.0f)));
   return vpow2i(p, n);
+}
+// erf_fast of model/layers.cpp lane-wise: Abramowitz & Stegun 7.1.26, |error| < 1.5e-7
+inline vf verf(vf x) {
+  const vf ax = vabs(x);
+  const vf t = vdiv(vset1(1.0f), vfma(vset1(0.3275911f), ax, vset1(1.0f)));
+  vf p = vfma(t, vset1(1.061405429f), vset1(-1.453152027f));
+  p = vfma(t, p, vset1(1.421413741f));
+  p = vfma(t, p, vset1(-0.284496736f));
+  p = vfma(t, p, vset1(0.254829592f));
+  p = vmul(t, p);
+  const vf r = vsub(vset1(1.0f), vmul(p, vexp(vmul(vsub(vzero(), ax), ax))));
+  return vcopysign(r, x);
 }
 #endif
 

@@ -97,3 +97,33 @@ void check_all(double tol) {
 
 TEST(LayersGolden, Float64) { check_all<double>(1e-12); }
 TEST(LayersGolden, Float32) { check_all<float>(1e-5); }
+
+// The vectorized float GELU (model/simd.h lanes, scalar tail) against the double formula with std::erf, over
+// every regime: both signs, |x| up to 12 (erf saturated, exp underflowing), zero, and a length that is not a
+// multiple of the vector width and crosses the parallel chunk boundary.
+TEST(LayersGolden, GeluFloatKernelsMatchTheErfFormula) {
+  const int64_t n = 8192 + 8192 + 13;
+  const std::size_t un = static_cast<std::size_t>(n);
+  std::vector<float> x(un), y(un), dy(un), dx(un, 0.25f);
+  std::vector<double> xd(un), yd(un), dyd(un), dxd(un, 0.25);
+  for (int64_t i = 0; i < n; ++i) {
+    x[std::size_t(i)] = float(-12.0 + 24.0 * double(i) / double(n - 1));
+    dy[std::size_t(i)] = float(0.5 + std::sin(double(i)));
+    xd[std::size_t(i)] = x[std::size_t(i)], dyd[std::size_t(i)] = dy[std::size_t(i)];
+  }
+  x[std::size_t(n / 2)] = 0.0f, xd[std::size_t(n / 2)] = 0.0;
+  gelu_forward(y.data(), x.data(), n);
+  gelu_forward(yd.data(), xd.data(), n);
+  gelu_backward(dx.data(), dy.data(), x.data(), n);  // accumulates onto 0.25
+  gelu_backward(dxd.data(), dyd.data(), xd.data(), n);
+  double ey = 0, edx = 0;
+  for (std::size_t i = 0; i < std::size_t(n); ++i) {
+    ey = std::max(ey, std::abs(double(y[i]) - yd[i]) / (1.0 + std::abs(xd[i])));
+    edx = std::max(edx, std::abs(double(dx[i]) - dxd[i]) / (1.0 + std::abs(dyd[i])));
+  }
+  EXPECT_LT(ey, 1e-6);
+  EXPECT_LT(edx, 2e-6);
+  EXPECT_EQ(y[std::size_t(n / 2)], 0.0f);
+  EXPECT_EQ(y[0], -0.0f);  // gelu(-12) underflows to (−)0
+  EXPECT_EQ(y[std::size_t(n - 1)], 12.0f);
+}

@@ -53,6 +53,34 @@ TEST(LayersGrad, LayerNorm) {
   fd_check("db", b.data(), b.size(), db.data(), f);
 }
 
+// The fused LayerNorm + AdaLN modulation: 3 frames of 2 rows, modulation rows with stride 5·C (scale and shift
+// interleaved with other columns, as in the block's (B·T, 6D) table); the inference form (ln = null) writes the
+// same h as the training form.
+TEST(LayersGrad, LayerNormModulate) {
+  const int64_t F = 3, R = 2, M = F * R, C = 7, ms = 5 * C;
+  auto x = randn(M * C, 1, 15), w = randn(C, 0.5, 16), b = randn(C, 0.5, 17), r = randn(M * C, 1, 18);
+  auto mod = randn(F * ms, 0.4, 19);
+  double* scale = mod.data() + 2 * C;
+  double* shift = mod.data() + 4 * C;
+  std::vector<double> ln(M * C), h(M * C), h2(M * C), mean(M), rstd(M), dx(M * C, 0), dw(C, 0), db(C, 0);
+  std::vector<double> dmod(F * ms, 0);
+  auto f = [&] {
+    layernorm_modulate_forward(ln.data(), h.data(), mean.data(), rstd.data(), x.data(), w.data(), b.data(), scale,
+                               shift, ms, R, M, C, 1e-6);
+    return dot(h.data(), r.data(), h.size());
+  };
+  f();
+  layernorm_modulate_forward((double*)nullptr, h2.data(), (double*)nullptr, (double*)nullptr, x.data(), w.data(),
+                             b.data(), scale, shift, ms, R, M, C, 1e-6);
+  EXPECT_EQ(h, h2);
+  layernorm_modulate_backward(dx.data(), dw.data(), db.data(), dmod.data() + 2 * C, dmod.data() + 4 * C, r.data(),
+                              x.data(), w.data(), mean.data(), rstd.data(), ln.data(), scale, ms, R, M, C);
+  fd_check("dx", x.data(), x.size(), dx.data(), f);
+  fd_check("dw", w.data(), w.size(), dw.data(), f);
+  fd_check("db", b.data(), b.size(), db.data(), f);
+  fd_check("dmod", mod.data(), mod.size(), dmod.data(), f);  // untouched columns: gradient 0 both ways
+}
+
 TEST(LayersGrad, GeluSilu) {
   const int64_t n = 50;
   auto x = randn(n, 1.5, 9), r = randn(n, 1, 10);
