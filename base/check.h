@@ -6,6 +6,7 @@
 // exits non-zero (see tools/jwm.cpp). Messages name the file/key/value and say what was expected.
 #pragma once
 #include <fmt/format.h>
+#include <functional>
 #include <stdexcept>
 #include <string>
 
@@ -14,10 +15,12 @@ namespace jwm {
 struct Error : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
-// An error every rank of a job raises together (comm's error_agree). `jwm` prints it on every rank; a rank that
-// exited at once would make mpirun kill the others before they print theirs, so the exit is held back briefly.
+// An error every rank of a group raises together (comm's error_agree). `jwm` prints it on every rank, then calls
+// settle(): a barrier of the group (set by comm; bounded, in case a rank went on), so no rank exits — which makes
+// mpirun kill the rest — before every rank has printed its line.
 struct AgreedError : Error {
   using Error::Error;
+  std::function<void()> settle;
 };
 
 // Control characters escaped (newline as \n, others as \xNN): messages quote values read from files and

@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstring>
+#include <exception>
 #include <thread>
 
 #include "base/sha256.h"
@@ -44,6 +45,9 @@ MpiSession::MpiSession(int* argc, char*** argv) {
 }
 
 MpiSession::~MpiSession() {
+  // Unwinding an error: leave MPI up. `jwm` prints the error, settles an agreed one with the other ranks
+  // (AgreedError::settle needs MPI) and ends the process without finalizing.
+  if (std::uncaught_exceptions() > 0) return;
   int finalized = 0;
   MPI_Finalized(&finalized);
   if (!finalized) MPI_Finalize();
@@ -151,8 +155,23 @@ void Comm::error_agree(const std::string& my_error) const {
   for (int r = 0; r < size_; ++r) {
     const std::string& m = all[std::size_t(r)];
     if (m.empty()) continue;
-    if (r == rank_) throw AgreedError(m);
-    throw AgreedError(fmt::format("rank {}: {}", r, m));
+    AgreedError e(r == rank_ ? m : fmt::format("rank {}: {}", r, m));
+    // The communicator outlives this Comm (owner_ keeps a split one alive, MpiSession keeps MPI up while an
+    // exception unwinds), so the top level can still meet the other ranks after printing.
+    e.settle = [c = comm_, keep = owner_] {
+      int fin = 0;
+      MPI_Finalized(&fin);
+      if (fin) return;
+      MPI_Request req;
+      if (MPI_Ibarrier(c, &req) != MPI_SUCCESS) return;
+      // bounded: a rank that caught the error and went on must not hang the others forever
+      const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+      for (int done = 0; !done && std::chrono::steady_clock::now() < until;) {
+        if (MPI_Test(&req, &done, MPI_STATUS_IGNORE) != MPI_SUCCESS) return;
+        if (!done) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+      }
+    };
+    throw e;
   }
 }
 

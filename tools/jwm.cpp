@@ -2,11 +2,9 @@
 // Each library declares its subcommands in <lib>/cli.h and registers them here, the top of the layering;
 // main() maps errors to a one-line message and a non-zero exit code.
 #include <CLI/CLI.hpp>
-#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
-#include <thread>
 
 #include "base/check.h"
 #include "bench/cli.h"
@@ -36,9 +34,9 @@ int main(int argc, char** argv) {
     // jwm::Error is one line already; anything else (a library's exception) may quote raw input
     std::fprintf(stderr, "jwm: error: %s\n", jwm::error_one_line(e.what()).c_str());
     std::fflush(nullptr);
-    // Every rank raised this one together: give the others time to print theirs before mpirun, seeing this rank
-    // exit non-zero, kills them (on an oversubscribed node a rank can be descheduled for tens of ms).
-    if (dynamic_cast<const jwm::AgreedError*>(&e)) std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    // Every rank raised this one together: meet the others before exiting, or mpirun, seeing this rank exit
+    // non-zero, may kill them before they print theirs.
+    if (const auto* a = dynamic_cast<const jwm::AgreedError*>(&e); a && a->settle) a->settle();
     // Skip atexit handlers: after a failed write (full disk) HDF5 keeps a half-closed file in its ID table
     // and its library shutdown segfaults on it (H5F__close_cb). Everything worth keeping is flushed.
     std::_Exit(1);

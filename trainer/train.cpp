@@ -30,36 +30,14 @@ namespace {
 
 double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
-// Runs f on rank 0 only; its error (if any) is broadcast so every rank fails with the same one line instead
-// of the others hanging in the next collective.
+// Runs f on rank 0 only; its error (if any) is agreed (Note [Error agreement]) so every rank fails with the same
+// one line instead of the others hanging in the next collective.
 void root_do(const Comm& comm, const std::function<void()>& f) {
-  std::string err;
-  if (comm.is_root()) {
-    try {
-      f();
-    } catch (const std::exception& e) {
-      err = e.what();
-      if (err.empty()) err = "unknown error";
-    }
-  }
-  comm.bcast(err);
-  if (!err.empty()) throw Error(err);
+  comm.error_agree(comm.is_root() ? error_capture(f) : std::string());
 }
 
 // Every rank runs f; if any fails, all fail with the first failing rank's message.
-void all_do(const Comm& comm, const std::function<void()>& f) {
-  std::string err;
-  try {
-    f();
-  } catch (const std::exception& e) {
-    err = e.what();
-    if (err.empty()) err = "unknown error";
-  }
-  const auto all = comm.allgather(err);
-  for (int r = 0; r < comm.size(); ++r)
-    if (!all[std::size_t(r)].empty())
-      throw Error(comm.size() > 1 ? fmt::format("rank {}: {}", r, all[std::size_t(r)]) : all[std::size_t(r)]);
-}
+void all_do(const Comm& comm, const std::function<void()>& f) { comm_run_agreed(comm, f); }
 
 std::string fmt_hms(double s) {
   if (!std::isfinite(s) || s < 0) return "?";
