@@ -1,8 +1,10 @@
 // file_identity.cpp — device + inode comparisons for input/output guards and the regular-file check.
-// defines: file_id, file_check_regular, file_check_not_input, file_check_dir_not_input
+// defines: file_id, file_check_regular, file_check_not_input, file_check_dir_not_input, file_fsync
 #include "base/file_identity.h"
 
+#include <fcntl.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <cerrno>
 #include <cstring>
@@ -58,6 +60,15 @@ void file_check_dir_not_input(const std::string& out_what, const std::string& ou
         JWM_CHECK(file_id(p) != in_id, "{} {}: would write {}, which is the same file as {} {}: expected a different output directory",
                   out_what, out_dir, p, in_what, in);
   }
+}
+
+void file_fsync(const std::string& path, bool dir) {
+  const int fd = ::open(path.c_str(), dir ? (O_RDONLY | O_DIRECTORY) : O_RDONLY);
+  JWM_CHECK(fd >= 0, "{}: cannot open for fsync: {}", path, std::strerror(errno));
+  const int rc = ::fsync(fd);
+  const int err = errno;
+  ::close(fd);
+  JWM_CHECK(rc == 0, "{}: fsync failed: {}", path, std::strerror(err));
 }
 
 }  // namespace jwm

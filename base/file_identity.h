@@ -1,6 +1,6 @@
 // file_identity.h — inputs and outputs compared by file identity (device + inode after resolving links),
 // never by path string; inputs checked to be regular files before anything opens (and blocks on) them.
-// defines: FileId, file_id, file_check_regular, file_check_not_input, file_check_dir_not_input
+// defines: FileId, file_id, file_check_regular, file_check_not_input, file_check_dir_not_input, file_fsync
 #pragma once
 #include <cstdint>
 #include <initializer_list>
@@ -35,5 +35,9 @@ void file_check_not_input(const std::string& out_what, const std::string& out,
 void file_check_dir_not_input(const std::string& out_what, const std::string& out_dir,
                               const std::vector<std::string>& names,
                               const std::vector<std::pair<std::string, std::string>>& inputs);
+
+// fsync a file (dir = false) or a directory (its entries: a rename into it is durable once this returns);
+// "<path>: fsync failed: <reason>" on failure. The atomic writers (checkpoints) call it before publishing.
+void file_fsync(const std::string& path, bool dir = false);
 
 }  // namespace jwm

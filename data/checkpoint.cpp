@@ -12,6 +12,7 @@
 
 #include "base/check.h"
 #include "base/digest64.h"
+#include "base/file_identity.h"
 #include "model/predictor_io.h"
 #include "model/safetensors.h"
 
@@ -20,14 +21,6 @@ namespace jwm {
 namespace {
 constexpr const char* kFormat = "jwm-model-checkpoint";
 constexpr int kVersion = 1;
-
-void fsync_path(const std::string& path) {
-  const int fd = ::open(path.c_str(), O_RDONLY);
-  JWM_CHECK(fd >= 0, "{}: cannot open to sync", path);
-  const int rc = ::fsync(fd);
-  ::close(fd);
-  JWM_CHECK(rc == 0, "{}: fsync failed", path);
-}
 
 template <class J>
 auto json_at(const J& j, const std::string& where, const char* key) -> decltype(j.at(key)) {
@@ -85,7 +78,7 @@ void checkpoint_checksums_write(const std::string& dir) {
     f.flush();
     JWM_CHECK(f, "{}: write failed (disk full?)", tmp);
   }
-  fsync_path(tmp);
+  file_fsync(tmp);
   std::error_code ec;
   fs::rename(tmp, fin, ec);
   JWM_CHECK(!ec, "{}: cannot rename from {}: {}", fin, tmp, ec.message());
@@ -142,7 +135,7 @@ void model_checkpoint_write(const std::string& dir, const PredictorWeights<float
     f.flush();
     JWM_CHECK(f, "{}: write failed (disk full?)", meta);
   }
-  for (const auto* p : {&model, &stats, &meta}) fsync_path(*p);
+  for (const auto* p : {&model, &stats, &meta}) file_fsync(*p);
   checkpoint_checksums_write(dir);
 }
 

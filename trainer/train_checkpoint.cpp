@@ -13,6 +13,7 @@
 #include <fstream>
 
 #include "base/check.h"
+#include "base/file_identity.h"
 #include "model/safetensors.h"
 #include "base/sha256.h"
 
@@ -21,15 +22,6 @@ namespace fs = std::filesystem;
 namespace jwm {
 
 namespace {
-
-void fsync_path(const std::string& p, bool dir) {
-  const int fd = ::open(p.c_str(), dir ? (O_RDONLY | O_DIRECTORY) : O_RDONLY);
-  JWM_CHECK(fd >= 0, "{}: cannot open for fsync: {}", p, std::strerror(errno));
-  const int rc = ::fsync(fd);
-  const int err = errno;
-  ::close(fd);
-  JWM_CHECK(rc == 0, "{}: fsync failed: {}", p, std::strerror(err));
-}
 
 void write_text(const std::string& path, const std::string& s) {
   std::ofstream f(path, std::ios::binary | std::ios::trunc);
@@ -78,7 +70,7 @@ std::string train_checkpoint_write(const std::string& run_dir, const std::string
                     {{"adamw.exp_avg", "F32", {int64_t(opt.m.size())}, opt.m.data(), bytes},
                      {"adamw.exp_avg_sq", "F32", {int64_t(opt.v.size())}, opt.v.data(), bytes}},
                     {{"jwm.adamw_step", std::to_string(opt.step)}, {"jwm.table_hash", param_table_hash(w.table)}});
-  fsync_path(optim, false);
+  file_fsync(optim, false);
   const nlohmann::json sj{{"format", "jwm-trainer-state"},
                           {"format_version", 1},
                           {"global_step", st.global_step},
@@ -90,9 +82,9 @@ std::string train_checkpoint_write(const std::string& run_dir, const std::string
                           {"last_loss", st.last_loss}};
   const std::string sp = (tmp / "trainer_state.json").string();
   write_text(sp, sj.dump(2) + "\n");
-  fsync_path(sp, false);
+  file_fsync(sp, false);
   checkpoint_checksums_write(tmp.string());  // again, now over the optimizer and trainer state too
-  fsync_path(tmp.string(), true);
+  file_fsync(tmp.string(), true);
 
   if (const char* c = std::getenv("JWM_TRAIN_CRASH_IN_CHECKPOINT"); c && name == c) ::kill(::getpid(), SIGKILL);
 
@@ -105,7 +97,7 @@ std::string train_checkpoint_write(const std::string& run_dir, const std::string
   JWM_CHECK(!ec, "{}: cannot create symlink: {}", lt.string(), ec.message());
   fs::rename(lt, ck / "latest", ec);
   JWM_CHECK(!ec, "{}: cannot update: {}", (ck / "latest").string(), ec.message());
-  fsync_path(ck.string(), true);
+  file_fsync(ck.string(), true);
   return fin.string();
 }
 
