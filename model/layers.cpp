@@ -138,10 +138,19 @@ static inline void ln_row_backward(T* dx, double* pw, double* pb, const T* dy, c
   }
 }
 
-// dw, db += the per-thread partials pw, pb (nt, C), summed in thread order.
-template <class T>
-static void ln_partials_add(T* dw, T* db, const std::vector<double>& pw, const std::vector<double>& pb, int nt,
-                            int64_t C) {
+// Runs body(t, nt, pw, pb) on each of nt threads, pw and pb (C) its partial sums of dw and db (null where not
+// wanted), then adds the partials to dw, db in thread order: the same bits for a fixed thread count.
+template <class T, class F>
+static void ln_backward_threads(T* dw, T* db, int64_t C, F&& body) {
+  const int nt = omp_get_max_threads();
+  const std::size_t n = std::size_t(nt) * std::size_t(C);
+  std::vector<double> pw(dw ? n : 0, 0.0), pb(db ? n : 0, 0.0);
+#pragma omp parallel num_threads(nt)
+  {
+    const int t = omp_get_thread_num();
+    body(t, nt, dw ? pw.data() + std::size_t(t) * std::size_t(C) : nullptr,
+         db ? pb.data() + std::size_t(t) * std::size_t(C) : nullptr);
+  }
   for (int64_t c = 0; c < C; ++c) {
     double sw = 0, sb = 0;
     for (int t = 0; t < nt; ++t) {
@@ -156,38 +165,23 @@ static void ln_partials_add(T* dw, T* db, const std::vector<double>& pw, const s
 template <class T>
 void layernorm_backward(T* dinp, T* dw, T* db, const T* dout, const T* inp, const T* w, const T* mean, const T* rstd,
                         int64_t M, int64_t C) {
-  const int nt = omp_get_max_threads();
-  std::vector<double> pw((dw ? std::size_t(nt) * std::size_t(C) : 0), 0.0), pb((db ? std::size_t(nt) * std::size_t(C) : 0), 0.0);
-#pragma omp parallel num_threads(nt)
-  {
-    const int t = omp_get_thread_num();
-    const int64_t m0 = M * t / nt, m1 = M * (t + 1) / nt;
-    double* pwt = dw ? pw.data() + std::size_t(t) * std::size_t(C) : nullptr;
-    double* pbt = db ? pb.data() + std::size_t(t) * std::size_t(C) : nullptr;
-    for (int64_t m = m0; m < m1; ++m)
-      ln_row_backward(dinp ? dinp + m * C : nullptr, pwt, pbt, dout + m * C, inp + m * C, w, mean[m], rstd[m], C);
-  }
-  ln_partials_add(dw, db, pw, pb, nt, C);
+  ln_backward_threads(dw, db, C, [&](int t, int nt, double* pw, double* pb) {
+    for (int64_t m = M * t / nt; m < M * (t + 1) / nt; ++m)
+      ln_row_backward(dinp ? dinp + m * C : nullptr, pw, pb, dout + m * C, inp + m * C, w, mean[m], rstd[m], C);
+  });
 }
 
 template <class T>
 void layernorm_modulate_backward(T* dinp, T* dw, T* db, T* dscale, T* dshift, const T* dh, const T* inp, const T* w,
                                  const T* mean, const T* rstd, const T* ln, const T* scale, int64_t mod_stride,
                                  int64_t rows_per_frame, int64_t M, int64_t C) {
-  const int nt = omp_get_max_threads();
   const int64_t nf = M / rows_per_frame;
   JWM_CHECK(nf * rows_per_frame == M, "layernorm_modulate_backward: {} rows are not whole frames of {}", M,
             rows_per_frame);
-  std::vector<double> pw((dw ? std::size_t(nt) * std::size_t(C) : 0), 0.0), pb((db ? std::size_t(nt) * std::size_t(C) : 0), 0.0);
-#pragma omp parallel num_threads(nt)
-  {
+  ln_backward_threads(dw, db, C, [&](int t, int nt, double* pw, double* pb) {
     // whole frames per thread: a frame's modulation gradient is summed by one thread, in row order
-    const int t = omp_get_thread_num();
-    const int64_t f0 = nf * t / nt, f1 = nf * (t + 1) / nt;
-    double* pwt = dw ? pw.data() + std::size_t(t) * std::size_t(C) : nullptr;
-    double* pbt = db ? pb.data() + std::size_t(t) * std::size_t(C) : nullptr;
     std::vector<T> dln(static_cast<std::size_t>(C));  // (C) one row's gradient of the LayerNorm output
-    for (int64_t f = f0; f < f1; ++f) {
+    for (int64_t f = nf * t / nt; f < nf * (t + 1) / nt; ++f) {
       const T* sc = scale + f * mod_stride;
       T* dsc = dscale + f * mod_stride;
       T* dsh = dshift + f * mod_stride;
@@ -199,11 +193,10 @@ void layernorm_modulate_backward(T* dinp, T* dw, T* db, T* dscale, T* dshift, co
           dsh[c] += g[c];
           dln[std::size_t(c)] = g[c] * (T(1) + sc[c]);
         }
-        ln_row_backward(dinp ? dinp + m * C : nullptr, pwt, pbt, dln.data(), inp + m * C, w, mean[m], rstd[m], C);
+        ln_row_backward(dinp ? dinp + m * C : nullptr, pw, pb, dln.data(), inp + m * C, w, mean[m], rstd[m], C);
       }
     }
-  }
-  ln_partials_add(dw, db, pw, pb, nt, C);
+  });
 }
 
 // ---------------------------------------------------------------------------------------------------
