@@ -15,7 +15,7 @@ PKGS=(
   libyaml-cpp-dev nlohmann-json3-dev libcli11-dev
   libmujoco-dev libchipmunk-dev libosmesa6-dev
   libqhull-dev
-  python3 python3-numpy python3-torch python3-h5py python3-yaml
+  python3 python3-numpy python3-torch python3-h5py python3-yaml python3-matplotlib
   slurm-wlm munge
   libopenblas0-pthread
   ffmpeg

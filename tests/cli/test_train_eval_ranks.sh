@@ -40,6 +40,19 @@ cmp -s "$T/ref/checkpoints/epoch-0002/model.safetensors" "$T/a/checkpoints/epoch
 cmp -s "$T/ref/checkpoints/epoch-0002/optim.safetensors" "$T/a/checkpoints/epoch-0002/optim.safetensors" \
   || fail "optimizer state differs from the np=2 run"
 [ "$(losses "$T/ref/train.jsonl")" = "$(losses "$T/a/train.jsonl")" ] || fail "losses differ from the np=2 run"
+# ---- the demo's plots (scripts/plot_run.py) from this real run: three PNGs; a damaged input names its file
+png() { [ -s "$1" ] && [ "$(head -c 8 "$1" | od -An -tx1 | tr -d ' \n')" = 89504e470d0a1a0a ]; }
+if $PY "$SRC/scripts/plot_run.py" "$T/a" --out "$T/plots" > "$T/plot.log" 2>&1; then
+  png "$T/plots/loss.png" && png "$T/plots/val_rollout.png" && png "$T/plots/success.png" \
+    && ok "plot_run.py: loss, val_rollout, success PNGs" || fail "plot_run.py outputs: $(ls -l "$T/plots")"
+else
+  fail "plot_run.py: $(tail -3 "$T/plot.log")"
+fi
+mkdir -p "$T/badrun" && cp "$T/a/train.jsonl" "$T/badrun/" && head -c 50 "$T/a/val.jsonl" > "$T/badrun/val.jsonl"
+err=$($PY "$SRC/scripts/plot_run.py" "$T/badrun" --out "$T/badplots" 2>&1) && fail "plot_run.py on a truncated val.jsonl exited 0"
+[ "$(echo "$err" | wc -l)" = 1 ] && echo "$err" | grep -q "badrun/val.jsonl:1: not a JSON line" \
+  && ok "plot_run.py bad input: $err" || fail "plot_run.py bad-input message: $err"
+[ ! -e "$T/badplots/val_rollout.png" ] || fail "plot_run.py left a val_rollout.png from a bad input"
 TABLE="$T/a/eval/epochs.csv"
 if [ -f "$TABLE" ]; then
   head -1 "$TABLE" | grep -q '^epoch,step,checkpoint,episodes,episode_success,episode_success_se,.*,ep_end_dist,.*,seconds$' \
