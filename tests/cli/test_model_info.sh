@@ -18,4 +18,16 @@ err="$("$JWM" model-info --config "$T/bad.yaml" 2>&1)"; rc=$?
 echo "$err" | grep -q "bad.yaml: predictor: unknown key 'depht'" || fail "error does not name file and key: $err"
 err="$("$JWM" model-info --config "$T/missing.yaml" 2>&1)"; rc=$?
 [ $rc -ne 0 ] && echo "$err" | grep -q "missing.yaml: cannot open" || fail "missing file: $err"
+# the paper-scale run configs (configs/train/*_paper.yaml): the reference's parameter counts (jepa-wms-code.md §1:
+# Wall 17,626,480 + the 48 of its proprio Conv1d; DROID 228,835,328), and every section validates up to the point
+# where `jwm train` needs the DINO feature cache, which it names
+for spec in wall:17626528 pointmaze:17626560 pusht:17626560 tabletop:17636608 droid:228835328; do
+  env=${spec%%:*} n=${spec#*:} cfg="$SRC/configs/train/${env}_paper.yaml"
+  out="$("$JWM" model-info --config "$cfg" 2>&1)" || fail "$env paper model-info: $out"
+  echo "$out" | grep -q "parameters: $n " || fail "$env paper parameter count (expected $n): $(echo "$out" | sed -n 2p)"
+  err="$(cd "$T" && "$JWM" train --config "$cfg" --run-dir "$T/run_$env" 2>&1)" && fail "$env paper train without a cache exited 0"
+  [ "$(echo "$err" | wc -l)" -eq 1 ] && echo "$err" | grep -qE "(wall|pointmaze|pusht|tabletop)_dinov2.h5: file not found|droid_dinov3.h5: file not found" \
+    || fail "$env paper config: expected only the missing cache to stop it: $err"
+  [ ! -e "$T/run_$env" ] || fail "$env: a run directory was created before the cache was checked"
+done
 echo "1 passed, 0 failed"
