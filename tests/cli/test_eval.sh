@@ -5,6 +5,7 @@
 # Usage: bash test_eval.sh <path-to-jwm> <source-dir>
 set -u
 JWM=$1
+SRC=$2
 T=$(mktemp -d)
 trap 'kill -9 $BG 2>/dev/null; rm -rf "$T"' EXIT
 BG=
@@ -62,4 +63,12 @@ for args in "--env wall --set elites=400" "--env wall --set planner=ngopt" "--en
 done
 "$JWM" eval --env wall --out "$T/bad" 2> "$T/err.txt" && fail "accepted neither --oracle nor --checkpoint"
 grep -q "exactly one of --checkpoint or --oracle" "$T/err.txt" || fail "no checkpoint message: $(cat "$T/err.txt")"
+# success per second (scripts/plot_success_per_second.py) from these real evaluations: a PNG and its table
+tab=$(/usr/bin/python3 "$SRC/scripts/plot_success_per_second.py" --out "$T/sps.png" "np1=$T/np1" "np3=$T/np3:$T/np1" 2>&1) \
+  || fail "plot_success_per_second.py: $tab"
+[ "$(head -c 4 "$T/sps.png" | od -An -tx1 | tr -d ' \n')" = 89504e47 ] || fail "plot_success_per_second.py wrote no PNG"
+echo "$tab" | grep -q "^| np3 | " || fail "success-per-second table: $tab"
+err=$(/usr/bin/python3 "$SRC/scripts/plot_success_per_second.py" --out "$T/sps2.png" "x=$T/nothere" 2>&1) \
+  && fail "plot_success_per_second.py accepted a missing directory"
+echo "$err" | grep -q "nothere/eval.csv: missing" && [ ! -e "$T/sps2.png" ] || fail "missing-input message: $err"
 echo "PASS"
