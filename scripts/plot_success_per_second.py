@@ -52,7 +52,7 @@ def main():
     for spec in a.points:
         if "=" not in spec:
             fail(f"'{spec}': expected LABEL=EVAL_DIR[:TIMING_DIR]")
-        label, dirs = spec.split("=", 1)
+        label, dirs = spec.rsplit("=", 1)  # the directories hold no "=", a label may
         ev, _, tm = dirs.partition(":")
         epath = os.path.join(ev, "eval.csv")
         e = rows(epath)[0]
