@@ -121,8 +121,10 @@ void f_abt(float* C, int64_t ldc, const float* A, int64_t lda, const float* Bt, 
   }
 }
 
-template <int MR, int NV>
-inline void f_ax_tile(float* C, int64_t ldc, const float* A, int64_t lda, const float* X, int64_t ldx, int64_t K) {
+// ax and atx are one kernel: C[m][n] += Σ_k a(m, k) · X[k][n] with a(m, k) = A[m·lda + k] (ax) or A[k·lda + m]
+// (atx, A read transposed); the reduction runs over K rows of X either way.
+template <bool AT, int MR, int NV>
+inline void f_axs_tile(float* C, int64_t ldc, const float* A, int64_t lda, const float* X, int64_t ldx, int64_t K) {
   vf acc[MR][NV];
   for (int r = 0; r < MR; ++r)
     for (int v = 0; v < NV; ++v) acc[r][v] = vload(C + r * ldc + kSimdW * v);
@@ -130,83 +132,48 @@ inline void f_ax_tile(float* C, int64_t ldc, const float* A, int64_t lda, const 
     vf x[NV];
     for (int v = 0; v < NV; ++v) x[v] = vload(X + k * ldx + kSimdW * v);
     for (int r = 0; r < MR; ++r) {
-      const vf a = vset1(A[r * lda + k]);
+      const vf a = vset1(AT ? A[k * lda + r] : A[r * lda + k]);
       for (int v = 0; v < NV; ++v) acc[r][v] = vfma(a, x[v], acc[r][v]);
     }
   }
   for (int r = 0; r < MR; ++r)
     for (int v = 0; v < NV; ++v) vstore(C + r * ldc + kSimdW * v, acc[r][v]);
 }
-template <int MR, int NV>
-void f_ax_rows(float* C, int64_t ldc, const float* A, int64_t lda, const float* X, int64_t ldx, int64_t M, int64_t K) {
-  for (int64_t m = 0; m < M; m += MR) f_ax_tile<MR, NV>(C + m * ldc, ldc, A + m * lda, lda, X, ldx, K);
+template <bool AT, int MR, int NV>
+void f_axs_rows(float* C, int64_t ldc, const float* A, int64_t lda, const float* X, int64_t ldx, int64_t M,
+                int64_t K) {
+  for (int64_t m = 0; m < M; m += MR)
+    f_axs_tile<AT, MR, NV>(C + m * ldc, ldc, A + (AT ? m : m * lda), lda, X, ldx, K);
 }
-void f_ax(float* C, int64_t ldc, const float* A, int64_t lda, const float* X, int64_t ldx, int64_t M, int64_t N,
-          int64_t K) {
-  for (int64_t n = 0; n < N;) {
-    if constexpr (kSimdW == 16) {
-      const int64_t nv = std::min<int64_t>((N - n) / 16, 4);
-      switch (nv) {
-        case 1: f_ax_rows<8, 1>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
-        case 2: f_ax_rows<8, 2>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
-        case 3: f_ax_rows<4, 3>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
-        default: f_ax_rows<4, 4>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
-      }
-      n += 16 * nv;
-    } else {
-      if (N - n >= 32) {
-        f_ax_rows<2, 4>(C + n, ldc, A, lda, X + n, ldx, M, K);
-        n += 32;
-      } else {
-        f_ax_rows<4, 2>(C + n, ldc, A, lda, X + n, ldx, M, K);
-        n += 16;
-      }
-    }
-  }
-}
-
-template <int JR, int NV>
-inline void f_atx_tile(float* C, int64_t ldc, const float* A, int64_t lda, const float* X, int64_t ldx, int64_t K) {
-  vf acc[JR][NV];
-  for (int j = 0; j < JR; ++j)
-    for (int v = 0; v < NV; ++v) acc[j][v] = vload(C + j * ldc + kSimdW * v);
-  for (int64_t r = 0; r < K; ++r) {
-    vf x[NV];
-    for (int v = 0; v < NV; ++v) x[v] = vload(X + r * ldx + kSimdW * v);
-    for (int j = 0; j < JR; ++j) {
-      const vf a = vset1(A[r * lda + j]);
-      for (int v = 0; v < NV; ++v) acc[j][v] = vfma(a, x[v], acc[j][v]);
-    }
-  }
-  for (int j = 0; j < JR; ++j)
-    for (int v = 0; v < NV; ++v) vstore(C + j * ldc + kSimdW * v, acc[j][v]);
-}
-template <int JR, int NV>
-void f_atx_cols(float* C, int64_t ldc, const float* A, int64_t lda, const float* X, int64_t ldx, int64_t M, int64_t K) {
-  for (int64_t j = 0; j < M; j += JR) f_atx_tile<JR, NV>(C + j * ldc, ldc, A + j, lda, X, ldx, K);
-}
-void f_atx(float* C, int64_t ldc, const float* A, int64_t lda, const float* X, int64_t ldx, int64_t M, int64_t N,
+template <bool AT>
+void f_axs(float* C, int64_t ldc, const float* A, int64_t lda, const float* X, int64_t ldx, int64_t M, int64_t N,
            int64_t K) {
   for (int64_t n = 0; n < N;) {
     if constexpr (kSimdW == 16) {
       const int64_t nv = std::min<int64_t>((N - n) / 16, 4);
       switch (nv) {
-        case 1: f_atx_cols<8, 1>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
-        case 2: f_atx_cols<8, 2>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
-        case 3: f_atx_cols<4, 3>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
-        default: f_atx_cols<4, 4>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
+        case 1: f_axs_rows<AT, 8, 1>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
+        case 2: f_axs_rows<AT, 8, 2>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
+        case 3: f_axs_rows<AT, 4, 3>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
+        default: f_axs_rows<AT, 4, 4>(C + n, ldc, A, lda, X + n, ldx, M, K); break;
       }
       n += 16 * nv;
+    } else if (N - n >= 32) {
+      f_axs_rows<AT, 2, 4>(C + n, ldc, A, lda, X + n, ldx, M, K);
+      n += 32;
     } else {
-      if (N - n >= 32) {
-        f_atx_cols<2, 4>(C + n, ldc, A, lda, X + n, ldx, M, K);
-        n += 32;
-      } else {
-        f_atx_cols<4, 2>(C + n, ldc, A, lda, X + n, ldx, M, K);
-        n += 16;
-      }
+      f_axs_rows<AT, 4, 2>(C + n, ldc, A, lda, X + n, ldx, M, K);
+      n += 16;
     }
   }
+}
+void f_ax(float* C, int64_t ldc, const float* A, int64_t lda, const float* X, int64_t ldx, int64_t M, int64_t N,
+          int64_t K) {
+  f_axs<false>(C, ldc, A, lda, X, ldx, M, N, K);
+}
+void f_atx(float* C, int64_t ldc, const float* A, int64_t lda, const float* X, int64_t ldx, int64_t M, int64_t N,
+           int64_t K) {
+  f_axs<true>(C, ldc, A, lda, X, ldx, M, N, K);
 }
 #endif
 
@@ -470,21 +437,30 @@ bool use_bf16(const MatmulCtx& mm) {
 #endif
 }
 
-// The (L, Dh) rows of one (b, h) of a view: a pointer into it when they are contiguous and unrotated, else
-// gathered (and rotated) into dst — per head, in cache, instead of a split and a RoPE pass over all of q, k, v.
+// The (L, Dh) rows of q, k, v of one (b, h) of a view: pointers into it when they are contiguous and unrotated,
+// else gathered (q and k rotated) into a per-thread scratch — per head, in cache, instead of a split and a RoPE
+// pass over all of q, k, v.
 template <class T>
-const T* head_rows(T* dst, const T* base, const AttnQkv<T>& in, int64_t b, int64_t h, int64_t L, int64_t Dh,
-                   bool rotate) {
-  const T* src = base + b * in.sb + h * in.sh;
-  rotate = rotate && in.rope_cs;
-  if (in.sl == Dh && !rotate) return src;
-  for (int64_t l = 0; l < L; ++l) {
-    T* r = dst + l * Dh;
-    std::memcpy(r, src + l * in.sl, sizeof(T) * std::size_t(Dh));
-    if (rotate) rope_row(r, in.rope_cs + l * 3 * in.rope_d, in.rope_sn + l * 3 * in.rope_d, in.rope_d, false);
+struct HeadRows {
+  const T *q, *k, *v;
+  HeadRows(const AttnQkv<T>& in, int64_t b, int64_t h, int64_t L, int64_t Dh) {
+    T* dst = thread_scratch<T>(std::size_t(3 * L * Dh), 1);  // (3, L, Dh)
+    q = gather(dst, in.q, in, b, h, L, Dh, in.rope_cs != nullptr);
+    k = gather(dst + L * Dh, in.k, in, b, h, L, Dh, in.rope_cs != nullptr);
+    v = gather(dst + 2 * L * Dh, in.v, in, b, h, L, Dh, false);
   }
-  return dst;
-}
+  static const T* gather(T* dst, const T* base, const AttnQkv<T>& in, int64_t b, int64_t h, int64_t L, int64_t Dh,
+                         bool rotate) {
+    const T* src = base + b * in.sb + h * in.sh;
+    if (in.sl == Dh && !rotate) return src;
+    for (int64_t l = 0; l < L; ++l) {
+      T* r = dst + l * Dh;
+      std::memcpy(r, src + l * in.sl, sizeof(T) * std::size_t(Dh));
+      if (rotate) rope_row(r, in.rope_cs + l * 3 * in.rope_d, in.rope_sn + l * 3 * in.rope_d, in.rope_d, false);
+    }
+    return dst;
+  }
+};
 
 }  // namespace
 
@@ -513,10 +489,8 @@ void attention_fused_forward(MatmulCtx& mm, T* out, T* lse, const AttnQkv<T>& in
     T* oacc = sc + Rt * kBc;        // (Rt, Dhp) unnormalized output
     T* mrow = oacc + Rt * Dhp;      // (Rt) running max
     T* lrow = mrow + Rt;            // (Rt) running sum
-    T* rows = thread_scratch<T>(std::size_t(3 * L * Dh), 1);  // (3, L, Dh) gathered heads, if needed
-    const T* qh = head_rows(rows, in.q, in, b, h, L, Dh, true);  // (L, Dh) each
-    const T* kh = head_rows(rows + L * Dh, in.k, in, b, h, L, Dh, true);
-    const T* vh = head_rows(rows + 2 * L * Dh, in.v, in, b, h, L, Dh, false);
+    const HeadRows<T> hr(in, b, h, L, Dh);
+    const T *qh = hr.q, *kh = hr.k, *vh = hr.v;  // (L, Dh) each
     Bf16Packs pk;
     if (!bf) {
       pack_rows(Qp, qh, L, Lqp, Dh, Dhp, scale);
@@ -617,10 +591,8 @@ void attention_fused_backward(MatmulCtx& mm, T* dq, T* dk, T* dv, const T* dout,
     T* QpR = delta + Lqp;          // (Lqp, Dhp) emulated bf16 only: bf16(scale·q) for the score recomputation
     T* dOpR = QpR + nQ;            // (Lqp, Dhp) bf16(dO) for dP
     T* dSr = dOpR + nQ;            // (Rt, kBc) bf16(dS) for dQ
-    T* rows = thread_scratch<T>(std::size_t(3 * L * Dh), 1);  // (3, L, Dh) gathered heads, if needed
-    const T* qh = head_rows(rows, in.q, in, b, h, L, Dh, true);
-    const T* kh = head_rows(rows + L * Dh, in.k, in, b, h, L, Dh, true);
-    const T* vh = head_rows(rows + 2 * L * Dh, in.v, in, b, h, L, Dh, false);
+    const HeadRows<T> hr(in, b, h, L, Dh);
+    const T *qh = hr.q, *kh = hr.k, *vh = hr.v;  // (L, Dh) each
     pack_rows(Qp, qh, L, Lqp, Dh, Dhp, scale);
     if (!bf) {
       pack_transposed(KT, kh, L, Lkp, Dh);

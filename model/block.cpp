@@ -30,7 +30,8 @@ static void residual_add(T* x, const T* y, const T* mod, int64_t gate_off, const
   }
 }
 
-// dmod[bt, off + c] += Σ_{rows r of frame bt} a[r, c] · b[r, c]  (b null: Σ a)
+// dmod[bt, off + c] += Σ_{rows r of frame bt} a[r, c] · b[r, c]  (the gates' gradients; the shifts' and scales'
+// are summed inside layernorm_modulate_backward)
 template <class T>
 static void frame_reduce(T* dmod, int64_t off, const T* a, const T* b, const BlockDims& d) {
   const int64_t D = d.D;
@@ -39,23 +40,18 @@ static void frame_reduce(T* dmod, int64_t off, const T* a, const T* b, const Blo
     T* o = dmod + bt * 6 * D + off;
     const int64_t r0 = bt * d.S;  // rows of frame t of sample b are contiguous: (b·T + t)·S …
     for (int64_t r = r0; r < r0 + d.S; ++r)
-      for (int64_t c = 0; c < D; ++c) o[c] += b ? a[r * D + c] * b[r * D + c] : a[r * D + c];
+      for (int64_t c = 0; c < D; ++c) o[c] += a[r * D + c] * b[r * D + c];
   }
 }
 
-// Per-frame affine map with (B·T, 6D) modulation columns: out = u ⊙ (one_plus ? 1 + m[scale] : m[scale])
-// (+ m[shift] when shift_off ≥ 0). Forward modulation is (1 + scale, shift); backward scales by a gate or 1 + scale.
+// out = u ⊙ m[gate] with the (B·T, 6D) modulation row of each row's frame (the backward through a gated residual).
 template <class T>
-static void frame_affine(T* out, const T* u, const T* mod, int64_t scale_off, bool one_plus, int64_t shift_off,
-                         const BlockDims& d) {
-  const int64_t L = d.T * d.S, D = d.D;
+static void frame_gate(T* out, const T* u, const T* mod, int64_t gate_off, const BlockDims& d) {
+  const int64_t D = d.D;
 #pragma omp parallel for schedule(static)
-  for (int64_t r = 0; r < d.B * L; ++r) {
-    const int64_t bt = (r / L) * d.T + (r % L) / d.S;
-    const T* sc = mod + bt * 6 * D + scale_off;
-    const T* sh = shift_off >= 0 ? mod + bt * 6 * D + shift_off : nullptr;
-    for (int64_t c = 0; c < D; ++c)
-      out[r * D + c] = u[r * D + c] * (one_plus ? T(1) + sc[c] : sc[c]) + (sh ? sh[c] : T(0));
+  for (int64_t r = 0; r < d.B * d.T * d.S; ++r) {
+    const T* g = mod + (r / d.S) * 6 * D + gate_off;  // rows of frame bt are [bt·S, (bt + 1)·S)
+    for (int64_t c = 0; c < D; ++c) out[r * D + c] = u[r * D + c] * g[c];
   }
 }
 
@@ -139,7 +135,7 @@ void block_backward(MatmulCtx& mm, T* dx, T* dmod, const BlockParams<T>& g, cons
   const T* df2 = dx;
   if (mod) {
     frame_reduce(dmod, 5 * D, dx, c.f2, d);  // d gate_mlp
-    frame_affine(s.dpo, dx, mod, 5 * D, false, -1, d);
+    frame_gate(s.dpo, dx, mod, 5 * D, d);
     df2 = s.dpo;
   }
   zero(s.dg, M * F);
@@ -158,7 +154,7 @@ void block_backward(MatmulCtx& mm, T* dx, T* dmod, const BlockParams<T>& g, cons
   const T* dpo = dx;
   if (mod) {
     frame_reduce(dmod, 2 * D, dx, c.po, d);  // d gate_msa
-    frame_affine(s.dpo, dx, mod, 2 * D, false, -1, d);
+    frame_gate(s.dpo, dx, mod, 2 * D, d);
     dpo = s.dpo;
   }
   zero(s.dh, M * D);

@@ -215,65 +215,65 @@ static inline float erf_fast(float x) {
 static inline double erf_any(double x) { return std::erf(x); }
 static inline float erf_any(float x) { return erf_fast(x); }
 
-// Elementwise float loops run on model/simd.h vectors in parallel chunks; the tail (< kSimdW) and double take
-// the scalar formula (the same arithmetic up to FMA contraction).
-constexpr int64_t kEltChunk = 8192;
-
-template <class T>
-void gelu_forward(T* out, const T* inp, int64_t n) {
-  const T r2 = T(0.70710678118654752440);
+// An elementwise loop over n: float runs vec(i) on model/simd.h vectors in parallel chunks and one(i) on the tail
+// (< kSimdW); double, or a build without SIMD, runs one(i) everywhere (the FD oracle keeps std::erf/std::exp).
+template <class T, class V, class S>
+static void elementwise(int64_t n, V&& vec, S&& one) {
 #if defined(JWM_SIMD_W)
   if constexpr (std::is_same_v<T, float>) {
+    constexpr int64_t kChunk = 8192;
 #pragma omp parallel for schedule(static)
-    for (int64_t i0 = 0; i0 < n; i0 += kEltChunk) {
-      const int64_t i1 = std::min(n, i0 + kEltChunk);
+    for (int64_t i0 = 0; i0 < n; i0 += kChunk) {
+      const int64_t i1 = std::min(n, i0 + kChunk);
       int64_t i = i0;
-      for (; i + kSimdW <= i1; i += kSimdW) {
-        const vf x = vload(inp + i);
-        vstore(out + i, vmul(vmul(vset1(0.5f), x), vadd(vset1(1.0f), verf(vmul(x, vset1(r2))))));
-      }
-      for (; i < i1; ++i) out[i] = 0.5f * inp[i] * (1.0f + erf_fast(inp[i] * r2));
+      for (; i + kSimdW <= i1; i += kSimdW) vec(i);
+      for (; i < i1; ++i) one(i);
     }
     return;
   }
 #endif
+  (void)vec;
 #pragma omp parallel for simd schedule(static)
-  for (int64_t i = 0; i < n; ++i) {
-    const T x = inp[i];
-    out[i] = T(0.5) * x * (T(1) + erf_any(x * r2));
-  }
+  for (int64_t i = 0; i < n; ++i) one(i);
+}
+
+template <class T>
+void gelu_forward(T* out, const T* inp, int64_t n) {
+  const T r2 = T(0.70710678118654752440);
+  elementwise<T>(
+      n,
+      [&](int64_t i) {
+#if defined(JWM_SIMD_W)
+        if constexpr (std::is_same_v<T, float>) {
+          const vf x = vload(inp + i);
+          vstore(out + i, vmul(vmul(vset1(0.5f), x), vadd(vset1(1.0f), verf(vmul(x, vset1(r2))))));
+        }
+#endif
+      },
+      [&](int64_t i) { out[i] = T(0.5) * inp[i] * (T(1) + erf_any(inp[i] * r2)); });
 }
 
 template <class T>
 void gelu_backward(T* dinp, const T* dout, const T* inp, int64_t n) {
   const T r2 = T(0.70710678118654752440), c = T(0.39894228040143267794);  // 1/√2, 1/√(2π)
+  elementwise<T>(
+      n,
+      [&](int64_t i) {
 #if defined(JWM_SIMD_W)
-  if constexpr (std::is_same_v<T, float>) {
-#pragma omp parallel for schedule(static)
-    for (int64_t i0 = 0; i0 < n; i0 += kEltChunk) {
-      const int64_t i1 = std::min(n, i0 + kEltChunk);
-      int64_t i = i0;
-      for (; i + kSimdW <= i1; i += kSimdW) {
-        const vf x = vload(inp + i);
-        const vf cdf = vmul(vset1(0.5f), vadd(vset1(1.0f), verf(vmul(x, vset1(r2)))));
-        const vf pdf = vmul(vset1(c), vexp(vmul(vmul(vset1(-0.5f), x), x)));
-        vstore(dinp + i, vfma(vload(dout + i), vfma(x, pdf, cdf), vload(dinp + i)));
-      }
-      for (; i < i1; ++i) {
-        const float x = inp[i];
-        dinp[i] += dout[i] * (0.5f * (1.0f + erf_fast(x * r2)) + x * (c * exp_fast(-0.5f * x * x)));
-      }
-    }
-    return;
-  }
+        if constexpr (std::is_same_v<T, float>) {
+          const vf x = vload(inp + i);
+          const vf cdf = vmul(vset1(0.5f), vadd(vset1(1.0f), verf(vmul(x, vset1(r2)))));
+          const vf pdf = vmul(vset1(c), vexp(vmul(vmul(vset1(-0.5f), x), x)));
+          vstore(dinp + i, vfma(vload(dout + i), vfma(x, pdf, cdf), vload(dinp + i)));
+        }
 #endif
-#pragma omp parallel for simd schedule(static)
-  for (int64_t i = 0; i < n; ++i) {
-    const T x = inp[i];
-    const T cdf = T(0.5) * (T(1) + erf_any(x * r2));
-    const T pdf = c * exp_any(T(-0.5) * x * x);
-    dinp[i] += dout[i] * (cdf + x * pdf);
-  }
+      },
+      [&](int64_t i) {
+        const T x = inp[i];
+        const T cdf = T(0.5) * (T(1) + erf_any(x * r2));
+        const T pdf = c * exp_any(T(-0.5) * x * x);
+        dinp[i] += dout[i] * (cdf + x * pdf);
+      });
 }
 
 template <class T>

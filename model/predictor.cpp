@@ -186,12 +186,12 @@ PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_
     slot_add(a.slots, r.name, r.n);
   }
   for (auto& b : a.blocks) {
-    if (!train) b.qkv = shared_qkv;
     if (train) {
       if (!adaln) {
         b.h1 = b.ln1, b.h2 = b.ln2, b.po = shared_po, b.f2 = shared_f2;
       }
     } else {
+      b.qkv = shared_qkv;
       // inference: one (M, D) buffer serves every (M, D) stage in turn, one (M, F) buffer fc1 and GELU
       b.h1 = b.po = b.ln2 = b.h2 = b.f2 = b.ln1;
       b.g1 = b.f1;

@@ -12,16 +12,10 @@ Writes into --out (default RUN_DIR/plots):
 Exits non-zero with one line naming the file when an input is missing or malformed.
 """
 import argparse
-import csv
 import json
-import math
 import os
-import sys
 
-
-def fail(msg):
-    print(f"plot_run.py: {msg}", file=sys.stderr)
-    sys.exit(1)
+from plotlib import fail, num, pyplot, read_csv, save_png
 
 
 def read_jsonl(path):
@@ -41,33 +35,13 @@ def read_jsonl(path):
     return rows
 
 
-def read_csv(path):
-    with open(path, newline="") as f:
-        return list(csv.DictReader(f))
-
-
-def num(row, key, path):
-    try:
-        v = float(row[key])
-    except (KeyError, ValueError):
-        fail(f"{path}: column '{key}' missing or not a number")
-    if not math.isfinite(v):
-        fail(f"{path}: column '{key}' is not finite ({row[key]})")
-    return v
-
-
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("run_dir")
     ap.add_argument("--eval", dest="eval_dir", default=None, help="a `jwm eval --out` directory (its eval.csv)")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
-    try:
-        import matplotlib
-    except ImportError:
-        fail("matplotlib is missing (apt-get install python3-matplotlib)")
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     out = a.out or os.path.join(a.run_dir, "plots")
     os.makedirs(out, exist_ok=True)
@@ -75,10 +49,7 @@ def main():
 
     def save(fig, name):
         p = os.path.join(out, name)
-        fig.tight_layout()
-        fig.savefig(p + ".partial.png", dpi=110)  # renamed when whole: no half-written plot under the real name
-        plt.close(fig)
-        os.replace(p + ".partial.png", p)
+        save_png(plt, fig, p)
         written.append(p)
 
     # --- training loss
@@ -139,9 +110,7 @@ def main():
     final = None
     if a.eval_dir:
         fpath = os.path.join(a.eval_dir, "eval.csv")
-        if not os.path.isfile(fpath):
-            fail(f"{fpath}: missing (expected a `jwm eval --out` directory)")
-        rows = read_csv(fpath)
+        rows = read_csv(fpath, "a `jwm eval --out` directory")
         if not rows:
             fail(f"{fpath}: no rows")
         cfg = os.path.join(a.run_dir, "epochs.csv")

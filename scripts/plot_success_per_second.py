@@ -10,36 +10,19 @@ evaluation spread over ranks. Prints a Markdown table of the points (the PNG's d
 Exits non-zero with one line naming the file when an input is missing or malformed.
 """
 import argparse
-import csv
-import math
 import os
 import statistics
-import sys
 
+from plotlib import fail, num, pyplot, read_csv, save_png
 
-def fail(msg):
-    print(f"plot_success_per_second.py: {msg}", file=sys.stderr)
-    sys.exit(1)
+EVAL_DIR = "a `jwm eval --out` directory"
 
 
 def rows(path):
-    if not os.path.isfile(path):
-        fail(f"{path}: missing (expected a `jwm eval --out` directory)")
-    with open(path, newline="") as f:
-        r = list(csv.DictReader(f))
+    r = read_csv(path, EVAL_DIR)
     if not r:
         fail(f"{path}: no rows")
     return r
-
-
-def num(row, key, path):
-    try:
-        v = float(row[key])
-    except (KeyError, ValueError):
-        fail(f"{path}: column '{key}' missing or not a number")
-    if not math.isfinite(v) or v < 0:
-        fail(f"{path}: column '{key}' = {row[key]}: expected a finite value >= 0")
-    return v
 
 
 def main():
@@ -57,15 +40,10 @@ def main():
         epath = os.path.join(ev, "eval.csv")
         e = rows(epath)[0]
         tpath = os.path.join(tm or ev, "episodes.csv")
-        per = [num(r, "plan_seconds", tpath) / max(1.0, num(r, "replans", tpath)) for r in rows(tpath)]
-        pts.append((label, statistics.median(per), 100 * num(e, "episode_success", epath),
-                    100 * num(e, "episode_success_se", epath), int(num(e, "episodes", epath)), len(per)))
-    try:
-        import matplotlib
-    except ImportError:
-        fail("matplotlib is missing (apt-get install python3-matplotlib)")
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+        per = [num(r, "plan_seconds", tpath, 0) / max(1.0, num(r, "replans", tpath, 0)) for r in rows(tpath)]
+        pts.append((label, statistics.median(per), 100 * num(e, "episode_success", epath, 0),
+                    100 * num(e, "episode_success_se", epath, 0), int(num(e, "episodes", epath, 0)), len(per)))
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for label, t, s, se, n, _ in pts:
         ax.errorbar([t], [s], yerr=[se], fmt="o", capsize=3, label=f"{label} ({n} ep.)")
@@ -75,10 +53,7 @@ def main():
     ax.set_ylim(0, 100)
     ax.set_title(a.title)
     ax.legend(fontsize=8, loc="lower right")
-    fig.tight_layout()
-    tmp = a.out + ".partial.png"
-    fig.savefig(tmp, dpi=110)
-    os.replace(tmp, a.out)
+    save_png(plt, fig, a.out)
     print("| model | s per replan (median) | success | episodes |")
     print("|---|---|---|---|")
     for label, t, s, se, n, nt in pts:

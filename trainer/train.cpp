@@ -36,9 +36,6 @@ void root_do(const Comm& comm, const std::function<void()>& f) {
   comm.error_agree(comm.is_root() ? error_capture(f) : std::string());
 }
 
-// Every rank runs f; if any fails, all fail with the first failing rank's message.
-void all_do(const Comm& comm, const std::function<void()>& f) { comm_run_agreed(comm, f); }
-
 std::string fmt_hms(double s) {
   if (!std::isfinite(s) || s < 0) return "?";
   const int64_t t = int64_t(s + 0.5);
@@ -130,7 +127,7 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
   // ---- cache and startup checks: before any compute, and before the run directory is made (a refused run
   // leaves nothing behind)
   std::unique_ptr<FeatureCacheReader> cache;
-  all_do(comm, [&] {
+  comm_run_agreed(comm, [&] {
     cache = std::make_unique<FeatureCacheReader>(rc.cache);
     train_check_cache(cache->info(), rc);
   });
@@ -177,7 +174,7 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
 
   FeatureCacheSliceSource src(*cache);
   TrainingData td;
-  all_do(comm, [&] { td = training_data_prepare(src, rc.data, (run / "norm_stats.json").string(), comm.is_root()); });
+  comm_run_agreed(comm, [&] { td = training_data_prepare(src, rc.data, (run / "norm_stats.json").string(), comm.is_root()); });
 
   const int64_t G = rc.optim.global_batch;
   JWM_CHECK(G % comm.size() == 0, "optimization.global_batch = {} is not divisible by the {} ranks", G, comm.size());
@@ -188,7 +185,7 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
   TrainerState st;
   std::unique_ptr<TrainCheckpoint> ck;
   if (opt.resume) {
-    all_do(comm, [&] {
+    comm_run_agreed(comm, [&] {
       const std::string latest = train_checkpoint_latest(run.string());
       JWM_CHECK(!latest.empty(), "--resume: {} has no checkpoints/latest", run.string());
       ck = std::make_unique<TrainCheckpoint>(train_checkpoint_read(latest));
@@ -253,7 +250,7 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
   lc.start_epoch = st.epoch;
   lc.start_step = st.step_in_epoch;
   std::unique_ptr<Loader> loader;
-  all_do(comm, [&] { loader = std::make_unique<Loader>(src, *td.train, td.stats, lc); });
+  comm_run_agreed(comm, [&] { loader = std::make_unique<Loader>(src, *td.train, td.stats, lc); });
   const int64_t ipe = loader->steps_per_epoch();
   const int64_t total_steps = rc.optim.epochs * ipe;
   JWM_CHECK(st.global_step == st.epoch * ipe + st.step_in_epoch,

@@ -5,13 +5,8 @@
 # Usage: bash test_cache.sh <path-to-jwm> <source-dir>
 set -u
 JWM=$1
-PY=/usr/bin/python3
-export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1
-T=$(mktemp -d /tmp/jwm_test_cache.XXXXXX)
-trap 'rm -rf "$T"' EXIT
-fails=0
-fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
-ok() { echo "ok: $*"; }
+SRC=$2
+. "$SRC/tests/cli/cli_test_lib.sh" cache
 
 # A small trajectory dataset written by h5py, following docs/data-formats.md.
 $PY - "$T" <<'EOF' || { echo "FAIL: h5py could not write the dataset"; exit 1; }

@@ -9,14 +9,8 @@
 set -u
 JWM=$1
 SRC=$2
-PY=/usr/bin/python3
-export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1 OMP_WAIT_POLICY=passive
-command -v mpirun > /dev/null || { echo "FAIL: mpirun missing (apt-get install openmpi-bin)"; exit 1; }
-T=$(mktemp -d /tmp/jwm_test_eval_all_envs.XXXXXX)
-trap 'rm -rf "$T"' EXIT
-fails=0
-fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
-ok() { echo "ok: $*"; }
+. "$SRC/tests/cli/cli_test_lib.sh" eval_all_envs
+need_mpirun
 MPI="mpirun --oversubscribe -n 2"
 # a cheap CEM: 2 episodes of few candidates and iterations
 CEM=(--set episodes=2 --set samples=16 --set elites=4 --set iterations=2)

@@ -6,13 +6,8 @@
 # Usage: bash test_integrity.sh <path-to-jwm> <source-dir>
 set -u
 JWM=$1
-PY=/usr/bin/python3
-export OMP_NUM_THREADS=1
-T=$(mktemp -d /tmp/jwm_test_integrity.XXXXXX)
-trap 'rm -rf "$T"' EXIT
-fails=0
-fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
-ok() { echo "ok: $*"; }
+SRC=$2
+. "$SRC/tests/cli/cli_test_lib.sh" integrity
 $PY -c "import h5py, numpy" || { echo "FAIL: python3 h5py/numpy missing (apt-get install python3-h5py)"; exit 1; }
 
 "$JWM" gen-data --env wall --episodes 4 --steps 12 --out "$T/w.h5" --no-progress 2> /dev/null || { echo "FAIL: gen-data"; exit 1; }

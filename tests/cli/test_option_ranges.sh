@@ -6,11 +6,7 @@
 set -u
 JWM=$1
 SRC=$2
-export OMP_NUM_THREADS=1
-T=$(mktemp -d /tmp/jwm_test_options.XXXXXX)
-trap 'rm -rf "$T"' EXIT
-fails=0
-fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
+. "$SRC/tests/cli/cli_test_lib.sh" options
 printf '0.1,0\n' > "$T/a.csv"
 CFG=$(ls "$SRC"/configs/predictor/*.yaml | head -1)
 "$JWM" gen-data --env wall --episodes 2 --steps 8 --out "$T/w.h5" --no-progress 2> /dev/null || fail "gen-data"

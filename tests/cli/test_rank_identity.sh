@@ -6,12 +6,9 @@
 # Usage: bash test_rank_identity.sh <path-to-jwm> <source-dir>
 set -u
 JWM=$1
-export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1 OMP_WAIT_POLICY=passive
-command -v mpirun > /dev/null || { echo "FAIL: mpirun missing (apt-get install openmpi-bin)"; exit 1; }
-T=$(mktemp -d /tmp/jwm_test_rank_identity.XXXXXX)
-trap 'rm -rf "$T"' EXIT
-fails=0
-fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
+SRC=$2
+. "$SRC/tests/cli/cli_test_lib.sh" rank_identity
+need_mpirun
 mkdir -p "$T/r0" "$T/r1"
 "$JWM" gen-data --env wall --episodes 4 --steps 8 --seed 1 --out "$T/r0/d.h5" --no-progress 2> /dev/null || fail "gen-data 1"
 "$JWM" gen-data --env wall --episodes 4 --steps 8 --seed 2 --out "$T/r1/d.h5" --no-progress 2> /dev/null || fail "gen-data 2"

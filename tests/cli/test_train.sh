@@ -9,13 +9,7 @@
 set -u
 JWM=$1
 SRC=$2
-PY=/usr/bin/python3
-export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1 OMP_WAIT_POLICY=passive
-T=$(mktemp -d /tmp/jwm_test_train.XXXXXX)
-trap 'rm -rf "$T"' EXIT
-fails=0
-fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
-ok() { echo "ok: $*"; }
+. "$SRC/tests/cli/cli_test_lib.sh" train
 MPI="mpirun --oversubscribe -n 2"
 
 . "$SRC/tests/cli/wall_cache.sh"
