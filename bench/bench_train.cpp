@@ -10,7 +10,12 @@
 //   allreduce_hidden_fraction = 1 − wait / blocking: the share of the reduction not waited for at the end;
 //   allreduce_hidden_fraction_net = 1 − (wait + progress) / blocking: also charging the time spent inside
 //     ready()/progress() calls, where (Note [MPI progress]) Open MPI does the shared-memory copies and sums on
-//     the calling thread — the honest figure when no core is free for communication.
+//     the calling thread — the honest figure when no core is free for communication;
+//   allreduce_hidden_fraction_excl_skew = 1 − exposed / blocking, exposed = max over ranks of (wait − skew),
+//     skew = (last rank's backward end) − (this rank's): the part of the wait that is communication, not
+//     waiting for a slower rank (a blocking reduction would wait for that rank too), on the worst rank. Every
+//     rank stamps its backward end with steady_clock, which all processes of one node share (the bench runs
+//     on one node). rank_skew_ms is rank 0's skew, rank_spread_ms last − first backward end.
 // Weak-scaling efficiency = step time at 1 rank / step time at 2 ranks. On a 2-core machine the two ranks
 // share the memory bandwidth and the cores with whatever else runs: the figure is a lower bound.
 #include <CLI/CLI.hpp>
@@ -19,8 +24,10 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <nlohmann/json.hpp>
 #include <random>
 
@@ -97,7 +104,7 @@ void worker_run(const Opts& o) {
   Loader loader(src, index, stats, lc);
   auto w = predictor_weights_make<float>(c, true, 1);
   TrainStep step(comm, rc, w, o.batch);
-  std::vector<double> t_step, t_fwd, t_bwd, t_wait, t_opt, t_load, t_done, t_prog;
+  std::vector<double> t_step, t_fwd, t_bwd, t_wait, t_opt, t_load, t_done, t_prog, t_skew, t_spread, t_exp;
   for (int it = 0; it <= o.iters; ++it) {
     comm.barrier();
     const double t0 = now_s();
@@ -105,10 +112,22 @@ void worker_run(const Opts& o) {
     const double lw = now_s() - t0;
     const StepResult r = step.run(b, it, 1000);
     loader.recycle(std::move(b));
+    // every rank's (backward end, wait); one node, so the clocks agree. A rank's skew is the wait a slower
+    // rank forces on it; what it waits beyond that is communication. Exposed = the worst rank's.
+    const double mine[2] = {r.times.backward_end_clock, r.times.allreduce_wait};
+    double last = mine[0], first = mine[0], exposed = 0;
+    std::vector<std::array<double, 2>> all;
+    for (const auto& e : comm.allgather(std::string(reinterpret_cast<const char*>(mine), sizeof mine))) {
+      JWM_CHECK(e.size() == sizeof mine, "bench train: rank timing of {} bytes, expected {}", e.size(), sizeof mine);
+      std::memcpy(all.emplace_back().data(), e.data(), sizeof mine);
+      last = std::max(last, all.back()[0]), first = std::min(first, all.back()[0]);
+    }
+    for (const auto& a : all) exposed = std::max(exposed, a[1] - (last - a[0]));
     if (it == 0) continue;  // warm-up: primitive creation, first-touch page faults
     t_step.push_back(r.times.total + lw), t_fwd.push_back(r.times.forward), t_bwd.push_back(r.times.backward);
     t_wait.push_back(r.times.allreduce_wait), t_opt.push_back(r.times.optimizer), t_load.push_back(lw);
     t_done.push_back(r.times.allreduce_done_early), t_prog.push_back(r.times.allreduce_progress);
+    t_skew.push_back(last - mine[0]), t_spread.push_back(last - first), t_exp.push_back(exposed);
   }
   // reference: the same reduction, blocking, not overlapped
   std::vector<double> t_block;
@@ -140,6 +159,10 @@ void worker_run(const Opts& o) {
                    {"allreduce_blocking_ms", 1e3 * block},
                    {"allreduce_hidden_fraction", frac(wait)},
                    {"allreduce_hidden_fraction_net", frac(wait + prog)},
+                   {"rank_skew_ms", 1e3 * median(t_skew)},
+                   {"rank_spread_ms", 1e3 * median(t_spread)},
+                   {"allreduce_exposed_ms", 1e3 * median(t_exp)},
+                   {"allreduce_hidden_fraction_excl_skew", frac(median(t_exp))},
                    {"gflop_per_step", step.matmul().stats.flops / double(o.iters + 1) / 1e9},
                    {"chunks_done_before_wait", median(t_done)},
                    {"iters", o.iters}};
@@ -186,18 +209,17 @@ void bench_train_run(const Opts& o) {
     for (int R = 1; R <= 2; ++R) {
       auto& j = per[R - 1];
       j["weak_scaling_efficiency"] = R == 2 ? nlohmann::json(eff) : nlohmann::json(1.0);
+      auto pct = [&](const char* key) {
+        return j[key].is_null() ? std::string("n/a") : fmt::format("{:.0f}%", 100 * j[key].get<double>());
+      };
       log(fmt::format("{:<6} ranks {}  step {:8.1f} ms = fwd {:7.1f} + bwd {:7.1f} + allreduce wait {:6.1f} + optim "
-                      "{:5.1f} + loader wait {:5.2f}; blocking allreduce {:6.1f} ms, hidden {} (net of progress calls "
-                      "{}); weak scaling {:.2f}",
+                      "{:5.1f} + loader wait {:5.2f}; blocking allreduce {:6.1f} ms, rank skew {:5.1f} ms, hidden {} "
+                      "(beyond the skew {}, net of progress calls {}); weak scaling {:.2f}",
                       cs, R, j["step_ms"].get<double>(), j["forward_ms"].get<double>(), j["backward_ms"].get<double>(),
                       j["allreduce_wait_ms"].get<double>(), j["optimizer_ms"].get<double>(),
                       j["loader_wait_ms"].get<double>(), j["allreduce_blocking_ms"].get<double>(),
-                      j["allreduce_hidden_fraction"].is_null()
-                          ? std::string("n/a")
-                          : fmt::format("{:.0f}%", 100 * j["allreduce_hidden_fraction"].get<double>()),
-                      j["allreduce_hidden_fraction_net"].is_null()
-                          ? std::string("n/a")
-                          : fmt::format("{:.0f}%", 100 * j["allreduce_hidden_fraction_net"].get<double>()),
+                      j["rank_skew_ms"].get<double>(), pct("allreduce_hidden_fraction"),
+                      pct("allreduce_hidden_fraction_excl_skew"), pct("allreduce_hidden_fraction_net"),
                       j["weak_scaling_efficiency"].get<double>()));
       if (o.json) std::printf("%s\n", j.dump().c_str());
     }

@@ -9,9 +9,11 @@
 // Note [MPI progress]: Open MPI advances a non-blocking collective only inside MPI calls made by the process
 // (no asynchronous progress thread in the default build, and comm.h initializes MPI_THREAD_FUNNELED so no
 // other thread may call MPI). progress() — MPI_Testsome over the outstanding chunks — is therefore called
-// between the backward's blocks (ready() calls it too), and finish() waits for the rest. Chunking keeps each
-// collective small enough to complete within a few progress calls instead of stalling on one large
-// rendezvous transfer. `jwm bench train` measures how much of the reduction time this hides.
+// after every GEMM of the backward (the trainer sets MatmulCtx::after_call; ready() calls it too), and
+// finish() waits for the rest. Progress only between blocks (8 calls per backward at depth 6) left two thirds
+// of the chunks to finish() even on 2 ranks: a 1 MiB chunk's shared-memory transfer takes several progress
+// calls. Chunking keeps each collective small enough to complete within a few progress calls instead of
+// stalling on one large rendezvous transfer. `jwm bench train` measures how much of the reduction this hides.
 //
 // finish() requires that the ready() segments of this step tile [0, n) exactly (checked), then scales by
 // 1/size once (Note [Gradient average] in comm.h): the result is the mean of the ranks' gradients.

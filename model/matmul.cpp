@@ -180,6 +180,7 @@ void matmul_strided(MatmulCtx& mm, float* C, int64_t sCb, int64_t ldc, const flo
   mm.stats.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   mm.stats.calls += 1;
   mm.stats.flops += 2.0 * double(batch) * double(M) * double(N) * double(K);
+  if (mm.after_call) mm.after_call();
 }
 
 template <class T>
@@ -212,6 +213,7 @@ void matmul_strided(MatmulCtx& mm, double* C, int64_t sCb, int64_t ldc, const do
   matmul_ref<double>(C, sCb, ldc, A, sAb, sAm, sAk, B, sBb, sBk, sBn, bias, batch, M, N, K, alpha, accumulate);
   mm.stats.calls += 1;
   mm.stats.flops += 2.0 * double(batch) * double(M) * double(N) * double(K);
+  if (mm.after_call) mm.after_call();
 }
 
 double matmul_measure_peak_gflops(Precision p, int64_t size, int reps) {

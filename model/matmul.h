@@ -14,6 +14,7 @@
 // multiplied by the fp32 kernels (exact products, fp32 accumulation) — the numbers of bf16, not its speed.
 #pragma once
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -43,6 +44,10 @@ struct MatmulCtx {
   // block_forward/block_backward run the fused attention (model/attention_fused.h) unless this is set; the
   // reference attention of model/layers.h is the test oracle and needs the probability-sized caches.
   bool attention_reference = false;
+  // Called after every matmul when set: the trainer drives the progress of its non-blocking gradient
+  // all-reduce from here (Note [MPI progress] in comm/grad_reduce.h), a few dozen times per block backward
+  // instead of once per block. Must be cheap when there is nothing to progress.
+  std::function<void()> after_call;
   struct Impl;
   std::unique_ptr<Impl> impl;
 };

@@ -171,7 +171,10 @@ TrainStep::TrainStep(const Comm& comm, const RunConfig& rc, PredictorWeights<flo
       mm_(precision_parse(rc.training.precision)),
       wk_(objective_make_work<float>(w.cfg, local_batch, rc.data.train.frames)),
       opt_(adamw_init(w.table)),
-      red_(comm, w.grads.data(), w.table.total, rc.training.reduce_chunk) {}
+      red_(comm, w.grads.data(), w.table.total, rc.training.reduce_chunk) {
+  // progress between the backward's GEMMs, not only between its blocks: a 1 MiB chunk needs several rounds
+  mm_.after_call = [this] { red_.progress(); };
+}
 
 StepResult TrainStep::run(const Batch& b, int64_t global_step, int64_t total_steps, int rollout_t) {
   const double t_start = now_s();
@@ -188,6 +191,7 @@ StepResult TrainStep::run(const Batch& b, int64_t global_step, int64_t total_ste
                                               oc, &ready);
   res.times.forward = rep.forward_s;
   res.times.backward = rep.backward_s;
+  res.times.backward_end_clock = now_s();
   const GradReduceStats rs = red_.finish();
   res.times.allreduce_wait = rs.wait_seconds;
   res.times.allreduce_progress = rs.progress_seconds;

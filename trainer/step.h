@@ -73,6 +73,9 @@ int rollout_prefix_draw(const TrainingConfig& tc, int64_t T_, int64_t step);
 struct StepTimes {
   double forward = 0, backward = 0, allreduce_wait = 0, allreduce_progress = 0, optimizer = 0, total = 0;
   double allreduce_done_early = 0;  // fraction of chunks complete before the wait (0..1)
+  // steady_clock seconds when this rank's backward ended (its last gradient segment was ready): on one node
+  // the ranks' clocks agree, so `jwm bench train` tells waiting for a slower rank from waiting for MPI.
+  double backward_end_clock = 0;
 };
 
 struct StepResult {

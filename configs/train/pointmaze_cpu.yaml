@@ -1,7 +1,7 @@
 # PointMaze (U-maze, MuJoCo) at CPU scale: the model of configs/train/wall_cpu.yaml with this task's action and proprio
 # dims — the paper's JEPA-WM objective and optimizer (jepa-wms-code.md §6.1) on features of the
-# built-in `pyramid` encoder (8x8 tokens, width 12). Make the cache with:
-#   jwm gen-data --env pointmaze --out pointmaze.h5 && jwm cache --data pointmaze.h5 --out pointmaze_pyramid.h5 --encoder pyramid
+# built-in `pyramid` encoder pooled to 2x2 tokens of width 12. Make the cache with:
+#   jwm gen-data --env pointmaze --out pointmaze.h5 && jwm cache --data pointmaze.h5 --out pointmaze_pyramid.h5 --encoder pyramid --grid 2
 # then: mpirun -n 2 jwm train --config configs/train/pointmaze_cpu.yaml --run-dir runs/pointmaze_cpu
 predictor:
   variant: adaln
@@ -10,8 +10,8 @@ predictor:
   depth: 3
   heads: 4                  # D = 48 + 16 = 64, Dh = 16
   frames: 4                 # W + 1
-  grid_h: 8
-  grid_w: 8
+  grid_h: 2                 # the 2x2 planning scale (docs/results.md: 16x cheaper to plan than 8x8)
+  grid_w: 2
   action_dim: 10            # 2-d actions x frameskip 5
   proprio: feature
   proprio_dim: 4

@@ -1,7 +1,7 @@
 # Wall at CPU scale: the paper's JEPA-WM objective and optimizer (jepa-wms-code.md §6.1) on features of the
-# built-in `pyramid` encoder (8x8 tokens, width 12), with a narrow predictor so an epoch takes minutes on a
+# built-in `pyramid` encoder pooled to 2x2 tokens of width 12, with a narrow predictor so an epoch takes minutes on a
 # laptop. Make the cache with:
-#   jwm gen-data --env wall --out wall.h5 && jwm cache --data wall.h5 --out wall_pyramid.h5 --encoder pyramid
+#   jwm gen-data --env wall --out wall.h5 && jwm cache --data wall.h5 --out wall_pyramid.h5 --encoder pyramid --grid 2
 # then: mpirun -n 2 jwm train --config configs/train/wall_cpu.yaml --run-dir runs/wall_cpu
 predictor:
   variant: adaln
@@ -10,8 +10,8 @@ predictor:
   depth: 3
   heads: 4                  # D = 48 + 16 = 64, Dh = 16
   frames: 4                 # W + 1
-  grid_h: 8
-  grid_w: 8
+  grid_h: 2                 # the 2x2 planning scale (docs/results.md: 16x cheaper to plan than 8x8)
+  grid_w: 2
   action_dim: 10            # 2-d actions x frameskip 5
   proprio: feature
   proprio_dim: 2

@@ -28,7 +28,7 @@ timeout 300 mpirun --oversubscribe -n 2 bash "$T/run.sh" same.h5 > /dev/null 2> 
 "$JWM" gen-data --env wall --episodes 12 --steps 45 --seed 1 --out "$T/r0/w.h5" --no-progress 2> /dev/null || fail "gen-data 3"
 "$JWM" gen-data --env wall --episodes 12 --steps 45 --seed 2 --out "$T/r1/w.h5" --no-progress 2> /dev/null || fail "gen-data 4"
 for r in 0 1; do
-  "$JWM" cache --data "$T/r$r/w.h5" --out "$T/r$r/c.h5" --encoder pyramid --quiet 2> /dev/null || fail "cache $r"
+  "$JWM" cache --data "$T/r$r/w.h5" --out "$T/r$r/c.h5" --encoder pyramid --grid 2 --quiet 2> /dev/null || fail "cache $r"
 done
 cat > "$T/train.sh" <<EOF2
 cd "$T/r\$OMPI_COMM_WORLD_RANK" && exec "$JWM" train --config "$2/configs/train/wall_cpu.yaml" --set data.cache=c.h5 \

@@ -28,7 +28,8 @@ ok() { echo "ok: $*"; }
 
 . "$SRC/tests/cli/wall_cache.sh"
 wall_cache_make "$T" 24 45 1
-"$JWM" train --config "$SRC/configs/train/wall_cpu.yaml" --set data.cache="$T/cache.h5" --debug --run-dir "$T/run" \
+CFG=$(wall_cpu_config "$T") || exit 1
+"$JWM" train --config "$CFG" --set data.cache="$T/cache.h5" --debug --run-dir "$T/run" \
   --quiet > "$T/train.log" 2>&1 || { echo "FAIL: train --debug: $(tail -5 "$T/train.log")"; exit 1; }
 CKPTS="$T/run/checkpoints/epoch-*"
 [ "$(compgen -G "$CKPTS" | wc -l)" = 2 ] || { echo "FAIL: expected 2 epoch checkpoints: $(ls "$T/run/checkpoints")"; exit 1; }

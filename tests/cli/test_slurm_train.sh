@@ -28,7 +28,7 @@ ok() { echo "ok: $*"; }
 
 . "$SRC/tests/cli/wall_cache.sh"
 wall_cache_make "$T" 24 45 1
-CFG="$SRC/configs/train/wall_cpu.yaml"
+CFG=$(wall_cpu_config "$T") || exit 1
 [ -f "$CFG" ] || { echo "FAIL: $CFG missing"; exit 1; }
 EPOCHS=9 ITERS=10  # 90 steps, long enough to be stopped mid-run (and most likely mid-epoch: a step-N checkpoint)
 RUN=(--config "$CFG" --set data.cache="$T/cache.h5" --set predictor.depth=2 --set optimization.epochs=$EPOCHS

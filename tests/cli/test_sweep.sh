@@ -20,7 +20,8 @@ MPI="mpirun --oversubscribe"
 
 . "$SRC/tests/cli/wall_cache.sh"
 wall_cache_make "$T" 16 30 1
-"$JWM" train --config "$SRC/configs/train/wall_cpu.yaml" --set data.cache="$T/cache.h5" --set predictor.depth=1 \
+CFG=$(wall_cpu_config "$T") || exit 1
+"$JWM" train --config "$CFG" --set data.cache="$T/cache.h5" --set predictor.depth=1 \
   --set optimization.epochs=2 --set optimization.iterations_per_epoch=2 --set optimization.global_batch=2 \
   --set training.val_every=0 --run-dir "$T/run" --quiet > "$T/train.log" 2>&1 \
   || { echo "FAIL: train: $(cat "$T/train.log")"; exit 1; }

@@ -15,7 +15,7 @@ MPI="mpirun --oversubscribe -n 2"
 . "$SRC/tests/cli/wall_cache.sh"
 wall_cache_make "$T" 24 45 1
 
-CFG="$SRC/configs/train/wall_cpu.yaml"
+CFG=$(wall_cpu_config "$T") || exit 1
 SMALL=(--set data.cache="$T/cache.h5" --set predictor.depth=2 --set optimization.epochs=2
        --set optimization.iterations_per_epoch=3 --set optimization.global_batch=4 --set training.val_every=2
        --set training.val_batch=2)

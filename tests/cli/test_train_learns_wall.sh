@@ -18,8 +18,9 @@ ok() { echo "ok: $*"; }
 
 . "$SRC/tests/cli/wall_cache.sh"
 wall_cache_make "$T" 64 50 7
+CFG=$(wall_cpu_config "$T") || exit 1
 
-"$JWM" train --config "$SRC/configs/train/wall_cpu.yaml" --set data.cache="$T/cache.h5" --set predictor.depth=2 \
+"$JWM" train --config "$CFG" --set data.cache="$T/cache.h5" --set predictor.depth=2 \
   --set optimization.epochs=1 --set optimization.iterations_per_epoch=700 --set optimization.global_batch=8 \
   --set training.val_every=175 --set training.val_batch=8 --run-dir "$T/run" --quiet > "$T/train.log" 2>&1 \
   || { echo "FAIL: train: $(tail -5 "$T/train.log")"; exit 1; }

@@ -8,3 +8,14 @@ wall_cache_make() {
   "$JWM" cache --data "$dir/wall.h5" --out "$dir/cache.h5" --encoder pyramid --quiet > "$dir/cache.log" 2>&1 \
     || { echo "FAIL: cache: $(cat "$dir/cache.log")"; exit 1; }
 }
+
+# wall_cpu_config DIR — writes DIR/wall_cpu.yaml: configs/train/wall_cpu.yaml with the token grid of the caches
+# above (the pyramid's default 8×8; the config's own default is the 2×2 planning scale, docs/results.md) and
+# prints its path. The tests that train on these caches check mechanics, whose timing assumes 8×8 steps.
+# Needs $SRC.
+wall_cpu_config() {
+  local out="$1/wall_cpu.yaml"
+  sed -e 's/^\(  grid_[hw]:\) *2\b.*/\1 8/' "$SRC/configs/train/wall_cpu.yaml" > "$out"
+  [ "$(grep -cE '^  grid_[hw]: 8$' "$out")" = 2 ] || { echo "FAIL: wall_cpu_config: no 2x2 grid to replace in wall_cpu.yaml" >&2; exit 1; }
+  echo "$out"
+}
