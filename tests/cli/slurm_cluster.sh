@@ -1,7 +1,8 @@
 # slurm_cluster.sh — a throwaway single-node Slurm for the tests (sourced, not run): munged, slurmctld and slurmd
 # from Debian's munge and slurm-wlm, as root, with every file (key, socket, config, state, spool, logs, pid files)
 # under one temporary directory and free ports, so it touches nothing of a system Slurm.
-# defines: slurm_cluster_start, slurm_cluster_stop, slurm_submit, slurm_job_field, slurm_wait_state, slurm_logs
+# defines: slurm_cluster_start, slurm_cluster_stop, slurm_submit, slurm_job_field, slurm_wait_state, slurm_logs,
+#          slurm_release_requeued
 #
 # proctrack/linuxproc + task/none: no cgroups needed (containers and gVisor sandboxes have none to delegate).
 # KillWait=30: a job being requeued or cancelled gets SIGTERM and 30 s before SIGKILL (what the trainer needs to
@@ -142,4 +143,13 @@ slurm_wait_state() {
     sleep 1
   done
   echo TIMEOUT_WAITING
+}
+
+# slurm_release_requeued JOB: start a requeued (PENDING) job now instead of after Slurm's hold (BeginTime = requeue
+# + AuthInfo cred_expire, 120 s by default). Not within the second of the requeue, though: slurmd refuses a
+# launch whose credential is not newer, in whole seconds, than the revocation of the job's previous run ("Job
+# credential revoked", the job is then killed as non-startable) — a race a self-requeueing batch script hits.
+slurm_release_requeued() {
+  sleep 2
+  scontrol update jobid="$1" StartTime=now
 }

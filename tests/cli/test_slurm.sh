@@ -74,8 +74,7 @@ else
   scontrol requeue "$J" && echo "requeued job $J after $parts finished episodes"
   st=$(slurm_wait_state "$J" 120 PENDING)
   [ "$st" = PENDING ] || fail "requeued job $J is $st, expected PENDING"
-  # Slurm holds a requeued job back for a while (BeginTime); release it now.
-  scontrol update jobid="$J" StartTime=now
+  slurm_release_requeued "$J"
   st=$(slurm_wait_state "$J" 900)
   restarts=$(slurm_job_field "$J" Restarts)
   if [ "$st" = COMPLETED ] && [ "$restarts" = 1 ]; then

@@ -103,7 +103,7 @@ else
   [ "$st" = PENDING ] || fail "requeued eval task is $st, expected PENDING"
   # the records written before the preemption, timings included (a recomputed episode would time differently)
   for f in "$T"/pre/epoch-0002/episodes.r*.jsonl; do grep -a '}$' "$f"; done | sort > "$T/pre_before"
-  scontrol update jobid="${J}_1" StartTime=now
+  slurm_release_requeued "${J}_1"
   st=$(slurm_wait_state "${J}_1" 900)
   [ "$st" = COMPLETED ] && [ "$(slurm_job_field "${J}_1" Restarts)" = 1 ] && ok "preempted eval task requeued and completed" \
     || fail "preempted eval task: $st, Restarts=$(slurm_job_field "${J}_1" Restarts): $(tail -5 "$T/pre-${J}_1.out")"

@@ -65,7 +65,7 @@ check_resumed() {
   local name=$1 job=$2 run=$3 log=$4 st restarts
   st=$(slurm_wait_state "$job" 120 PENDING)
   [ "$st" = PENDING ] || fail "$name: job $job is $st after the stop, expected PENDING (requeued)"
-  scontrol update jobid="$job" StartTime=now  # Slurm holds a requeued job back for a while (BeginTime)
+  slurm_release_requeued "$job"
   st=$(slurm_wait_state "$job" 900)
   restarts=$(slurm_job_field "$job" Restarts)
   if [ "$st" = COMPLETED ] && [ "$restarts" = 1 ]; then
