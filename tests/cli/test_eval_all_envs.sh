@@ -3,7 +3,8 @@
 # gen-data → cache → `jwm train` with the task's CPU-scale run config (configs/train/<env>_cpu.yaml) → `jwm eval`
 # and `jwm sweep` on the trained checkpoint under `mpirun -np 2`. Tiny sizes: this checks that the configs,
 # dimensions, goal sources (random, dataset replay for Push-T, scripted expert for tabletop) and output tables
-# fit together, not what success the models reach. Also: a task's cache with another task's config is refused
+# fit together, not what success the models reach. Then the DROID-style path (configs/train/droid_cpu.yaml on an
+# imported DROID-layout recording, `jwm action-score`). Also: a task's cache with another task's config is refused
 # before training, naming the mismatching dimension.
 # Usage: bash test_eval_all_envs.sh <path-to-jwm> <source-dir>
 set -u
@@ -50,6 +51,42 @@ EOF
   [ "$n" = 2 ] && grep -q "epoch-0001,cem,L2" "$T/sw_$env/sweep.csv" && grep -q "epoch-0001,cmaes,L2" "$T/sw_$env/sweep.csv" && ok "$env: sweep (1 checkpoint x cem, cmaes) on 2 ranks" \
     || fail "$env sweep table has $n rows: $(cat "$T/sw_$env/sweep.csv")"
 done
+
+# DROID-style: the tabletop arm recorded in the DROID raw layout → import-droid → cache → train with
+# configs/train/droid_cpu.yaml → the offline action score on 2 ranks (the same table as on 1: rank-count independent)
+if "$JWM" gen-data --env tabletop --format droid --out "$T/droid_raw" --episodes 6 --steps 30 --seed 1 --quiet \
+     > "$T/droid.gen.log" 2>&1 \
+   && "$JWM" import-droid --in "$T/droid_raw" --out "$T/droid.h5" --quiet > "$T/droid.imp.log" 2>&1 \
+   && "$JWM" cache --data "$T/droid.h5" --out "$T/droid.cache.h5" --encoder pyramid --grid 2 --quiet \
+     > "$T/droid.cache.log" 2>&1; then
+  if $MPI "$JWM" train --config "$SRC/configs/train/droid_cpu.yaml" --set data.cache="$T/droid.cache.h5" \
+       --set optimization.epochs=1 --set optimization.iterations_per_epoch=3 --set optimization.global_batch=4 \
+       --set training.val_every=0 --quiet --run-dir "$T/run_droid" > "$T/droid.train.log" 2>&1; then
+    $MPI "$JWM" action-score --checkpoint "$T/run_droid/checkpoints/latest" --data "$T/droid.h5" --out "$T/as2" \
+      --episodes 3 > "$T/as2.log" 2>&1 || fail "droid action-score on 2 ranks: $(tail -3 "$T/as2.log")"
+    "$JWM" action-score --checkpoint "$T/run_droid/checkpoints/latest" --data "$T/droid.h5" --out "$T/as1" \
+      --episodes 3 > "$T/as1.log" 2>&1 || fail "droid action-score on 1 rank: $(tail -3 "$T/as1.log")"
+    $PY - "$T/as2/action_score.csv" <<'EOF2' && ok "droid: action score of a droid_cpu.yaml checkpoint" \
+      || fail "droid action_score.csv: $(cat "$T/as2/action_score.csv")"
+import csv, math, sys
+lines = open(sys.argv[1]).read().splitlines()
+rows = list(csv.DictReader([l for l in lines if not l.startswith("#")]))
+assert [int(r["episode"]) for r in rows] == [0, 1, 2], rows
+for r in rows:
+    xyz, tot = float(r["ep_end_dist_xyz"]), float(r["ep_end_dist"])
+    assert math.isfinite(tot) and 0 <= xyz <= tot, r
+score = float(lines[-1].rsplit("action score", 1)[1])
+mean_xyz = sum(float(r["ep_end_dist_xyz"]) for r in rows) / 3
+assert abs(score - max(0.0, 800 * (0.1 - mean_xyz))) < 1e-2, (score, mean_xyz)
+EOF2
+    cmp -s "$T/as1/action_score.csv" "$T/as2/action_score.csv" && ok "droid: action score identical on 1 and 2 ranks" \
+      || fail "droid: action score differs between 1 and 2 ranks"
+  else
+    fail "droid train: $(tail -3 "$T/droid.train.log")"
+  fi
+else
+  fail "droid data: $(tail -2 "$T"/droid.*.log)"
+fi
 
 # another task's config on this cache: refused before training, naming the dimension
 err=$("$JWM" train --config "$SRC/configs/train/wall_cpu.yaml" --set data.cache="$T/tabletop.cache.h5" \
