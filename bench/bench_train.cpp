@@ -47,11 +47,12 @@ struct Opts {
   int64_t batch = 8;
   bool json = false, worker = false;
   std::string worker_case;
+  std::string progress = "calls";  // training.reduce_progress of the step
 };
 
 double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
-RunConfig case_config(const std::string& name, int64_t batch_per_rank, int world) {
+RunConfig case_config(const std::string& name, int64_t batch_per_rank, int world, const std::string& progress) {
   RunConfig rc;  // paper defaults: Wall JEPA-WM, TF + R = 2 rollout, W^t = 3, frameskip 5, T = 4
   if (name == "cpu") {
     auto& c = rc.predictor;  // bench predictor's CPU-scale shape (8×8 tokens of the pyramid encoder, width 12)
@@ -61,6 +62,7 @@ RunConfig case_config(const std::string& name, int64_t batch_per_rank, int world
   }
   predictor_config_finalize(rc.predictor, "bench train " + name);
   rc.optim.global_batch = batch_per_rank * world;
+  rc.training.reduce_progress = progress;
   return rc;
 }
 
@@ -90,7 +92,7 @@ double median(std::vector<double> v) {
 void worker_run(const Opts& o) {
   MpiSession session(nullptr, nullptr);
   Comm comm;
-  const RunConfig rc = case_config(o.worker_case, o.batch, comm.size());
+  const RunConfig rc = case_config(o.worker_case, o.batch, comm.size(), o.progress);
   const auto& c = rc.predictor;
   MemorySliceSource src = make_source(c, 12);
   std::vector<int64_t> eps(12), lens;
@@ -145,6 +147,7 @@ void worker_run(const Opts& o) {
   };
   nlohmann::json j{{"case", o.worker_case},
                    {"ranks", comm.size()},
+                   {"reduce_progress", o.progress},
                    {"threads_per_rank", omp_get_max_threads()},
                    {"batch_per_rank", o.batch},
                    {"params", w.table.total},
@@ -189,15 +192,16 @@ void bench_train_run(const Opts& o) {
     std::fflush(o.json ? stderr : stdout);
   };
   log(fmt::format("jwm bench train: TF + R=2 rollout + all-reduce + clip + AdamW, batch {} per rank, 1 thread per "
-                  "rank, median of {} steps after 1 warm-up (machine shared: timings are noisy)",
-                  o.batch, o.iters));
+                  "rank, all-reduce progress by {}, median of {} steps after 1 warm-up (machine shared: timings are "
+                  "noisy)",
+                  o.batch, o.progress, o.iters));
   for (const auto& cs : cases) {
     nlohmann::json per[2];
     for (int R = 1; R <= 2; ++R) {
       const std::string cmd = fmt::format(
           "OMP_NUM_THREADS=1 OMP_WAIT_POLICY=passive mpirun --oversubscribe -n {} /proc/{}/exe bench train --worker "
-          "--worker-case {} --iters {} --batch {} 2>&1",
-          R, getpid(), cs, o.iters, o.batch);
+          "--worker-case {} --iters {} --batch {} --progress {} 2>&1",
+          R, getpid(), cs, o.iters, o.batch, o.progress);
       std::string out;
       const int rc = run_capture(cmd, out);
       JWM_CHECK(rc == 0, "bench train: worker ({} ranks, case {}) failed with status {}: {}", R, cs, rc, out);
@@ -234,6 +238,9 @@ void bench_train_register(CLI::App& bench) {
   s->add_option("--case", o->cases, "cpu, paper or all")->capture_default_str();
   s->add_option("--iters", o->iters, "timed steps per run (median)")->capture_default_str()->check(cli_int_in(1, 1000000));
   s->add_option("--batch", o->batch, "batch per rank")->capture_default_str()->check(cli_int_in(1, 1 << 16));
+  s->add_option("--progress", o->progress, "who drives the overlapped all-reduce: calls (after every GEMM) or thread")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"calls", "thread"}));
   s->add_flag("--json", o->json, "one JSON object per (case, ranks) on stdout");
   s->add_flag("--worker", o->worker, "internal: one timed run under mpirun")->group("");
   s->add_option("--worker-case", o->worker_case, "internal")->group("");

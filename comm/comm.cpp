@@ -38,7 +38,7 @@ MpiSession::MpiSession(int* argc, char*** argv) {
   MPI_CHECK(MPI_Initialized(&inited));
   if (!inited) {
     int provided = 0;
-    MPI_CHECK(MPI_Init_thread(argc, argv, MPI_THREAD_FUNNELED, &provided));
+    MPI_CHECK(MPI_Init_thread(argc, argv, MPI_THREAD_SERIALIZED, &provided));
   }
   // Errors come back as codes so MPI_CHECK can report file:line instead of MPI aborting silently.
   MPI_Comm_set_errhandler(MPI_COMM_WORLD, MPI_ERRORS_RETURN);

@@ -47,8 +47,9 @@ int mpi_world_rank();
 
 namespace jwm {
 
-// Initializes MPI for the lifetime of the object (MPI_THREAD_FUNNELED: only the main thread calls MPI;
-// the loader's prefetch thread never does). Finalizes on destruction.
+// Initializes MPI for the lifetime of the object (MPI_THREAD_SERIALIZED: one thread at a time calls MPI —
+// the main thread, or the gradient all-reduce's progress thread while the main thread waits for it
+// (comm/grad_reduce.h); the loader's prefetch thread never does). Finalizes on destruction.
 class MpiSession {
  public:
   MpiSession(int* argc, char*** argv);

@@ -65,6 +65,7 @@ std::vector<Field> fields(RunConfig& c, Shadow& s) {
       {"training", "val_action_noise", &t.val_action_noise},
       {"training", "log_every", &t.log_every},
       {"training", "reduce_chunk", &t.reduce_chunk},
+      {"training", "reduce_progress", &t.reduce_progress},
   };
 }
 
@@ -167,6 +168,8 @@ void validate(RunConfig& c, Shadow& s, const std::string& where) {
   need(t.log_every >= 1, "training.log_every", std::to_string(t.log_every), "≥ 1");
   need(t.reduce_chunk >= 1024 && t.reduce_chunk <= (int64_t(1) << 30), "training.reduce_chunk",
        std::to_string(t.reduce_chunk), "1024..2^30 floats");
+  need(t.reduce_progress == "calls" || t.reduce_progress == "thread", "training.reduce_progress",
+       "'" + t.reduce_progress + "'", "calls or thread");
 }
 
 }  // namespace

@@ -43,6 +43,7 @@ struct TrainingConfig {
   double val_action_noise = 0.05;   // noisy variant: actions replaced by N(0, σ²) (quirk Q7)
   int64_t log_every = 1;            // progress line period (JSONL is written every iteration)
   int64_t reduce_chunk = 262144;    // floats per MPI_Iallreduce (comm/grad_reduce.h)
+  std::string reduce_progress = "calls";  // who drives the all-reduce: calls (after every GEMM) or thread
 };
 
 struct RunConfig {

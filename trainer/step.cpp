@@ -171,9 +171,10 @@ TrainStep::TrainStep(const Comm& comm, const RunConfig& rc, PredictorWeights<flo
       mm_(precision_parse(rc.training.precision)),
       wk_(objective_make_work<float>(w.cfg, local_batch, rc.data.train.frames)),
       opt_(adamw_init(w.table)),
-      red_(comm, w.grads.data(), w.table.total, rc.training.reduce_chunk) {
+      red_(comm, w.grads.data(), w.table.total, rc.training.reduce_chunk,
+           reduce_progress_parse(rc.training.reduce_progress, "training.reduce_progress")) {
   // progress between the backward's GEMMs, not only between its blocks: a 1 MiB chunk needs several rounds
-  mm_.after_call = [this] { red_.progress(); };
+  if (red_.mode() == ReduceProgress::calls) mm_.after_call = [this] { red_.progress(); };
 }
 
 StepResult TrainStep::run(const Batch& b, int64_t global_step, int64_t total_steps, int rollout_t) {

@@ -1,16 +1,18 @@
 #!/usr/bin/env bash
-# jwm bench train --json: one JSON object per (case, ranks), and figures that hold together: the step split adds
-# up, the hidden fractions are fractions, rank 0's skew lies within the ranks' spread, the 2-rank run reduces the
-# arena while the 1-rank run has nothing to reduce.
+# jwm bench train --json, for both --progress modes: one JSON object per (case, ranks), and figures that hold
+# together: the step split adds up, the hidden fractions are fractions, rank 0's skew lies within the ranks'
+# spread, the 2-rank run reduces the arena while the 1-rank run has nothing to reduce; a bad mode is refused.
 set -u
 JWM="$1"; SRC="$2"
 . "$SRC/tests/cli/cli_test_lib.sh" bench_train
 need_mpirun
-"$JWM" bench train --case cpu --iters 1 --batch 1 --json > "$T/out.json" 2> "$T/err.txt" \
-  || { echo "FAIL: bench train exited $?: $(tail -3 "$T/err.txt")"; exit 1; }
-"$PY" - "$T/out.json" <<'EOF' || fail "bench train JSON"
+for mode in calls thread; do
+"$JWM" bench train --case cpu --iters 1 --batch 1 --progress $mode --json > "$T/out.json" 2> "$T/err.txt" \
+  || { echo "FAIL: bench train --progress $mode exited $?: $(tail -3 "$T/err.txt")"; exit 1; }
+"$PY" - "$T/out.json" $mode <<'EOF' || fail "bench train --progress $mode JSON"
 import json, sys
 rows = [json.loads(l) for l in open(sys.argv[1]) if l.strip()]
+assert all(r["reduce_progress"] == sys.argv[2] for r in rows), rows
 assert [(r["case"], r["ranks"]) for r in rows] == [("cpu", 1), ("cpu", 2)], rows
 one, two = rows
 for r in rows:
@@ -25,6 +27,9 @@ for k in ("allreduce_hidden_fraction", "allreduce_hidden_fraction_net", "allredu
     assert 0 <= two[k] <= 1, (k, two[k])
 assert 0 <= two["allreduce_exposed_ms"] and 0 <= two["rank_skew_ms"] <= two["rank_spread_ms"] + 1e-9, two
 assert abs(two["weak_scaling_efficiency"] - one["step_ms"] / two["step_ms"]) < 1e-9, two
-print("ok: bench train JSON")
+print("ok: bench train --progress", sys.argv[2], "JSON")
 EOF
+done
+"$JWM" bench train --progress sometimes > /dev/null 2> "$T/bad.txt" && fail "--progress sometimes accepted"
+grep -q "progress" "$T/bad.txt" || fail "bad --progress: $(cat "$T/bad.txt")"
 [ "$fails" -eq 0 ] && echo "1 passed, 0 failed" || exit 1

@@ -1,5 +1,6 @@
-// mpi_grad_reduce.cpp — run under `mpirun -n 2`: the overlapped chunked all-reduce gives the rank mean for
-// any segment order and chunk size, with work done between ready() calls; bad tilings are errors.
+// mpi_grad_reduce.cpp — run under `mpirun -n 1/2/3`: the overlapped chunked all-reduce gives the rank mean for
+// any segment order and chunk size, with work done between ready() calls, whether the caller drives MPI or the
+// progress thread does (bit-identical results); bad tilings are errors in both modes.
 #include <gtest/gtest.h>
 
 #include <random>
@@ -19,10 +20,11 @@ float value(int rank, int64_t i) { return float((i % 97) * 0.37 + rank * 1.25 + 
 TEST(GradAllreduce, MeanForAnySegmentOrderAndChunk) {
   Comm comm;
   const int64_t n = 10007;
+  for (ReduceProgress mode : {ReduceProgress::calls, ReduceProgress::thread})
   for (int64_t chunk : {int64_t(1), int64_t(64), int64_t(1000), int64_t(1) << 20}) {
     std::vector<float> g(n);
     for (int64_t i = 0; i < n; ++i) g[std::size_t(i)] = value(comm.rank(), i);
-    GradAllreduce red(comm, g.data(), n, chunk);
+    GradAllreduce red(comm, g.data(), n, chunk, mode);
     // backward order: the tail first, then segments towards the front (like head, blocks, embeddings)
     const int64_t cuts[] = {0, 13, 3000, 3001, 7777, n};
     for (int s = 4; s >= 0; --s) {
@@ -33,6 +35,8 @@ TEST(GradAllreduce, MeanForAnySegmentOrderAndChunk) {
     }
     const GradReduceStats st = red.finish();
     EXPECT_EQ(st.floats, n);
+    EXPECT_EQ(st.chunks, (3000 - 13 + chunk - 1) / chunk + 1 + (7777 - 3001 + chunk - 1) / chunk +
+                             (n - 7777 + chunk - 1) / chunk + (13 + chunk - 1) / chunk);
     for (int64_t i = 0; i < n; ++i) {
       double mean = 0;
       for (int r = 0; r < comm.size(); ++r) mean += value(r, i);
@@ -42,21 +46,48 @@ TEST(GradAllreduce, MeanForAnySegmentOrderAndChunk) {
   }
 }
 
+TEST(GradAllreduce, ThreadModeEqualsCallsModeBitForBitOverSteps) {
+  Comm comm;
+  const int64_t n = 70001, chunk = 4096;
+  std::vector<float> a(n), b(n);
+  GradAllreduce ra(comm, a.data(), n, chunk, ReduceProgress::calls);
+  GradAllreduce rb(comm, b.data(), n, chunk, ReduceProgress::thread);
+  for (int step = 0; step < 3; ++step) {  // the thread idles between steps and serves the next one
+    for (int64_t i = 0; i < n; ++i) a[std::size_t(i)] = b[std::size_t(i)] = value(comm.rank() + step, i) / 3.0f;
+    for (auto* r : {&ra, &rb}) {
+      r->ready(50000, n);
+      r->ready(20000, 50000);
+      r->progress();
+      r->ready(0, 20000);
+      const GradReduceStats st = r->finish();
+      EXPECT_EQ(st.floats, n);
+      EXPECT_GE(st.chunks_done_before_finish, 0.0);
+      EXPECT_LE(st.chunks_done_before_finish, 1.0);
+    }
+    for (int64_t i = 0; i < n; ++i) ASSERT_EQ(a[std::size_t(i)], b[std::size_t(i)]) << "step " << step << " i " << i;
+  }
+}
+
 TEST(GradAllreduce, RejectsGapsAndOverlaps) {
   Comm comm;
   std::vector<float> g(100, 1.0f);
-  {
-    GradAllreduce red(comm, g.data(), 100);
-    red.ready(50, 100);
-    red.ready(0, 40);
-    EXPECT_NE(test::error_of([&] { red.finish(); }).find("gap or overlap at 40"), std::string::npos);
+  for (ReduceProgress mode : {ReduceProgress::calls, ReduceProgress::thread}) {
+    {  // the destructor completes the started chunks (thread mode: drains and joins the thread)
+      GradAllreduce red(comm, g.data(), 100, 1 << 18, mode);
+      red.ready(50, 100);
+      red.ready(0, 40);
+      EXPECT_NE(test::error_of([&] { red.finish(); }).find("gap or overlap at 40"), std::string::npos);
+    }
+    {
+      GradAllreduce red(comm, g.data(), 100, 1 << 18, mode);
+      EXPECT_NE(test::error_of([&] { red.ready(90, 101); }).find("outside [0, 100)"), std::string::npos);
+      red.ready(0, 100);
+      red.finish();
+    }
   }
-  {
-    GradAllreduce red(comm, g.data(), 100);
-    EXPECT_NE(test::error_of([&] { red.ready(90, 101); }).find("outside [0, 100)"), std::string::npos);
-    red.ready(0, 100);
-    red.finish();
-  }
+  EXPECT_NE(test::error_of([] { reduce_progress_parse("threads", "training.reduce_progress"); })
+                .find("training.reduce_progress 'threads': expected calls or thread"),
+            std::string::npos);
 }
 
 }  // namespace

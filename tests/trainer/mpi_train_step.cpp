@@ -1,6 +1,7 @@
 // mpi_train_step.cpp — run under `mpirun -n 2` and `-n 3`: the data-parallel step on each rank's share of a
 // global batch gives the same averaged gradient and, after several steps, the same parameters as ONE process
-// on the whole global batch (computed on every rank through a size-1 sub-communicator).
+// on the whole global batch (computed on every rank through a size-1 sub-communicator); and the progress
+// thread's reduction (training.reduce_progress: thread) gives the same bits as the caller-driven one.
 //
 // Tolerance: the two runs differ only in summation order — per-rank means of G/w samples then the mean over
 // ranks versus one mean over G — i.e. float32 rounding, ~1e-7 relative per reduction. The gradient is
@@ -66,12 +67,18 @@ TEST(DataParallel, EqualsOneProcessOnTheGlobalBatch) {
       rc.training.reduce_chunk = 1024;  // several chunks per block: exercises the overlap path
       auto wd = predictor_weights_make<float>(c, true, 7);
       auto ws = predictor_weights_make<float>(c, true, 7);
+      auto wt = predictor_weights_make<float>(c, true, 7);
       TrainStep dp(world, rc, wd, G / world.size());
       TrainStep single(solo, rc, ws, G);
+      RunConfig rct = rc;
+      rct.training.reduce_progress = "thread";  // the progress thread drives the same chunks: same bits
+      TrainStep dpt(world, rct, wt, G / world.size());
       for (int64_t k = 0; k < steps; ++k) {
         const Batch gb = global_batch(c, G, T, 100 + uint64_t(k));
         const StepResult rd = dp.run(slice(gb, world.rank() * (G / world.size()), G / world.size()), k, 100);
         const StepResult rs = single.run(gb, k, 100);
+        const StepResult rt = dpt.run(slice(gb, world.rank() * (G / world.size()), G / world.size()), k, 100);
+        EXPECT_EQ(rt.loss.total, rd.loss.total) << variant << " step " << k;
         EXPECT_NEAR(rd.loss.total, rs.loss.total, 1e-5 * rs.loss.total) << variant << " step " << k;
         EXPECT_EQ(rd.loss.rollout_t, rs.loss.rollout_t);
         if (k == 0) {  // the clipped averaged gradient is still in the arenas
@@ -86,6 +93,8 @@ TEST(DataParallel, EqualsOneProcessOnTheGlobalBatch) {
       }
       float worst = 0;
       for (std::size_t i = 0; i < ws.params.size(); ++i) worst = std::max(worst, std::fabs(wd.params[i] - ws.params[i]));
+      for (std::size_t i = 0; i < wd.params.size(); ++i)
+        ASSERT_EQ(wt.params[i], wd.params[i]) << variant << ": progress thread vs calls, parameter " << i;
       EXPECT_LE(worst, 1e-3f * float(rc.optim.lr)) << variant << " after " << steps << " steps, " << world.size()
                                                    << " ranks";
       // and training moved the parameters by far more than that
