@@ -8,14 +8,11 @@
 set -u
 JWM=$(realpath "$1")
 SRC=$(realpath "$2")
-export JWM OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1 OMP_WAIT_POLICY=passive
+export JWM
+. "$SRC/tests/cli/cli_test_lib.sh" slurm
 source "$SRC/tests/cli/slurm_cluster.sh"
-T=$(mktemp -d /tmp/jwm_test_slurm.XXXXXX)
 chmod 755 "$T"  # munged needs every directory above its socket to be searchable by all
-trap 'slurm_cluster_stop; [ -n "${JWM_TEST_KEEP:-}" ] || rm -rf "$T"' EXIT
-fails=0
-fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
-ok() { echo "ok: $*"; }
+CLI_CLEANUP=slurm_cluster_stop
 
 # Outside Slurm every script refuses, with one clear line and a non-zero status.
 for s in gen-data cache train sweep; do

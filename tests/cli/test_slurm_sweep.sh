@@ -6,25 +6,16 @@
 #  * one job without --array evaluates both in turn, with the same results;
 #  * an array index past the last checkpoint fails with a message naming the count;
 #  * an evaluation task preempted with `scontrol requeue` resumes its finished episodes and ends with the same table.
-# Exit 77 (ctest: skipped, reason printed) where the daemons cannot run (not root) or this jwm lacks train/eval.
+# Exit 77 (ctest: skipped, reason printed) only where the daemons cannot run (not root).
 # Usage: bash test_slurm_sweep.sh <path-to-jwm> <source-dir>
 set -u
 JWM=$(realpath "$1")
 SRC=$(realpath "$2")
-export JWM OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1 OMP_WAIT_POLICY=passive
-for cmd in train eval; do
-  if ! "$JWM" --help 2> /dev/null | grep -qE "^  $cmd  "; then
-    echo "SKIP: this jwm has no '$cmd' subcommand (issues 8/9): slurm/sweep.sbatch is NOT tested"
-    exit 77
-  fi
-done
+export JWM
+. "$SRC/tests/cli/cli_test_lib.sh" slurm_sweep
 source "$SRC/tests/cli/slurm_cluster.sh"
-T=$(mktemp -d /tmp/jwm_test_slurm_sweep.XXXXXX)
 chmod 755 "$T"  # munged needs every directory above its socket to be searchable by all
-trap 'slurm_cluster_stop; [ -n "${JWM_TEST_KEEP:-}" ] || rm -rf "$T"' EXIT
-fails=0
-fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
-ok() { echo "ok: $*"; }
+CLI_CLEANUP=slurm_cluster_stop
 
 . "$SRC/tests/cli/wall_cache.sh"
 wall_cache_make "$T" 24 45 1

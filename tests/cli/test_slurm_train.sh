@@ -7,24 +7,16 @@
 #  * time limit: SIGUSR1 to the batch script (what --signal=B:USR1@300 delivers) → forwarded to the tasks, the
 #    trainer checkpoints, the script requeues its own job, which resumes — again bit-identical;
 #  * a run directory that already holds a checkpoint is continued, not refused (the script adds --resume).
-# Exit 77 (ctest: skipped, reason printed) where the daemons cannot run (not root) or this jwm has no `train`.
+# Exit 77 (ctest: skipped, reason printed) only where the daemons cannot run (not root).
 # Usage: bash test_slurm_train.sh <path-to-jwm> <source-dir>
 set -u
 JWM=$(realpath "$1")
 SRC=$(realpath "$2")
-PY=/usr/bin/python3
-export JWM OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1 OMP_WAIT_POLICY=passive
-if ! "$JWM" --help 2> /dev/null | grep -qE '^  train  '; then
-  echo "SKIP: this jwm has no 'train' subcommand (the trainer, issue 8): slurm/train.sbatch is NOT tested"
-  exit 77
-fi
+export JWM
+. "$SRC/tests/cli/cli_test_lib.sh" slurm_train
 source "$SRC/tests/cli/slurm_cluster.sh"
-T=$(mktemp -d /tmp/jwm_test_slurm_train.XXXXXX)
 chmod 755 "$T"  # munged needs every directory above its socket to be searchable by all
-trap 'slurm_cluster_stop; [ -n "${JWM_TEST_KEEP:-}" ] || rm -rf "$T"' EXIT
-fails=0
-fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
-ok() { echo "ok: $*"; }
+CLI_CLEANUP=slurm_cluster_stop
 
 . "$SRC/tests/cli/wall_cache.sh"
 wall_cache_make "$T" 24 45 1

@@ -8,14 +8,9 @@
 set -u
 JWM=$1
 SRC=$2
-PY=/usr/bin/python3
-export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1 OMP_WAIT_POLICY=passive
-T=$(mktemp -d /tmp/jwm_test_sweep.XXXXXX)
+. "$SRC/tests/cli/cli_test_lib.sh" sweep
 BG=
-trap '[ -n "$BG" ] && kill -9 $BG 2>/dev/null; rm -rf "$T"' EXIT
-fails=0
-fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
-ok() { echo "ok: $*"; }
+CLI_CLEANUP='[ -n "$BG" ] && kill -9 $BG 2>/dev/null'
 MPI="mpirun --oversubscribe"
 
 . "$SRC/tests/cli/wall_cache.sh"

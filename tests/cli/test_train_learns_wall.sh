@@ -8,13 +8,7 @@
 set -u
 JWM=$1
 SRC=$2
-PY=/usr/bin/python3
-export OMP_NUM_THREADS=1
-T=$(mktemp -d /tmp/jwm_test_learn.XXXXXX)
-trap 'rm -rf "$T"' EXIT
-fails=0
-fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
-ok() { echo "ok: $*"; }
+. "$SRC/tests/cli/cli_test_lib.sh" learn
 
 . "$SRC/tests/cli/wall_cache.sh"
 wall_cache_make "$T" 64 50 7
