@@ -11,7 +11,7 @@
 //
 // Threading: one background thread assembles up to `prefetch` batches ahead into a bounded queue. It is the
 // only thread that calls SliceSource::read_features after construction and it never calls MPI (comm.h's
-// MPI_THREAD_FUNNELED). An exception inside it is stored and re-thrown by next() once the batches queued
+// MPI_THREAD_SERIALIZED). An exception inside it is stored and re-thrown by next() once the batches queued
 // before it are consumed. The destructor stops and joins the thread.
 #pragma once
 #include <condition_variable>
