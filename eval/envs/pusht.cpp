@@ -27,8 +27,11 @@ constexpr double kKp = 100, kKv = 20;
 constexpr double kAgentRadius = 15;
 constexpr int kCanvas = 512;
 constexpr double kPosMax = 512;      // positions accepted in [-512, 1024]: the arena plus one width each side
-constexpr double kVelMax = 1e5;      // px/s; the PD controller with |a| <= kActionMax stays far below
-constexpr double kActionMax = 10;    // units of 100 px: two arena widths
+constexpr double kVelMax = 1e5;      // px/s, for set_state (a state a dataset or a caller hands in)
+// Units of 100 px: a target 10^6 px away. The reference does not clip, and a planner may propose far targets
+// (CMA-ES did, |a| = 11.3, on a trained Push-T model): those are simulated as the reference would (the agent
+// leaves the arena, Chipmunk stays finite — tested up to 10^4); only what would make Chipmunk abort is refused.
+constexpr double kActionMax = 1e4;
 // Block polygons in body coordinates (add_tee with scale 30); the stem reuses the bar's moment (3000 total).
 constexpr double kBar[4][2] = {{-60, 30}, {60, 30}, {60, 0}, {-60, 0}};
 constexpr double kStem[4][2] = {{-15, 30}, {-15, 120}, {15, 120}, {15, 30}};

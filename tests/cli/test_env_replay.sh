@@ -5,6 +5,7 @@
 # Usage: bash test_env_replay.sh <path-to-jwm> <source-dir>
 set -u
 JWM=$1
+PY=/usr/bin/python3
 T=$(mktemp -d)
 trap 'rm -rf "$T"' EXIT
 fail() { echo "FAIL: $*"; exit 1; }
@@ -65,6 +66,14 @@ printf '' > "$T/empty.csv"
 check_bad "empty CSV" --env wall --seed 1 --actions "$T/empty.csv"
 # Environments validate actions and states at their API (before: Chipmunk aborted on 1e308 leaving an
 # empty .partial; Wall wrote NaN states; start states inside a wall were accepted).
+# A far target a planner may propose (CMA-ES proposed 11.3 on Push-T) is simulated as the reference does, unclipped.
+printf '11.3,-11.3\n0,0\n' > "$T/far.csv"
+if "$JWM" env-replay --env pusht --seed 1 --actions "$T/far.csv" --out "$T/far_states.csv" 2> "$T/e.txt"; then
+  "$PY" -c 'import csv, math, sys; r = list(csv.reader(open(sys.argv[1])))[1:]; assert len(r) == 3 and all(math.isfinite(float(x)) for row in r for x in row) and float(r[1][1]) > 512, r' "$T/far_states.csv" \
+    || fail "pusht far target: states $(cat "$T/far_states.csv")"
+else
+  fail "pusht far target (11.3) refused: $(cat "$T/e.txt")"
+fi
 printf '1e308,0\n' > "$T/huge.csv"
 check_bad "pusht action 1e308" --env pusht --seed 1 --actions "$T/huge.csv"
 grep -q "out of range" "$T/e.txt" || fail "pusht 1e308: error does not say out of range: $(cat "$T/e.txt")"

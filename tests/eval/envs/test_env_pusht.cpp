@@ -262,11 +262,14 @@ TEST(PushT, RefusesHugeActionsAndOutOfArenaStates) {
   auto env = env_make("pusht");
   env->reset(3);
   const auto before = env->state();
-  for (double big : {1e308, 1e20, -10.5}) {
+  for (double big : {1e308, 1e20, -1e4 - 0.5}) {  // beyond 10^6 px: what would make Chipmunk abort
     EXPECT_THROW(env->step(std::vector<double>{big, 0}), Error) << big;
     EXPECT_EQ(env->state(), before);
   }
-  env->step(std::vector<double>{10, -10});
+  // far targets a planner may propose are simulated unclipped, as the reference does: the agent leaves the arena
+  env->step(std::vector<double>{11.3, -11.3});
+  EXPECT_GT(env->state()[0], 512.0);
+  env->step(std::vector<double>{1e4, -1e4});
   for (double v : env->state()) EXPECT_TRUE(std::isfinite(v));
   std::vector<double> s = before;
   s[0] = 1e300;
