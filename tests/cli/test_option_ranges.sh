@@ -89,7 +89,7 @@ badset samples "$JWM" eval --oracle --env wall --out "$T/out_eval" --set samples
 badset alpha "$JWM" eval --oracle --env wall --out "$T/out_eval" --set alpha=.nan
 badset memory_mb "$JWM" eval --oracle --env wall --out "$T/out_eval" --set memory_mb=1e300
 for kv in optimization.global_batch=1099511627776 optimization.epochs=0 optimization.lr=.inf \
-          optimization.global_batch=99999999999999999999 data.seed=-1; do
+          optimization.global_batch=99999999999999999999 data.seed=-1 training.reduce_progress=threads; do
   badset "${kv%%=*}" "$JWM" train --config "$SRC/configs/train/wall_cpu.yaml" --run-dir "$T/out_run" --set "$kv"
 done
 
