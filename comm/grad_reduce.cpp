@@ -86,8 +86,8 @@ void GradAllreduce::test_some() {
 }
 
 void GradAllreduce::progress() {
-  if (mode_ == ReduceProgress::thread) return;
-  if (reqs_.empty() || done_.load(std::memory_order_relaxed) == int64_t(reqs_.size())) return;
+  if (mode_ == ReduceProgress::thread || reqs_.empty() || done_.load(std::memory_order_relaxed) == int64_t(reqs_.size()))
+    return;  // nothing outstanding: no MPI call, no timing (called after every GEMM)
   const double t0 = now_s();
   test_some();
   st_.progress_seconds += now_s() - t0;

@@ -1,11 +1,16 @@
 // test_util.h — helpers shared by the test executables (tests only).
-// defines: jwm::test::error_of, JWM_TEST_MPI_ENVIRONMENT
+// defines: jwm::test::error_of, jwm::test::rnd, jwm::test::max_abs_diff, JWM_TEST_MPI_ENVIRONMENT
 #pragma once
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
 #include <functional>
 #include <memory>
+#include <random>
 #include <string>
+#include <vector>
 
 #include "base/check.h"
 
@@ -19,6 +24,20 @@ inline std::string error_of(const std::function<void()>& f) {
     return e.what();
   }
   return "";
+}
+
+// n floats ~ N(0, 1) from mt19937_64 seeded with s.
+inline std::vector<float> rnd(std::size_t n, uint64_t s) {
+  std::mt19937_64 g(s);
+  std::normal_distribution<float> d(0, 1);
+  std::vector<float> v(n);
+  for (auto& x : v) x = d(g);
+  return v;
+}
+inline double max_abs_diff(const float* a, const float* b, int64_t n) {
+  double m = 0;
+  for (int64_t i = 0; i < n; ++i) m = std::max(m, double(std::fabs(a[i] - b[i])));
+  return m;
 }
 
 }  // namespace jwm::test

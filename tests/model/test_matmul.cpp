@@ -7,23 +7,13 @@
 #include <vector>
 
 #include "model/matmul.h"
+#include "tests/test_util.h"
 
 using namespace jwm;
+using jwm::test::max_abs_diff;
+using jwm::test::rnd;
 
 namespace {
-
-std::vector<float> rnd(std::size_t n, uint64_t s) {
-  std::mt19937_64 g(s);
-  std::normal_distribution<float> d(0, 1);
-  std::vector<float> v(n);
-  for (auto& x : v) x = d(g);
-  return v;
-}
-double max_abs_diff(const float* a, const float* b, int64_t n) {
-  double m = 0;
-  for (int64_t i = 0; i < n; ++i) m = std::max(m, double(std::fabs(a[i] - b[i])));
-  return m;
-}
 
 TEST(Matmul, OneDnnMatchesReferenceForStridedLayouts) {
   MatmulCtx mm;

@@ -15,6 +15,8 @@
 #include "tests/test_util.h"
 
 using namespace jwm;
+using jwm::test::max_abs_diff;
+using jwm::test::rnd;
 
 namespace {
 PredictorConfig small(const std::string& variant, ProprioMode pm = ProprioMode::feature) {
@@ -24,18 +26,6 @@ PredictorConfig small(const std::string& variant, ProprioMode pm = ProprioMode::
   c.action_dim = 6, c.action_embed_dim = 16, c.proprio = pm, c.proprio_dim = 2, c.proprio_embed_dim = pm == ProprioMode::token ? 48 : 16;
   predictor_config_finalize(c);
   return c;
-}
-std::vector<float> rnd(std::size_t n, uint64_t s) {
-  std::mt19937_64 g(s);
-  std::normal_distribution<float> d(0, 1);
-  std::vector<float> v(n);
-  for (auto& x : v) x = d(g);
-  return v;
-}
-double max_abs_diff(const float* a, const float* b, int64_t n) {
-  double m = 0;
-  for (int64_t i = 0; i < n; ++i) m = std::max(m, double(std::fabs(a[i] - b[i])));
-  return m;
 }
 }  // namespace
 
