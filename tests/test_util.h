@@ -1,11 +1,16 @@
 // test_util.h — helpers shared by the test executables (tests only).
-// defines: jwm::test::error_of, jwm::test::rnd, jwm::test::max_abs_diff, JWM_TEST_MPI_ENVIRONMENT
+// defines: jwm::test::error_of, jwm::test::rnd, jwm::test::max_abs_diff, jwm::test::run_in_child,
+//          JWM_TEST_MPI_ENVIRONMENT
 #pragma once
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
+#include <cstdlib>
 #include <functional>
 #include <memory>
 #include <random>
@@ -24,6 +29,24 @@ inline std::string error_of(const std::function<void()>& f) {
     return e.what();
   }
   return "";
+}
+
+// Runs body in a forked child (for what is once per process, or fatal) and returns its wait status. The child's
+// exit code is what body returns: 98 if it threw.
+inline int run_in_child(const std::function<int()>& body) {
+  std::fflush(nullptr);
+  const pid_t pid = fork();
+  if (pid == 0) {
+    int rc = 98;
+    try {
+      rc = body();
+    } catch (...) {
+    }
+    std::_Exit(rc);
+  }
+  int status = 0;
+  EXPECT_EQ(waitpid(pid, &status, 0), pid);
+  return status;
 }
 
 // n floats ~ N(0, 1) from mt19937_64 seeded with s.

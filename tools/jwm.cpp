@@ -7,6 +7,7 @@
 #include <exception>
 
 #include "base/check.h"
+#include "base/stop_signals.h"
 #include "bench/cli.h"
 #include "data/cli.h"
 #include "eval/cli.h"
@@ -14,6 +15,8 @@
 #include "trainer/cli.h"
 
 int main(int argc, char** argv) {
+  // before MPI, OpenMP or the loader start a thread: they all inherit the blocked stop signals
+  jwm::stop_signals_route();
   CLI::App app{"jwm: JEPA world models on CPU clusters (train over MPI, plan with CEM)"};
   app.require_subcommand(1);
   app.set_help_all_flag("--help-all", "Show help for every subcommand");

@@ -3,12 +3,10 @@
 
 #include <fmt/ranges.h>
 
-#include <signal.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <cmath>
-#include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -18,6 +16,7 @@
 #include "data/loader.h"
 #include "base/check.h"
 #include "base/sha256.h"
+#include "base/stop_signals.h"
 #include "trainer/step.h"
 #include "trainer/train_checkpoint.h"
 #include "trainer/validate.h"
@@ -76,27 +75,9 @@ nlohmann::json loss_json(const LossReport& l) {
 
 }  // namespace
 
-namespace {
-volatile std::sig_atomic_t g_stop_signal = 0;
-extern "C" void train_on_signal(int sig) { g_stop_signal = sig; }
-}  // namespace
-
-PreemptionSignals::PreemptionSignals() {
-  g_stop_signal = 0;
-  struct sigaction sa {};
-  sa.sa_handler = train_on_signal;
-  sa.sa_flags = SA_RESTART;  // an interrupted read (HDF5, the loader) resumes instead of failing with EINTR
-  sigemptyset(&sa.sa_mask);
-  sigaction(SIGTERM, &sa, &old_term_);
-  sigaction(SIGUSR1, &sa, &old_usr1_);
-}
-
-PreemptionSignals::~PreemptionSignals() {
-  sigaction(SIGTERM, &old_term_, nullptr);
-  sigaction(SIGUSR1, &old_usr1_, nullptr);
-}
-
-int PreemptionSignals::received() { return g_stop_signal; }
+PreemptionSignals::PreemptionSignals() { stop_signals_arm(); }
+PreemptionSignals::~PreemptionSignals() { stop_signals_disarm(); }
+int PreemptionSignals::received() { return stop_signals_received(); }
 
 void train_check_cache(const FeatureCacheInfo& info, const RunConfig& rc) {
   const auto& p = rc.predictor;
@@ -395,14 +376,14 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
     }
     // preemption: every rank must agree (Slurm signals them all, but not at the same instant)
     const std::string polled = opt.poll_stop ? opt.poll_stop() : std::string();
-    int64_t stop = g_stop_signal != 0 || (opt.stop_after_steps >= 0 && st.global_step - step0 >= opt.stop_after_steps) ||
+    int64_t stop = PreemptionSignals::received() != 0 || (opt.stop_after_steps >= 0 && st.global_step - step0 >= opt.stop_after_steps) ||
                    !polled.empty();
     stop = comm.allreduce_max(stop);
     if (stop && st.global_step < total_steps) {
       if (!epoch_end) checkpoint(fmt::format("step-{:08d}", st.global_step));
       if (comm.is_root() && opt.progress)
         std::printf("stopping after step %lld (%s); checkpoint %s\n", (long long)st.global_step,
-                    g_stop_signal ? "signal" : !polled.empty() ? polled.c_str() : "--stop-after-steps",
+                    PreemptionSignals::received() ? "signal" : !polled.empty() ? polled.c_str() : "--stop-after-steps",
                     sum.last_checkpoint.c_str());
       sum.preempted = true;
       break;

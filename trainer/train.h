@@ -6,7 +6,6 @@
 // norm_stats.json, train.jsonl (one record per iteration), val.jsonl (one per validation), epochs.csv (one
 // row per epoch), checkpoints/ (trainer/train_checkpoint.h).
 #pragma once
-#include <signal.h>
 
 #include <cstdint>
 #include <functional>
@@ -43,6 +42,7 @@ struct TrainSummary {
 
 // While alive, SIGTERM/SIGUSR1 (Slurm's preemption signals; mpirun forwards SIGUSR1 to every rank) set a flag
 // instead of killing the process: train_run polls it after every step; evaluation ranks start no new epoch.
+// jwm's main() routes them to a thread of their own first (Note [Stop signals] in base/stop_signals.h).
 class PreemptionSignals {
  public:
   PreemptionSignals();
@@ -50,9 +50,6 @@ class PreemptionSignals {
   PreemptionSignals(const PreemptionSignals&) = delete;
   PreemptionSignals& operator=(const PreemptionSignals&) = delete;
   static int received();  // the last signal caught since construction, 0 if none
-
- private:
-  struct sigaction old_term_ {}, old_usr1_ {};
 };
 
 // The cache's token grid, width, action and proprio dims agree with the config (predictor.action_dim =
