@@ -20,25 +20,23 @@ std::atomic<int> g_armed{0};        // arms minus disarms
 std::atomic<int> g_received{0};     // the last stop signal recorded while armed
 std::atomic<bool> g_routed{false};
 std::atomic<bool> g_handler{false};  // the handler is installed (once; it stays)
+sigset_t g_handled;                  // the stop signals not ignored at that point: the ones handled and routed
 static_assert(std::atomic<int>::is_always_lock_free, "the handler reads these: they must be lock-free");
 
+// Armed: records sig (true). Disarmed: restores the default action and raises sig (false), so the process dies
+// of it as if nobody had caught it — at once from the handler, once unblocked on the routing thread.
 // Async-signal-safe: atomics, signal() and raise() only.
-void stop_signal_take(int sig) {
+bool stop_signal_take(int sig) {
   if (g_armed.load() > 0) {
     g_received.store(sig);
-    return;
+    return true;
   }
-  std::signal(sig, SIG_DFL);  // disarmed: die of it, as if nobody had caught it
+  std::signal(sig, SIG_DFL);
   std::raise(sig);
+  return false;
 }
 
 extern "C" void stop_signal_handler(int sig) { stop_signal_take(sig); }
-
-bool stop_signal_ignored(int sig) {
-  struct sigaction old {};
-  sigaction(sig, nullptr, &old);
-  return old.sa_handler == SIG_IGN;
-}
 
 void stop_signals_install_handler() {
   if (g_handler.exchange(true)) return;
@@ -46,39 +44,34 @@ void stop_signals_install_handler() {
   sa.sa_handler = stop_signal_handler;
   sa.sa_flags = SA_RESTART;  // an interrupted read (HDF5, the loader) resumes instead of failing with EINTR
   sigemptyset(&sa.sa_mask);
-  for (int sig : kStopSignals)
-    if (!stop_signal_ignored(sig)) sigaction(sig, &sa, nullptr);
+  sigemptyset(&g_handled);
+  for (int sig : kStopSignals) {
+    struct sigaction old {};
+    sigaction(sig, nullptr, &old);
+    if (old.sa_handler == SIG_IGN) continue;  // ignored at startup stays ignored
+    sigaction(sig, &sa, nullptr);
+    sigaddset(&g_handled, sig);
+  }
 }
 
 }  // namespace
 
 void stop_signals_route() {
   JWM_CHECK(!g_routed.exchange(true), "stop_signals_route: called twice");
-  sigset_t set;
-  sigemptyset(&set);
-  for (int sig : kStopSignals)
-    if (!stop_signal_ignored(sig)) sigaddset(&set, sig);
   stop_signals_install_handler();
+  const sigset_t set = g_handled;
   JWM_CHECK(pthread_sigmask(SIG_BLOCK, &set, nullptr) == 0, "stop_signals_route: pthread_sigmask failed");
   std::thread([set] {
     for (;;) {
       int sig = 0;
-      if (sigwait(&set, &sig) != 0) continue;
-      if (g_armed.load() > 0) {
-        g_received.store(sig);
-        continue;
-      }
-      std::signal(sig, SIG_DFL);
-      sigset_t one;
+      if (sigwait(&set, &sig) != 0 || stop_signal_take(sig)) continue;
+      sigset_t one;  // disarmed: the raised signal is pending here, where it is blocked; unblocked, it ends the process
       sigemptyset(&one);
       sigaddset(&one, sig);
-      std::raise(sig);                                 // pending on this thread, where it is blocked …
-      pthread_sigmask(SIG_UNBLOCK, &one, nullptr);     // … and delivered here: the default action ends the process
+      pthread_sigmask(SIG_UNBLOCK, &one, nullptr);
     }
   }).detach();
 }
-
-bool stop_signals_routed() { return g_routed.load(); }
 
 void stop_signals_arm() {
   stop_signals_install_handler();

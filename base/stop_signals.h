@@ -1,5 +1,5 @@
 // stop_signals.h — SIGTERM and SIGUSR1, how Slurm and mpirun stop a job, without interrupting computation.
-// defines: stop_signals_route, stop_signals_routed, stop_signals_arm, stop_signals_disarm, stop_signals_received
+// defines: stop_signals_route, stop_signals_arm, stop_signals_disarm, stop_signals_received
 //
 // Note [Stop signals]: a signal delivered to a thread pushes its frame (with the xsave area, ~3 KB) below that
 // thread's rsp. oneDNN's generated f32 GEMM kernels point rsp into a heap workspace while they run (Debian's
@@ -19,7 +19,6 @@
 namespace jwm {
 
 void stop_signals_route();   // in main(), before any thread is started; once
-bool stop_signals_routed();  // stop_signals_route() ran
 void stop_signals_arm();     // record stop signals instead of dying of them; clears the last one recorded
 void stop_signals_disarm();  // undoes one arm (arms nest)
 int stop_signals_received(); // the last stop signal recorded since the last arm, 0 if none
