@@ -30,6 +30,7 @@
 
 #include "base/cli_checks.h"
 #include "base/check.h"
+#include "base/subprocess.h"
 #include "bench/cli.h"
 #include "eval/envs/wall_sim.h"
 #include "model/encoder.h"
@@ -98,13 +99,9 @@ nlohmann::json run_pytorch(const BenchEncOpts& o) {
   const std::string cmd = fmt::format(
       "env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE OMP_NUM_THREADS={} /usr/bin/python3 '{}' --bench {} {} {}",
       o.threads, script, o.batch, o.reps, o.threads);
-  std::FILE* p = popen(cmd.c_str(), "r");
-  JWM_CHECK(p, "bench encoder: cannot run '{}'", cmd);
   std::string out;
-  char buf[4096];
-  size_t n;
-  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
-  const int rc = pclose(p);
+  const int rc = subprocess_capture(cmd, out);
+  JWM_CHECK(rc != -1, "bench encoder: cannot run '{}'", cmd);
   JWM_CHECK(rc == 0, "bench encoder: PyTorch reference failed (exit {}): {}", rc, cmd);
   const size_t nl = out.rfind('{');
   JWM_CHECK(nl != std::string::npos, "bench encoder: no JSON from the PyTorch reference: {}", out);

@@ -16,6 +16,7 @@
 #include <nlohmann/json.hpp>
 
 #include "base/check.h"
+#include "base/subprocess.h"
 #include "base/cli_checks.h"
 #include "base/rng.h"
 #include "bench/bench_util.h"
@@ -76,7 +77,7 @@ double run_pytorch(const PredictorConfig& c, int64_t K, int64_t H, int64_t W, in
       threads, script, c.variant, K, H, W, c.grid_h, c.grid_w, c.encoder_dim, c.embed_dim, c.depth, c.heads, c.F,
       c.action_dim, c.proprio_dim, c.proprio_embed_dim, proprio, threads);
   std::string out;
-  const int rc = bench_run_capture(cmd, out);
+  const int rc = subprocess_capture(cmd, out);
   if (rc != 0) {
     note = fmt::format("reference exited with status {}", rc);
     return -1;

@@ -25,6 +25,7 @@
 
 #include "base/cli_checks.h"
 #include "base/check.h"
+#include "base/subprocess.h"
 #include "bench/cli.h"
 #include "comm/comm.h"
 #include "model/attention_fused.h"
@@ -64,15 +65,6 @@ PredictorConfig bench_cpu_config(const std::string& variant) {
   c.heads = 8;
   predictor_config_finalize(c, "bench cpu config");
   return c;
-}
-
-// Runs a shell command and collects its stdout; returns the exit status (−1 if it could not start).
-int bench_run_capture(const std::string& cmd, std::string& out) {
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return -1;
-  char buf[4096];
-  while (fgets(buf, sizeof buf, p)) out += buf;
-  return pclose(p);
 }
 
 namespace {
@@ -212,7 +204,7 @@ double run_pytorch(const BenchCase& bc, const std::string& mode, int iters, int 
       threads, script, c.variant, bc.B, bc.T, c.grid_h, c.grid_w, c.encoder_dim, c.embed_dim, c.depth, c.heads, c.F,
       c.action_dim, c.proprio_dim, c.proprio_embed_dim, proprio, mode, iters, iters > 1 ? 1 : 0, threads);
   std::string out;
-  const int rc = bench_run_capture(cmd, out);
+  const int rc = subprocess_capture(cmd, out);
   if (rc != 0) {
     note = fmt::format("reference exited with status {}", rc);
     return -1;
@@ -308,7 +300,7 @@ double probe_train_rss_mib(const std::string& case_name, const std::string& vari
                                 getpid(), case_name == "config" ? "all" : case_name, variant, precision_name(p), batch,
                                 config.empty() ? "" : " --config " + config);
   std::string out;
-  if (bench_run_capture(cmd, out) != 0) return -1;
+  if (subprocess_capture(cmd, out) != 0) return -1;
   try {
     return std::stod(out) / 1024.0;
   } catch (...) {

@@ -34,6 +34,7 @@
 #include "comm/comm.h"
 #include "data/loader.h"
 #include "base/check.h"
+#include "base/subprocess.h"
 #include "base/cli_checks.h"
 #include "bench/cli.h"
 #include "trainer/step.h"
@@ -173,14 +174,6 @@ void worker_run(const Opts& o) {
   std::fflush(stdout);
 }
 
-int run_capture(const std::string& cmd, std::string& out) {
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return -1;
-  char buf[4096];
-  while (fgets(buf, sizeof buf, p)) out += buf;
-  return pclose(p);
-}
-
 void bench_train_run(const Opts& o) {
   if (o.worker) return worker_run(o);
   std::vector<std::string> cases;
@@ -203,7 +196,7 @@ void bench_train_run(const Opts& o) {
           "--worker-case {} --iters {} --batch {} --progress {} 2>&1",
           R, getpid(), cs, o.iters, o.batch, o.progress);
       std::string out;
-      const int rc = run_capture(cmd, out);
+      const int rc = subprocess_capture(cmd, out);
       JWM_CHECK(rc == 0, "bench train: worker ({} ranks, case {}) failed with status {}: {}", R, cs, rc, out);
       const auto pos = out.rfind("{\"");
       JWM_CHECK(pos != std::string::npos, "bench train: no JSON from the worker: {}", out);

@@ -1,5 +1,5 @@
 // bench_util.h — pieces shared by the bench cases (defined in bench_predictor.cpp).
-// defines: bench_paper_config, bench_cpu_config, bench_run_capture
+// defines: bench_paper_config, bench_cpu_config
 #pragma once
 #include <string>
 
@@ -11,7 +11,5 @@ namespace jwm {
 PredictorConfig bench_paper_config(const std::string& variant);
 // CPU-scale default: the built-in pyramid encoder's features (8×8 tokens, width 12) and a 256-wide predictor.
 PredictorConfig bench_cpu_config(const std::string& variant);
-// Runs a shell command and collects its stdout; returns the exit status (−1 if it could not start).
-int bench_run_capture(const std::string& cmd, std::string& out);
 
 }  // namespace jwm

@@ -14,6 +14,7 @@
 #include <optional>
 
 #include "base/check.h"
+#include "base/stop_signals.h"
 #include "eval/plan/checkpoint_eval.h"
 #include "trainer/train_checkpoint.h"
 
@@ -165,10 +166,10 @@ struct EvalSide {
       for (int r = 1; r < ev.size(); ++r) ev.send(&epoch, sizeof epoch, r, kTagWork);
     };
     for (;;) {
-      const bool can_eval = err.empty() && !stopped && PreemptionSignals::received() == 0;
+      const bool can_eval = err.empty() && !stopped && stop_signals_received() == 0;
       if (!ended && !(pending && can_eval)) take(comm_recv_idle(world, train_root, kTagAnnounce));
       while (!ended && world.iprobe(train_root, kTagAnnounce)) take(world.recv(train_root, kTagAnnounce));
-      if (pending && err.empty() && !stopped && PreemptionSignals::received() == 0) {
+      if (pending && err.empty() && !stopped && stop_signals_received() == 0) {
         if (skip_from >= 0 && opt.progress) {
           std::printf("eval: fell behind training: skipped epochs %lld..%lld, evaluating epoch %lld\n",
                       (long long)skip_from, (long long)skip_to, (long long)*pending);
@@ -245,7 +246,7 @@ TrainSummary train_with_eval_ranks(const Comm& world, const RunConfig& rc, const
   if (!is_eval) {
     err = train_side(world, mine, n_train, rc, opt, sum);
   } else {
-    PreemptionSignals signals;  // not killed by a preemption signal; no new epoch after one
+    StopSignalsArmed signals;  // not killed by a preemption signal; no new epoch after one
     EvalSide side{world, mine, 0, opt, e, fs::path(opt.run_dir), fs::path(opt.run_dir) / "eval" / "epochs.csv"};
     err = mine.is_root() ? side.run_leader() : side.run_follower();
   }

@@ -75,10 +75,6 @@ nlohmann::json loss_json(const LossReport& l) {
 
 }  // namespace
 
-PreemptionSignals::PreemptionSignals() { stop_signals_arm(); }
-PreemptionSignals::~PreemptionSignals() { stop_signals_disarm(); }
-int PreemptionSignals::received() { return stop_signals_received(); }
-
 void train_check_cache(const FeatureCacheInfo& info, const RunConfig& rc) {
   const auto& p = rc.predictor;
   const std::string& f = info.path;
@@ -279,7 +275,7 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
 
   TrainSummary sum;
   sum.global_step = st.global_step;
-  PreemptionSignals signals;
+  StopSignalsArmed signals;  // SIGTERM/SIGUSR1 (Slurm's preemption; mpirun forwards SIGUSR1): checkpoint and stop
   const double t_run = now_s();
   const int64_t step0 = st.global_step;
   double epoch_loss = 0, epoch_tfv = 0, epoch_t0 = now_s();
@@ -376,14 +372,14 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
     }
     // preemption: every rank must agree (Slurm signals them all, but not at the same instant)
     const std::string polled = opt.poll_stop ? opt.poll_stop() : std::string();
-    int64_t stop = PreemptionSignals::received() != 0 || (opt.stop_after_steps >= 0 && st.global_step - step0 >= opt.stop_after_steps) ||
+    int64_t stop = stop_signals_received() != 0 || (opt.stop_after_steps >= 0 && st.global_step - step0 >= opt.stop_after_steps) ||
                    !polled.empty();
     stop = comm.allreduce_max(stop);
     if (stop && st.global_step < total_steps) {
       if (!epoch_end) checkpoint(fmt::format("step-{:08d}", st.global_step));
       if (comm.is_root() && opt.progress)
         std::printf("stopping after step %lld (%s); checkpoint %s\n", (long long)st.global_step,
-                    PreemptionSignals::received() ? "signal" : !polled.empty() ? polled.c_str() : "--stop-after-steps",
+                    stop_signals_received() ? "signal" : !polled.empty() ? polled.c_str() : "--stop-after-steps",
                     sum.last_checkpoint.c_str());
       sum.preempted = true;
       break;

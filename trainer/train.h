@@ -1,6 +1,6 @@
 // train.h — the training run: startup checks, the epoch loop over the loader, validation, checkpoints,
 // preemption, logs. `jwm train` calls train_run.
-// defines: EpochEndHook, TrainOptions, TrainSummary, PreemptionSignals, train_check_cache, train_run
+// defines: EpochEndHook, TrainOptions, TrainSummary, train_check_cache, train_run
 //
 // Run directory (docs/training.md "Run directory"): config.json (resolved config, written once by rank 0),
 // norm_stats.json, train.jsonl (one record per iteration), val.jsonl (one per validation), epochs.csv (one
@@ -40,17 +40,6 @@ struct TrainSummary {
   std::string last_checkpoint;
 };
 
-// While alive, SIGTERM/SIGUSR1 (Slurm's preemption signals; mpirun forwards SIGUSR1 to every rank) set a flag
-// instead of killing the process: train_run polls it after every step; evaluation ranks start no new epoch.
-// jwm's main() routes them to a thread of their own first (Note [Stop signals] in base/stop_signals.h).
-class PreemptionSignals {
- public:
-  PreemptionSignals();
-  ~PreemptionSignals();
-  PreemptionSignals(const PreemptionSignals&) = delete;
-  PreemptionSignals& operator=(const PreemptionSignals&) = delete;
-  static int received();  // the last signal caught since construction, 0 if none
-};
 
 // The cache's token grid, width, action and proprio dims agree with the config (predictor.action_dim =
 // data.frameskip × cache action dim) and, if data.encoder is set, its encoder. One-line error naming the field.

@@ -60,7 +60,13 @@ int storm_child() {
   const auto t0 = std::chrono::steady_clock::now();
   int rc = 0;
   int64_t products = 0;
-  while (rc == 0 && std::chrono::steady_clock::now() - t0 < std::chrono::milliseconds(1500)) {
+  // at least 1.5 s, and on a loaded machine as long as it takes to be a storm (bounded: a stall is a failure)
+  auto storm_done = [&] {
+    const auto dt = std::chrono::steady_clock::now() - t0;
+    if (dt > std::chrono::seconds(60)) return true;
+    return dt >= std::chrono::milliseconds(1500) && sent.load() >= 1000 && products >= 100;
+  };
+  while (rc == 0 && !storm_done()) {
     for (std::size_t i = 0; i < shapes.size() && rc == 0; ++i) {
       const auto [M, N, K] = shapes[i];
       std::vector<float> C(std::size_t(M * N));  // a fresh heap block every product: corruption shows in free()
