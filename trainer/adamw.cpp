@@ -43,6 +43,13 @@ double grad_clip_global_norm(float* g, int64_t n, double max_norm) {
   return norm;
 }
 
+double warmup_cosine_lr_schedule(int64_t step, int64_t warmup_steps, int64_t t_max, double start_lr, double ref_lr,
+                                 double final_lr) {
+  if (step < warmup_steps) return start_lr + double(step) / double(std::max<int64_t>(1, warmup_steps)) * (ref_lr - start_lr);
+  const double progress = double(step - warmup_steps) / double(std::max<int64_t>(1, t_max - warmup_steps));
+  return std::max(final_lr, final_lr + (ref_lr - final_lr) * 0.5 * (1.0 + std::cos(M_PI * progress)));
+}
+
 double cosine_wd_schedule(int64_t step, int64_t t_max, double ref_wd, double final_wd) {
   if (t_max <= 0) return ref_wd;
   const double progress = double(step) / double(t_max);

@@ -1,7 +1,7 @@
 // adamw.h — AdamW over the flat parameter arena (torch.optim.AdamW semantics), global-norm gradient clipping,
-// and the reference schedules (constant LR, cosine weight decay).
+// and the reference schedules (warmup-cosine LR, constant in the paper's configs; cosine weight decay).
 // defines: AdamWConfig, AdamWState, adamw_init, adamw_step, grad_global_norm, grad_clip_global_norm,
-//          cosine_wd_schedule
+//          warmup_cosine_lr_schedule, cosine_wd_schedule
 //
 // Order inside one training step (jepa-wms-code.md §3.4–3.5, what tests/reference/gen_train_golden.py checks):
 // the averaged gradient is clipped to global L2 norm 1.0, the WD schedule is stepped (its counter is
@@ -35,6 +35,12 @@ void adamw_step(float* params, const float* grads, AdamWState& s, const ParamTab
 double grad_global_norm(const float* g, int64_t n);
 // torch.nn.utils.clip_grad_norm_: g ·= min(1, max_norm/(norm + 1e-6)); returns the norm before clipping.
 double grad_clip_global_norm(float* g, int64_t n, double max_norm);
+
+// WarmupCosineSchedule, stepped before every optimizer step (so step k ≥ 1 for the k-th): linear from start_lr to
+// ref_lr for step < warmup_steps, then final + (ref − final)·½(1 + cos(π·(step − warmup)/(T_max − warmup))),
+// never below final_lr.
+double warmup_cosine_lr_schedule(int64_t step, int64_t warmup_steps, int64_t t_max, double start_lr, double ref_lr,
+                                 double final_lr);
 
 // CosineWDSchedule: wd(step) = final + (ref − final)·½(1 + cos(π·step/T_max)), clamped at final.
 double cosine_wd_schedule(int64_t step, int64_t t_max, double ref_wd, double final_wd);

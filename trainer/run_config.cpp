@@ -45,6 +45,9 @@ std::vector<Field> fields(RunConfig& c, Shadow& s) {
       {"data", "shuffle", &c.shuffle},
       {"data", "prefetch", &c.prefetch},
       {"optimization", "lr", &o.lr},
+      {"optimization", "start_lr", &o.start_lr},
+      {"optimization", "final_lr", &o.final_lr},
+      {"optimization", "warmup", &o.warmup},
       {"optimization", "weight_decay", &o.weight_decay},
       {"optimization", "final_weight_decay", &o.final_weight_decay},
       {"optimization", "beta1", &o.beta1},
@@ -91,7 +94,8 @@ void set_from_yaml(const Field& f, const YAML::Node& v, const std::string& where
             *p = v.as<std::string>();
             config_check_text(*p, where, name);
           } else if constexpr (std::is_same_v<T, double>) {
-            *p = v.as<double>();
+            *p = v.as<double>();  // an unset key may default to NaN ("follow another key"); a set one never is
+            JWM_CHECK(std::isfinite(*p), "{}: key '{}' = {}: expected a finite number", where, name, YAML::Dump(v));
           } else {
             // integers: refuse 2.5 silently becoming 2
             const std::string txt = v.as<std::string>();
@@ -140,6 +144,11 @@ void validate(RunConfig& c, Shadow& s, const std::string& where) {
          allow_zero ? "a finite value ≥ 0" : "a finite value > 0");
   };
   finite_pos(o.lr, "optimization.lr", false);
+  optim_resolve_lr(o);
+  finite_pos(o.start_lr, "optimization.start_lr", true);
+  finite_pos(o.final_lr, "optimization.final_lr", true);
+  need(std::isfinite(o.warmup) && o.warmup >= 0 && o.warmup < double(o.epochs), "optimization.warmup",
+       fmt::format("{}", o.warmup), fmt::format("epochs in [0, optimization.epochs = {})", o.epochs).c_str());
   finite_pos(o.weight_decay, "optimization.weight_decay", true);
   finite_pos(o.final_weight_decay, "optimization.final_weight_decay", true);
   finite_pos(o.eps, "optimization.eps", false);
@@ -234,8 +243,14 @@ RunConfig run_config_load(const std::string& path, const std::vector<std::string
   return run_config_from_yaml(run_config_yaml(path, sets), path);
 }
 
+void optim_resolve_lr(OptimConfig& o) {
+  if (std::isnan(o.start_lr)) o.start_lr = o.lr;
+  if (std::isnan(o.final_lr)) o.final_lr = o.lr;
+}
+
 nlohmann::json run_config_to_json(const RunConfig& cc) {
   RunConfig c = cc;
+  optim_resolve_lr(c.optim);  // JSON has no NaN
   Shadow s;
   s.mode = c.data.mode == SliceMode::every_offset ? "every_offset" : "droid_random";
   s.frames = c.data.train.frames;

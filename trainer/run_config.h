@@ -1,6 +1,6 @@
 // run_config.h — the typed training run configuration: predictor + data + optimization + training sections.
 // defines: OptimConfig, TrainingConfig, RunConfig, run_config_load, run_config_from_yaml, run_config_to_json,
-//          run_config_from_json, run_config_apply_debug, run_config_hash, run_config_yaml
+//          run_config_from_json, optim_resolve_lr, run_config_apply_debug, run_config_hash, run_config_yaml
 //
 // Loud validation: an unknown key is an error naming the file, section and key and the closest valid key; a
 // value of the wrong type or out of range is an error naming the key, the value and what was expected.
@@ -10,6 +10,7 @@
 #pragma once
 #include <yaml-cpp/yaml.h>
 
+#include <cmath>
 #include <cstdint>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -21,7 +22,10 @@
 namespace jwm {
 
 struct OptimConfig {
-  double lr = 5e-4;                        // constant (start = ref = final, warmup 0 in every paper sim config)
+  double lr = 5e-4;                        // WarmupCosineSchedule ref_lr
+  double start_lr = NAN;                   // its start_lr (NaN: = lr); every paper sim config: start = ref = final,
+  double final_lr = NAN;                   // its final_lr (NaN: = lr)   warmup 0, i.e. a constant LR
+  double warmup = 0;                       // epochs of linear warmup from start_lr to lr
   double weight_decay = 1e-7;              // CosineWDSchedule ref_wd
   double final_weight_decay = 1e-6;        // CosineWDSchedule final_wd
   double beta1 = 0.9, beta2 = 0.999, eps = 1e-8;
@@ -66,6 +70,8 @@ YAML::Node run_config_yaml(const std::string& path, const std::vector<std::strin
 RunConfig run_config_from_yaml(const YAML::Node& root, const std::string& where);
 // The resolved config (every key, defaults filled in); run_config_from_json inverts it exactly.
 nlohmann::json run_config_to_json(const RunConfig& c);
+// start_lr and final_lr left NaN (unset) take lr's value: one rule for a loaded config and one built in code.
+void optim_resolve_lr(OptimConfig& o);
 RunConfig run_config_from_json(const nlohmann::json& j, const std::string& where);
 // The `--debug` preset, a run of seconds: predictor depth ≤ 2 (the widths must stay those of the cache),
 // 2 epochs of 4 iterations, global batch ≤ 4, validation every 2 iterations on ≤ 2 slices per rank.

@@ -10,9 +10,13 @@ torch.optim.AdamW step with the reference's parameter groups and the cosine WD s
   last W^t frames per call, the last output vs detached targets z_{t+2+h}, qe_{t+2+h}.
 adamw.safetensors — four float32 steps of clip_grad_norm_ + torch.optim.AdamW (decay groups, cosine WD schedule
 stepped before each step) on given gradients, some above the clip norm and some below.
+lr_schedule.json — the learning rate the reference's WarmupCosineSchedule (src/utils/schedulers.py, the I-JEPA
+class: `_step += 1` then the formula, stepped before every optimizer step) hands to the k-th optimizer step, over
+whole runs with and without warmup, decaying and constant.
 Deterministic (fixed seeds, one thread). Reuses the writer and parameter randomization of gen_golden.py.
 """
 import argparse
+import json
 import math
 import os
 import sys
@@ -86,6 +90,44 @@ def objective(model, z, a, q, R, Wt, t):
 def wd_at(step):
     wd = WD_FINAL + (WD_REF - WD_FINAL) * 0.5 * (1.0 + math.cos(math.pi * step / T_MAX))
     return max(WD_FINAL, wd) if WD_FINAL <= WD_REF else min(WD_FINAL, wd)
+
+
+class WarmupCosineSchedule:
+    """The reference's LR schedule: step() advances, then sets the LR the next optimizer step uses."""
+
+    def __init__(self, warmup_steps, start_lr, ref_lr, T_max, final_lr=0.0):
+        self.start_lr, self.ref_lr, self.final_lr = start_lr, ref_lr, final_lr
+        self.warmup_steps = warmup_steps
+        self.T_max = T_max - warmup_steps
+        self._step = 0.0
+
+    def step(self):
+        self._step += 1
+        if self._step < self.warmup_steps:
+            progress = float(self._step) / float(max(1, self.warmup_steps))
+            return self.start_lr + progress * (self.ref_lr - self.start_lr)
+        progress = float(self._step - self.warmup_steps) / float(max(1, self.T_max))
+        return max(self.final_lr,
+                   self.final_lr + (self.ref_lr - self.final_lr) * 0.5 * (1.0 + math.cos(math.pi * progress)))
+
+
+# (epochs, ipe, warmup epochs, start_lr, ref_lr, final_lr): warmup_steps = int(warmup·ipe), T_max = epochs·ipe
+LR_CASES = [(3, 7, 0, 5e-4, 5e-4, 5e-4),        # every paper sim config: constant
+            (4, 10, 0, 5e-4, 5e-4, 1e-6),       # cosine decay, no warmup
+            (5, 9, 1.5, 1e-5, 3e-4, 2e-5),      # fractional warmup epochs, then decay
+            (2, 6, 1, 2e-4, 1e-4, 3e-4)]        # final above ref: clamped at final
+
+
+def gen_lr_schedule(out_dir):
+    cases = []
+    for epochs, ipe, warmup, start, ref, final in LR_CASES:
+        s = WarmupCosineSchedule(int(warmup * ipe), start, ref, epochs * ipe, final)
+        cases.append({"epochs": epochs, "ipe": ipe, "warmup": warmup, "start_lr": start, "ref_lr": ref,
+                      "final_lr": final, "lr": [s.step() for _ in range(epochs * ipe)]})
+    path = os.path.join(out_dir, "lr_schedule.json")
+    with open(path, "w") as f:
+        json.dump({"generator": "tests/reference/gen_train_golden.py", "cases": cases}, f, indent=1)
+    print(f"{path}: {len(cases)} schedules")
 
 
 def make_opt(model):
@@ -171,6 +213,7 @@ def main():
     torch.set_num_threads(1)
     paths = [gen_step(n, 2000 + i, args.out) for i, n in enumerate(CASES)]
     paths.append(gen_adamw(3000, args.out))
+    gen_lr_schedule(args.out)
     for p in paths:
         self_check(p)
 

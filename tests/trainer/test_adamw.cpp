@@ -3,6 +3,8 @@
 // schedule's shape on its own.
 #include <nlohmann/json.hpp>
 
+#include <fstream>
+
 #include "tests/model/golden_util.h"
 #include "trainer/adamw.h"
 
@@ -61,6 +63,31 @@ TEST(AdamW, DecayOnlyOnDecayEntries) {
   AdamWState s = adamw_init(t);
   adamw_step(p.data(), g.data(), s, t, AdamWConfig{}, 0.1, 0.5);  // zero gradient: only the decay acts
   for (const auto& e : t.entries) EXPECT_FLOAT_EQ(p[std::size_t(e.offset)], e.decay ? 0.95f : 1.0f) << e.name;
+}
+
+TEST(WarmupCosineLr, MatchesTheReferenceScheduleOverWholeRuns) {
+  // lr_schedule.json: the reference's WarmupCosineSchedule stepped before each optimizer step, as train_run and
+  // TrainStep::run call it (step k = global_step + 1, warmup_steps = int(warmup·ipe), T_max = epochs·ipe)
+  std::ifstream in(golden_path("lr_schedule.json"));
+  ASSERT_TRUE(in) << golden_path("lr_schedule.json");
+  const auto j = nlohmann::json::parse(in);
+  int decaying = 0, warming = 0;
+  for (const auto& c : j.at("cases")) {
+    const int64_t epochs = c.at("epochs"), ipe = c.at("ipe");
+    const double warmup = c.at("warmup"), start = c.at("start_lr"), ref = c.at("ref_lr"), fin = c.at("final_lr");
+    const auto& lr = c.at("lr");
+    ASSERT_EQ(int64_t(lr.size()), epochs * ipe);
+    for (int64_t k = 1; k <= epochs * ipe; ++k) {
+      const double want = lr[std::size_t(k - 1)];
+      EXPECT_NEAR(warmup_cosine_lr_schedule(k, int64_t(warmup * double(ipe)), epochs * ipe, start, ref, fin), want,
+                  1e-15 * ref)
+          << "case epochs " << epochs << " warmup " << warmup << " step " << k;
+    }
+    decaying += double(lr.back()) < ref;
+    warming += double(lr.front()) < ref;
+  }
+  EXPECT_GE(decaying, 1);  // the golden exercises the decay and the warmup
+  EXPECT_GE(warming, 1);
 }
 
 TEST(CosineWd, RisesFromRefToFinal) {

@@ -26,6 +26,33 @@ TEST(RunConfig, DefaultsAreThePaperWallRun) {
   EXPECT_EQ(c.data.train.frames, 4);  // = predictor.frames
   EXPECT_EQ(c.data.train.frameskip, 5);
   EXPECT_EQ(c.training.val_every, 200);
+  // the LR schedule: start = ref = final, no warmup (a constant LR, as every paper sim config)
+  EXPECT_EQ(c.optim.start_lr, 5e-4);
+  EXPECT_EQ(c.optim.final_lr, 5e-4);
+  EXPECT_EQ(c.optim.warmup, 0);
+}
+
+TEST(RunConfig, LrScheduleKeysFollowLrUnlessSetAndAreChecked) {
+  const RunConfig c = parse(std::string(kMin) + "optimization: {lr: 2.0e-4, final_lr: 1.0e-6, epochs: 10}\n");
+  EXPECT_EQ(c.optim.start_lr, 2e-4);  // unset: = lr
+  EXPECT_EQ(c.optim.final_lr, 1e-6);
+  const RunConfig z = parse(std::string(kMin) + "optimization: {final_lr: 0, start_lr: 0, warmup: 1.5}\n");
+  EXPECT_EQ(z.optim.final_lr, 0);  // decay to zero is allowed
+  EXPECT_EQ(z.optim.warmup, 1.5);
+  EXPECT_NE(error_of([] { parse(std::string(kMin) + "optimization: {final_lr: -1.0e-6}\n"); })
+                .find("'optimization.final_lr' = -1e-06: expected a finite value ≥ 0"),
+            std::string::npos);
+  // NaN is the "unset" marker inside, so an explicit one must not pass as unset
+  EXPECT_NE(error_of([] { parse(std::string(kMin) + "optimization: {start_lr: .nan}\n"); })
+                .find("key 'optimization.start_lr' = .nan: expected a finite number"),
+            std::string::npos);
+  EXPECT_NE(error_of([] { parse(std::string(kMin) + "optimization: {warmup: 10, epochs: 10}\n"); })
+                .find("'optimization.warmup' = 10: expected epochs in [0, optimization.epochs = 10)"),
+            std::string::npos);
+  // the resolved values travel with the run (config.json), so a resume uses the same schedule
+  const RunConfig back = run_config_from_json(run_config_to_json(c), "config.json");
+  EXPECT_EQ(back.optim.start_lr, 2e-4);
+  EXPECT_EQ(back.optim.final_lr, 1e-6);
 }
 
 TEST(RunConfig, UnknownKeysNameTheClosestValidOne) {
