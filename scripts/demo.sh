@@ -8,7 +8,8 @@
 # Env: JWM_DEMO_EPOCHS (default 40), JWM_DEMO_EPISODES (default 96, as the paper), JWM_DEMO_GRID (default 2:
 # the pyramid's 2x2 token grid: 16x cheaper to plan with than 8x8 at the same oracle success, docs/results.md),
 # JWM_DEMO_DATA (default 192 training episodes), JWM_DEMO_EVAL_RANKS (default 1: evaluation ranks beside
-# training, each epoch's checkpoint on 8 episodes; 0 turns them off). The best measured runs (76.0 % of 96):
+# training, each epoch's checkpoint on 8 episodes; 0 turns them off). The best measured runs (84.4 % of 96; 85.4 % mean
+# of 3 training seeds):
 #   JWM_DEMO_DATA=768 JWM_DEMO_EPOCHS=60 JWM_DEMO_EVAL_RANKS=0 bash scripts/demo.sh runs/wall768
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -26,7 +26,7 @@ data:
   seed: 234
 optimization:
   lr: 5.0e-4
-  final_lr: 1.0e-6          # [ours] cosine decay over the run (the paper: constant): Wall 768 x 60, 3 seeds, 78.1 -> 8x % (docs/results.md)
+  final_lr: 1.0e-6          # [ours] cosine decay over the run (the paper: constant); Wall 768 x 60, 3 seeds: 78.1 -> 85.4 % (docs/results.md)
   weight_decay: 1.0e-7
   final_weight_decay: 1.0e-6
   clip_grad: 1.0
