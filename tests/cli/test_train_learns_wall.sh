@@ -14,7 +14,9 @@ SRC=$2
 wall_cache_make "$T" 64 50 7
 CFG=$(wall_cpu_config "$T") || exit 1
 
-"$JWM" train --config "$CFG" --set data.cache="$T/cache.h5" --set predictor.depth=2 \
+# a 700-step run at the constant LR this bound was set for: the config's cosine decay (meant for 60 epochs) would
+# spend half of these few steps below a quarter of the peak LR
+"$JWM" train --config "$CFG" --set data.cache="$T/cache.h5" --set predictor.depth=2 --set optimization.final_lr=5.0e-4 \
   --set optimization.epochs=1 --set optimization.iterations_per_epoch=700 --set optimization.global_batch=8 \
   --set training.val_every=175 --set training.val_batch=8 --run-dir "$T/run" --quiet > "$T/train.log" 2>&1 \
   || { echo "FAIL: train: $(tail -5 "$T/train.log")"; exit 1; }
