@@ -20,7 +20,10 @@
 #include "base/cli_checks.h"
 #include "base/rng.h"
 #include "bench/bench_util.h"
+#include "eval/plan/objective.h"
+#include "eval/plan/planner.h"
 #include "eval/plan/unroll.h"
+#include "model/predictor_plan.h"
 #include "trainer/run_config.h"
 #include "bench/cli.h"
 
@@ -32,6 +35,9 @@ namespace {
 struct PlanBenchOpts {
   std::string cases = "all", precision = "fp32";
   int64_t paper_k = 4, cpu_k = 32, horizon = 6, window = 2, samples = 300, iterations = 30;
+  int reps = 5;                   // interleaved repetitions of (peak, replan)
+  int64_t paper_iterations = 1;   // CEM iterations timed at the paper shape (the rest are the same work)
+  double memory_mb = kPlanMemoryMb;
   bool json = false, no_pytorch = false;
   std::string config;             // a run config: its predictor replaces the built-in CPU-scale shape
   std::vector<std::string> sets;  // section.key=value overrides of config
@@ -43,22 +49,30 @@ struct UnrollRun {
   double s = 0, flops = 0;
 };
 
-UnrollRun time_unroll(const PredictorConfig& c, Precision prec, int64_t K, int64_t H, int64_t W) {
-  MatmulCtx mm(prec);
-  auto w = predictor_weights_make<float>(c, false, 1);
-  auto acts = predictor_acts_make<float>(c, K, W, false);
-  const int64_t V = c.N * c.encoder_dim, Pq = unroll_proprio_floats(c), F = H + 1;
-  std::vector<float> sv(static_cast<std::size_t>(K * F * V)), sp(static_cast<std::size_t>(K * F * std::max<int64_t>(Pq, 1)));
-  std::vector<float> act(static_cast<std::size_t>(K * H * c.action_dim));
-  uint64_t st = rng_key(7, 1);
-  for (auto& x : sv) x = float(rng_normal(st));
-  for (auto& x : sp) x = float(rng_normal(st));
-  for (auto& x : act) x = float(rng_normal(st));
-  UnrollScratch<float> scr;
-  // warm-up: both window shapes (T = 1, 2) create their primitives
-  predictor_unroll_forward(mm, acts, w, sv.data(), sp.data(), act.data(), K, std::min<int64_t>(H, W), W, scr);
+// One replan as `jwm eval` runs it: CEM (N samples x J iterations, K_e = 10) whose batch cost is plan_unroll_run —
+// the eval's own chunked unroll (Note [One chunk rule]) — and the L2 objective against a fixed goal. Only the
+// encoder call per replan (one frame) is left out. Returns the wall time and the matmul FLOPs.
+UnrollRun time_replan(MatmulCtx& mm, PlanUnroll& pu, const PredictorWeights<float>& w, int64_t N, int64_t J,
+                      int64_t H, uint64_t seed) {
+  const PredictorConfig& c = w.cfg;
+  const int64_t V = c.N * c.encoder_dim, Pq = unroll_proprio_floats(c);
+  std::vector<float> ctx_v(static_cast<std::size_t>(V)), ctx_p(static_cast<std::size_t>(std::max<int64_t>(Pq, 1)));
+  std::vector<float> goal_v(ctx_v.size()), goal_p(ctx_p.size());
+  uint64_t st = rng_key(seed, 1);
+  for (auto* v : {&ctx_v, &ctx_p, &goal_v, &goal_p})
+    for (auto& x : *v) x = float(rng_normal(st));
+  std::vector<float> vis(static_cast<std::size_t>(N * V)), prop(static_cast<std::size_t>(N * std::max<int64_t>(Pq, 1)));
+  ObjectiveConfig oc;
+  const PlanBatchCost cost = [&](const float* a, int64_t S, float* out) {
+    plan_unroll_run(mm, pu, w, ctx_v.data(), ctx_p.data(), a, S, H, /*last_only=*/true, vis.data(), prop.data());
+    for (int64_t k = 0; k < S; ++k)
+      out[k] = float(objective_cost(oc, vis.data() + k * V, prop.data() + k * Pq, goal_v.data(), goal_p.data(), 1, V,
+                                    Pq, nullptr, nullptr));
+  };
+  PlannerConfig pc;
+  pc.samples = N, pc.iterations = J;
   const double f0 = mm.stats.flops, t0 = now_s();
-  predictor_unroll_forward(mm, acts, w, sv.data(), sp.data(), act.data(), K, H, W, scr);
+  plan_cem(pc, H, c.action_dim, cost, seed);
   return {now_s() - t0, mm.stats.flops - f0};
 }
 
@@ -98,60 +112,86 @@ void bench_planner_run(const PlanBenchOpts& o) {
   struct Case {
     std::string name;
     PredictorConfig cfg;
-    int64_t K;
+    int64_t J;  // CEM iterations timed
   };
   std::vector<Case> cases;
-  if (o.cases == "all" || o.cases == "paper") cases.push_back({"paper", bench_paper_config("adaln"), o.paper_k});
+  JWM_CHECK(o.horizon >= 1 && o.window >= 1 && o.samples >= 1 && o.iterations >= 1 && o.reps >= 1 &&
+                o.paper_iterations >= 1,
+            "bench planner: horizon, window, samples, iterations, reps, paper-iterations must be >= 1");
+  if (o.cases == "all" || o.cases == "paper")
+    cases.push_back({"paper", bench_paper_config("adaln"), std::min(o.paper_iterations, o.iterations)});
   if (o.cases == "all" || o.cases == "cpu") {
-    // the CPU-scale shape is the run config's predictor when one is given (what `jwm train` would train)
     const PredictorConfig cpu = o.config.empty() ? bench_cpu_config("adaln") : run_config_load(o.config, o.sets).predictor;
-    cases.push_back({"cpu", cpu, o.cpu_k});
+    cases.push_back({o.config.empty() ? "cpu" : "config", cpu, o.iterations});
   }
+  // the CPU-scale configs users train, by name: --case wall_cpu (configs/train/wall_cpu.yaml), ...
+  for (const std::string& name : bench_cpu_config_names())
+    if (o.cases == name || o.cases == "configs")
+      cases.push_back({name, run_config_load(bench_cpu_config_path(name), {}).predictor, o.iterations});
   JWM_CHECK(o.sets.empty() || !o.config.empty(), "bench planner: --set needs --config");
-  JWM_CHECK(!cases.empty(), "--case '{}': expected paper, cpu or all", o.cases);
-  JWM_CHECK(o.horizon >= 1 && o.window >= 1 && o.paper_k >= 1 && o.cpu_k >= 1 && o.samples >= 1 && o.iterations >= 1,
-            "bench planner: horizon, window, candidates, samples, iterations must be >= 1");
+  JWM_CHECK(!cases.empty(), "--case '{}': expected paper, cpu, all, configs or one of {}", o.cases,
+            fmt::join(bench_cpu_config_names(), ", "));
   auto log = [&](const std::string& s) {
     std::fprintf(o.json ? stderr : stdout, "%s\n", s.c_str());
     std::fflush(o.json ? stderr : stdout);
   };
-  double peak = matmul_measure_peak_gflops(prec, 2048, 5);
-  log(fmt::format("jwm bench planner: {} threads, {}; GEMM peak {:.1f} GFLOP/s (2048^3 oneDNN, best of 5)", threads,
-                  precision_name(prec), peak));
+  log(fmt::format("jwm bench planner: {} threads, {}; CEM N={} x J={}, H={}, W^p={}; {} repetitions, each a GEMM "
+                  "peak (1024^3 oneDNN, best of 2) then the replan (Note [Interleaved peak])",
+                  threads, precision_name(prec), o.samples, o.iterations, o.horizon, o.window, o.reps));
   for (const auto& bc : cases) {
     const PredictorConfig& c = bc.cfg;
     JWM_CHECK(o.window <= c.frames - 1, "--window {}: expected <= {} for case {}", o.window, c.frames - 1, bc.name);
-    peak = std::max(peak, matmul_measure_peak_gflops(prec, 2048, 3));
-    const UnrollRun r = time_unroll(c, prec, bc.K, o.horizon, o.window);
+    MatmulCtx mm(prec);
+    const auto w = predictor_weights_make<float>(c, false, 1);
+    PlanUnroll pu = plan_unroll_make(c, o.samples, o.horizon, o.window, o.memory_mb);
+    time_replan(mm, pu, w, o.samples, 1, o.horizon, 99);  // warm-up: primitives, pages
+    std::vector<double> peaks, secs, fracs;
+    double flops = 0;
+    for (int r = 0; r < o.reps; ++r) {
+      peaks.push_back(matmul_measure_peak_gflops(prec, 1024, 2));
+      const UnrollRun run = time_replan(mm, pu, w, o.samples, bc.J, o.horizon, 7 + uint64_t(r));
+      flops = run.flops;
+      secs.push_back(run.s * double(o.iterations) / double(bc.J));  // J timed of the config's iterations
+      fracs.push_back(run.flops / run.s / 1e9 / peaks.back());
+    }
+    const BenchStat sec = bench_stat(secs), frac = bench_stat(fracs), peak = bench_stat(peaks);
+    const double gflops = flops / (sec.median * double(bc.J) / double(o.iterations)) / 1e9;
     std::string note;
-    const double torch_s = o.no_pytorch ? -1 : run_pytorch(c, bc.K, o.horizon, o.window, threads, note);
-    const double gflops = r.flops / r.s / 1e9, frac = gflops / peak;
-    const double plan_s = r.s * double(o.samples) / double(bc.K) * double(o.iterations);
-    const double speedup = torch_s > 0 ? torch_s / r.s : -1;
-    log(fmt::format("{}: {} | K={} H={} W^p={}: unroll {:.3f} s, {:.1f} GFLOP ({:.1f} GFLOP/s, {:.1f}% of peak), "
-                    "{:.1f} candidate-steps/s; pytorch {}; replan (N={}, J={}) ≈ {:.1f} s",
-                    bc.name, predictor_config_describe(c), bc.K, o.horizon, o.window, r.s, r.flops / 1e9, gflops,
-                    100 * frac, double(bc.K * o.horizon) / r.s,
-                    torch_s > 0 ? fmt::format("{:.3f} s ({:.1f}x)", torch_s, speedup) : "n/a (" + note + ")", o.samples,
-                    o.iterations, plan_s));
+    const int64_t tk = bc.name == "paper" ? o.paper_k : o.cpu_k;  // PyTorch: a K-candidate unroll, as before
+    const double torch_s = o.no_pytorch ? -1 : run_pytorch(c, tk, o.horizon, o.window, threads, note);
+    const std::string verdict = bench_verdict(frac);
+    log(fmt::format("{}: {} | replan {:.3f} s (median of {}; range {:.3f}-{:.3f}{}), {:.1f} GFLOP/replan, {:.1f} GFLOP/s "
+                    "= {:.1f}% of peak (range {:.1f}-{:.1f}%; peak {:.1f} GFLOP/s, range {:.1f}-{:.1f}); "
+                    "{} candidates per chunk{}{}",
+                    bc.name, predictor_config_describe(c), sec.median, o.reps, sec.lo, sec.hi,
+                    bc.J < o.iterations ? fmt::format("; {} of {} iterations timed", bc.J, o.iterations) : "",
+                    flops / 1e9 * double(o.iterations) / double(bc.J), gflops, 100 * frac.median, 100 * frac.lo,
+                    100 * frac.hi, peak.median, peak.lo, peak.hi, pu.chunk,
+                    torch_s > 0 ? fmt::format("; pytorch {}-candidate unroll {:.3f} s", tk, torch_s) : "",
+                    verdict.empty() ? "" : " | " + verdict));
     if (o.json) {
       nlohmann::json j{{"case", bc.name},
                        {"precision", precision_name(prec)},
                        {"threads", threads},
-                       {"candidates", bc.K},
+                       {"samples", o.samples},
+                       {"iterations", o.iterations},
+                       {"iterations_timed", bc.J},
                        {"horizon", o.horizon},
                        {"window", o.window},
-                       {"unroll_s", r.s},
-                       {"gflop_per_unroll", r.flops / 1e9},
-                       {"candidate_steps_per_s", double(bc.K * o.horizon) / r.s},
+                       {"chunk", pu.chunk},
+                       {"replan_s", sec.median},
+                       {"replan_s_range", {sec.lo, sec.hi}},
+                       {"gflop_per_replan", flops / 1e9 * double(o.iterations) / double(bc.J)},
                        {"gflops", gflops},
-                       {"peak_gflops", peak},
-                       {"fraction_of_peak", frac},
+                       {"peak_gflops", peak.median},
+                       {"peak_gflops_range", {peak.lo, peak.hi}},
+                       {"fraction_of_peak", frac.median},
+                       {"fraction_of_peak_range", {frac.lo, frac.hi}},
+                       {"repetitions", o.reps},
+                       {"noisy", !verdict.empty()},
                        {"pytorch_unroll_s", torch_s > 0 ? nlohmann::json(torch_s) : nlohmann::json(nullptr)},
-                       {"speedup_vs_pytorch", speedup > 0 ? nlohmann::json(speedup) : nlohmann::json(nullptr)},
-                       {"plan_s", plan_s},
-                       {"plan_s_extrapolated_from", fmt::format("{} candidates x 1 iteration", bc.K)},
-                       {"plan_tflop", r.flops / double(bc.K) * double(o.samples) * double(o.iterations) / 1e12}};
+                       {"pytorch_candidates", tk}};
+      if (!verdict.empty()) j["note"] = verdict;
       if (torch_s <= 0 && !o.no_pytorch) j["pytorch_note"] = note;
       std::printf("%s\n", j.dump().c_str());
       std::fflush(stdout);
@@ -163,15 +203,22 @@ void bench_planner_run(const PlanBenchOpts& o) {
 
 void bench_planner_register(CLI::App& bench) {
   auto o = std::make_shared<PlanBenchOpts>();
-  CLI::App* s = bench.add_subcommand("planner", "CEM unroll (paper and CPU-scale shapes) vs GEMM peak and a PyTorch CEM");
-  s->add_option("--case", o->cases, "paper, cpu or all")->capture_default_str();
+  CLI::App* s = bench.add_subcommand("planner", "CEM replans as jwm eval runs them (paper, CPU-scale and the cpu configs) vs GEMM peak");
+  s->add_option("--case", o->cases, "paper, cpu, all, configs (every configs/train/*_cpu.yaml) or one of them by name "
+                 "(wall_cpu, pointmaze_cpu, pusht_cpu, tabletop_cpu, droid_cpu)")->capture_default_str();
   s->add_option("--precision", o->precision, "fp32 or bf16")->capture_default_str();
-  s->add_option("--paper-candidates", o->paper_k, "candidates measured at the paper shape")->capture_default_str()->check(cli_int_in(1, 1 << 20));
-  s->add_option("--cpu-candidates", o->cpu_k, "candidates measured at the CPU-scale shape")->capture_default_str()->check(cli_int_in(1, 1 << 20));
+  s->add_option("--reps", o->reps, "interleaved (peak, replan) repetitions; the median and range are reported")
+      ->capture_default_str()->check(cli_int_in(1, 1000));
+  s->add_option("--paper-iterations", o->paper_iterations, "CEM iterations timed at the paper shape (each is the same work)")
+      ->capture_default_str()->check(cli_int_in(1, 1000000));
+  s->add_option("--memory-mb", o->memory_mb, "planning-activation budget (eval.memory_mb): the chunk rule's cap")
+      ->capture_default_str()->check(CLI::Range(1e-6, 1e8));
+  s->add_option("--paper-candidates", o->paper_k, "candidates of the PyTorch reference unroll at the paper shape")->capture_default_str()->check(cli_int_in(1, 1 << 20));
+  s->add_option("--cpu-candidates", o->cpu_k, "candidates of the PyTorch reference unroll at the CPU-scale shape")->capture_default_str()->check(cli_int_in(1, 1 << 20));
   s->add_option("--horizon", o->horizon, "model steps per candidate (H)")->capture_default_str()->check(cli_int_in(1, 4096));
   s->add_option("--window", o->window, "predictor context window W^p")->capture_default_str()->check(cli_int_in(1, 4096));
-  s->add_option("--samples", o->samples, "N for the plan_s extrapolation")->capture_default_str()->check(cli_int_in(1, 1 << 20));
-  s->add_option("--iterations", o->iterations, "J for the plan_s extrapolation")->capture_default_str()->check(cli_int_in(1, 1000000));
+  s->add_option("--samples", o->samples, "N: CEM candidates per iteration")->capture_default_str()->check(cli_int_in(1, 1 << 20));
+  s->add_option("--iterations", o->iterations, "J: CEM iterations per replan")->capture_default_str()->check(cli_int_in(1, 1000000));
   s->add_flag("--json", o->json, "one JSON object per case on stdout");
   s->add_flag("--no-pytorch", o->no_pytorch, "skip the PyTorch reference");
   s->add_option("--config", o->config, "run config whose predictor is the CPU-scale case (default: built-in D=256 shape)");

@@ -90,8 +90,10 @@ std::vector<float> randu(std::size_t n, uint64_t seed, float scale) {
 struct Measured {
   double ms = 0, gflops = 0, flops_per_iter = 0;
   double rss_mib = 0, analytic_mib = 0;
-  double matmul_ms = 0;  // of ms, time inside matmul calls
-  double attention_ms = 0;  // of ms, time inside the fused attention kernels (products and softmax)
+  // the split, as means over every timed call (so the parts add up to mean_ms and none is negative: the matmul and
+  // attention clocks run inside the call's clock)
+  double mean_ms = 0, matmul_ms = 0, attention_ms = 0;
+  BenchStat fraction, peak;  // per repetition: this case's GFLOP/s over the peak measured just before it
   int64_t chunk = 0;        // plan cases: candidates per chunk
   std::string arenas;
 };
@@ -105,25 +107,38 @@ struct BenchInputs {
         q(randu(std::size_t(bc.B * bc.T * bc.cfg.proprio_dim), 4, 1.0f)) {}
 };
 
-// One warm-up call (creates every primitive), then `iters` timed calls: median time, counted FLOPs per call
-// and time inside matmuls per call.
+// One warm-up call (creates every primitive), then `reps` repetitions, each a GEMM peak measurement followed by
+// `iters` timed calls (Note [Interleaved peak], bench/bench_util.h): the median time over all calls, the fraction of
+// peak per repetition (its median call time against its own peak), and the split as means over every call.
 template <class F>
-Measured time_median(MatmulCtx& mm, int iters, F&& call) {
+Measured time_median(MatmulCtx& mm, int iters, F&& call, int reps = 5) {
   call();
   const double f0 = mm.stats.flops, s0 = mm.stats.seconds, a0 = mm.stats.attention_seconds;
-  std::vector<double> times;
-  for (int i = 0; i < iters; ++i) {
-    const double t0 = now_s();
-    call();
-    times.push_back(now_s() - t0);
+  std::vector<double> times, fracs, peaks;
+  for (int r = 0; r < reps; ++r) {
+    peaks.push_back(matmul_measure_peak_gflops(mm.precision, 1024, 2));
+    const double fr0 = mm.stats.flops;
+    std::vector<double> rt;
+    for (int i = 0; i < iters; ++i) {
+      const double t0 = now_s();
+      call();
+      rt.push_back(now_s() - t0);
+    }
+    const double per_call_flops = (mm.stats.flops - fr0) / iters;
+    fracs.push_back(per_call_flops / bench_stat(rt).median / 1e9 / peaks.back());
+    times.insert(times.end(), rt.begin(), rt.end());
   }
-  std::sort(times.begin(), times.end());
+  const int n = reps * iters;
   Measured m;
-  m.ms = times[times.size() / 2] * 1e3;
-  m.flops_per_iter = (mm.stats.flops - f0) / iters;
+  m.ms = bench_stat(times).median * 1e3;
+  double total = 0;
+  for (double t : times) total += t;
+  m.mean_ms = total / n * 1e3;
+  m.flops_per_iter = (mm.stats.flops - f0) / n;
   m.gflops = m.flops_per_iter / (m.ms * 1e-3) / 1e9;
-  m.matmul_ms = (mm.stats.seconds - s0) / iters * 1e3;
-  m.attention_ms = (mm.stats.attention_seconds - a0) / iters * 1e3;
+  m.matmul_ms = (mm.stats.seconds - s0) / n * 1e3;
+  m.attention_ms = (mm.stats.attention_seconds - a0) / n * 1e3;
+  m.fraction = bench_stat(fracs), m.peak = bench_stat(peaks);
   return m;
 }
 
@@ -329,7 +344,15 @@ void bench_predictor_run(const Opts& o) {
     PredictorConfig c = predictor_config_load(o.config);
     cases.assign(1, {"config", c, o.batch, c.frames, o.config});
   }
-  JWM_CHECK(!cases.empty() || o.cases == "attn", "--case '{}': expected paper, cpu, plan, attn or all", o.cases);
+  // the CPU-scale configs users train, by name (--case wall_cpu), or all of them (--case configs); batch --batch
+  for (const std::string& name : bench_cpu_config_names())
+    if (o.cases == name || o.cases == "configs") {
+      const std::string path = bench_cpu_config_path(name);
+      const PredictorConfig c = predictor_config_load(path);
+      cases.push_back({name, c, o.batch, c.frames, path});
+    }
+  JWM_CHECK(!cases.empty() || o.cases == "attn", "--case '{}': expected paper, cpu, plan, attn, all, configs or one of {}", o.cases,
+            fmt::join(bench_cpu_config_names(), ", "));
   std::vector<Precision> precs;
   for (const char* p : {"fp32", "bf16"})
     if (o.precisions.find(p) != std::string::npos) precs.push_back(precision_parse(p));
@@ -353,7 +376,8 @@ void bench_predictor_run(const Opts& o) {
     log(fmt::format("GEMM peak ({}): {:.1f} GFLOP/s  [2048^3 oneDNN matmul, best of 5]{}", precision_name(p), peak[int(p)],
                     p == Precision::bf16 && !matmul_bf16_native() ? "  (no bf16 kernels on this CPU: bf16 is emulated in fp32)" : ""));
   }
-  log("(fraction of peak uses the best peak measured so far; the peak is re-measured before every case)");
+  log(fmt::format("(fraction of peak: per repetition of {} calls against a 1024^3 peak measured just before it; median "
+                  "and range over 5 repetitions, Note [Interleaved peak])", o.iters));
   if (o.cases == "attn") {
     bench_attention(o.iters, precs, peak, o.json, log);
     return;
@@ -372,23 +396,29 @@ void bench_predictor_run(const Opts& o) {
       for (Precision p : precs) {
         // the peak is re-measured next to every case and the best seen is used: a transient load on a
         // shared machine must not make a case look closer to the peak than it is
-        peak[int(p)] = std::max(peak[int(p)], matmul_measure_peak_gflops(p, 2048, 3));
         Measured m = plan ? run_plan(bc, p, o.iters, o.plan_chunk)
                      : std::string(mode) == "train" ? run_train(bc, p, o.iters)
                                                     : run_infer(bc, p, o.iters);
         const std::string label = plan ? "plan/" + bc.shape : bc.name;
         if (std::string(mode) == "train") m.rss_mib = probe_train_rss_mib(bc.name, o.variant, p, o.config, o.batch);
-        const double frac = m.gflops / peak[int(p)];
+        const double frac = m.fraction.median;
+        const std::string verdict = bench_verdict(m.fraction);
         const double speedup = torch_ms > 0 ? torch_ms / m.ms : -1;
         log(fmt::format("{:<6} {:<6} {:<5} {:>10.1f} {:>10.1f} {:>7.1f}% {:>12} {:>9} {:>10.2f}", label, mode,
                         precision_name(p), m.ms, m.gflops, 100 * frac,
                         torch_ms > 0 ? fmt::format("{:.0f}", torch_ms) : std::string("n/a"),
                         speedup > 0 ? fmt::format("{:.1f}x", speedup) : std::string("n/a"), m.flops_per_iter / 1e9));
-        const double elem_ms = m.ms - m.matmul_ms - m.attention_ms;
-        log(fmt::format("       time in oneDNN matmuls {:.0f} ms ({:.0f}%), fused attention {:.0f} ms ({:.0f}%), elementwise "
-                        "and copies {:.0f} ms ({:.0f}%){}",
-                        m.matmul_ms, 100 * m.matmul_ms / m.ms, m.attention_ms, 100 * m.attention_ms / m.ms, elem_ms,
-                        100 * elem_ms / m.ms, plan ? fmt::format("; {} candidates per chunk", m.chunk) : ""));
+        const double elem_ms = m.mean_ms - m.matmul_ms - m.attention_ms;
+        JWM_CHECK(elem_ms >= -1e-9 * m.mean_ms, "bench: a negative split ({} ms) is a bug of the bench", elem_ms);
+        log(fmt::format("       fraction of peak per repetition {:.1f}% (range {:.1f}-{:.1f}% over {}; peak {:.1f} GFLOP/s, "
+                        "range {:.1f}-{:.1f}){}",
+                        100 * m.fraction.median, 100 * m.fraction.lo, 100 * m.fraction.hi, m.fraction.n, m.peak.median,
+                        m.peak.lo, m.peak.hi, verdict.empty() ? "" : "  " + verdict));
+        log(fmt::format("       split (means over every call, {:.2f} ms): oneDNN matmuls {:.2f} ms ({:.0f}%), fused "
+                        "attention {:.2f} ms ({:.0f}%), elementwise and copies {:.2f} ms ({:.0f}%){}",
+                        m.mean_ms, m.matmul_ms, 100 * m.matmul_ms / m.mean_ms, m.attention_ms,
+                        100 * m.attention_ms / m.mean_ms, elem_ms, 100 * elem_ms / m.mean_ms,
+                        plan ? fmt::format("; {} candidates per chunk", m.chunk) : ""));
         log("       arenas: " + m.arenas);
         if (std::string(mode) == "train")
           log(fmt::format("       memory: peak RSS of a training step (fresh process) {:.0f} MiB; analytic arenas (params+grads+AdamW m,v + "
@@ -403,15 +433,19 @@ void bench_predictor_run(const Opts& o) {
                            {"ms", m.ms},
                            {"gflops", m.gflops},
                            {"gflop_per_iter", m.flops_per_iter / 1e9},
-                           {"peak_gflops", peak[int(p)]}, {"bf16_native", matmul_bf16_native()},
+                           {"peak_gflops", m.peak.median}, {"bf16_native", matmul_bf16_native()},
+                           {"peak_gflops_range", {m.peak.lo, m.peak.hi}},
                            {"fraction_of_peak", frac},
+                           {"fraction_of_peak_range", {m.fraction.lo, m.fraction.hi}},
+                           {"noisy", !verdict.empty()},
+                           {"mean_ms", m.mean_ms},
                            {"pytorch_ms", torch_ms > 0 ? nlohmann::json(torch_ms) : nlohmann::json(nullptr)},
                            {"speedup_vs_pytorch", speedup > 0 ? nlohmann::json(speedup) : nlohmann::json(nullptr)},
                            {"analytic_mib", m.analytic_mib},
                            {"matmul_ms", m.matmul_ms},
                            {"attention_ms", m.attention_ms},
                            {"elementwise_ms", elem_ms},
-                           {"elementwise_share", elem_ms / m.ms},
+                           {"elementwise_share", elem_ms / m.mean_ms},
                            {"batch", bc.B},
                            {"frames", bc.T}};
           if (plan) j["shape"] = bc.shape, j["chunk"] = m.chunk;
@@ -431,7 +465,7 @@ void bench_predictor_run(const Opts& o) {
 void bench_predictor_register(CLI::App& bench) {
   auto o = std::make_shared<Opts>();
   CLI::App* s = bench.add_subcommand("predictor", "Predictor training step and inference forward vs GEMM peak and PyTorch");
-  s->add_option("--case", o->cases, "paper, cpu, plan (plan-paper, plan-cpu), all, or attn (the attention alone)")->capture_default_str();
+  s->add_option("--case", o->cases, "paper, cpu, plan (plan-paper, plan-cpu), all, attn (the attention alone), configs (every configs/train/*_cpu.yaml) or one of them by name: wall_cpu, pointmaze_cpu, pusht_cpu, tabletop_cpu, droid_cpu")->capture_default_str();
   s->add_option("--plan-candidates", o->plan_candidates, "plan case: candidates")->capture_default_str()->check(cli_int_in(1, 1 << 20));
   s->add_option("--plan-window", o->plan_window, "plan case: frames")->capture_default_str()->check(cli_int_in(1, 4096));
   s->add_option("--plan-chunk", o->plan_chunk, "plan case: candidates per chunk (0: plan_chunk_default)")

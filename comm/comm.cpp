@@ -58,6 +58,15 @@ Comm::Comm(MPI_Comm c) : comm_(c), max_chunk_(std::size_t(INT_MAX) / 2) {
   MPI_CHECK(MPI_Comm_size(comm_, &size_));
 }
 
+int Comm::node_size() const {
+  MPI_Comm node;
+  MPI_CHECK(MPI_Comm_split_type(comm_, MPI_COMM_TYPE_SHARED, rank_, MPI_INFO_NULL, &node));
+  int n = 1;
+  MPI_CHECK(MPI_Comm_size(node, &n));
+  MPI_CHECK(MPI_Comm_free(&node));
+  return n;
+}
+
 Comm Comm::split(int color, int key) const {
   MPI_Comm c;
   MPI_CHECK(MPI_Comm_split(comm_, color, key, &c));

@@ -63,6 +63,8 @@ class Comm {
   explicit Comm(MPI_Comm c = MPI_COMM_WORLD);
   int rank() const { return rank_; }
   int size() const { return size_; }
+  // Ranks of this communicator on this rank's node (shared-memory domain; MPI_COMM_TYPE_SHARED). Collective.
+  int node_size() const;
   bool is_root() const { return rank_ == 0; }
   MPI_Comm raw() const { return comm_; }  // for MPI calls jwm does not wrap; no jwm code needs it
 

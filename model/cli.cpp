@@ -18,6 +18,7 @@ namespace {
 struct ModelInfoOpts {
   std::string config;
   int64_t batch = 8, candidates = 300, window = 2;
+  double memory_mb = kPlanMemoryMb;
   bool tensors = false;
 };
 
@@ -44,10 +45,12 @@ void model_info_run(const ModelInfoOpts& o) {
   auto pl = predictor_acts_make<float>(c, o.candidates, o.window, false, /*allocate=*/false);
   std::printf("planning   (K=%lld, window=%lld): %s\n", (long long)o.candidates, (long long)o.window,
               predictor_arena_summary(c, t.total, false, false, pl.floats, "planning").c_str());
-  // the planning forward runs the candidates in cache-sized chunks (model/predictor_plan.h): its arena is a chunk's
-  const int64_t chunk = plan_chunk_default(c, o.candidates, o.window);
+  // the planning forward runs the candidates in chunks (Note [One chunk rule], model/predictor_plan.h): the same
+  // rule as jwm eval's unroll and jwm bench planner, so its arena is a chunk's
+  const int64_t chunk = plan_chunk_choose(c, o.candidates, o.window, o.memory_mb);
   auto pc = predictor_acts_make<float>(c, chunk, o.window, false, /*allocate=*/false);
-  std::printf("planning, chunked (%lld candidates per chunk): %s\n", (long long)chunk,
+  std::printf("planning, chunked (%lld candidates per chunk, as jwm eval with memory_mb %g): %s\n", (long long)chunk,
+              o.memory_mb,
               predictor_arena_summary(c, t.total, false, false, pc.floats, "planning chunk").c_str());
 }
 }  // namespace
@@ -59,6 +62,9 @@ void model_register_cli(CLI::App& app) {
   s->add_option("--batch", o->batch, "training batch per rank")->capture_default_str()->check(cli_int_in(1, 1 << 20));
   s->add_option("--candidates", o->candidates, "CEM candidates evaluated at once")->capture_default_str()->check(cli_int_in(1, 1 << 20));
   s->add_option("--window", o->window, "predictor context window at planning time")->capture_default_str()->check(cli_int_in(1, 4096));
+  s->add_option("--memory-mb", o->memory_mb, "planning-activation budget per rank (jwm eval's eval.memory_mb)")
+      ->capture_default_str()
+      ->check(CLI::Range(1e-6, 1e8));
   s->add_flag("--tensors", o->tensors, "list every tensor with shape, decay flag and offset");
   s->callback([o] { model_info_run(*o); });
 }

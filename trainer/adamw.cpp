@@ -16,28 +16,50 @@ AdamWState adamw_init(const ParamTable& t) {
 }
 
 void adamw_step(float* params, const float* grads, AdamWState& s, const ParamTable& t, const AdamWConfig& c, double lr,
-                double wd) {
+                double wd, float grad_scale) {
   s.step += 1;
   for (const auto& e : t.entries) {
     const float decay = e.decay ? float(1.0 - lr * wd) : 1.0f;
     adam_update(params + e.offset, grads + e.offset, s.m.data() + e.offset, s.v.data() + e.offset, e.numel, s.step,
-                lr, c.beta1, c.beta2, c.eps, decay);
+                lr, c.beta1, c.beta2, c.eps, decay, grad_scale);
   }
 }
 
+namespace {
+constexpr int64_t kNormBlock = 8192;
+
+// Σ x² over one block in 8 interleaved double lanes (vectorizes without reassociation: the order is written out).
+double sumsq_block(const float* g, int64_t n) {
+  double lane[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+  int64_t i = 0;
+  for (; i + 8 <= n; i += 8)
+    for (int l = 0; l < 8; ++l) lane[l] += double(g[i + l]) * double(g[i + l]);
+  for (; i < n; ++i) lane[i % 8] += double(g[i]) * double(g[i]);
+  return ((lane[0] + lane[1]) + (lane[2] + lane[3])) + ((lane[4] + lane[5]) + (lane[6] + lane[7]));
+}
+}  // namespace
+
 double grad_global_norm(const float* g, int64_t n) {
+  const int64_t nb = (n + kNormBlock - 1) / kNormBlock;
+  std::vector<double> part(std::size_t(std::max<int64_t>(nb, 1)), 0.0);  // (nb) block sums
+#pragma omp parallel for schedule(static) if (nb > 8)
+  for (int64_t b = 0; b < nb; ++b)
+    part[std::size_t(b)] = sumsq_block(g + b * kNormBlock, std::min(kNormBlock, n - b * kNormBlock));
   double s = 0;
-#pragma omp parallel for reduction(+ : s) schedule(static)
-  for (int64_t i = 0; i < n; ++i) s += double(g[i]) * double(g[i]);
+  for (int64_t b = 0; b < nb; ++b) s += part[std::size_t(b)];
   return std::sqrt(s);
+}
+
+float grad_clip_coef(double norm, double max_norm) {
+  const double coef = max_norm / (norm + 1e-6);  // torch adds 1e-6 the same way
+  return coef < 1.0 ? float(coef) : 1.0f;
 }
 
 double grad_clip_global_norm(float* g, int64_t n, double max_norm) {
   const double norm = grad_global_norm(g, n);
-  const double coef = max_norm / (norm + 1e-6);  // torch adds 1e-6 the same way
-  if (coef < 1.0) {
-    const float cf = float(coef);
-#pragma omp parallel for simd schedule(static)
+  const float cf = grad_clip_coef(norm, max_norm);
+  if (cf != 1.0f) {
+#pragma omp parallel for simd schedule(static) if (n > (int64_t(1) << 15))
     for (int64_t i = 0; i < n; ++i) g[i] *= cf;
   }
   return norm;

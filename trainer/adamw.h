@@ -28,11 +28,17 @@ AdamWState adamw_init(const ParamTable& t);
 // One step on every table entry: decoupled weight decay p ← p·(1 − lr·wd) on entries with decay=true (the
 // others are torch's weight_decay=0 group), then the bias-corrected Adam update, written as torch 1.13's
 // _single_tensor_adamw: denom = sqrt(v)/sqrt(1−β2^k) + eps; p −= lr/(1−β1^k) · m/denom.
+// grad_scale: the gradient is read as g·grad_scale (the clip coefficient of grad_clip_coef, folded into this one
+// pass over the arena instead of a separate in-place scaling; the result is the same bits).
 void adamw_step(float* params, const float* grads, AdamWState& s, const ParamTable& t, const AdamWConfig& c, double lr,
-                double wd);
+                double wd, float grad_scale = 1.0f);
 
-// Global L2 norm, accumulated in double.
+// Global L2 norm, accumulated in double, in a fixed order for any thread count: blocks of kNormBlock values, each
+// summed in 8 interleaved lanes, the block sums added in block order (so the norm — and the clip that uses it — is
+// the same whatever OMP_NUM_THREADS is).
 double grad_global_norm(const float* g, int64_t n);
+// What clip_grad_norm_ multiplies g by: max_norm/(norm + 1e-6) rounded to float if that is below 1, else 1.
+float grad_clip_coef(double norm, double max_norm);
 // torch.nn.utils.clip_grad_norm_: g ·= min(1, max_norm/(norm + 1e-6)); returns the norm before clipping.
 double grad_clip_global_norm(float* g, int64_t n, double max_norm);
 

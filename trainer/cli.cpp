@@ -13,6 +13,7 @@
 #include "comm/comm.h"
 #include "model/predictor.h"
 #include "trainer/cli.h"
+#include "model/threads.h"
 
 #include <CLI/CLI.hpp>
 #include "data/feature_cache.h"
@@ -34,6 +35,8 @@ struct TrainArgs {
 void train_cli_run(const TrainArgs& a) {
   MpiSession session(nullptr, nullptr);
   Comm comm;
+  const ThreadLayout threads = threads_per_rank_apply(comm.node_size());  // Note [Threads per rank]
+  if (comm.is_root() && !a.quiet) std::printf("layout: %d rank(s), %s\n", comm.size(), threads.describe().c_str());
   // checked before anything else, on every rank alike (the same arguments everywhere)
   eval_ranks_check(a.eval_ranks, comm.size());
   RunConfig rc;
@@ -70,7 +73,7 @@ void train_cli_run(const TrainArgs& a) {
   if (a.debug) run_config_apply_debug(rc);
   // By identity: a --config or data.cache that is one of the files the run writes would be overwritten.
   // (A resumed run reads config.json rather than writing it.)
-  std::vector<std::string> written{"norm_stats.json", "train.jsonl", "val.jsonl", "epochs.csv"};
+  std::vector<std::string> written{"norm_stats.json", "train.jsonl", "val.jsonl", "epochs.csv", "epochs.jsonl"};
   if (!a.resume) written.push_back("config.json");
   file_check_dir_not_input("--run-dir", a.run_dir, written, {{"--config", a.config}, {"data.cache", rc.cache}});
   EvalRanksOptions eo;

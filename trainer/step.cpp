@@ -219,14 +219,16 @@ StepResult TrainStep::run(const Batch& b, int64_t global_step, int64_t total_ste
         JWM_CHECK(std::isfinite(w_.grads[std::size_t(e.offset + i)]),
                   "step {}: gradient of '{}' is not finite (element {} = {}); parameters left as after step {}",
                   global_step, e.name, i, w_.grads[std::size_t(e.offset + i)], global_step - 1);
-  if (rc_.optim.clip_grad > 0) grad_clip_global_norm(w_.grads.data(), w_.table.total, rc_.optim.clip_grad);
+  // the clip is folded into the AdamW pass: one read of the gradient arena for the norm, one for the update
+  const float clip = rc_.optim.clip_grad > 0 ? grad_clip_coef(res.grad_norm, rc_.optim.clip_grad) : 1.0f;
   OptimConfig o = rc_.optim;
   optim_resolve_lr(o);
   const int64_t ipe = total_steps / std::max<int64_t>(1, o.epochs);  // train_run: total_steps = epochs · ipe
   res.lr = warmup_cosine_lr_schedule(global_step + 1, int64_t(o.warmup * double(ipe)), total_steps, o.start_lr, o.lr,
                                      o.final_lr);
   res.wd = cosine_wd_schedule(global_step + 1, total_steps, o.weight_decay, o.final_weight_decay);
-  adamw_step(w_.params.data(), w_.grads.data(), opt_, w_.table, AdamWConfig{o.beta1, o.beta2, o.eps}, res.lr, res.wd);
+  adamw_step(w_.params.data(), w_.grads.data(), opt_, w_.table, AdamWConfig{o.beta1, o.beta2, o.eps}, res.lr, res.wd,
+             clip);
   res.times.optimizer = now_s() - t_opt;
   res.times.total = now_s() - t_start;
   return res;

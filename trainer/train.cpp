@@ -2,9 +2,11 @@
 #include "trainer/train.h"
 
 #include <fmt/ranges.h>
+#include <omp.h>
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -40,6 +42,29 @@ std::string fmt_hms(double s) {
   const int64_t t = int64_t(s + 0.5);
   return fmt::format("{}:{:02d}:{:02d}", t / 3600, int(t / 60 % 60), int(t % 60));
 }
+
+// Per-step times of one epoch (seconds) → percentiles in ms for epochs.jsonl: where a step's time goes.
+struct EpochTimes {
+  std::vector<double> step, forward, backward, allreduce, optimizer, loader;
+  void add(const StepTimes& t, double loader_wait) {
+    step.push_back(t.total), forward.push_back(t.forward), backward.push_back(t.backward);
+    allreduce.push_back(t.allreduce_wait), optimizer.push_back(t.optimizer), loader.push_back(loader_wait);
+  }
+  static nlohmann::json pct(std::vector<double> v) {
+    if (v.empty()) return nlohmann::json{{"p10", 0.0}, {"p50", 0.0}, {"p90", 0.0}, {"max", 0.0}, {"mean", 0.0}};
+    std::sort(v.begin(), v.end());
+    auto at = [&](double q) { return 1e3 * v[std::size_t(q * double(v.size() - 1) + 0.5)]; };
+    double sum = 0;
+    for (double x : v) sum += x;
+    return nlohmann::json{{"p10", at(0.1)}, {"p50", at(0.5)}, {"p90", at(0.9)}, {"max", 1e3 * v.back()},
+                          {"mean", 1e3 * sum / double(v.size())}};
+  }
+  nlohmann::json summary() const {
+    return nlohmann::json{{"step_ms", pct(step)},           {"forward_ms", pct(forward)},
+                          {"backward_ms", pct(backward)},   {"allreduce_wait_ms", pct(allreduce)},
+                          {"optimizer_ms", pct(optimizer)}, {"loader_wait_ms", pct(loader)}};
+  }
+};
 
 void append_line(const std::string& path, const std::string& line) {
   std::ofstream f(path, std::ios::app);
@@ -254,10 +279,11 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
   }
 
   const std::string jsonl = (run / "train.jsonl").string(), vjsonl = (run / "val.jsonl").string(),
-                    csv = (run / "epochs.csv").string();
+                    csv = (run / "epochs.csv").string(), ejsonl = (run / "epochs.jsonl").string();
   root_do(comm, [&] {
     jsonl_truncate(jsonl, st.global_step);
     jsonl_truncate(vjsonl, st.global_step);
+    jsonl_truncate(ejsonl, st.global_step);
     if (!fs::exists(csv)) append_line(csv, "epoch,steps,loss_mean,tf_visual_mean,val_l2_step1,copy_l2_step1,val_l1_step1,"
                                            "copy_l1_step1,seconds");
   });
@@ -280,6 +306,7 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
   const int64_t step0 = st.global_step;
   double epoch_loss = 0, epoch_tfv = 0, epoch_t0 = now_s();
   int64_t epoch_n = 0;
+  EpochTimes etimes;  // rank 0's per-step times of this epoch, for the epochs.jsonl summary
   ValReport last_val;
   auto checkpoint = [&](const std::string& name) {
     std::string dir;
@@ -302,6 +329,7 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
     loader->recycle(std::move(b));
     sum.last_loss = st.last_loss = r.loss.total;
     epoch_loss += r.loss.total, epoch_tfv += r.loss.tf_visual, ++epoch_n;
+    etimes.add(r.times, loader_wait);
     if (comm.is_root()) {
       nlohmann::json j{{"step", st.global_step},
                        {"epoch", st.epoch},
@@ -365,8 +393,22 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
                                      hv ? fmt::format("{:.8g}", last_val.copy_l2[0]) : "",
                                      hv ? fmt::format("{:.8g}", last_val.l1[0]) : "",
                                      hv ? fmt::format("{:.8g}", last_val.copy_l1[0]) : "", now_s() - epoch_t0));
-        if (opt.progress) std::printf("checkpoint %s\n", dir.c_str());
+        const double secs = now_s() - epoch_t0;
+        nlohmann::json ej = etimes.summary();
+        ej["step"] = st.global_step - 1, ej["epoch"] = st.epoch, ej["steps"] = epoch_n, ej["seconds"] = secs;
+        ej["samples_per_s"] = double(epoch_n * G) / secs;
+        ej["ranks"] = comm.size(), ej["global_batch"] = G, ej["threads_per_rank"] = omp_get_max_threads();
+        append_line(ejsonl, ej.dump());
+        if (opt.progress) {
+          std::printf("epoch %lld: %.0f samples/s (%lld steps in %.1f s); step p50 %.2f ms, p90 %.2f ms; loader wait "
+                      "p50 %.2f ms; all-reduce wait p50 %.2f ms\n",
+                      (long long)st.epoch, ej["samples_per_s"].get<double>(), (long long)epoch_n, secs,
+                      ej["step_ms"]["p50"].get<double>(), ej["step_ms"]["p90"].get<double>(),
+                      ej["loader_wait_ms"]["p50"].get<double>(), ej["allreduce_wait_ms"]["p50"].get<double>());
+          std::printf("checkpoint %s\n", dir.c_str());
+        }
       }
+      etimes = EpochTimes();
       epoch_loss = epoch_tfv = 0, epoch_n = 0, epoch_t0 = now_s();
       if (opt.on_epoch_end) opt.on_epoch_end(dir, st.epoch);
     }

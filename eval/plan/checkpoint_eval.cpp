@@ -36,6 +36,7 @@ PlanModel plan_model_from_weights(const PredictorWeights<float>& w, const ModelC
   PredictorModelOptions o;
   o.frameskip = meta.frameskip, o.window = c.window, o.train_frames = meta.train_frames, o.memory_mb = c.memory_mb;
   o.gradients = grads;
+  o.max_candidates = c.planner.samples, o.horizon = c.horizon;
   pm.wm = predictor_model_make(std::move(wc), std::move(enc), meta.stats, o);
   return pm;
 }

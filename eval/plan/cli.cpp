@@ -12,6 +12,7 @@
 #include <fstream>
 #include <memory>
 
+#include "model/threads.h"
 #include "comm/comm.h"
 #include "data/trajectory.h"
 #include "eval/plan/action_score.h"
@@ -101,6 +102,7 @@ void sweep_register(CLI::App& app) {
   c->callback([o] {
     MpiSession mpi(nullptr, nullptr);
     Comm comm;
+    threads_per_rank_apply(comm.node_size());  // Note [Threads per rank]
     std::vector<std::string> ckpts;
     {
       glob_t g{};
@@ -215,6 +217,7 @@ void action_score_register(CLI::App& app) {
   c->callback([o] {
     MpiSession mpi(nullptr, nullptr);
     Comm comm;
+    threads_per_rank_apply(comm.node_size());  // Note [Threads per rank]
     JWM_CHECK(o->episodes >= 1, "--episodes {}: expected >= 1", o->episodes);
     file_check_dir_not_input("--out", o->out, {"action_score.csv"},
                              {{"--checkpoint", o->checkpoint}, {"--data", o->data}, {"--encoder-weights", o->encoder_weights}});
@@ -261,6 +264,7 @@ void plan_register_cli(CLI::App& app) {
   c->callback([o] {
     MpiSession mpi(nullptr, nullptr);
     Comm comm;
+    threads_per_rank_apply(comm.node_size());  // Note [Threads per rank]
     YAML::Node n = plan_load_eval_section(o->config, o->sets);
     if (!o->env.empty()) n["env"] = o->env;
     const EvalConfig cfg = eval_config_from_yaml(n, o->config.empty() ? "eval" : o->config + ": eval");

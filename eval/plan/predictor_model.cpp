@@ -11,17 +11,6 @@
 
 namespace jwm {
 
-int64_t predictor_model_chunk(const PredictorConfig& c, int64_t S, int64_t window, double memory_mb) {
-  const double budget = memory_mb * 1024.0 * 1024.0 / 4.0;  // floats
-  int64_t lo = 1, hi = std::max<int64_t>(S, 1);
-  while (lo < hi) {  // largest B with floats(B) ≤ budget
-    const int64_t mid = (lo + hi + 1) / 2;
-    if (double(predictor_acts_make<float>(c, mid, window, false, false).floats) <= budget) lo = mid;
-    else hi = mid - 1;
-  }
-  return lo;
-}
-
 namespace {
 
 class PredictorModel final : public WorldModel {
@@ -52,6 +41,11 @@ class PredictorModel final : public WorldModel {
               c.N, c.encoder_dim);
     d_.N = c.N, d_.E = c.encoder_dim, d_.Pq = unroll_proprio_floats(c), d_.A = c.action_dim;
     d_.frameskip = o.frameskip, d_.window = o.window;
+    // the planning working memory is sized here, once (Note [One chunk rule]); unroll never allocates
+    pu_ = plan_unroll_make(c, std::max<int64_t>(o.max_candidates, 1), std::max<int64_t>(o.horizon, 1), o.window,
+                           o.memory_mb);
+    ctx_std_.resize(std::size_t(d_.N * d_.E));
+    if (o.gradients) tr_ = std::make_unique<PredictorActs<float>>(predictor_acts_make<float>(c, 1, o.window, true));
   }
   WmDims dims() const override { return d_; }
   std::string describe() const override {
@@ -78,37 +72,24 @@ class PredictorModel final : public WorldModel {
 
   void unroll(const WmFrame& ctx, const float* actions, int64_t S, int64_t L, bool last_only, float* vis,
               float* prop) override {
-    const int64_t V = d_.N * d_.E, Pq = d_.Pq, A = d_.A, W = std::min(o_.window, L), Lo = last_only ? 1 : L, F = L + 1;
-    const int64_t chunk = predictor_model_chunk(w_.cfg, S, o_.window, o_.memory_mb);
-    if (!inf_ || inf_->B < std::min(chunk, S))
-      inf_ = std::make_unique<PredictorActs<float>>(predictor_acts_make<float>(w_.cfg, std::min(chunk, S), o_.window, false));
-    const int64_t Bc = std::min<int64_t>(chunk, inf_->B);
-    seq_v_.resize(std::size_t(Bc * F * V));
-    seq_p_.resize(std::size_t(Bc * F * std::max<int64_t>(Pq, 1)));
-    for (int64_t s0 = 0; s0 < S; s0 += Bc) {
-      const int64_t B = std::min(Bc, S - s0);
-      for (int64_t b = 0; b < B; ++b) {
-        std::memcpy(seq_v_.data() + b * F * V, ctx.vis.data(), sizeof(float) * std::size_t(V));
-        // the predictor works on standardized features; the objective and the caller see raw ones
-        feature_stats_apply(st_, seq_v_.data() + b * F * V, 1);
-        if (Pq) std::memcpy(seq_p_.data() + b * F * Pq, ctx.prop.data(), sizeof(float) * std::size_t(Pq));
-      }
-      predictor_unroll_forward(mm_, *inf_, w_, seq_v_.data(), seq_p_.data(), actions + s0 * L * A, B, L, W, scratch_);
-      for (int64_t b = 0; b < B; ++b)
-        for (int64_t t = 0; t < Lo; ++t) {
-          const int64_t fr = last_only ? L : t + 1;
-          std::memcpy(vis + ((s0 + b) * Lo + t) * V, seq_v_.data() + (b * F + fr) * V, sizeof(float) * std::size_t(V));
-          feature_stats_unapply(st_, vis + ((s0 + b) * Lo + t) * V, 1);
-          if (Pq)
-            std::memcpy(prop + ((s0 + b) * Lo + t) * Pq, seq_p_.data() + (b * F + fr) * Pq, sizeof(float) * std::size_t(Pq));
-        }
+    const int64_t V = d_.N * d_.E, Pq = d_.Pq, Lo = last_only ? 1 : L;
+    JWM_CHECK(L >= 1 && L <= pu_.L_max, "predictor model: unroll of {} steps, sized for 1..{} (the eval horizon)", L,
+              pu_.L_max);
+    // the predictor works on standardized features; the objective and the caller see raw ones
+    std::memcpy(ctx_std_.data(), ctx.vis.data(), sizeof(float) * std::size_t(V));
+    feature_stats_apply(st_, ctx_std_.data(), 1);
+    for (int64_t s0 = 0; s0 < S; s0 += pu_.S_max) {  // more candidates than sized for: in batches of S_max
+      const int64_t n = std::min(pu_.S_max, S - s0);
+      plan_unroll_run(mm_, pu_, w_, ctx_std_.data(), Pq ? ctx.prop.data() : nullptr, actions + s0 * L * d_.A, n, L,
+                      last_only, vis + s0 * Lo * V, prop + s0 * Lo * Pq);
     }
+    feature_stats_unapply(st_, vis, S * Lo);
   }
+  const MatmulStats* matmul_stats() const override { return &mm_.stats; }
 
   double unroll_grad(const WmFrame& ctx, const float* a, int64_t L, const WmObjectiveGrad& obj, float* grad) override {
     JWM_CHECK(o_.gradients, "predictor model: built without gradients");
     const int64_t V = d_.N * d_.E, Pq = d_.Pq, W = std::min(o_.window, L), F = L + 1, Pw = std::max<int64_t>(Pq, 1);
-    if (!tr_) tr_ = std::make_unique<PredictorActs<float>>(predictor_acts_make<float>(w_.cfg, 1, o_.window, true));
     std::vector<float> sv(static_cast<std::size_t>(F * V)), sp(static_cast<std::size_t>(F * Pw)), dv(static_cast<std::size_t>(F * V), 0.f), dp(static_cast<std::size_t>(F * Pw), 0.f);
     std::memcpy(sv.data(), ctx.vis.data(), sizeof(float) * std::size_t(V));
     feature_stats_apply(st_, sv.data(), 1);
@@ -135,8 +116,9 @@ class PredictorModel final : public WorldModel {
   PredictorModelOptions o_;
   MatmulCtx mm_;
   WmDims d_;
-  std::unique_ptr<PredictorActs<float>> inf_, tr_;
-  std::vector<float> seq_v_, seq_p_;
+  PlanUnroll pu_;                 // the batched planning unroll (chunked candidates), sized at construction
+  std::vector<float> ctx_std_;    // (N·E) the standardized context frame
+  std::unique_ptr<PredictorActs<float>> tr_;
   std::vector<float> raw_;  // (L, N·E) un-standardized predictions for the objective (unroll_grad)
   UnrollScratch<float> scratch_;
 };

@@ -1,7 +1,7 @@
 // predictor_model.h — the trained predictor as a WorldModel: EncPredWM.unroll on CPU (sliding window W^p, predicted
 // visual tokens and per-token proprio embeddings fed back), every candidate through the inference forward together
 // in memory-bounded chunks, and backpropagation through the whole unroll for the gradient planners.
-// defines: PredictorModelOptions, predictor_model_make, predictor_model_chunk
+// defines: PredictorModelOptions, predictor_model_make
 #pragma once
 #include <memory>
 
@@ -17,13 +17,12 @@ struct PredictorModelOptions {
   int frameskip = 5;          // env actions per model action (the checkpoint's)
   int64_t window = 2;         // W^p ≤ W = train_frames − 1
   int64_t train_frames = 0;   // W+1 frames per training slice (the checkpoint's); 0: the predictor config's frames
-  double memory_mb = 2048;    // inference activations budget → candidate chunk size
+  double memory_mb = 2048;    // inference activations budget → candidate chunk size (Note [One chunk rule])
+  int64_t max_candidates = 300;  // planner samples per batch the arenas are sized for at construction (more: chunked)
+  int64_t horizon = 6;           // longest unroll L the arenas are sized for
   Precision precision = Precision::fp32;
   bool gradients = false;     // allocate the training activations of the gradient planners
 };
-
-// Candidates per inference chunk: the largest B ≤ S whose activations (B, W^p) fit memory_mb (at least 1).
-int64_t predictor_model_chunk(const PredictorConfig& c, int64_t S, int64_t window, double memory_mb);
 
 // weights: with or without a gradient arena (the unroll's backward forms input gradients only).
 std::unique_ptr<WorldModel> predictor_model_make(PredictorWeights<float> weights, std::unique_ptr<FrameEncoder> encoder,

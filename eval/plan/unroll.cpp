@@ -5,6 +5,7 @@
 #include <cstring>
 
 #include "base/check.h"
+#include "model/predictor_plan.h"
 
 namespace jwm {
 
@@ -81,6 +82,48 @@ void predictor_unroll_backward(MatmulCtx& mm, PredictorActs<T>& acts, PredictorW
       for (int64_t k = 0; k < V; ++k) dseq_v[fr * V + k] += s.dz[std::size_t(j * V + k)];
       for (int64_t k = 0; k < Pq; ++k) dseq_p[fr * Pq + k] += s.dq[std::size_t(j * Pq + k)];
     }
+  }
+}
+
+PlanUnroll plan_unroll_make(const PredictorConfig& c, int64_t S_max, int64_t L, int64_t W, double memory_mb) {
+  JWM_CHECK(S_max >= 1 && L >= 1 && W >= 1 && W <= c.frames,
+            "planning unroll: {} candidates, horizon {}, window {}: expected >= 1 each and window <= {}", S_max, L, W,
+            c.frames);
+  PlanUnroll pu;
+  pu.S_max = S_max, pu.L_max = L, pu.W = W;
+  const int64_t Tw = std::min(W, L), V = c.N * c.encoder_dim, Pq = unroll_proprio_floats(c), A = c.action_dim;
+  pu.chunk = plan_chunk_choose(c, S_max, Tw, memory_mb);
+  pu.acts = predictor_acts_make<float>(c, pu.chunk, Tw, false);
+  pu.seq_v.resize(std::size_t(pu.chunk * (L + 1) * V));
+  pu.seq_p.resize(std::size_t(pu.chunk * (L + 1) * std::max<int64_t>(Pq, 1)));
+  pu.s.zin.resize(std::size_t(pu.chunk * Tw * V)), pu.s.ain.resize(std::size_t(pu.chunk * Tw * A));
+  pu.s.qin.resize(std::size_t(pu.chunk * Tw * std::max<int64_t>(Pq, 1)));
+  return pu;
+}
+
+void plan_unroll_run(MatmulCtx& mm, PlanUnroll& pu, const PredictorWeights<float>& w, const float* ctx_v,
+                     const float* ctx_p, const float* actions, int64_t S, int64_t L, bool last_only, float* vis,
+                     float* prop) {
+  const PredictorConfig& c = w.cfg;
+  JWM_CHECK(S >= 1 && S <= pu.S_max && L >= 1 && L <= pu.L_max,
+            "planning unroll: {} candidates of horizon {}, sized for 1..{} of 1..{}", S, L, pu.S_max, pu.L_max);
+  const int64_t V = c.N * c.encoder_dim, Pq = unroll_proprio_floats(c), A = c.action_dim, Lo = last_only ? 1 : L,
+                F = L + 1;
+  for (int64_t s0 = 0; s0 < S; s0 += pu.chunk) {
+    const int64_t B = std::min(pu.chunk, S - s0);
+    for (int64_t b = 0; b < B; ++b) {
+      std::memcpy(pu.seq_v.data() + b * F * V, ctx_v, sizeof(float) * std::size_t(V));
+      if (Pq) std::memcpy(pu.seq_p.data() + b * F * Pq, ctx_p, sizeof(float) * std::size_t(Pq));
+    }
+    predictor_unroll_forward(mm, pu.acts, w, pu.seq_v.data(), pu.seq_p.data(), actions + s0 * L * A, B, L, pu.W, pu.s);
+    for (int64_t b = 0; b < B; ++b)
+      for (int64_t t = 0; t < Lo; ++t) {
+        const int64_t fr = last_only ? L : t + 1;
+        std::memcpy(vis + ((s0 + b) * Lo + t) * V, pu.seq_v.data() + (b * F + fr) * V, sizeof(float) * std::size_t(V));
+        if (Pq)
+          std::memcpy(prop + ((s0 + b) * Lo + t) * Pq, pu.seq_p.data() + (b * F + fr) * Pq,
+                      sizeof(float) * std::size_t(Pq));
+      }
   }
 }
 

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "eval/plan/objective.h"
+#include "model/matmul.h"
 #include "eval/plan/planner.h"
 
 namespace jwm {
@@ -48,6 +49,8 @@ class WorldModel {
   virtual void unroll(const WmFrame& ctx, const float* actions, int64_t S, int64_t L, bool last_only, float* vis,
                       float* prop) = 0;
   virtual bool has_gradient() const { return false; }
+  // The matmul counters of the model's forward (FLOPs, calls), for the per-replan GFLOP/s; null if it has none.
+  virtual const MatmulStats* matmul_stats() const { return nullptr; }
   // One candidate a (L, A): unroll, cost = obj(all L predicted frames), backpropagate through every predictor
   // call to the actions; grad (L, A) receives (+=) d cost / d a. Returns the cost.
   virtual double unroll_grad(const WmFrame& ctx, const float* a, int64_t L, const WmObjectiveGrad& obj, float* grad);

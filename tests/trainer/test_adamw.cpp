@@ -3,6 +3,10 @@
 // schedule's shape on its own.
 #include <nlohmann/json.hpp>
 
+#include <omp.h>
+
+#include <cmath>
+#include <cstring>
 #include <fstream>
 
 #include "tests/model/golden_util.h"
@@ -63,6 +67,53 @@ TEST(AdamW, DecayOnlyOnDecayEntries) {
   AdamWState s = adamw_init(t);
   adamw_step(p.data(), g.data(), s, t, AdamWConfig{}, 0.1, 0.5);  // zero gradient: only the decay acts
   for (const auto& e : t.entries) EXPECT_FLOAT_EQ(p[std::size_t(e.offset)], e.decay ? 0.95f : 1.0f) << e.name;
+}
+
+// The trainer folds the clip into the AdamW pass (grad_scale); it must give the bits of clip-then-step.
+TEST(AdamW, FoldedClipEqualsClipThenStepBitwise) {
+  PredictorConfig c;
+  c.encoder_dim = 8, c.embed_dim = 12, c.depth = 2, c.heads = 2, c.grid_h = c.grid_w = 2, c.proprio_embed_dim = 4;
+  predictor_config_finalize(c);
+  const ParamTable t = predictor_param_table(c);
+  std::vector<float> p0(std::size_t(t.total)), g(std::size_t(t.total));
+  for (int64_t i = 0; i < t.total; ++i) p0[std::size_t(i)] = 0.01f * float(i % 97) - 0.3f, g[std::size_t(i)] = 0.05f * float(i % 13) - 0.2f;
+  for (const double clip : {0.5, 1e9}) {  // clipped, and not
+    std::vector<float> pa = p0, pb = p0, ga = g;
+    AdamWState sa = adamw_init(t), sb = adamw_init(t);
+    for (int k = 1; k <= 3; ++k) {
+      std::vector<float> gk = ga;
+      grad_clip_global_norm(gk.data(), t.total, clip);
+      adamw_step(pa.data(), gk.data(), sa, t, AdamWConfig{}, 1e-3, 0.05);
+      const float cf = grad_clip_coef(grad_global_norm(g.data(), t.total), clip);
+      adamw_step(pb.data(), g.data(), sb, t, AdamWConfig{}, 1e-3, 0.05, cf);
+    }
+    EXPECT_EQ(std::memcmp(pa.data(), pb.data(), pa.size() * sizeof(float)), 0) << "clip " << clip;
+    EXPECT_EQ(std::memcmp(sa.v.data(), sb.v.data(), sa.v.size() * sizeof(float)), 0) << "clip " << clip;
+  }
+  EXPECT_EQ(grad_clip_coef(0.5, 1.0), 1.0f);
+  EXPECT_EQ(grad_clip_coef(4.0, 1.0), float(1.0 / (4.0 + 1e-6)));
+}
+
+// The norm's summation order is fixed: the same bits for any thread count, and within rounding of a plain sum.
+TEST(GradGlobalNorm, SameBitsForAnyThreadCountAndCloseToDirectSum) {
+  const int64_t n = 100003;  // several blocks and a ragged tail
+  std::vector<float> g(static_cast<std::size_t>(n));
+  double direct = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    g[std::size_t(i)] = std::sin(0.37f * float(i)) * (1.0f + float(i % 7));
+    direct += double(g[std::size_t(i)]) * double(g[std::size_t(i)]);
+  }
+  const int nt0 = omp_get_max_threads();
+  omp_set_num_threads(1);
+  const double n1 = grad_global_norm(g.data(), n);
+  omp_set_num_threads(3);
+  const double n3 = grad_global_norm(g.data(), n);
+  omp_set_num_threads(nt0);
+  EXPECT_EQ(n1, n3);
+  EXPECT_NEAR(n1, std::sqrt(direct), 1e-12 * std::sqrt(direct));
+  EXPECT_EQ(grad_global_norm(g.data(), 0), 0.0);
+  auto sq = [&](int i) { return double(g[std::size_t(i)]) * double(g[std::size_t(i)]); };
+  EXPECT_EQ(grad_global_norm(g.data(), 5), std::sqrt(((sq(0) + sq(1)) + (sq(2) + sq(3))) + sq(4)));
 }
 
 TEST(WarmupCosineLr, MatchesTheReferenceScheduleOverWholeRuns) {

@@ -7,6 +7,7 @@
 
 #include "eval/plan/predictor_model.h"
 #include "eval/plan/unroll.h"
+#include "model/predictor_plan.h"
 #include "model/encoder_pyramid.h"
 #include "tests/model/golden_util.h"
 #include "tests/test_util.h"
@@ -158,20 +159,26 @@ TEST(PredictorModel, ChunkedCandidatesEqualOneBatchAndWindowIsValidated) {
   // a pyramid encoder with the golden's 2×3 grid does not exist; use grid/width from the config via a 1-token check
   PyramidConfig pc;
   pc.grid = 2;
+  PredictorConfig c = g.c;
+  c.grid_h = c.grid_w = 2, c.encoder_dim = 12;  // the 2×2 pyramid: 12 channels (4 scales × RGB)
+  predictor_config_finalize(c);
   auto mk = [&](double mem_mb, int64_t window) {
     PredictorModelOptions o;
-    o.frameskip = 1, o.window = window, o.memory_mb = mem_mb, o.train_frames = 3;
-    PredictorConfig c = g.c;
-    c.grid_h = c.grid_w = 2, c.encoder_dim = 12;  // the 2×2 pyramid: 12 channels (4 scales × RGB)
-    predictor_config_finalize(c);
+    o.frameskip = 1, o.window = window, o.memory_mb = mem_mb, o.train_frames = 3, o.max_candidates = 4, o.horizon = 3;
     return predictor_model_make(predictor_weights_make<float>(c, false, 3), pyramid_encoder_make(pc), st, o);
   };
-  auto big = mk(1024, 2), tiny = mk(1e-3, 2);  // tiny budget → one candidate per chunk
-  EXPECT_EQ(predictor_model_chunk(g.c, 300, 2, 1e-3), 1);
+  // room for one candidate's activations (and not two) → chunks of one; below one → an error naming the budget
+  const double one_mb = double(predictor_acts_make<float>(c, 1, 2, false, false).floats) * 4.0 / (1024.0 * 1024.0);
+  auto big = mk(1024, 2), tiny = mk(1.5 * one_mb, 2);
+  EXPECT_EQ(plan_chunk_choose(c, 300, 2, 1.5 * one_mb), 1);
+  EXPECT_EQ(plan_chunk_choose(c, 300, 2, 1024), 300);  // the cache rule allows all 300 at this width
+  EXPECT_NE(error_of([&] { plan_chunk_choose(c, 300, 2, 0.5 * one_mb); }).find("below one candidate"),
+            std::string::npos);
+  EXPECT_NE(error_of([&] { mk(0.5 * one_mb, 2); }).find("eval.memory_mb"), std::string::npos);
   WmFrame ctx;
   ctx.vis.assign(4 * 12, 0.3f);
   ctx.prop.assign(std::size_t(big->dims().Pq), 0.1f);
-  const int64_t S = 5, L = 3, A = g.c.action_dim;
+  const int64_t S = 5, L = 3, A = g.c.action_dim;  // S > max_candidates: batches of 4, each chunked
   std::vector<float> a(static_cast<std::size_t>(S * L * A));
   for (std::size_t i = 0; i < a.size(); ++i) a[i] = float(std::sin(0.37 * double(i)));
   const int64_t V = 4 * 12, Pq = big->dims().Pq;

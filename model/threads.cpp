@@ -1,0 +1,35 @@
+// threads.cpp — threads_per_rank_apply (Note [Threads per rank]).
+#include "model/threads.h"
+
+#include <fmt/format.h>
+#include <omp.h>
+#include <sched.h>
+
+#include <algorithm>
+#include <cstdlib>
+
+namespace jwm {
+
+std::string ThreadLayout::describe() const {
+  return fmt::format("{} OpenMP thread(s) per rank ({}; {} rank(s) on this node, {} CPU(s) in this rank's mask)",
+                     threads, from_env ? "OMP_NUM_THREADS" : "chosen: CPUs / ranks on the node", node_ranks, cpus);
+}
+
+ThreadLayout threads_per_rank_apply(int node_ranks) {
+  ThreadLayout l;
+  l.node_ranks = std::max(1, node_ranks);
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  l.cpus = sched_getaffinity(0, sizeof(set), &set) == 0 ? std::max(1, CPU_COUNT(&set)) : omp_get_num_procs();
+  const char* env = std::getenv("OMP_NUM_THREADS");
+  l.from_env = env && *env;
+  if (l.from_env) {
+    l.threads = omp_get_max_threads();
+  } else {
+    l.threads = std::max(1, l.cpus / l.node_ranks);
+    omp_set_num_threads(l.threads);
+  }
+  return l;
+}
+
+}  // namespace jwm
