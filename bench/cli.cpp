@@ -13,5 +13,6 @@ void bench_register_cli(CLI::App& app) {
   bench_envs_register(*bench);
   bench_train_register(*bench);
   bench_planner_register(*bench);
+  bench_comm_register(*bench);
 }
 }  // namespace jwm

@@ -1,7 +1,7 @@
 // cli.h — the bench library's subcommands, registered by the jwm executable (tools/jwm.cpp).
 // defines: bench_register_cli
 //
-// jwm bench {predictor,encoder,loader,envs,train,planner}.
+// jwm bench {predictor,encoder,loader,envs,train,planner,comm}.
 // Callbacks run inside CLI11's parse(), so main()'s handler turns their errors into one line.
 #pragma once
 
@@ -19,4 +19,5 @@ void bench_loader_register(CLI::App& bench);
 void bench_envs_register(CLI::App& bench);
 void bench_train_register(CLI::App& bench);
 void bench_planner_register(CLI::App& bench);  // bench_planner.cpp: the CEM unroll vs GEMM peak and PyTorch
+void bench_comm_register(CLI::App& bench);     // bench_comm.cpp: ping-pong latency and rate per rank pair
 }  // namespace jwm

@@ -78,6 +78,19 @@ foreach(t ${cli_tests})
   endif()
 endforeach()
 
+# Cluster tests: tests/cluster/*.sh run jwm across network-namespace nodes on this machine (netns_cluster.sh,
+# MPI over TCP on shaped veth links). They need root for the namespaces; exit 77 = skipped, naming what is missing.
+file(GLOB cluster_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cluster/test_*.sh)
+foreach(t ${cluster_tests})
+  get_filename_component(name ${t} NAME_WE)
+  add_test(NAME cluster_${name} COMMAND bash ${t} $<TARGET_FILE:jwm> ${CMAKE_SOURCE_DIR})
+  set_tests_properties(cluster_${name} PROPERTIES ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1"
+                                                  SKIP_RETURN_CODE 77 TIMEOUT 1200)
+  if(name MATCHES "slurm")
+    set_tests_properties(cluster_${name} PROPERTIES RESOURCE_LOCK slurm)
+  endif()
+endforeach()
+
 # Provenance of the hard-coded Wall/PointMaze sampler and numpy fixtures: re-run the Python re-typing and
 # require every number to match the C++ tests (a missing /usr/bin/python3 fails; it does not skip).
 add_test(NAME reference_env_fixtures COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/reference/env_fixtures.py --check)
