@@ -17,7 +17,8 @@
 #   netns_cluster_mpirun ARGS...     mpirun on node 1 across every node (hostfile NC_DIR/hostfile, NC_SLOTS per node)
 #   netns_cluster_kill_node I        kill -9 every process of node I at once, as a power loss would
 #   netns_cluster_set_rate RATE      reshape every link
-# Sets NC_DIR, NC_ID (the name prefix), NC_N, NC_HOSTS (node hostnames), NC_SUBNET, NC_IPS, NC_MPI_ARGS.
+# Sets NC_DIR, NC_ID (the name prefix), NC_N, NC_HOSTS (node hostnames), NC_SUBNET, NC_IPS, NC_HOSTFILE (every
+# node, NC_SLOTS slots each) and NC_MPI_ARGS (the mpirun options of the cluster, without a hostfile).
 #
 # Run it to rehearse a multi-node launch by hand (docs/training.md, "Across nodes"):
 #   bash tests/cluster/netns_cluster.sh up DIR N RATE    # prints the mpirun line to use; leaves the cluster up
@@ -28,7 +29,7 @@
 # (bridge side). The subnet is 10.213.77.0/24 in every cluster: each cluster's bridge namespace is its own
 # layer-2 segment, so two clusters with the same addresses cannot reach each other.
 
-NC_DIR="" NC_ID="" NC_N=0 NC_SUBNET=10.213.77 NC_HOSTS=() NC_IPS=() NC_MPI_ARGS=() NC_SLOTS=${NC_SLOTS:-2}
+NC_DIR="" NC_HOSTFILE="" NC_ID="" NC_N=0 NC_SUBNET=10.213.77 NC_HOSTS=() NC_IPS=() NC_MPI_ARGS=() NC_SLOTS=${NC_SLOTS:-2}
 
 _nc_ns() { echo "$NC_ID-n$1"; }
 
@@ -117,7 +118,8 @@ netns_cluster_start() {
   done
   netns_cluster_set_rate "$rate" || return 1
   _nc_write_agent
-  NC_MPI_ARGS=(--hostfile "$NC_DIR/hostfile" --mca plm_rsh_agent "$NC_DIR/agent" --mca pml ob1 --mca btl tcp,self
+  NC_HOSTFILE=$NC_DIR/hostfile
+  NC_MPI_ARGS=(--mca plm_rsh_agent "$NC_DIR/agent" --mca pml ob1 --mca btl tcp,self
                --mca btl_tcp_if_include "$NC_SUBNET.0/24" --mca oob_tcp_if_include "$NC_SUBNET.0/24")
   echo "netns_cluster: $NC_N nodes (${NC_HOSTS[*]}) on $NC_SUBNET.0/24, links $rate, $NC_DIR (id $NC_ID)"
 }
@@ -147,7 +149,7 @@ netns_cluster_exec() {
   nsenter --net="/run/netns/$(_nc_ns "$i")" --uts="/proc/$(cat "$NC_DIR/uts-$i.pid")/ns/uts" -- "$@"
 }
 
-netns_cluster_mpirun() { netns_cluster_exec 1 mpirun "${NC_MPI_ARGS[@]}" "$@"; }
+netns_cluster_mpirun() { netns_cluster_exec 1 mpirun --hostfile "$NC_HOSTFILE" "${NC_MPI_ARGS[@]}" "$@"; }
 
 # Every process of node I except the sleeper that holds its hostname (the node's "hardware"), killed at once.
 netns_cluster_kill_node() {
@@ -189,7 +191,7 @@ if [ "${BASH_SOURCE[0]}" = "$0" ]; then
       [ $rc = 0 ] || { netns_cluster_stop; exit $rc; }
       echo "launch from node 1 (its namespaces), e.g.:"
       echo "  nsenter --net=/run/netns/$NC_ID-n1 --uts=/proc/$(cat "$NC_DIR/uts-1.pid")/ns/uts -- \\"
-      echo "    mpirun ${NC_MPI_ARGS[*]} -n $((NC_N * NC_SLOTS)) build/tools/jwm train ..."
+      echo "    mpirun --hostfile $NC_HOSTFILE ${NC_MPI_ARGS[*]} -n $((NC_N * NC_SLOTS)) build/tools/jwm train ..."
       echo "tear down: bash $0 down $NC_DIR"
       ;;
     down)
