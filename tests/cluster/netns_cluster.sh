@@ -15,7 +15,8 @@
 #                                    pids); the tests set it as their exit trap, so it also runs when they fail
 #   netns_cluster_exec I CMD...      run CMD on node I (1-based) inside its namespaces
 #   netns_cluster_mpirun ARGS...     mpirun on node 1 across every node (hostfile NC_DIR/hostfile, NC_SLOTS per node)
-#   netns_cluster_kill_node I        kill -9 every process of node I at once, as a power loss would
+#   netns_cluster_kill_node I        power loss of node I: link down, then kill -9 every process on it at once
+#   netns_cluster_boot_node I        its link up again (the node came back)
 #   netns_cluster_set_rate RATE      reshape every link
 # Sets NC_DIR, NC_ID (the name prefix), NC_N, NC_HOSTS (node hostnames), NC_SUBNET, NC_IPS, NC_HOSTFILE (every
 # node, NC_SLOTS slots each) and NC_MPI_ARGS (the mpirun options of the cluster, without a hostfile).
@@ -30,6 +31,14 @@
 # layer-2 segment, so two clusters with the same addresses cannot reach each other.
 
 NC_DIR="" NC_HOSTFILE="" NC_ID="" NC_N=0 NC_SUBNET=10.213.77 NC_HOSTS=() NC_IPS=() NC_MPI_ARGS=() NC_SLOTS=${NC_SLOTS:-2}
+
+# Note [Lost node]: a node that loses power sends nothing — no FIN, no RST — so its peers learn of it only from a
+# timeout. Open MPI's launcher (mpirun <-> the orted of each node, its out-of-band TCP channel) enables TCP
+# keepalive on that channel, by default after 300 s idle and 9 probes 20 s apart: 8 min before mpirun declares the
+# node lost. The cluster sets 5 s idle, 3 probes 2 s apart: a dead node is declared lost <= 11 s after its last
+# packet, and mpirun then ends the job naming it ("lost communication with a remote daemon ... on node <host>").
+# The MPI ranks themselves never notice (a collective waits for the dead peer forever); mpirun kills them.
+NC_KEEPALIVE_IDLE=${NC_KEEPALIVE_IDLE:-5} NC_KEEPALIVE_INTVL=${NC_KEEPALIVE_INTVL:-2} NC_KEEPALIVE_PROBES=${NC_KEEPALIVE_PROBES:-3}
 
 _nc_ns() { echo "$NC_ID-n$1"; }
 
@@ -120,12 +129,15 @@ netns_cluster_start() {
   _nc_write_agent
   NC_HOSTFILE=$NC_DIR/hostfile
   NC_MPI_ARGS=(--mca plm_rsh_agent "$NC_DIR/agent" --mca pml ob1 --mca btl tcp,self
-               --mca btl_tcp_if_include "$NC_SUBNET.0/24" --mca oob_tcp_if_include "$NC_SUBNET.0/24")
+               --mca btl_tcp_if_include "$NC_SUBNET.0/24" --mca oob_tcp_if_include "$NC_SUBNET.0/24"
+               --mca oob_tcp_keepalive_time "$NC_KEEPALIVE_IDLE" --mca oob_tcp_keepalive_intvl "$NC_KEEPALIVE_INTVL"
+               --mca oob_tcp_keepalive_probes "$NC_KEEPALIVE_PROBES")
   echo "netns_cluster: $NC_N nodes (${NC_HOSTS[*]}) on $NC_SUBNET.0/24, links $rate, $NC_DIR (id $NC_ID)"
 }
 
-# The launch agent mpirun calls as `agent [options] <host> <command...>` (like ssh): it runs the command on that
-# node with an environment as clean as a fresh ssh login's (nothing of mpirun's own environment leaks).
+# The launch agent mpirun calls as `agent [options] <host> <command...>` (like ssh): it starts the command on that
+# node with an environment as clean as a fresh ssh login's (nothing of mpirun's own environment leaks) and
+# returns at once with status 0, as a launcher that daemonizes the remote orted does.
 _nc_write_agent() {
   cat > "$NC_DIR/agent" <<EOF
 #!/bin/sh
@@ -137,8 +149,10 @@ line=\$(awk -v h="\$host" '\$2 == h || \$3 == h' "$NC_DIR/nodes")
 set -- "\$@"
 i=\${line%% *}
 pid=\$(cat "$NC_DIR/uts-\$i.pid")
-exec nsenter --net="/run/netns/$NC_ID-n\$i" --uts="/proc/\$pid/ns/uts" -- \\
-  env -i PATH="\$PATH" HOME="\${HOME:-/root}" LANG=C.UTF-8 /bin/sh -c "\$*"
+# Detached (a session of its own, not a child of mpirun's process tree for long): on a real cluster nothing on the
+# launching node sees a remote process die; only the network tells (Note [Lost node]). stdout/stderr stay mpirun's.
+setsid nsenter --net="/run/netns/$NC_ID-n\$i" --uts="/proc/\$pid/ns/uts" -- \\
+  env -i PATH="\$PATH" HOME="\${HOME:-/root}" LANG=C.UTF-8 /bin/sh -c "\$*" < /dev/null &
 EOF
   chmod +x "$NC_DIR/agent"
 }
@@ -151,9 +165,14 @@ netns_cluster_exec() {
 
 netns_cluster_mpirun() { netns_cluster_exec 1 mpirun --hostfile "$NC_HOSTFILE" "${NC_MPI_ARGS[@]}" "$@"; }
 
-# Every process of node I except the sleeper that holds its hostname (the node's "hardware"), killed at once.
+# Power loss of node I: its link goes down first, so nothing it would send while dying (the FIN or RST of its
+# sockets) reaches the others, then every process of the node except the sleeper holding its hostname (the
+# node's "hardware") is killed at once. Prints how many processes were killed. netns_cluster_boot_node I
+# brings the link back (the node rebooted).
+netns_cluster_boot_node() { ip -n "$(_nc_ns "$1")" link set eth0 up; }
 netns_cluster_kill_node() {
   local i=$1 keep pids
+  ip -n "$(_nc_ns "$i")" link set eth0 down
   keep=$(cat "$NC_DIR/uts-$i.pid")
   pids=$(ip netns pids "$(_nc_ns "$i")" | grep -vx "$keep" | grep -vx "$$")
   [ -n "$pids" ] && kill -KILL $pids 2> /dev/null
