@@ -32,6 +32,7 @@ maxr=0
 for r in $ranks; do [ "$r" -gt $maxr ] && maxr=$r; done
 work=$(mktemp -d /tmp/jwm_bench_cluster.XXXXXX)
 trap 'netns_cluster_stop; rm -rf "$work"' EXIT
+trap 'exit 143' TERM INT HUP
 NC_SLOTS=1
 netns_cluster_start "$work/c" "$maxr" unshaped
 : > "$out.tmp"

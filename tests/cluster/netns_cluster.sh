@@ -174,28 +174,27 @@ netns_cluster_kill_node() {
   local i=$1 keep pids
   ip -n "$(_nc_ns "$i")" link set eth0 down
   keep=$(cat "$NC_DIR/uts-$i.pid")
-  pids=$(ip netns pids "$(_nc_ns "$i")" | grep -vx "$keep" | grep -vx "$$")
-  [ -n "$pids" ] && kill -KILL $pids 2> /dev/null
-  echo "$pids" | grep -c . 
+  pids=$(ip netns pids "$(_nc_ns "$i")" | grep -vx "$keep" | grep -vx "$$" || true)
+  if [ -n "$pids" ]; then kill -KILL $pids 2> /dev/null || true; fi
+  echo "$pids" | grep -c . || true
 }
 
+# Safe under `set -e` (bench_cluster.sh): no command here may fail the caller's exit trap half-way.
 netns_cluster_stop() {
   [ -n "$NC_DIR" ] && [ -f "$NC_DIR/id" ] || return 0
   NC_ID=$(cat "$NC_DIR/id")
   [ -n "$NC_ID" ] || return 0
-  local ns pids f
-  for ns in "$NC_ID-br" $(ls /run/netns 2> /dev/null | grep -x "$NC_ID-n[0-9]*"); do
-    [ -e "/run/netns/$ns" ] || continue
-    pids=$(ip netns pids "$ns" 2> /dev/null)
-    [ -n "$pids" ] && kill -KILL $pids 2> /dev/null
+  local ns pids f all
+  all=$(ip netns list 2> /dev/null | awk '{print $1}' | grep -E "^$NC_ID-(br|n[0-9]+)\$" || true)
+  for ns in $all; do
+    pids=$(ip netns pids "$ns" 2> /dev/null || true)
+    if [ -n "$pids" ]; then kill -KILL $pids 2> /dev/null || true; fi
   done
   for f in "$NC_DIR"/uts-*.pid; do
-    [ -f "$f" ] && kill -KILL "$(cat "$f")" 2> /dev/null
+    if [ -f "$f" ]; then kill -KILL "$(cat "$f")" 2> /dev/null || true; fi
   done
   sleep 0.2
-  for ns in "$NC_ID-br" $(ls /run/netns 2> /dev/null | grep -x "$NC_ID-n[0-9]*"); do
-    ip netns del "$ns" 2> /dev/null
-  done
+  for ns in $all; do ip netns del "$ns" 2> /dev/null || true; done
   rm -f "$NC_DIR/id"
 }
 

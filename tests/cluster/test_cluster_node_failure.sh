@@ -21,6 +21,7 @@ need_mpirun
 BOUND_S=30
 
 CLI_CLEANUP=netns_cluster_stop
+trap 'exit 143' TERM INT HUP  # a stopped test (ctest, ^C) still tears the cluster down (the EXIT trap)
 NC_SLOTS=1
 netns_cluster_start "$T/c" 2 10gbit
 rc=$?

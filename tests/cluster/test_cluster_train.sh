@@ -16,6 +16,7 @@ need_mpirun
 . "$SRC/tests/cluster/netns_cluster.sh"
 
 CLI_CLEANUP=netns_cluster_stop
+trap 'exit 143' TERM INT HUP  # a stopped test (ctest, ^C) still tears the cluster down (the EXIT trap)
 NC_SLOTS=1
 netns_cluster_start "$T/c" 4 100mbit
 rc=$?
