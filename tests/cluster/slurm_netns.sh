@@ -16,13 +16,17 @@ for _c in sbatch squeue scontrol scancel sinfo; do
 done
 
 # Nodes share this machine's /tmp, where Slurm's PMIx plugin makes each step's directory under the same name on
-# every node (spmix_appdir_<uid>_<job>.<step>): each slurmd reads a copy of slurm.conf whose TmpFS is a directory
-# of its own node (the node-local /tmp of a real node), nothing else differs.
-slurm_netns_start_slurmd() {  # slurm_netns_start_slurmd I: (re)start node I's slurmd
+# every node (spmix_appdir_<uid>_<job>.<step>): each node gets a directory of its own, $SLURM_T/node/<host>, for its
+# spool and TmpFS (each slurmd reads a copy of slurm.conf differing only in TmpFS; DebugFlags=NO_CONF_HASH keeps
+# slurmctld from reporting that difference). `reboot` wipes it first, as a reboot clears a node's local disk: a
+# requeued job keeps its id, and the PMIx socket a dead step left in the spool would block its step 0 again.
+slurm_netns_start_slurmd() {  # slurm_netns_start_slurmd I [reboot]: (re)start node I's slurmd
   local host=${NC_HOSTS[$(($1 - 1))]}
-  mkdir -p "$SLURM_T/spool/$host" "$SLURM_T/tmp/$host"
-  sed "s|^TmpFS=.*|TmpFS=$SLURM_T/tmp/$host|" "$SLURM_CONF" > "$SLURM_T/etc/slurm-$host.conf"
-  netns_cluster_exec "$1" slurmd -f "$SLURM_T/etc/slurm-$host.conf" || { echo "FAIL: slurmd on node $1 did not start:"; slurm_logs; return 1; }
+  [ "${2:-}" = reboot ] && rm -rf "$SLURM_T/node/$host"
+  mkdir -p "$SLURM_T/node/$host/spool" "$SLURM_T/node/$host/tmp"
+  sed "s|^TmpFS=.*|TmpFS=$SLURM_T/node/$host/tmp|" "$SLURM_CONF" > "$SLURM_T/etc/slurm-$host.conf"
+  netns_cluster_exec "$1" slurmd -f "$SLURM_T/etc/slurm-$host.conf" \
+    || { echo "FAIL: slurmd on node $1 did not start:"; slurm_logs; return 1; }
 }
 
 slurm_netns_start() {
@@ -54,7 +58,7 @@ AuthType=auth/munge
 CredType=cred/munge
 AuthInfo=socket=$SLURM_T/munge/munge.socket
 StateSaveLocation=$SLURM_T/state
-SlurmdSpoolDir=$SLURM_T/spool/%n
+SlurmdSpoolDir=$SLURM_T/node/%n/spool
 SlurmctldPidFile=$SLURM_T/slurmctld.pid
 SlurmdPidFile=$SLURM_T/slurmd-%n.pid
 SlurmctldLogFile=$SLURM_T/log/slurmctld.log
@@ -78,6 +82,7 @@ SlurmdTimeout=10
 SlurmctldTimeout=30
 MessageTimeout=5
 TmpFS=/tmp
+DebugFlags=NO_CONF_HASH
 $nodes
 PartitionName=debug Nodes=ALL Default=YES MaxTime=INFINITE State=UP
 EOF

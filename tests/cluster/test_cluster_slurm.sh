@@ -88,10 +88,10 @@ if wait_checkpoint "$T/nf" "$J"; then
   t0=$(date +%s)
   echo "job $J: power loss of ${NC_HOSTS[1]} after $(readlink "$T/nf/checkpoints/latest"): $(netns_cluster_kill_node 2) processes killed"
   st=$(slurm_wait_state "$J" 180 PENDING)
-  echo "job $J is $st $(( $(date +%s) - t0 )) s after the power loss; node: $(sinfo -h -n "${NC_HOSTS[1]}" -o '%T %E')"
+  echo "job $J is $st $(( $(date +%s) - t0 )) s after the power loss; node ${NC_HOSTS[1]}: $(sinfo -h -n "${NC_HOSTS[1]}" -o '%T (%E)')"
   [ "$st" = PENDING ] || fail "node failure: job $J is $st, expected PENDING (requeued)"
   netns_cluster_boot_node 2
-  slurm_netns_start_slurmd 2
+  slurm_netns_start_slurmd 2 reboot
   slurm_release_requeued "$J"
   check_final "node failure" "$T/nf" "$J" "$T/nf-$J.out"
 else
