@@ -19,7 +19,8 @@
 #   netns_cluster_boot_node I        its link up again (the node came back)
 #   netns_cluster_set_rate RATE      reshape every link
 # Sets NC_DIR, NC_ID (the name prefix), NC_N, NC_HOSTS (node hostnames), NC_SUBNET, NC_IPS, NC_HOSTFILE (every
-# node, NC_SLOTS slots each) and NC_MPI_ARGS (the mpirun options of the cluster, without a hostfile).
+# node, NC_SLOTS slots each) and NC_MPI_ARGS (the mpirun options of the cluster, without a hostfile; with -x for
+# OMP_NUM_THREADS and OMP_WAIT_POLICY when they are set).
 #
 # Run it to rehearse a multi-node launch by hand (docs/training.md, "Across nodes"):
 #   bash tests/cluster/netns_cluster.sh up DIR N RATE    # prints the mpirun line to use; leaves the cluster up
@@ -132,6 +133,12 @@ netns_cluster_start() {
                --mca btl_tcp_if_include "$NC_SUBNET.0/24" --mca oob_tcp_if_include "$NC_SUBNET.0/24"
                --mca oob_tcp_keepalive_time "$NC_KEEPALIVE_IDLE" --mca oob_tcp_keepalive_intvl "$NC_KEEPALIVE_INTVL"
                --mca oob_tcp_keepalive_probes "$NC_KEEPALIVE_PROBES")
+  # Ranks on other nodes get the environment of their node's daemon, not mpirun's (the agent starts it clean, as
+  # ssh would): forward the OpenMP settings, or they run one thread per core with spinning waits.
+  local v
+  for v in OMP_NUM_THREADS OMP_WAIT_POLICY; do
+    if [ -n "${!v:-}" ]; then NC_MPI_ARGS+=(-x "$v"); fi
+  done
   echo "netns_cluster: $NC_N nodes (${NC_HOSTS[*]}) on $NC_SUBNET.0/24, links $rate, $NC_DIR (id $NC_ID)"
 }
 
