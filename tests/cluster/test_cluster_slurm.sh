@@ -5,8 +5,10 @@
 #  * `sbatch -N 2` trains across both nodes; `scontrol requeue` mid-run resumes, and the losses and final
 #    parameters equal an uninterrupted 4-rank `mpirun` on one node bit for bit;
 #  * node failure: node 2 loses power mid-run (netns_cluster_kill_node: its slurmd dies with it); Slurm marks it
-#    DOWN (SlurmdTimeout 10 s), ends and requeues the job; once the node is back (slurmd restarted) the job runs
-#    again with --resume and completes with the uninterrupted run's final parameters.
+#    DOWN (SlurmdTimeout 10 s), ends and requeues the job within 180 s (measured 50–53 s: the timeout, a ping
+#    interval, and KillWait 30 s for the surviving tasks, stuck in the all-reduce); once the node is back (slurmd
+#    restarted after a "reboot" that clears its local directory) the job runs again with --resume and completes
+#    with the uninterrupted run's final parameters.
 # Usage: bash test_cluster_slurm.sh <path-to-jwm> <source-dir>
 set -u
 JWM=$(realpath "$1")
