@@ -48,7 +48,7 @@ _nc_ns() { echo "$NC_ID-n$1"; }
 # shaper is a rate limit, not a packet-size limit; queueing up to 20 ms of data before dropping.
 _nc_shape() {
   local ns=$1 dev=$2 rate=$3
-  ip netns exec "$ns" tc qdisc del dev "$dev" root 2> /dev/null
+  ip netns exec "$ns" tc qdisc del dev "$dev" root 2> /dev/null || true  # none yet: fine (also under set -e)
   [ "$rate" = unshaped ] && return 0
   local bps
   bps=$(/usr/bin/python3 -c "
