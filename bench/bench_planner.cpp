@@ -46,7 +46,7 @@ struct PlanBenchOpts {
 double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
 struct UnrollRun {
-  double s = 0, flops = 0;
+  double s = 0, flops = 0, cpu_s = 0;  // wall seconds, matmul FLOPs, process CPU seconds
 };
 
 // One replan as `jwm eval` runs it: CEM (N samples x J iterations, K_e = 10) whose batch cost is plan_unroll_run —
@@ -71,9 +71,9 @@ UnrollRun time_replan(MatmulCtx& mm, PlanUnroll& pu, const PredictorWeights<floa
   };
   PlannerConfig pc;
   pc.samples = N, pc.iterations = J;
-  const double f0 = mm.stats.flops, t0 = now_s();
+  const double f0 = mm.stats.flops, t0 = now_s(), c0 = bench_cpu_s();
   plan_cem(pc, H, c.action_dim, cost, seed);
-  return {now_s() - t0, mm.stats.flops - f0};
+  return {now_s() - t0, mm.stats.flops - f0, bench_cpu_s() - c0};
 }
 
 double run_pytorch(const PredictorConfig& c, int64_t K, int64_t H, int64_t W, int threads, std::string& note) {
@@ -145,23 +145,27 @@ void bench_planner_run(const PlanBenchOpts& o) {
     const auto w = predictor_weights_make<float>(c, false, 1);
     PlanUnroll pu = plan_unroll_make(c, o.samples, o.horizon, o.window, o.memory_mb);
     time_replan(mm, pu, w, o.samples, 1, o.horizon, 99);  // warm-up: primitives, pages
-    std::vector<double> peaks, secs, fracs;
+    std::vector<double> peaks, secs, fracs, cpu_secs, cpu_fracs;
     double flops = 0;
     for (int r = 0; r < o.reps; ++r) {
-      peaks.push_back(matmul_measure_peak_gflops(prec, 1024, 2));
+      const BenchPeak pk = bench_peak_measure(prec);
+      peaks.push_back(pk.wall_gflops);
       const UnrollRun run = time_replan(mm, pu, w, o.samples, bc.J, o.horizon, 7 + uint64_t(r));
       flops = run.flops;
-      secs.push_back(run.s * double(o.iterations) / double(bc.J));  // J timed of the config's iterations
-      fracs.push_back(run.flops / run.s / 1e9 / peaks.back());
+      const double scale = double(o.iterations) / double(bc.J);  // J timed of the config's iterations
+      secs.push_back(run.s * scale), cpu_secs.push_back(run.cpu_s * scale);
+      fracs.push_back(run.flops / run.s / 1e9 / pk.wall_gflops);
+      cpu_fracs.push_back(run.cpu_s > 0 && pk.cpu_gflops > 0 ? run.flops / run.cpu_s / 1e9 / pk.cpu_gflops : 0.0);
     }
-    const BenchStat sec = bench_stat(secs), frac = bench_stat(fracs), peak = bench_stat(peaks);
+    const BenchStat sec = bench_stat(secs), frac = bench_stat(fracs), peak = bench_stat(peaks),
+                    csec = bench_stat(cpu_secs), cfrac = bench_stat(cpu_fracs);
     const double gflops = flops / (sec.median * double(bc.J) / double(o.iterations)) / 1e9;
     std::string note;
     const int64_t tk = bc.name == "paper" ? o.paper_k : o.cpu_k;  // PyTorch: a K-candidate unroll, as before
     const double torch_s = o.no_pytorch ? -1 : run_pytorch(c, tk, o.horizon, o.window, threads, note);
-    const std::string verdict = bench_verdict(frac);
+    const std::string verdict = bench_verdict(cfrac);
     log(fmt::format("{}: {} | replan {:.3f} s (median of {}; range {:.3f}-{:.3f}{}), {:.1f} GFLOP/replan, {:.1f} GFLOP/s "
-                    "= {:.1f}% of peak (range {:.1f}-{:.1f}%; peak {:.1f} GFLOP/s, range {:.1f}-{:.1f}); "
+                    "= {:.1f}% of the wall-clock peak (range {:.1f}-{:.1f}%; peak {:.1f} GFLOP/s, range {:.1f}-{:.1f}); "
                     "{} candidates per chunk{}{}",
                     bc.name, predictor_config_describe(c), sec.median, o.reps, sec.lo, sec.hi,
                     bc.J < o.iterations ? fmt::format("; {} of {} iterations timed", bc.J, o.iterations) : "",
@@ -169,6 +173,11 @@ void bench_planner_run(const PlanBenchOpts& o) {
                     100 * frac.hi, peak.median, peak.lo, peak.hi, pu.chunk,
                     torch_s > 0 ? fmt::format("; pytorch {}-candidate unroll {:.3f} s", tk, torch_s) : "",
                     verdict.empty() ? "" : " | " + verdict));
+    log(fmt::format("{}: by CPU time (robust to other load at 1 thread): replan {:.3f} CPU-s (range {:.3f}-{:.3f}), "
+                    "{} of the CPU-time peak (range {:.1f}-{:.1f}%)",
+                    bc.name, csec.median, csec.lo, csec.hi,
+                    cfrac.median > 1 ? std::string("n/a") : fmt::format("{:.1f}%", 100 * cfrac.median), 100 * cfrac.lo,
+                    100 * cfrac.hi));
     if (o.json) {
       nlohmann::json j{{"case", bc.name},
                        {"precision", precision_name(prec)},
@@ -185,9 +194,15 @@ void bench_planner_run(const PlanBenchOpts& o) {
                        {"gflops", gflops},
                        {"peak_gflops", peak.median},
                        {"peak_gflops_range", {peak.lo, peak.hi}},
-                       {"fraction_of_peak", frac.median},
-                       {"fraction_of_peak_range", {frac.lo, frac.hi}},
+                       {"fraction_of_peak", cfrac.median > 1 ? nlohmann::json(nullptr) : nlohmann::json(cfrac.median)},
+                       {"fraction_of_peak_range", {cfrac.lo, cfrac.hi}},
+                       {"fraction_of_peak_clock", "cpu"},
+                       {"fraction_of_peak_wall", frac.median},
+                       {"fraction_of_peak_wall_range", {frac.lo, frac.hi}},
                        {"repetitions", o.reps},
+                       {"replan_cpu_s", csec.median},
+                       {"replan_cpu_s_range", {csec.lo, csec.hi}},
+
                        {"noisy", !verdict.empty()},
                        {"pytorch_unroll_s", torch_s > 0 ? nlohmann::json(torch_s) : nlohmann::json(nullptr)},
                        {"pytorch_candidates", tk}};

@@ -93,7 +93,9 @@ struct Measured {
   // the split, as means over every timed call (so the parts add up to mean_ms and none is negative: the matmul and
   // attention clocks run inside the call's clock)
   double mean_ms = 0, matmul_ms = 0, attention_ms = 0;
-  BenchStat fraction, peak;  // per repetition: this case's GFLOP/s over the peak measured just before it
+  // per repetition: this case's GFLOP/s over the peak measured just before it, by CPU time (peak: CPU-time
+  // GFLOP/s); and the same by wall time (median call against the peak's wall time)
+  BenchStat fraction, peak, wall_fraction;
   int64_t chunk = 0;        // plan cases: candidates per chunk
   std::string arenas;
 };
@@ -109,23 +111,28 @@ struct BenchInputs {
 
 // One warm-up call (creates every primitive), then `reps` repetitions, each a GEMM peak measurement followed by
 // `iters` timed calls (Note [Interleaved peak], bench/bench_util.h): the median time over all calls, the fraction of
-// peak per repetition (its median call time against its own peak), and the split as means over every call.
+// peak per repetition (its calls' CPU time against the CPU time of its own peak), and the split as means over every
+// call.
 template <class F>
 Measured time_median(MatmulCtx& mm, int iters, F&& call, int reps = 5) {
   call();
   const double f0 = mm.stats.flops, s0 = mm.stats.seconds, a0 = mm.stats.attention_seconds;
-  std::vector<double> times, fracs, peaks;
+  std::vector<double> times, fracs, peaks, wall_fracs;
   for (int r = 0; r < reps; ++r) {
-    peaks.push_back(matmul_measure_peak_gflops(mm.precision, 1024, 2));
-    const double fr0 = mm.stats.flops;
+    const BenchPeak pk = bench_peak_measure(mm.precision);
+    peaks.push_back(pk.cpu_gflops);
+    const double fr0 = mm.stats.flops, c0 = bench_cpu_s();
     std::vector<double> rt;
     for (int i = 0; i < iters; ++i) {
       const double t0 = now_s();
       call();
       rt.push_back(now_s() - t0);
     }
-    const double per_call_flops = (mm.stats.flops - fr0) / iters;
-    fracs.push_back(per_call_flops / bench_stat(rt).median / 1e9 / peaks.back());
+    const double cpu = bench_cpu_s() - c0, fl = mm.stats.flops - fr0;
+    // by CPU time: a call that fits in one time slice and a peak GEMM that is preempted would give a wall-clock
+    // fraction above 1 on a loaded machine (measured: 1.0-1.24 for the 0.5 ms inference case at load 12)
+    fracs.push_back(cpu > 0 && pk.cpu_gflops > 0 ? fl / cpu / 1e9 / pk.cpu_gflops : 0.0);
+    wall_fracs.push_back(fl / iters / bench_stat(rt).median / 1e9 / pk.wall_gflops);
     times.insert(times.end(), rt.begin(), rt.end());
   }
   const int n = reps * iters;
@@ -138,7 +145,7 @@ Measured time_median(MatmulCtx& mm, int iters, F&& call, int reps = 5) {
   m.gflops = m.flops_per_iter / (m.ms * 1e-3) / 1e9;
   m.matmul_ms = (mm.stats.seconds - s0) / n * 1e3;
   m.attention_ms = (mm.stats.attention_seconds - a0) / n * 1e3;
-  m.fraction = bench_stat(fracs), m.peak = bench_stat(peaks);
+  m.fraction = bench_stat(fracs), m.peak = bench_stat(peaks), m.wall_fraction = bench_stat(wall_fracs);
   return m;
 }
 
@@ -376,8 +383,8 @@ void bench_predictor_run(const Opts& o) {
     log(fmt::format("GEMM peak ({}): {:.1f} GFLOP/s  [2048^3 oneDNN matmul, best of 5]{}", precision_name(p), peak[int(p)],
                     p == Precision::bf16 && !matmul_bf16_native() ? "  (no bf16 kernels on this CPU: bf16 is emulated in fp32)" : ""));
   }
-  log(fmt::format("(fraction of peak: per repetition of {} calls against a 1024^3 peak measured just before it; median "
-                  "and range over 5 repetitions, Note [Interleaved peak])", o.iters));
+  log(fmt::format("(fraction of peak: per repetition of {} calls against a 1024^3 peak measured just before it, by "
+                  "CPU time; median and range over 5 repetitions, Note [Interleaved peak])", o.iters));
   if (o.cases == "attn") {
     bench_attention(o.iters, precs, peak, o.json, log);
     return;
@@ -401,19 +408,23 @@ void bench_predictor_run(const Opts& o) {
                                                     : run_infer(bc, p, o.iters);
         const std::string label = plan ? "plan/" + bc.shape : bc.name;
         if (std::string(mode) == "train") m.rss_mib = probe_train_rss_mib(bc.name, o.variant, p, o.config, o.batch);
-        const double frac = m.fraction.median;
         const std::string verdict = bench_verdict(m.fraction);
+        const bool impossible = m.fraction.median > 1.0;  // printed as n/a: never an impossible figure
+        const double frac = m.fraction.median;
         const double speedup = torch_ms > 0 ? torch_ms / m.ms : -1;
-        log(fmt::format("{:<6} {:<6} {:<5} {:>10.1f} {:>10.1f} {:>7.1f}% {:>12} {:>9} {:>10.2f}", label, mode,
-                        precision_name(p), m.ms, m.gflops, 100 * frac,
+        log(fmt::format("{:<6} {:<6} {:<5} {:>10.2f} {:>10.1f} {:>8} {:>12} {:>9} {:>10.3f}", label, mode,
+                        precision_name(p), m.ms, m.gflops,
+                        impossible ? std::string("n/a") : fmt::format("{:.1f}%", 100 * frac),
                         torch_ms > 0 ? fmt::format("{:.0f}", torch_ms) : std::string("n/a"),
                         speedup > 0 ? fmt::format("{:.1f}x", speedup) : std::string("n/a"), m.flops_per_iter / 1e9));
         const double elem_ms = m.mean_ms - m.matmul_ms - m.attention_ms;
         JWM_CHECK(elem_ms >= -1e-9 * m.mean_ms, "bench: a negative split ({} ms) is a bug of the bench", elem_ms);
-        log(fmt::format("       fraction of peak per repetition {:.1f}% (range {:.1f}-{:.1f}% over {}; peak {:.1f} GFLOP/s, "
-                        "range {:.1f}-{:.1f}){}",
-                        100 * m.fraction.median, 100 * m.fraction.lo, 100 * m.fraction.hi, m.fraction.n, m.peak.median,
-                        m.peak.lo, m.peak.hi, verdict.empty() ? "" : "  " + verdict));
+        log(fmt::format("       fraction of peak by CPU time {} (range {:.1f}-{:.1f}% over {} repetitions; CPU-time peak "
+                        "{:.1f} GFLOP/s, range {:.1f}-{:.1f}); by wall time {:.1f}% (range {:.1f}-{:.1f}%){}",
+                        impossible ? std::string("n/a") : fmt::format("{:.1f}%", 100 * m.fraction.median),
+                        100 * m.fraction.lo, 100 * m.fraction.hi, m.fraction.n, m.peak.median, m.peak.lo, m.peak.hi,
+                        100 * m.wall_fraction.median, 100 * m.wall_fraction.lo, 100 * m.wall_fraction.hi,
+                        verdict.empty() ? "" : "  " + verdict));
         log(fmt::format("       split (means over every call, {:.2f} ms): oneDNN matmuls {:.2f} ms ({:.0f}%), fused "
                         "attention {:.2f} ms ({:.0f}%), elementwise and copies {:.2f} ms ({:.0f}%){}",
                         m.mean_ms, m.matmul_ms, 100 * m.matmul_ms / m.mean_ms, m.attention_ms,
@@ -435,7 +446,10 @@ void bench_predictor_run(const Opts& o) {
                            {"gflop_per_iter", m.flops_per_iter / 1e9},
                            {"peak_gflops", m.peak.median}, {"bf16_native", matmul_bf16_native()},
                            {"peak_gflops_range", {m.peak.lo, m.peak.hi}},
-                           {"fraction_of_peak", frac},
+                           {"fraction_of_peak", impossible ? nlohmann::json(nullptr) : nlohmann::json(frac)},
+                           {"fraction_of_peak_wall", m.wall_fraction.median},
+                           {"fraction_of_peak_wall_range", {m.wall_fraction.lo, m.wall_fraction.hi}},
+                           {"fraction_of_peak_clock", "cpu"},
                            {"fraction_of_peak_range", {m.fraction.lo, m.fraction.hi}},
                            {"noisy", !verdict.empty()},
                            {"mean_ms", m.mean_ms},

@@ -3,7 +3,10 @@
 
 #include <fmt/format.h>
 
+#include <time.h>
+
 #include <algorithm>
+#include <chrono>
 #include <cstdlib>
 
 #include "base/check.h"
@@ -47,6 +50,32 @@ std::string bench_verdict(const BenchStat& f) {
     return fmt::format("noisy: range {:.0f}-{:.0f}% is wider than half the median; rerun on a quiet machine",
                        100 * f.lo, 100 * f.hi);
   return "";
+}
+
+double bench_cpu_s() {
+  timespec t{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return double(t.tv_sec) + 1e-9 * double(t.tv_nsec);
+}
+
+BenchPeak bench_peak_measure(Precision p, int reps) {
+  const int64_t n = 1024;
+  std::vector<float> a(std::size_t(n * n)), b(std::size_t(n * n)), c(std::size_t(n * n));
+  for (int64_t i = 0; i < n * n; ++i) a[std::size_t(i)] = b[std::size_t(i)] = 0.001f * float(i % 17);  // no denormals
+  MatmulCtx mm(p);
+  auto run = [&] { matmul_strided(mm, c.data(), 0, n, a.data(), 0, n, 1, b.data(), 0, n, 1, nullptr, 1, n, n, n, 1.0f, false); };
+  run();  // primitive creation, pages
+  BenchPeak pk;
+  const double fl = 2.0 * double(n) * double(n) * double(n);
+  for (int r = 0; r < reps; ++r) {
+    const auto w0 = std::chrono::steady_clock::now();
+    const double c0 = bench_cpu_s();
+    run();
+    const double cs = bench_cpu_s() - c0, ws = std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
+    pk.wall_gflops = std::max(pk.wall_gflops, fl / ws / 1e9);
+    if (cs > 0) pk.cpu_gflops = std::max(pk.cpu_gflops, fl / cs / 1e9);
+  }
+  return pk;
 }
 
 }  // namespace jwm
