@@ -212,7 +212,41 @@ ModelCheckpoint model_checkpoint_read(const std::string& dir) {
   JWM_CHECK(m.encoder.grid_h == cfg.grid_h && m.encoder.grid_w == cfg.grid_w && m.encoder.width == cfg.encoder_dim,
             "{}: encoder '{}' gives {}×{} tokens × {} but the predictor expects {}×{} × {}", meta, m.encoder.name,
             m.encoder.grid_h, m.encoder.grid_w, m.encoder.width, cfg.grid_h, cfg.grid_w, cfg.encoder_dim);
+  ck.content_id = checkpoint_content_id(dir);
   return ck;
+}
+
+std::string checkpoint_content_id(const std::string& dir) {
+  const std::string cs = dir + "/checksums.json";
+  nlohmann::json listed = nlohmann::json::object();
+  struct stat st {};
+  if (::stat(cs.c_str(), &st) == 0) {
+    try {
+      std::ifstream f(cs);
+      listed = nlohmann::json::parse(f).at("files");
+    } catch (const nlohmann::json::exception& e) {
+      JWM_FAIL("{}: malformed: {}", cs, e.what());
+    }
+  }
+  Digest64 d(0x4a574d434b5054ULL);  // "JWMCKPT"
+  for (const char* name : {"model.json", "model.safetensors", "norm_stats.json"}) {
+    const std::string p = dir + "/" + name;
+    uint64_t size = 0;
+    std::string digest;
+    if (listed.is_object() && listed.contains(name)) {
+      try {
+        size = listed.at(name).at("size").get<uint64_t>(), digest = listed.at(name).at("digest64").get<std::string>();
+      } catch (const nlohmann::json::exception& e) {
+        JWM_FAIL("{}: malformed entry '{}': {}", cs, name, e.what());
+      }
+    } else {
+      JWM_CHECK(::stat(p.c_str(), &st) == 0 && S_ISREG(st.st_mode), "{}: missing (not a jwm checkpoint directory)", p);
+      size = uint64_t(st.st_size), digest = fmt::format("{:016x}", digest64_file_range(p, 0, size));
+    }
+    const std::string line = fmt::format("{} {} {}\n", name, size, digest);
+    d.update(line.data(), line.size());
+  }
+  return fmt::format("{:016x}", d.digest());
 }
 
 }  // namespace jwm

@@ -1,7 +1,7 @@
 // checkpoint.h — the model part of a checkpoint directory: what planning and evaluation need to use a trained
 // predictor (weights, dimensions, normalization statistics, encoder identity, data geometry).
 // defines: ModelCheckpointMeta, ModelCheckpoint, model_checkpoint_write, model_checkpoint_read,
-//          checkpoint_checksums_write, checkpoint_checksums_verify,
+//          checkpoint_checksums_write, checkpoint_checksums_verify, checkpoint_content_id,
 //          encoder_identity_to_json, encoder_identity_from_json
 //
 // A directory holds (docs/data-formats.md "Checkpoints"):
@@ -34,6 +34,7 @@ struct ModelCheckpointMeta {
 struct ModelCheckpoint {
   PredictorWeights<float> w;  // inference weights (no gradients); w.cfg is the stored predictor config
   ModelCheckpointMeta meta;
+  std::string content_id;     // checkpoint_content_id of the directory read
 };
 
 // Writes the three files into the existing directory `dir` and fsyncs each (not the directory: the caller
@@ -51,6 +52,13 @@ void checkpoint_checksums_write(const std::string& dir);
 // Checks every file checksums.json lists (one line naming the damaged file); false if the directory has no
 // checksums.json (checkpoints written before it), true if all match. model_checkpoint_read calls it first.
 bool checkpoint_checksums_verify(const std::string& dir);
+
+// The content identity of the model a checkpoint directory holds: 16 hex digits, a Digest64 over the name, size
+// and Digest64 of model.safetensors, model.json and norm_stats.json — the digests checksums.json records when it
+// lists them (model_checkpoint_read has just verified them), else computed from the files. Two directories with
+// the same model give the same identity, whatever their names; any changed byte gives another. Results are keyed
+// by it (eval_config.json's "checkpoint", eval/plan/evaluate.h), never by a path.
+std::string checkpoint_content_id(const std::string& dir);
 
 nlohmann::json encoder_identity_to_json(const EncoderIdentity& id);
 EncoderIdentity encoder_identity_from_json(const nlohmann::json& j, const std::string& where);

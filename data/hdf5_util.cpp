@@ -456,6 +456,12 @@ bool file_is_sealed(const std::string& path) {
   return seal_read(path, &r) && seal_record_valid(r);
 }
 
+std::optional<uint64_t> file_seal_digest(const std::string& path) {
+  SealRecord r;
+  if (!seal_read(path, &r) || !seal_record_valid(r)) return std::nullopt;
+  return r.digest;
+}
+
 Loc file_open(const std::string& path, bool writable) {
   silence_errors();
   JWM_CHECK(std::filesystem::exists(path), "{}: file not found", path);

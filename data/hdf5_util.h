@@ -9,6 +9,7 @@
 #include <hdf5.h>
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -74,6 +75,9 @@ Loc file_open(const std::string& path, bool writable);     // fails naming the f
 void file_seal(const std::string& path);
 // True if `path` carries a seal (valid or not); for tests and `jwm` diagnostics.
 bool file_is_sealed(const std::string& path);
+// The digest a valid seal records (of every byte after the user block; file_open checks it), or nullopt for an
+// unsealed file: a content identity that costs one 32-byte read (trainer/run_dir.h, the run's cache identity).
+std::optional<uint64_t> file_seal_digest(const std::string& path);
 void file_flush(const Loc& f);
 
 bool exists(const Loc& loc, const std::string& name);      // direct child link

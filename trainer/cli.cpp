@@ -32,12 +32,38 @@ struct TrainArgs {
   std::string encoder_weights;
 };
 
+// Note [Launch agreement]: an MPMD launch (`mpirun -np 1 jwm train A : -np 1 jwm train B`) or a wrapper that
+// edits one task's arguments gives ranks different options. Ranks that disagree on the shape of the job split
+// their communicator differently (--eval-ranks), resume or not, stop at other steps, or train another config,
+// and then wait for each other forever. So every rank compares the options that shape the job with rank 0's
+// before it acts on any of them — first as given, then as resolved (config, eval section) — and a difference
+// ends every rank with one line naming the option.
+void train_agree_launch(const Comm& comm, const nlohmann::json& mine) {
+  const std::vector<std::string> all = comm.allgather(mine.dump());
+  const nlohmann::json root = nlohmann::json::parse(all[0]);
+  for (int r = 1; r < comm.size(); ++r) {
+    const nlohmann::json other = nlohmann::json::parse(all[std::size_t(r)]);
+    for (auto it = root.begin(); it != root.end(); ++it)
+      JWM_CHECK(other.contains(it.key()) && other[it.key()] == *it,
+                "train: rank {} was launched with {} = {}, rank 0 with {}: expected every rank of the job to be given "
+                "the same options (an MPMD launch with different arguments?)",
+                r, it.key(), other.contains(it.key()) ? other[it.key()].dump() : "nothing", it->dump());
+  }
+}
+
 void train_cli_run(const TrainArgs& a) {
   MpiSession session(nullptr, nullptr);
   Comm comm;
   const ThreadLayout threads = threads_per_rank_apply(comm.node_size());  // Note [Threads per rank]
   if (comm.is_root() && !a.quiet) std::printf("layout: %d rank(s), %s\n", comm.size(), threads.describe().c_str());
-  // checked before anything else, on every rank alike (the same arguments everywhere)
+  train_agree_launch(comm, {{"--eval-ranks", a.eval_ranks},
+                            {"--resume", a.resume},
+                            {"--debug", a.debug},
+                            {"--stop-after-steps", a.stop_after_steps},
+                            {"--run-dir", a.run_dir},
+                            {"--config given", !a.config.empty()},
+                            {"--encoder-weights", a.encoder_weights}});
+  // checked before anything else, on every rank alike (the same arguments everywhere: agreed above)
   eval_ranks_check(a.eval_ranks, comm.size());
   RunConfig rc;
   YAML::Node eval_section;  // the config's `eval` section; a resumed run without --config: <run>/eval/config.json
@@ -81,6 +107,11 @@ void train_cli_run(const TrainArgs& a) {
   if (a.eval_ranks > 0) {
     const std::string cache_env = FeatureCacheReader(rc.cache).info().env;
     eo.eval = eval_ranks_config(eval_section, cache_env, rc, eval_where.empty() ? "train" : eval_where);
+  }
+  {
+    nlohmann::json ev = a.eval_ranks > 0 ? eval_config_to_json(eo.eval) : nlohmann::json();
+    if (a.eval_ranks > 0) ev["memory_mb"] = eo.eval.memory_mb;
+    train_agree_launch(comm, {{"the resolved config (--config, --set)", run_config_hash(rc)}, {"the eval section", ev}});
   }
   TrainOptions o;
   o.run_dir = a.run_dir;

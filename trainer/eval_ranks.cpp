@@ -28,7 +28,7 @@ namespace {
 constexpr int kTagAnnounce = 0x4a57;  // int64 {kind, epoch}
 constexpr int kTagStatus = 0x4a58;    // "0" ok, or "1" + the evaluation side's error
 constexpr int kTagWork = 0x4a59;      // int64 epoch to evaluate, −1: stop
-enum : int64_t { kCheckpoint = 1, kEndOk = 2, kEndStopped = 3 };
+enum : int64_t { kCheckpoint = 1, kEndOk = 2, kEndStopped = 3, kRunDirReady = 4 };
 
 std::string epoch_name(int64_t epoch) { return fmt::format("epoch-{:04d}", epoch); }
 
@@ -63,6 +63,10 @@ std::string train_side(const Comm& world, const Comm& train, int leader, const R
     JWM_CHECK(!status.empty() && (status[0] == '0' || status[0] == '1'), "evaluation status message malformed");
   };
   TrainOptions o = opt;
+  o.on_run_dir_ready = [&] {
+    if (opt.on_run_dir_ready) opt.on_run_dir_ready();
+    if (train.is_root()) announce(kRunDirReady, 0);
+  };
   o.on_epoch_end = [&](const std::string& dir, int64_t epochs) {
     if (opt.on_epoch_end) opt.on_epoch_end(dir, epochs);
     if (train.is_root()) announce(kCheckpoint, epochs);
@@ -123,7 +127,28 @@ struct EvalSide {
       status_req = world.isend(status_msg.data(), status_msg.size(), train_root, kTagStatus);
       status_sent = true;
     };
-    err = error_capture([&] {
+    // The run directory is training rank 0's to claim (Note [Run directory ownership], trainer/run_dir.h): nothing
+    // is written into it, or read from it, before it announces that it holds it. An end first: training failed
+    // at its start (a refused run directory), and the evaluation side has nothing to do.
+    bool ended = false, stopped = false, ready = false;
+    std::optional<int64_t> pending;
+    int64_t skip_from = -1, skip_to = -1;
+    auto take = [&](const std::string& m) {
+      const int64_t kind = read_i64(m, 0, "announcement"), epoch = read_i64(m, 1, "announcement");
+      if (kind == kRunDirReady) {
+        ready = true;
+      } else if (kind == kCheckpoint) {
+        if (pending) {
+          if (skip_from < 0) skip_from = *pending;
+          skip_to = *pending;
+        }
+        pending = epoch;
+      } else {
+        ended = true, stopped = kind == kEndStopped;
+      }
+    };
+    while (!ready && !ended) take(comm_recv_idle(world, train_root, kTagAnnounce));
+    if (ready) err = error_capture([&] {
       fs::create_directories(run / "eval");
       nlohmann::json j = eval_config_to_json(e.eval);
       j["memory_mb"] = e.eval.memory_mb, j["video_dir"] = e.eval.video_dir;
@@ -137,10 +162,8 @@ struct EvalSide {
       fs::rename(tmp, p);
     });
     if (!err.empty()) send_status();  // training stops at its next step
-    std::optional<int64_t> pending;
-    int64_t skip_from = -1, skip_to = -1;
     // a resumed run: the checkpoint it resumes from may not have been evaluated yet (the job ended first)
-    if (err.empty() && opt.resume) {
+    if (ready && err.empty() && opt.resume) {
       const std::string latest = train_checkpoint_latest(run.string());
       std::error_code ec;
       const std::string name = latest.empty() ? "" : fs::read_symlink(latest, ec).filename().string();
@@ -149,19 +172,6 @@ struct EvalSide {
         if (ep > 0 && !eval_table_has(table.string(), ep)) pending = ep;
       }
     }
-    bool ended = false, stopped = false;
-    auto take = [&](const std::string& m) {
-      const int64_t kind = read_i64(m, 0, "announcement"), epoch = read_i64(m, 1, "announcement");
-      if (kind == kCheckpoint) {
-        if (pending) {
-          if (skip_from < 0) skip_from = *pending;
-          skip_to = *pending;
-        }
-        pending = epoch;
-      } else {
-        ended = true, stopped = kind == kEndStopped;
-      }
-    };
     auto tell = [&](int64_t epoch) {
       for (int r = 1; r < ev.size(); ++r) ev.send(&epoch, sizeof epoch, r, kTagWork);
     };

@@ -19,6 +19,7 @@
 #include "base/check.h"
 #include "base/sha256.h"
 #include "base/stop_signals.h"
+#include "trainer/run_dir.h"
 #include "trainer/step.h"
 #include "trainer/train_checkpoint.h"
 #include "trainer/validate.h"
@@ -135,22 +136,17 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
   });
   comm_agree_file(comm, "data.cache", rc.cache);  // node-local copies must be the same cache on every rank
 
-  // ---- run directory: fresh (no checkpoint) unless resuming; writable; resolved config saved/compared
+  // ---- run directory: claimed and locked by rank 0 (Note [Run directory ownership], trainer/run_dir.h): a fresh
+  // run only in a new or empty directory or a restart of the same run before its first checkpoint; resolved config
+  // saved/compared
+  std::shared_ptr<RunDirLock> lock;
   root_do(comm, [&] {
+    lock = run_dir_claim(run.string(), RunIdentity{cfg_hash, rc.cache, run_cache_identity(rc.cache)}, opt.resume);
     std::error_code ec;
     fs::create_directories(run / "checkpoints", ec);
     JWM_CHECK(!ec, "{}: cannot create run directory: {}", run.string(), ec.message());
-    const std::string probe = (run / ".write-probe").string();
-    {
-      std::ofstream f(probe);
-      JWM_CHECK(f && (f << "x") && (f.close(), f), "{}: run directory is not writable", run.string());
-    }
-    fs::remove(probe, ec);
-    const bool has_ck = !train_checkpoint_latest(run.string()).empty();
     const std::string cpath = (run / "config.json").string();
     if (!opt.resume) {
-      JWM_CHECK(!has_ck, "{}: already holds a checkpoint (checkpoints/latest); pass --resume to continue it or choose "
-                "another --run-dir", run.string());
       std::ofstream f(cpath + ".partial");
       f << cfg_json.dump(2) << '\n';
       f.close();
@@ -172,6 +168,7 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
                                                                                    : std::string("absent"));
     }
   });
+  if (opt.on_run_dir_ready) opt.on_run_dir_ready();
   if (comm.is_root() && opt.progress) std::printf("resolved config:\n%s\n", cfg_json.dump(2).c_str());
 
   FeatureCacheSliceSource src(*cache);
@@ -301,6 +298,7 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
 
   TrainSummary sum;
   sum.global_step = st.global_step;
+  sum.run_dir_lock = lock;
   StopSignalsArmed signals;  // SIGTERM/SIGUSR1 (Slurm's preemption; mpirun forwards SIGUSR1): checkpoint and stop
   const double t_run = now_s();
   const int64_t step0 = st.global_step;

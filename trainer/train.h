@@ -9,6 +9,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
 
 #include "comm/comm.h"
@@ -16,6 +17,8 @@
 #include "trainer/run_config.h"
 
 namespace jwm {
+
+class RunDirLock;  // trainer/run_dir.h
 
 // Called on every rank after the end-of-epoch checkpoint is complete (and `latest` points at it), with that
 // checkpoint's directory and the number of epochs completed. The hook for evaluation ranks / planner sweeps.
@@ -31,6 +34,9 @@ struct TrainOptions {
   // preemption signal does (checkpoint, summary.preempted). Rank 0 prints its reason. Evaluation ranks use it
   // to stop training when the evaluation side has failed.
   std::function<std::string()> poll_stop;
+  // Called on every rank once rank 0 holds the run directory (trainer/run_dir.h) and config.json is in place:
+  // before it nothing else may write into the run directory (the evaluation ranks wait for it).
+  std::function<void()> on_run_dir_ready;
 };
 
 struct TrainSummary {
@@ -38,6 +44,9 @@ struct TrainSummary {
   bool preempted = false;   // stopped by SIGTERM/SIGUSR1 (or stop_after_steps) with a checkpoint written
   double last_loss = 0;
   std::string last_checkpoint;
+  // rank 0: the run directory's lock (trainer/run_dir.h), held as long as the summary is kept, so work that
+  // follows train_run in the same job (the evaluation ranks' last epoch) stays covered
+  std::shared_ptr<RunDirLock> run_dir_lock;
 };
 
 

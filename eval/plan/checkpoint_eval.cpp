@@ -43,7 +43,9 @@ PlanModel plan_model_from_weights(const PredictorWeights<float>& w, const ModelC
 
 PlanModel plan_model_load(const std::string& checkpoint_dir, const EvalConfig& c, const std::string& encoder_weights) {
   const ModelCheckpoint ck = model_checkpoint_read(checkpoint_dir);
-  return plan_model_from_weights(ck.w, ck.meta, c, encoder_weights);
+  PlanModel pm = plan_model_from_weights(ck.w, ck.meta, c, encoder_weights);
+  pm.checkpoint_id = ck.content_id;
+  return pm;
 }
 
 bool eval_table_has(const std::string& table_csv, int64_t epoch) {
@@ -69,14 +71,16 @@ void eval_table_append(const std::string& table_csv, int64_t epoch, int64_t step
   JWM_CHECK(out.good(), "{}: write failed", table_csv);
 }
 
-EvalSummary eval_weights(Comm& comm, const PredictorWeights<float>& w, const ModelCheckpointMeta& meta, const EvalConfig& c,
-                         const std::string& out_dir, const std::string& table_csv, const std::string& encoder_weights) {
+EvalSummary eval_weights(Comm& comm, const PredictorWeights<float>& w, const ModelCheckpointMeta& meta,
+                         const std::string& checkpoint_id, const EvalConfig& c, const std::string& out_dir,
+                         const std::string& table_csv, const std::string& encoder_weights) {
   const auto t0 = std::chrono::steady_clock::now();
   PlanModel pm;
   comm_run_agreed(comm, [&] { pm = plan_model_from_weights(w, meta, c, encoder_weights); });
   EvalRunOptions ro;
   ro.out_dir = out_dir;
   ro.model = pm.wm->describe() + fmt::format("; epoch {} step {}", meta.epoch, meta.step);
+  ro.checkpoint = checkpoint_id;
   const EvalSummary s = eval_run(comm, pm.cfg, *pm.wm, pm.stats, ro);
   const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   comm_run_agreed(comm, [&] {
@@ -89,7 +93,7 @@ EvalSummary eval_checkpoint(Comm& comm, const std::string& checkpoint_dir, const
                             const std::string& table_csv, const std::string& encoder_weights) {
   ModelCheckpoint ck;
   comm_run_agreed(comm, [&] { ck = model_checkpoint_read(checkpoint_dir); });
-  return eval_weights(comm, ck.w, ck.meta, c, out_dir, table_csv, encoder_weights);
+  return eval_weights(comm, ck.w, ck.meta, ck.content_id, c, out_dir, table_csv, encoder_weights);
 }
 
 }  // namespace jwm

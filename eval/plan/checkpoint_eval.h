@@ -18,6 +18,7 @@ struct PlanModel {
   NormStats stats;  // the checkpoint's
   EvalConfig cfg;   // the requested config with the checkpoint's frameskip
   ModelCheckpointMeta meta;
+  std::string checkpoint_id;  // plan_model_load: checkpoint_content_id of the directory (what results are keyed by)
 };
 
 // Builds the encoder named by meta.encoder (DINO weights from encoder_weights; built-in encoders take none) and
@@ -33,9 +34,11 @@ PlanModel plan_model_load(const std::string& checkpoint_dir, const EvalConfig& c
 // included). Returns the summary on every rank of comm; an error on any rank is thrown on all of them.
 EvalSummary eval_checkpoint(Comm& comm, const std::string& checkpoint_dir, const EvalConfig& c, const std::string& out_dir,
                             const std::string& table_csv, const std::string& encoder_weights = "");
-// The same with the weights already in memory (handed over by the training ranks).
-EvalSummary eval_weights(Comm& comm, const PredictorWeights<float>& w, const ModelCheckpointMeta& meta, const EvalConfig& c,
-                         const std::string& out_dir, const std::string& table_csv, const std::string& encoder_weights = "");
+// The same with the weights already in memory (handed over by the training ranks); checkpoint_id: the content
+// identity the results in out_dir are keyed by (EvalRunOptions::checkpoint).
+EvalSummary eval_weights(Comm& comm, const PredictorWeights<float>& w, const ModelCheckpointMeta& meta,
+                         const std::string& checkpoint_id, const EvalConfig& c, const std::string& out_dir,
+                         const std::string& table_csv, const std::string& encoder_weights = "");
 
 // Appends (creating with a header) "epoch,step,checkpoint,<summary>,seconds" unless a row for epoch exists.
 // Rank-agnostic. Whether epoch has a row: eval_table_has.

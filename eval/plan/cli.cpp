@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <memory>
 
 #include "model/threads.h"
@@ -83,6 +84,36 @@ std::vector<std::string> split_list(const std::string& s, const char* what) {
   return out;
 }
 
+// The sweep directory name of each checkpoint: its basename, or — when two checkpoints share one (the `latest` of
+// several runs: 'runs/*/checkpoints/latest') — its path with every '/' replaced by '_' (slurm/sweep.sbatch names
+// its --out directories the same way). Names that still collide are an error: two cells must never share a
+// directory (their records would be taken for each other's).
+std::vector<std::string> sweep_cell_names(const std::vector<std::string>& ckpts) {
+  namespace fs = std::filesystem;
+  auto base = [](std::string p) {
+    while (p.size() > 1 && p.back() == '/') p.pop_back();
+    return fs::path(p).filename().string();
+  };
+  std::map<std::string, int> uses;
+  for (const auto& ck : ckpts) ++uses[base(ck)];
+  std::vector<std::string> names;
+  std::map<std::string, std::string> owner;
+  for (const auto& ck : ckpts) {
+    std::string n = base(ck);
+    if (uses[n] > 1) {
+      n = ck;
+      while (n.size() > 1 && n.back() == '/') n.pop_back();
+      while (n.rfind("./", 0) == 0) n.erase(0, 2);
+      while (!n.empty() && n[0] == '/') n.erase(0, 1);
+      std::replace(n.begin(), n.end(), '/', '_');
+    }
+    JWM_CHECK(owner.emplace(n, ck).second, "--checkpoints: {} and {} would share the sweep directory '{}': expected "
+              "checkpoints whose names or paths differ", owner[n], ck, n);
+    names.push_back(n);
+  }
+  return names;
+}
+
 // `jwm sweep`: every (checkpoint, planner, objective, α) cell as its own resumable evaluation.
 void sweep_register(CLI::App& app) {
   struct SweepOpts {
@@ -129,15 +160,16 @@ void sweep_register(CLI::App& app) {
       EvalConfig cfg;
     };
     std::vector<Cell> cells;
-    for (const auto& ck : ckpts)
+    const std::vector<std::string> names = sweep_cell_names(ckpts);
+    for (std::size_t k = 0; k < ckpts.size(); ++k)
       for (const auto& pl : planners)
         for (const auto& ob : objectives)
           for (const auto& al : alphas) {
             YAML::Node n = YAML::Clone(base);
             n["planner"] = pl, n["objective"] = ob;
             if (!al.empty()) n["alpha"] = YAML::Load(al);
-            Cell c{ck, std::filesystem::path(ck).filename().string(), pl, "",
-                   eval_config_from_yaml(n, fmt::format("sweep cell {} {} {} {}", ck, pl, ob, al))};
+            const std::string& ck = ckpts[k];
+            Cell c{ck, names[k], pl, "", eval_config_from_yaml(n, fmt::format("sweep cell {} {} {} {}", ck, pl, ob, al))};
             c.dir = (std::filesystem::path(o->out) / c.name /
                      fmt::format("{}_{}_a{}", pl, objective_kind_name(c.cfg.objective.kind), c.cfg.objective.alpha))
                         .string();
@@ -146,23 +178,23 @@ void sweep_register(CLI::App& app) {
     for (const Cell& cell : cells) {
       const EvalConfig& cfg = cell.cfg;
       const char* ob = objective_kind_name(cfg.objective.kind);
-      if (comm.is_root()) {
-        int64_t done = 0;
+      int64_t done = 0;
+      if (comm.is_root())
         for (const auto& r : eval_read_records(cell.dir)) done += r.episode < cfg.episodes;
-        // a finished cell runs no episode (eval_run skips every recorded one), a partial one resumes
-        if (done >= cfg.episodes)
-          std::fprintf(stderr, "sweep: %s %s %s a=%g: finished earlier (%lld episodes), skipped\n", cell.name.c_str(),
-                       cell.planner.c_str(), ob, cfg.objective.alpha, (long long)done);
-        else if (done > 0)
-          std::fprintf(stderr, "sweep: %s %s %s a=%g: resuming, %lld of %lld episodes done\n", cell.name.c_str(),
-                       cell.planner.c_str(), ob, cfg.objective.alpha, (long long)done, (long long)cfg.episodes);
-      }
       comm_agree_file(comm, "--checkpoints", cell.ck + "/model.safetensors");
       PlanModel pm;
       comm_run_agreed(comm, [&] { pm = plan_model_load(cell.ck, cfg, o->encoder_weights); });
       EvalRunOptions ro;
-      ro.out_dir = cell.dir, ro.model = pm.wm->describe();
-      const EvalSummary s = eval_run(comm, pm.cfg, *pm.wm, pm.stats, ro);
+      ro.out_dir = cell.dir, ro.model = pm.wm->describe(), ro.checkpoint = pm.checkpoint_id;
+      const EvalSummary s = eval_run(comm, pm.cfg, *pm.wm, pm.stats, ro);  // refuses another checkpoint's cell
+      // said after eval_run has matched the records to this checkpoint and config: a finished cell ran no episode
+      // (eval_run skips every recorded one), a partial one resumed
+      if (comm.is_root() && done >= cfg.episodes)
+        std::fprintf(stderr, "sweep: %s %s %s a=%g: finished earlier (%lld episodes), skipped\n", cell.name.c_str(),
+                     cell.planner.c_str(), ob, cfg.objective.alpha, (long long)done);
+      else if (comm.is_root() && done > 0)
+        std::fprintf(stderr, "sweep: %s %s %s a=%g: resumed, %lld of %lld episodes were done\n", cell.name.c_str(),
+                     cell.planner.c_str(), ob, cfg.objective.alpha, (long long)done, (long long)cfg.episodes);
       csv += fmt::format("{},{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.3f}\n", cell.ck, cell.planner, ob,
                          cfg.objective.alpha, s.episodes, s.success, s.success_se, s.end_dist, s.end_dist_se,
                          s.plan_seconds);
@@ -287,7 +319,9 @@ void plan_register_cli(CLI::App& app) {
       comm_agree_file(comm, "--checkpoint", o->checkpoint + "/model.safetensors");
       PlanModel pm = plan_model_load(o->checkpoint, cfg, o->encoder_weights);
       wm = std::move(pm.wm), st = pm.stats, run = pm.cfg;
+      ro.checkpoint = pm.checkpoint_id;
     }
+    if (o->oracle) ro.checkpoint = "oracle";
     if (!cfg.goal_dataset.empty()) comm_agree_file(comm, "goal_dataset", cfg.goal_dataset);
     ro.model = wm->describe();
     const EvalSummary s = eval_run(comm, run, *wm, st, ro);

@@ -125,6 +125,7 @@ EvalSummary eval_run(Comm& comm, const EvalConfig& c, WorldModel& wm, const Norm
   // every rank agrees on the config and the finished set before anyone appends
   nlohmann::json ident = eval_config_to_json(c);
   ident["model"] = o.model;
+  ident["checkpoint"] = o.checkpoint;
   ident.erase("video_dir");
   std::vector<int64_t> todo;
   comm_run_agreed(comm, [&] {
@@ -139,9 +140,24 @@ EvalSummary eval_run(Comm& comm, const EvalConfig& c, WorldModel& wm, const Norm
       } catch (const nlohmann::json::exception& e) {
         JWM_FAIL("{}: unreadable: {}", cj.string(), e.what());
       }
-      JWM_CHECK(old == ident, "{}: this directory holds results of another evaluation (config or model differ): "
-                "use a new --out, or delete it to start over. recorded: {} now: {}", cj.string(), old.dump(), ident.dump());
+      if (old != ident) {
+        std::string key = "?", was = "absent", now = "absent";  // the first key that differs, for the one line
+        nlohmann::json both = ident;
+        if (old.is_object()) both.update(old);
+        for (auto it = both.begin(); it != both.end(); ++it)
+          if (!old.is_object() || !old.contains(it.key()) || !ident.contains(it.key()) || old[it.key()] != ident[it.key()]) {
+            key = it.key();
+            if (old.is_object() && old.contains(key)) was = old[key].dump();
+            if (ident.contains(key)) now = ident[key].dump();
+            break;
+          }
+        JWM_FAIL("{}: this directory holds results of another evaluation: {} was {}, now {}: use a new --out, or "
+                 "delete it to start over", cj.string(), key, was, now);
+      }
     } else {
+      // records without their eval_config.json cannot be told apart from another checkpoint's
+      JWM_CHECK(eval_read_records(o.out_dir).empty(), "{}: holds episode records but no eval_config.json, so they "
+                "cannot be matched to a checkpoint and config: use a new --out", o.out_dir);
       write_atomic(cj, ident.dump(1) + "\n");
     }
     // rank 0 reads the finished set and every rank gets its copy (one view of a possibly shared filesystem)

@@ -32,11 +32,16 @@ struct EvalSummary {
 struct EvalRunOptions {
   std::string out_dir;         // created if missing
   std::string model;           // model description, recorded in eval_config.json (a resume must match)
+  // content identity of the checkpoint evaluated (checkpoint_content_id, data/checkpoint.h), recorded in
+  // eval_config.json as "checkpoint": the records in out_dir belong to that checkpoint and that config, whatever
+  // path named it (two checkpoints of one architecture have the same `model`). "oracle" for the oracle.
+  std::string checkpoint;
   bool progress = false;       // one stderr line per finished episode (rank 0's view of its own)
   int64_t stop_after = -1;     // > 0: each rank stops after this many episodes (tests: an interrupted run)
 };
 
-// Runs the episodes of c not yet in o.out_dir, then (rank 0) writes episodes.csv (one row per episode, sorted)
+// Runs the episodes of c not yet in o.out_dir (refusing, with one line naming the key that differs, a directory
+// whose eval_config.json records another config, model or checkpoint, or that holds records without one), then (rank 0) writes episodes.csv (one row per episode, sorted)
 // and eval.csv (the reference's columns). Returns the summary on every rank (over the finished episodes).
 EvalSummary eval_run(Comm& comm, const EvalConfig& c, WorldModel& wm, const NormStats& stats, const EvalRunOptions& o);
 
