@@ -104,6 +104,9 @@ RunDirLock::RunDirLock(const std::string& run_dir) {
               "run: wait for it to end or choose another --run-dir", run_dir, who, p);
     JWM_FAIL("{}: cannot lock: {} (the run directory's filesystem must support flock)", p, std::strerror(e));
   }
+}
+
+void RunDirLock::record_holder() {
   const std::string me = fmt::format("pid {} on {} since {}\n", ::getpid(), host_name(), utc_now());
   // informational only (the flock is the lock): a failed write leaves a refusal message without its holder
   if (::ftruncate(fd_, 0) == 0) (void)!::pwrite(fd_, me.data(), me.size(), 0);
@@ -123,20 +126,26 @@ std::shared_ptr<RunDirLock> run_dir_claim(const std::string& run_dir, const RunI
     fs::create_directories(run, ec);
     JWM_CHECK(!ec, "{}: cannot create run directory: {}", run_dir, ec.message());
   }
+  // not jwm's: refused before the lock file is made in it, and again under the lock (another run may have
+  // marked it meanwhile)
+  const auto check_marked = [&] {
+    const bool marked = fs::symlink_status(rj_path, ec).type() != fs::file_type::not_found;
+    if (!marked) {
+      std::string other;
+      for (const auto& e : fs::directory_iterator(run, ec))
+        if (e.path().filename() != "run.lock") {
+          other = e.path().filename().string();
+          break;
+        }
+      JWM_CHECK(other.empty(), "--run-dir {}: an existing directory jwm did not create (no run.json; it holds '{}'): "
+                "expected a new or empty directory, or a jwm run directory", run_dir, other);
+      JWM_CHECK(!resume, "--resume: {} is not a jwm run directory (no run.json)", run_dir);
+    }
+    return marked;
+  };
+  check_marked();
   auto lock = std::make_shared<RunDirLock>(run_dir);  // from here on no other training looks at run_dir
-
-  const bool marked = fs::symlink_status(rj_path, ec).type() != fs::file_type::not_found;
-  if (!marked) {
-    std::string other;
-    for (const auto& e : fs::directory_iterator(run, ec))
-      if (e.path().filename() != "run.lock") {
-        other = e.path().filename().string();
-        break;
-      }
-    JWM_CHECK(other.empty(), "--run-dir {}: an existing directory jwm did not create (no run.json; it holds '{}'): "
-              "expected a new or empty directory, or a jwm run directory", run_dir, other);
-    JWM_CHECK(!resume, "--resume: {} is not a jwm run directory (no run.json)", run_dir);
-  }
+  const bool marked = check_marked();
   nlohmann::json rj;
   if (marked) {
     file_check_regular("--run-dir", rj_path.string());
@@ -160,6 +169,7 @@ std::shared_ptr<RunDirLock> run_dir_claim(const std::string& run_dir, const RunI
     const std::string d = dangling_latest(run);
     JWM_CHECK(d.empty(), "--resume: {}/checkpoints/latest -> {}: the checkpoint it points at does not exist (deleted "
               "or moved?): expected a complete checkpoint", run_dir, d);
+    lock->record_holder();
     return lock;
   }
   if (const std::string ck = first_checkpoint(run); !ck.empty()) {
@@ -178,6 +188,7 @@ std::shared_ptr<RunDirLock> run_dir_claim(const std::string& run_dir, const RunI
               "--run-dir {}: belongs to a run with another resolved config (hash {} in {}, this run's {}): choose "
               "another --run-dir", run_dir, rj["config_hash"].get<std::string>().substr(0, 12), rj_path.string(),
               id.config_hash.substr(0, 12));
+    lock->record_holder();
     return lock;
   }
   const nlohmann::json j{{"format", kRunFormat},
@@ -195,6 +206,7 @@ std::shared_ptr<RunDirLock> run_dir_claim(const std::string& run_dir, const RunI
   file_fsync(tmp);
   fs::rename(tmp, rj_path, ec);
   JWM_CHECK(!ec, "{}: cannot rename from {}: {}", rj_path.string(), tmp, ec.message());
+  lock->record_holder();
   return lock;
 }
 
