@@ -2,7 +2,10 @@
 # test_sweep.sh — `jwm sweep` on two checkpoints of a tiny `jwm train` run (epoch-0001, epoch-0002) × 2 planners ×
 # 2 objectives: the CSV and Markdown tables have every cell with mean ± standard error; a re-run skips every
 # finished cell (says so, runs no episode, leaves the tables byte-identical); a sweep killed (SIGKILL) half-way and
-# resumed on another rank count gives the same table and the same per-episode results as the uninterrupted one.
+# resumed on another rank count gives the same table and the same per-episode results as the uninterrupted one,
+# and skips exactly the cells finished before the kill. Results belong to their checkpoint by content: eval --out
+# for X then Y is refused, X under another name is accepted; a sweep over two runs' checkpoints/latest gets two cells,
+# and refuses a cell whose latest has moved to another checkpoint.
 # Bad input: one line, non-zero exit.
 # Usage: bash test_sweep.sh <path-to-jwm> <source-dir>
 set -u
@@ -74,11 +77,62 @@ kill -9 $BG; wait $BG 2>/dev/null; BG=
 n=$(records k)
 [ "$n" -lt $((CELLS * 3)) ] || fail "the sweep finished before it could be killed ($n records)"
 [ -f "$T/k/sweep.csv" ] && fail "a killed sweep left a sweep.csv"
+# the cells whose 3 records were complete at the kill (the wait above guarantees at least 2: cells run in turn)
+finished=0
+for d in "$T"/k/epoch-*/*/; do [ "$(cat "$d"episodes.r*.jsonl 2>/dev/null | wc -l)" -ge 3 ] && finished=$((finished + 1)); done
 $MPI -n 3 "$JWM" sweep "${ARGS[@]}" --out "$T/k" > "$T/k2.log" 2>&1 || fail "resumed sweep: $(tail -3 "$T/k2.log")"
 [ "$(table a)" = "$(table k)" ] && ok "killed after $n of $((CELLS * 3)) episodes; resumed on 3 ranks to the same table" \
   || fail "resumed table differs: $(diff <(table a) <(table k))"
 [ "$(stable_cells a)" = "$(stable_cells k)" ] || fail "per-episode results differ: $(diff <(stable_cells a) <(stable_cells k) | head)"
-grep -q "skipped" "$T/k2.log" && ok "resume skipped the cells finished before the kill" || echo "note: no cell finished before the kill"
+grep -c 'finished earlier' "$T/k2.log" > "$T/k2.skipped"
+[ "$finished" -ge 1 ] || fail "no cell had finished before the kill ($n records): the test did not test resumption"
+[ "$(cat "$T/k2.skipped")" = "$finished" ] && ok "resume skipped the $finished cells finished before the kill" \
+  || fail "resume skipped $(cat "$T/k2.skipped") cells, $finished had finished before the kill: $(grep sweep: "$T/k2.log")"
+
+# ---- a result belongs to its checkpoint (issue 21, class 1), by content, not by name:
+# jwm eval --out D for checkpoint X, then Y (same architecture): refused, D unchanged (before: 0 episodes run and
+# X's numbers reported as Y's); the same content under another name: accepted, nothing re-run
+EV=(--set env=wall --set episodes=2 --set samples=24 --set elites=4 --set iterations=3 --set max_steps=60 --no-progress)
+"$JWM" eval --checkpoint "$T/run/checkpoints/epoch-0001" --out "$T/ev" "${EV[@]}" > /dev/null 2> "$T/ev1.err" \
+  || fail "eval X: $(cat "$T/ev1.err")"
+before=$(cd "$T/ev" && md5sum *)
+"$JWM" eval --checkpoint "$T/run/checkpoints/epoch-0002" --out "$T/ev" "${EV[@]}" > /dev/null 2> "$T/ev2.err" \
+  && fail "eval --out of checkpoint X accepted checkpoint Y"
+[ "$(wc -l < "$T/ev2.err")" = 1 ] && grep -q 'eval_config.json: this directory holds results of another evaluation: checkpoint was "' \
+  "$T/ev2.err" && ok "eval X then Y into one --out: $(cat "$T/ev2.err")" || fail "eval X then Y: $(cat "$T/ev2.err")"
+[ "$before" = "$(cd "$T/ev" && md5sum *)" ] || fail "the refused eval changed --out"
+cp -a "$T/run/checkpoints/epoch-0001" "$T/renamed"
+"$JWM" eval --checkpoint "$T/renamed" --out "$T/ev" "${EV[@]}" > /dev/null 2> "$T/ev3.err" \
+  && [ "$before" = "$(cd "$T/ev" && md5sum *)" ] && ok "X under another name: its finished results, nothing re-run" \
+  || fail "X under another name: $(cat "$T/ev3.err")"
+# records whose eval_config.json is gone cannot be attributed: refused
+mkdir -p "$T/orphan" && cp "$T"/ev/episodes.r*.jsonl "$T/orphan/"
+"$JWM" eval --checkpoint "$T/run/checkpoints/epoch-0002" --out "$T/orphan" "${EV[@]}" > /dev/null 2> "$T/ev4.err" \
+  && fail "records without eval_config.json accepted"
+grep -q "holds episode records but no eval_config.json" "$T/ev4.err" || fail "orphan records: $(cat "$T/ev4.err")"
+
+# jwm sweep over two runs' latest ('runs/*/checkpoints/latest': one basename): distinct cells, each its own
+# checkpoint's results (before: the second cell was 'finished earlier, skipped' with the first run's numbers)
+"$JWM" train --config "$CFG" --set data.cache="$T/cache.h5" --set predictor.depth=1 --set training.seed=7 \
+  --set optimization.epochs=1 --set optimization.iterations_per_epoch=2 --set optimization.global_batch=2 \
+  --set training.val_every=0 --run-dir "$T/run2" --quiet > "$T/train2.log" 2>&1 || fail "train run2: $(tail -3 "$T/train2.log")"
+LA=(--checkpoints "$T/run*/checkpoints/latest" --set env=wall --set episodes=2 --set samples=24 --set elites=4
+    --set iterations=3 --set max_steps=60)
+"$JWM" sweep "${LA[@]}" --out "$T/la" > "$T/la.log" 2>&1 || fail "sweep of two latest: $(tail -3 "$T/la.log")"
+c1=$(ls -d "$T"/la/*run_checkpoints_latest 2>/dev/null | wc -l) c2=$(ls -d "$T"/la/*run2_checkpoints_latest 2>/dev/null | wc -l)
+[ "$c1" = 1 ] && [ "$c2" = 1 ] && [ ! -e "$T/la/latest" ] && ok "two runs' latest: two cell directories" \
+  || fail "two runs' latest: cells $(ls "$T/la")"
+grep -q "finished earlier" "$T/la.log" && fail "a fresh sweep of two checkpoints skipped a cell: $(grep sweep: "$T/la.log")"
+[ "$(cat "$T"/la/*/*/episodes.r*.jsonl | wc -l)" = 4 ] || fail "two runs' latest: expected 2 x 2 episode records"
+# run2's latest now names another checkpoint (as after more training): the re-run refuses that cell rather than
+# report the old one
+"$JWM" train --config "$CFG" --set data.cache="$T/cache.h5" --set predictor.depth=1 --set training.seed=8 \
+  --set optimization.epochs=1 --set optimization.iterations_per_epoch=2 --set optimization.global_batch=2 \
+  --set training.val_every=0 --run-dir "$T/run3" --quiet > /dev/null 2>&1 || fail "train run3"
+rm "$T/run2/checkpoints/latest" && ln -s "$T/run3/checkpoints/epoch-0001" "$T/run2/checkpoints/latest"
+"$JWM" sweep "${LA[@]}" --out "$T/la" > "$T/la2.log" 2>&1 && fail "sweep re-run on a moved latest exited 0"
+grep -q "this directory holds results of another evaluation: checkpoint was" "$T/la2.log" \
+  && ok "moved latest: $(grep 'jwm: error' "$T/la2.log")" || fail "moved latest: $(tail -2 "$T/la2.log")"
 
 # ---- bad input: one line, non-zero exit, before any episode runs
 bad() {
