@@ -8,7 +8,11 @@
 #
 # --checkpoints takes a shell glob (quoted) or a file listing one checkpoint per line; matches are taken in version
 # order (epoch-2 before epoch-10), array task i evaluates the i-th. Checkpoint K's evaluation is written to
-# DIR/<basename of K> (`jwm eval --out`). Everything else goes to `jwm eval` unchanged.
+# DIR/<basename of K> (`jwm eval --out`), or, when checkpoints share a basename ('runs/*/checkpoints/latest'), to
+# DIR/<K with every / replaced by _> — as `jwm sweep` names its cells; names that would still collide are an
+# error. `jwm eval` keys each DIR/<name> by the checkpoint's content, so a name that later means another
+# checkpoint (a `latest` that moved on) is refused, never reported as the old one. Everything else goes to
+# `jwm eval` unchanged.
 # Requeue-safe: `jwm eval` appends a record per finished episode and a rerun resumes, so a preempted task that
 # Slurm requeues (--requeue) continues its evaluation.
 # Env: JWM (the jwm binary; default: jwm on PATH, else build/tools/jwm under the submit directory),
@@ -53,20 +57,41 @@ else
 fi
 [ ${#ckpts[@]} -gt 0 ] || { echo "$me: error: --checkpoints '$spec' matches no checkpoint" >&2; exit 2; }
 
+# One output directory per checkpoint, named before the array selection (every task must see the same names).
+declare -A uses=() owner=()
+names=()
+for k in "${ckpts[@]}"; do b=$(basename "${k%/}"); uses[$b]=$((${uses[$b]:-0} + 1)); done
+for k in "${ckpts[@]}"; do
+  n=$(basename "${k%/}")
+  if [ "${uses[$n]}" -gt 1 ]; then
+    n=${k%/}
+    while [ "${n#./}" != "$n" ]; do n=${n#./}; done
+    while [ "${n#/}" != "$n" ]; do n=${n#/}; done
+    n=${n//\//_}
+  fi
+  if [ -n "${owner[$n]:-}" ]; then
+    echo "$me: error: --checkpoints: ${owner[$n]} and $k would share the output directory '$out/$n':" \
+         "expected checkpoints whose names or paths differ" >&2
+    exit 2
+  fi
+  owner[$n]=$k
+  names+=("$n")
+done
+
 if [ -n "${SLURM_ARRAY_TASK_ID:-}" ]; then
   i=$SLURM_ARRAY_TASK_ID
   if [ "$i" -ge ${#ckpts[@]} ]; then
     echo "$me: error: array task $i but '$spec' has only ${#ckpts[@]} checkpoints (use --array=0-$((${#ckpts[@]} - 1)))" >&2
     exit 2
   fi
-  ckpts=("${ckpts[i]}")
+  ckpts=("${ckpts[i]}") names=("${names[i]}")
 fi
 
 threads=${SLURM_CPUS_PER_TASK:-1}
 export OMP_NUM_THREADS=$threads
 mkdir -p "$out"
-for k in "${ckpts[@]}"; do
-  o="$out/$(basename "${k%/}")"
+for i in "${!ckpts[@]}"; do
+  k=${ckpts[i]} o="$out/${names[i]}"
   echo "$me: job $SLURM_JOB_ID${SLURM_ARRAY_TASK_ID:+ (array task $SLURM_ARRAY_TASK_ID)} (restart ${SLURM_RESTART_COUNT:-0})" \
        "on ${SLURM_JOB_NUM_NODES:-1} node(s) x ${SLURM_NTASKS:-1} task(s): $JWM eval --checkpoint $k --out $o ${pass[*]}"
   srun --mpi="${JWM_SRUN_MPI:-pmix}" --kill-on-bad-exit=1 --cpus-per-task="$threads" "$JWM" eval --checkpoint "$k" \

@@ -5,7 +5,11 @@
 #   e.g. the paper's Wall launch (2 nodes x 8 tasks): sbatch -N 2 --ntasks-per-node 8 -c 16 slurm/train.sbatch ...
 #
 # Every option after the script name goes to `jwm train` unchanged; `--resume` is added when D already holds a
-# checkpoint, so a requeued job continues the run (the trainer's resume is bit-exact for the same task count).
+# checkpoint, so a requeued job continues the run (the trainer's resume is bit-exact for the same task count). A
+# `latest` that dangles (its checkpoint deleted) also gets `--resume`, which the trainer refuses with one line: a
+# requeued job never starts the run over in D (nor would a fresh run: D belongs to one run, trainer/run_dir.h).
+# The job ends FAILED whenever the trainer fails, after a signal too: only a trainer that checkpointed and exited
+# 0 after SIGUSR1 is requeued.
 # Stopping: the trainer finishes its step, checkpoints and exits 0 on SIGTERM or SIGUSR1.
 #  * Preemption / `scontrol requeue`: Slurm sends SIGTERM to every process of the job, waits KillWait seconds
 #    (cluster setting; must cover one step + a checkpoint write) and requeues the job (--requeue).
@@ -42,8 +46,9 @@ for ((i = 0; i < ${#args[@]}; i++)); do
   esac
 done
 [ -n "$run_dir" ] || { echo "$me: error: --run-dir D is required (the run's checkpoints decide whether to resume)" >&2; exit 2; }
-# The trainer's latest checkpoint (data/checkpoint.h layout, written atomically: it exists only when complete).
-if [ $resume = 1 ] && [ -f "$run_dir/checkpoints/latest/model.json" ]; then
+# The trainer's latest checkpoint (data/checkpoint.h layout, written atomically: it exists only when complete), or
+# a dangling `latest`: then --resume, so that the trainer refuses it instead of a fresh run starting over.
+if [ $resume = 1 ] && { [ -f "$run_dir/checkpoints/latest/model.json" ] || [ -L "$run_dir/checkpoints/latest" ]; }; then
   args+=(--resume)
 fi
 

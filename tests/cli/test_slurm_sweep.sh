@@ -4,6 +4,7 @@
 #  * a job array (--array=0-1) evaluates one checkpoint per task into DIR/<checkpoint name>; per-episode results
 #    equal a single-process `jwm eval` of the same checkpoint (episode seeds do not depend on the rank count);
 #  * one job without --array evaluates both in turn, with the same results;
+#  * two runs' checkpoints/latest (one basename) get two directories, each with its own checkpoint's results;
 #  * an array index past the last checkpoint fails with a message naming the count;
 #  * an evaluation task preempted with `scontrol requeue` resumes its finished episodes and ends with the same table.
 # Exit 77 (ctest: skipped, reason printed) only where the daemons cannot run (not root).
@@ -65,6 +66,23 @@ st=$(slurm_wait_state "$J" 600)
 for e in epoch-0001 epoch-0002; do
   cmp -s "$T/ref-$e.res" <(results "$T/one/$e/episodes.csv" 2> /dev/null) && ok "one job: $e results equal" \
     || fail "one job: $e results differ or are missing"
+done
+
+# Two runs' checkpoints/latest share a basename: each gets its own directory, DIR/<path with / as _>, holding its own
+# checkpoint's results (before: both went to DIR/latest and the second was "finished earlier", the first's numbers).
+"$JWM" train --config "$CFG" --set data.cache="$T/cache.h5" --set training.seed=5 --debug --run-dir "$T/run2" \
+  --quiet > "$T/train2.log" 2>&1 || fail "train --debug run2: $(tail -3 "$T/train2.log")"
+J=$(slurm_submit --chdir="$T" -o "$T/lat-%j.out" -N 1 -n 2 "$SRC/slurm/sweep.sbatch" \
+      --checkpoints "$T/run*/checkpoints/latest" --out "$T/lat" "${EVAL[@]}" --set episodes=2)
+st=$(slurm_wait_state "$J" 600)
+[ "$st" = COMPLETED ] && ok "sweep of two runs' latest completed" || fail "sweep of two latest ended $st: $(tail -5 "$T/lat-$J.out")"
+[ -e "$T/lat/latest" ] && fail "two runs' latest collided in $T/lat/latest"
+for r in run run2; do
+  k="$T/$r/checkpoints/latest" n="${T#/}/$r/checkpoints/latest"
+  n=${n//\//_}
+  "$JWM" eval --checkpoint "$k" --out "$T/ref-lat-$r" "${EVAL[@]}" --set episodes=2 > /dev/null 2>&1 || fail "direct eval of $k"
+  cmp -s <(results "$T/ref-lat-$r/episodes.csv") <(results "$T/lat/$n/episodes.csv" 2> /dev/null) \
+    && ok "two latest: $r's results in lat/$n" || fail "two latest: lat/$n missing or not $r's: $(ls "$T/lat")"
 done
 
 # An array index past the last checkpoint fails and says how many there are.

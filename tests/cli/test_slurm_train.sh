@@ -6,7 +6,9 @@
 #    an uninterrupted `mpirun -n 2 jwm train` bit for bit;
 #  * time limit: SIGUSR1 to the batch script (what --signal=B:USR1@300 delivers) → forwarded to the tasks, the
 #    trainer checkpoints, the script requeues its own job, which resumes — again bit-identical;
-#  * a run directory that already holds a checkpoint is continued, not refused (the script adds --resume).
+#  * a run directory that already holds a checkpoint is continued, not refused (the script adds --resume);
+#  * a trainer that fails after SIGUSR1 ends the job FAILED, not requeued (a stand-in trainer that exits 3);
+#  * a dangling checkpoints/latest fails the job with the trainer's one line, the run directory unchanged.
 # Exit 77 (ctest: skipped, reason printed) only where the daemons cannot run (not root).
 # Usage: bash test_slurm_train.sh <path-to-jwm> <source-dir>
 set -u
@@ -96,6 +98,32 @@ if wait_checkpoint "$T/usr1" "$J"; then
 else
   fail "SIGUSR1: job $J never ran with a checkpoint to signal: $(tail -5 "$T/usr1-$J.out")"
 fi
+
+# A trainer that fails after SIGUSR1 (its checkpoint write failed, say): the job ends FAILED and is not requeued.
+# A stand-in for jwm that exits 3 on the signal keeps this case independent of any real failure mode.
+printf '%s\n' '#!/usr/bin/env bash' 'trap '"'"'echo "failing trainer: SIGUSR1: exit 3"; exit 3'"'"' USR1' \
+  'touch "$FAIL_READY.$SLURM_PROCID"' 'while :; do sleep 0.1; done' > "$T/failing_jwm"
+chmod 755 "$T/failing_jwm"
+J=$(JWM="$T/failing_jwm" FAIL_READY="$T/failing.ready" slurm_submit --chdir="$T" -o "$T/fail-%j.out" -N 1 -n 2 \
+      "$SRC/slurm/train.sbatch" --run-dir "$T/fail")
+for i in $(seq 300); do [ -e "$T/failing.ready.0" ] && [ -e "$T/failing.ready.1" ] && break; sleep 0.2; done
+scancel --batch --signal=USR1 "$J"
+st=$(slurm_wait_state "$J" 120)
+restarts=$(slurm_job_field "$J" Restarts)
+[ "$st" = FAILED ] && [ "$restarts" = 0 ] && ! grep -q "requeueing job" "$T/fail-$J.out" \
+  && ok "a trainer failing after SIGUSR1: job FAILED, not requeued" \
+  || { fail "a trainer failing after SIGUSR1: job $st, Restarts=$restarts: $(tail -4 "$T/fail-$J.out")"; slurm_logs; }
+
+# A dangling checkpoints/latest (its checkpoint deleted): the job fails with the trainer's one line and the run
+# directory is left as it was (before: no --resume was added and a fresh run started over, replacing its logs).
+cp -a "$T/ref" "$T/dangle"
+rm -rf "$T/dangle/checkpoints/$final"
+before=$(cd "$T/dangle" && find . -type f | sort | xargs md5sum)
+J=$(slurm_submit --chdir="$T" -o "$T/dangle-%j.out" -N 1 -n 2 "$SRC/slurm/train.sbatch" "${RUN[@]}" --run-dir "$T/dangle")
+st=$(slurm_wait_state "$J" 300)
+[ "$st" = FAILED ] && grep -q "checkpoints/latest -> $final: the checkpoint it points at does not exist" "$T/dangle-$J.out" \
+  && ok "dangling latest: job FAILED with the trainer's refusal" || fail "dangling latest: job $st: $(tail -4 "$T/dangle-$J.out")"
+[ "$before" = "$(cd "$T/dangle" && find . -type f | sort | xargs md5sum)" ] || fail "dangling latest: the run directory changed"
 
 if [ $fails -ne 0 ]; then echo "$fails failure(s)"; exit 1; fi
 echo "all passed"
