@@ -5,7 +5,9 @@
 // Note [Evaluation ranks]: the job's communicator is split into the training ranks (0 .. n−K−1, the
 // communicator train_run and its gradient all-reduce see, so the training is bit-identical to an n−K rank run)
 // and the evaluation ranks (n−K .. n−1; their own communicator for eval_run's shared episode counter). The
-// handover is the checkpoint the trainer writes anyway: at each epoch end training rank 0 posts a 16-byte
+// handover is the checkpoint the trainer writes anyway. First, training rank 0 announces {run dir ready} once it
+// holds the run directory (trainer/run_dir.h); the leader writes and reads nothing there before (an end
+// announced instead: the directory was refused, nothing to do). Then at each epoch end training rank 0 posts a 16-byte
 // non-blocking send {checkpoint, epoch} to the evaluation leader (rank n−K) and goes on — it never waits for
 // evaluation. The leader sleeps in iprobe while idle (a blocking receive would spin on a core the trainer needs),
 // drains every announcement that arrived, evaluates the newest epoch (saying which it skipped when it fell
