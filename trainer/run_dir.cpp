@@ -6,6 +6,7 @@
 #include <sys/file.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <cstring>
@@ -98,10 +99,11 @@ RunDirLock::RunDirLock(const std::string& run_dir) {
     const ssize_t n = ::pread(fd_, holder, sizeof holder - 1, 0);
     ::close(fd_);
     fd_ = -1;
-    std::string who = n > 0 ? std::string(holder, std::size_t(n)) : std::string("unknown");
+    std::string who(holder, std::size_t(std::max<ssize_t>(n, 0)));
     while (!who.empty() && (who.back() == '\n' || who.back() == ' ')) who.pop_back();
     JWM_CHECK(e != EWOULDBLOCK, "--run-dir {}: in use by another training ({}; lock {}): a run directory belongs to one "
-              "run: wait for it to end or choose another --run-dir", run_dir, who, p);
+              "run: wait for it to end or choose another --run-dir", run_dir,
+              n > 0 ? who : std::string("starting up"), p);
     JWM_FAIL("{}: cannot lock: {} (the run directory's filesystem must support flock)", p, std::strerror(e));
   }
 }
@@ -169,7 +171,6 @@ std::shared_ptr<RunDirLock> run_dir_claim(const std::string& run_dir, const RunI
     const std::string d = dangling_latest(run);
     JWM_CHECK(d.empty(), "--resume: {}/checkpoints/latest -> {}: the checkpoint it points at does not exist (deleted "
               "or moved?): expected a complete checkpoint", run_dir, d);
-    lock->record_holder();
     return lock;
   }
   if (const std::string ck = first_checkpoint(run); !ck.empty()) {
@@ -188,7 +189,6 @@ std::shared_ptr<RunDirLock> run_dir_claim(const std::string& run_dir, const RunI
               "--run-dir {}: belongs to a run with another resolved config (hash {} in {}, this run's {}): choose "
               "another --run-dir", run_dir, rj["config_hash"].get<std::string>().substr(0, 12), rj_path.string(),
               id.config_hash.substr(0, 12));
-    lock->record_holder();
     return lock;
   }
   const nlohmann::json j{{"format", kRunFormat},
@@ -206,7 +206,6 @@ std::shared_ptr<RunDirLock> run_dir_claim(const std::string& run_dir, const RunI
   file_fsync(tmp);
   fs::rename(tmp, rj_path, ec);
   JWM_CHECK(!ec, "{}: cannot rename from {}: {}", rj_path.string(), tmp, ec.message());
-  lock->record_holder();
   return lock;
 }
 

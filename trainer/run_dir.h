@@ -37,8 +37,8 @@ class RunDirLock {
  public:
   explicit RunDirLock(const std::string& run_dir);  // throws naming the holder (pid, host, since) if held
   ~RunDirLock();
-  // Writes "pid P on HOST since UTC" into the lock file (what a refused contender prints); run_dir_claim calls it
-  // once the claim has succeeded, so a refused claim leaves the file as it was.
+  // Writes "pid P on HOST since UTC" into the lock file (what a refused contender prints). The trainer calls it
+  // when the run starts, after every startup check, so a run refused at startup leaves the file as it was.
   void record_holder();
   RunDirLock(const RunDirLock&) = delete;
   RunDirLock& operator=(const RunDirLock&) = delete;

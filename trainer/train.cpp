@@ -317,6 +317,7 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
     return dir;
   };
 
+  if (lock) lock->record_holder();  // every startup check passed: this run now owns the directory's logs
   while (st.global_step < total_steps) {
     const double tl = now_s();
     Batch b = loader->next();

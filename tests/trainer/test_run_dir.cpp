@@ -103,6 +103,9 @@ TEST_F(RunDirTest, OneRunPerDirectory) {
 
 TEST_F(RunDirTest, TheLockExcludesASecondHolderAndEndsWithTheFirst) {
   auto held = run_dir_claim(dir("r"), kId, false);
+  EXPECT_NE(error_of([&] { run_dir_claim(dir("r"), kId, true); }).find("in use by another training (starting up;"),
+            std::string::npos);
+  held->record_holder();  // the run has started
   const std::string e = error_of([&] { run_dir_claim(dir("r"), kId, true); });
   EXPECT_NE(e.find("in use by another training (pid " + std::to_string(::getpid()) + " on "), std::string::npos) << e;
   EXPECT_NE(error_of([&] { RunDirLock l(dir("r")); }).find("in use by another training"), std::string::npos);
