@@ -19,10 +19,10 @@ expected=$'t,s0,s1\n0,20,20\n1,22,20\n2,24,20\n3,26,20\n4,28.5,20.5'
 [ "$(cat "$T/states.csv")" == "$expected" ] || fail "wall states: got $(cat "$T/states.csv")"
 [ -s "$T/wall.mp4" ] || fail "no mp4 written"
 head -c 12 "$T/wall.mp4" | grep -q ftyp || fail "wall.mp4 is not an MP4 container"
-if command -v ffprobe > /dev/null; then
-  n=$(ffprobe -v error -count_frames -select_streams v:0 -show_entries stream=nb_read_frames -of csv=p=0 "$T/wall.mp4")
-  [ "$n" == "5" ] || fail "mp4 has $n frames, expected 5"
-fi
+# ffprobe (ffmpeg, scripts/install-deps.sh) is required: without it the frame count would go unchecked.
+command -v ffprobe > /dev/null || fail "ffprobe missing (apt-get install ffmpeg): cannot count the MP4's frames"
+n=$(ffprobe -v error -count_frames -select_streams v:0 -show_entries stream=nb_read_frames -of csv=p=0 "$T/wall.mp4")
+[ "$n" == "5" ] || fail "mp4 has $n frames, expected 5"
 [ "$(ls "$T/frames" | wc -l)" -eq 5 ] || fail "expected 5 PNGs, got $(ls "$T/frames")"
 [ -f "$T/frames/frame_000004.png" ] || fail "missing frame_000004.png"
 ls "$T" | grep -q partial && fail "temporary files left: $(ls "$T")"

@@ -5,10 +5,9 @@
 # Usage: bash test_gen_data.sh <path-to-jwm> <source-dir>
 set -u
 JWM=$1
-PY=/usr/bin/python3
-T=$(mktemp -d)
-trap 'rm -rf "$T"' EXIT
-fail() { echo "FAIL: $*"; exit 1; }
+SRC=$2
+. "$SRC/tests/cli/cli_test_lib.sh" gen_data
+fail() { echo "FAIL: $*"; exit 1; }  # this test stops at the first failure
 
 "$JWM" gen-data --env wall --out "$T/np1.h5" --episodes 7 --steps 6 --seed 3 --render-size 20 2> "$T/progress.txt" \
   || fail "np=1 gen-data failed: $(cat "$T/progress.txt")"
@@ -16,13 +15,13 @@ grep -q "7/7 episodes" "$T/progress.txt" || fail "no progress bar on stderr: $(c
 grep -q "ep/s" "$T/progress.txt" || fail "progress bar has no rate"
 [ -f "$T/np1.h5.partial" ] && fail "partial file left behind"
 
-export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
-if command -v mpirun > /dev/null; then
-  mpirun --oversubscribe -n 2 "$JWM" gen-data --env wall --out "$T/np2.h5" --episodes 7 --steps 6 --seed 3 \
-    --render-size 20 --no-progress > "$T/mpi.txt" 2>&1 || fail "np=2 gen-data failed: $(cat "$T/mpi.txt")"
-  "$JWM" gen-data --env wall --out "$T/other_seed.h5" --episodes 7 --steps 6 --seed 4 --render-size 20 --no-progress \
-    || fail "seed 4 run failed"
-  "$PY" - "$T/np1.h5" "$T/np2.h5" "$T/other_seed.h5" <<'PYEOF' || fail "datasets differ"
+# The np=1 = np=2 and seed checks are the point of this test: without mpirun it fails (tests/cli/cli_test_lib.sh).
+need_mpirun
+mpirun --oversubscribe -n 2 "$JWM" gen-data --env wall --out "$T/np2.h5" --episodes 7 --steps 6 --seed 3 \
+  --render-size 20 --no-progress > "$T/mpi.txt" 2>&1 || fail "np=2 gen-data failed: $(cat "$T/mpi.txt")"
+"$JWM" gen-data --env wall --out "$T/other_seed.h5" --episodes 7 --steps 6 --seed 4 --render-size 20 --no-progress \
+  || fail "seed 4 run failed"
+"$PY" - "$T/np1.h5" "$T/np2.h5" "$T/other_seed.h5" <<'PYEOF' || fail "datasets differ"
 import sys, h5py, numpy as np
 a, b, c = (h5py.File(p, "r") for p in sys.argv[1:4])
 assert dict(a.attrs) == dict(b.attrs), (dict(a.attrs), dict(b.attrs))
@@ -38,12 +37,12 @@ assert a["episodes/000000/frames"].shape == (6, 20, 20, 3)
 assert not np.array_equal(a["episodes/000000/state"][()], c["episodes/000000/state"][()])
 print("np=1 and np=2 datasets identical:", len(names), "episodes")
 PYEOF
-  # PointMaze renders through OSMesa; under MPI each rank uses fewer Mesa threads — the pixels must not change.
-  "$JWM" gen-data --env pointmaze --out "$T/pm1.h5" --episodes 3 --steps 4 --seed 2 --render-size 32 --no-progress \
-    || fail "pointmaze np=1 failed"
-  mpirun --oversubscribe -n 2 "$JWM" gen-data --env pointmaze --out "$T/pm2.h5" --episodes 3 --steps 4 --seed 2 \
-    --render-size 32 --no-progress > "$T/mpi2.txt" 2>&1 || fail "pointmaze np=2 failed: $(cat "$T/mpi2.txt")"
-  "$PY" - "$T/pm1.h5" "$T/pm2.h5" <<'PYEOF' || fail "pointmaze datasets differ between np=1 and np=2"
+# PointMaze renders through OSMesa; under MPI each rank uses fewer Mesa threads — the pixels must not change.
+"$JWM" gen-data --env pointmaze --out "$T/pm1.h5" --episodes 3 --steps 4 --seed 2 --render-size 32 --no-progress \
+  || fail "pointmaze np=1 failed"
+mpirun --oversubscribe -n 2 "$JWM" gen-data --env pointmaze --out "$T/pm2.h5" --episodes 3 --steps 4 --seed 2 \
+  --render-size 32 --no-progress > "$T/mpi2.txt" 2>&1 || fail "pointmaze np=2 failed: $(cat "$T/mpi2.txt")"
+"$PY" - "$T/pm1.h5" "$T/pm2.h5" <<'PYEOF' || fail "pointmaze datasets differ between np=1 and np=2"
 import sys, h5py, numpy as np
 a, b = (h5py.File(p, "r") for p in sys.argv[1:3])
 for n in a["episodes"]:
@@ -51,7 +50,6 @@ for n in a["episodes"]:
         assert np.array_equal(a["episodes"][n][k][()], b["episodes"][n][k][()]), (n, k)
 assert a["episodes/000002/frames"][()].std() > 0
 PYEOF
-fi
 
 # Bad input: unknown env, zero episodes, bad render size.
 for args in "--env nope" "--env wall --episodes 0" "--env wall --render-size 0 --episodes 2"; do

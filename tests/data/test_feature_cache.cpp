@@ -208,7 +208,7 @@ TEST(FeatureCache, HalfStorageRoundsAsExpected) {
 
 // Exact fp16 conversion of special values, checked through h5py's own float16 decoding.
 TEST(FeatureCache, Fp16ReadableByH5py) {
-  if (!fs::exists("/usr/bin/python3")) GTEST_SKIP();
+  ASSERT_TRUE(fs::exists("/usr/bin/python3")) << "/usr/bin/python3 missing (bash scripts/install-deps.sh)";
   std::string data = make_dataset("py.h5"), out = tmp_dir() + "/py_cache.h5";
   fs::remove(out);
   Comm comm;
@@ -228,6 +228,7 @@ TEST(FeatureCache, Fp16ReadableByH5py) {
       "assert f.attrs['dtype'] in ('float16', b'float16'); print('ok')\" 2>&1",
       out, ref);
   FILE* p = popen(cmd.c_str(), "r");
+  ASSERT_NE(p, nullptr);
   char buf[4096];
   std::string s;
   while (fgets(buf, sizeof buf, p)) s += buf;

@@ -98,7 +98,8 @@ TEST(Trajectory, RoundTrip) {
 
 // The documented schema is what h5py sees (docs/data-formats.md).
 TEST(Trajectory, ReadableByH5py) {
-  if (!fs::exists("/usr/bin/python3")) GTEST_SKIP() << "no /usr/bin/python3";
+  // A missing python3 or h5py fails the test (the project's rule: a missing dependency is a failure).
+  ASSERT_TRUE(fs::exists("/usr/bin/python3")) << "/usr/bin/python3 missing (bash scripts/install-deps.sh)";
   std::string p = tmp_path("py.h5");
   write_dataset(p, 2);
   std::string script = tmp_path("check.py");
@@ -127,7 +128,7 @@ print('ok')
   std::string out;
   while (fgets(buf, sizeof buf, pipe)) out += buf;
   int rc = pclose(pipe);
-  if (out.find("No module named") != std::string::npos) GTEST_SKIP() << out;
+  EXPECT_EQ(out.find("No module named"), std::string::npos) << "h5py or numpy missing (bash scripts/install-deps.sh): " << out;
   EXPECT_EQ(rc, 0) << out;
   EXPECT_NE(out.find("ok"), std::string::npos) << out;
 }
