@@ -33,10 +33,23 @@ table() { cut -d, -f1-9 "$T/$1/sweep.csv" | sed "s#$T/run/checkpoints/##"; }
 
 $MPI -n 1 "$JWM" sweep "${ARGS[@]}" --out "$T/a" > "$T/a.log" 2>&1 || fail "sweep: $(tail -3 "$T/a.log")"
 [ "$(records a)" = $((CELLS * 3)) ] || fail "expected $((CELLS * 3)) episode records, got $(records a)"
-$PY - "$T/a/sweep.csv" "$T/a/sweep.md" <<'EOF' && ok "sweep.csv and sweep.md have all $CELLS cells with mean ± se" \
+$PY - "$T/a/sweep.csv" "$T/a/sweep.md" "$T/a" <<'EOF' && ok "sweep.csv and sweep.md have all $CELLS cells with mean ± se" \
   || fail "tables: $(cat "$T/a/sweep.csv" "$T/a/sweep.md")"
-import csv, math, re, sys
+import csv, glob, json, math, re, sys
 rows = list(csv.DictReader(open(sys.argv[1])))
+def summary(cell_dir):
+    """Mean and standard error (sample std, n - 1) of success and end distance, from the cell's episode records."""
+    recs = {}
+    for f in glob.glob(cell_dir + "/episodes.r*.jsonl"):
+        for line in open(f):
+            j = json.loads(line)
+            recs[j["episode"]] = j
+    n = len(recs)
+    out = []
+    for xs in ([float(r["success"]) for r in recs.values()], [r["final_dist"] for r in recs.values()]):
+        m = sum(xs) / n
+        out += [m, math.sqrt(sum((x - m) ** 2 for x in xs) / (n - 1) / n)]
+    return n, out
 assert list(rows[0].keys()) == ["checkpoint", "planner", "objective", "alpha", "episodes", "success", "success_se",
                                 "end_dist", "end_dist_se", "plan_s"], rows[0].keys()
 cells = {(r["checkpoint"].rsplit("/", 1)[1], r["planner"], r["objective"]) for r in rows}
@@ -44,8 +57,10 @@ want = {(c, p, o) for c in ("epoch-0001", "epoch-0002") for p in ("cem", "cmaes"
 assert len(rows) == 8 and cells == want, cells
 for r in rows:
     assert int(r["episodes"]) == 3 and float(r["alpha"]) == 0.1
-    s, se, d, dse = (float(r[k]) for k in ("success", "success_se", "end_dist", "end_dist_se"))
-    assert s * 3 in (0, 1, 2, 3) and 0 <= se <= 0.5 and math.isfinite(d) and d >= 0 and 0 <= dse <= d + 1e-9, r
+    got = [float(r[k]) for k in ("success", "success_se", "end_dist", "end_dist_se")]
+    n, ref = summary("%s/%s/%s_%s_a0.1" % (sys.argv[3], r["checkpoint"].rsplit("/", 1)[1], r["planner"], r["objective"]))
+    # the table prints 6 decimals: equal to the independent values within half a unit of the last one
+    assert n == 3 and all(abs(g - w) <= 5.1e-7 for g, w in zip(got, ref)), (r, ref)
 md = open(sys.argv[2]).read().splitlines()
 assert md[0].startswith("| checkpoint | planner | objective | α | episodes | success | end distance"), md[0]
 assert re.fullmatch(r"\|(---\|)+", md[1]), md[1]
