@@ -207,17 +207,32 @@ TEST(Comm, PointToPointRing) {
   c.barrier();
 }
 
-// The idle waits: an ibarrier completes only once the last rank entered it (the last rank sleeps first, and
-// every other rank must still be waiting afterwards), and comm_recv_idle returns the message sent after the wait began.
+// The idle waits: an ibarrier completes only once the last rank entered it, and comm_recv_idle returns the message
+// sent after the wait began. Ordered by messages, not clocks (per-rank clocks started at different moments cannot
+// order events across ranks): the last rank enters the barrier only after every other rank, already inside it,
+// has seen it incomplete for 100 ms and said so.
 TEST(Comm, IdleWaitsForBarrierAndMessage) {
   Comm c;
   const int me = c.rank(), last = c.size() - 1;
-  const auto t0 = std::chrono::steady_clock::now();
-  if (me == last) std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  const int64_t go = 1;
+  if (me == last) {
+    for (int r = 0; r < last; ++r) {
+      int64_t v = 0;
+      c.recv(&v, sizeof v, r, 10);
+    }
+  }
   Comm::Request b = c.ibarrier();
+  if (me != last) {
+    bool early = false;
+    for (int i = 0; i < 20 && !early; ++i) {
+      early = c.test(b);
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    EXPECT_FALSE(early) << "the barrier completed before the last rank entered it";
+    c.send(&go, sizeof go, last, 10);
+  }
   comm_wait_idle(c, b, 5);
   EXPECT_TRUE(b.done());
-  EXPECT_GE(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 0.19);
   if (c.size() > 1) {
     if (me == last) {
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
