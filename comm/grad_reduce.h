@@ -65,6 +65,8 @@ class GradAllreduce {
   // Completes every chunk, checks the tiling, averages; returns this step's stats and resets for the next.
   GradReduceStats finish();
   int64_t size() const { return n_; }
+  // Chunks of this step complete so far (0 on one rank, where nothing is reduced); for tests and diagnostics.
+  int64_t chunks_done() const { return done_.load(std::memory_order_relaxed); }
   ReduceProgress mode() const { return mode_; }
 
  private:

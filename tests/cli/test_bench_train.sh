@@ -23,8 +23,18 @@ for r in rows:
     assert r["gflop_per_step"] > 0
 assert one["allreduce_hidden_fraction"] is None and one["allreduce_wait_ms"] == 0, one
 assert two["allreduce_blocking_ms"] > 0, two
-for k in ("allreduce_hidden_fraction", "allreduce_hidden_fraction_net", "allreduce_hidden_fraction_excl_skew"):
-    assert 0 <= two[k] <= 1, (k, two[k])
+# the fractions are what the reported times say (bench/bench_train.cpp's definitions, clamped to [0, 1])
+block = two["allreduce_blocking_ms"]
+for k, exposed in (("allreduce_hidden_fraction", two["allreduce_wait_ms"]),
+                   ("allreduce_hidden_fraction_net", two["allreduce_wait_ms"] + two["allreduce_progress_ms"]),
+                   ("allreduce_hidden_fraction_excl_skew", two["allreduce_exposed_ms"])):
+    assert abs(two[k] - min(1.0, max(0.0, 1 - exposed / block))) < 1e-9, (k, two[k], exposed, block)
+# and the reduction overlaps at all: the head's chunks are started at the start of the backward, on both ranks
+# (they start each step together, after a barrier), and progress is made after every GEMM of the rest of the
+# backward (calls) or every ~20 us (thread), so some chunks are complete when the step's finish() is entered
+assert 0 < two["chunks_done_before_wait"] <= 1, two["chunks_done_before_wait"]
+assert one["chunks_done_before_wait"] == 1, one
+print("chunks done before the wait:", two["chunks_done_before_wait"], "hidden:", two["allreduce_hidden_fraction"])
 assert 0 <= two["allreduce_exposed_ms"] and 0 <= two["rank_skew_ms"] <= two["rank_spread_ms"] + 1e-9, two
 assert abs(two["weak_scaling_efficiency"] - one["step_ms"] / two["step_ms"]) < 1e-9, two
 print("ok: bench train --progress", sys.argv[2], "JSON")

@@ -3,7 +3,10 @@
 // progress thread does (bit-identical results); bad tilings are errors in both modes.
 #include <gtest/gtest.h>
 
+#include <chrono>
+#include <cmath>
 #include <random>
+#include <thread>
 #include <vector>
 
 #include "comm/comm.h"
@@ -61,10 +64,42 @@ TEST(GradAllreduce, ThreadModeEqualsCallsModeBitForBitOverSteps) {
       r->ready(0, 20000);
       const GradReduceStats st = r->finish();
       EXPECT_EQ(st.floats, n);
-      EXPECT_GE(st.chunks_done_before_finish, 0.0);
       EXPECT_LE(st.chunks_done_before_finish, 1.0);
     }
     for (int64_t i = 0; i < n; ++i) ASSERT_EQ(a[std::size_t(i)], b[std::size_t(i)]) << "step " << step << " i " << i;
+  }
+}
+
+// The reduction overlaps: chunks every rank has started complete before finish(), when the caller keeps calling
+// progress() (calls mode) or the progress thread polls (thread mode), and finish() reports them. The first segment
+// is 4 chunks of 10; every rank waits (up to 20 s) until they are done before readying the rest, so finish() must
+// see at least 4/10. Fails if progress() does not drive MPI, if the thread does not poll, or if chunks are only
+// started in finish().
+TEST(GradAllreduce, ChunksCompleteBeforeFinish) {
+  Comm comm;
+  const int64_t n = 40000, chunk = 4096, first = 4 * chunk;  // segment [n − first, n): 4 chunks; the rest: 6
+  for (ReduceProgress mode : {ReduceProgress::calls, ReduceProgress::thread}) {
+    std::vector<float> g(n);
+    for (int64_t i = 0; i < n; ++i) g[std::size_t(i)] = value(comm.rank(), i);
+    GradAllreduce red(comm, g.data(), n, chunk, mode);
+    red.ready(n - first, n);
+    const auto t0 = std::chrono::steady_clock::now();
+    while (comm.size() > 1 && red.chunks_done() < 4 && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(20)) {
+      red.progress();
+      std::this_thread::sleep_for(std::chrono::microseconds(200));
+    }
+    if (comm.size() > 1) EXPECT_EQ(red.chunks_done(), 4) << "the started chunks did not complete before finish()";
+    red.ready(0, n - first);
+    const GradReduceStats st = red.finish();
+    EXPECT_EQ(st.chunks, 10);
+    EXPECT_GE(st.chunks_done_before_finish, 0.4) << (mode == ReduceProgress::calls ? "calls" : "thread");
+    EXPECT_LE(st.chunks_done_before_finish, 1.0);
+    EXPECT_EQ(red.chunks_done(), 0) << "finish() resets the count for the next step";
+    for (int64_t i : {int64_t(0), n - first - 1, n - first, n - 1}) {
+      double mean = 0;
+      for (int r = 0; r < comm.size(); ++r) mean += value(r, i);
+      EXPECT_NEAR(g[std::size_t(i)], mean / comm.size(), 1e-5 * (1 + std::fabs(mean)));
+    }
   }
 }
 

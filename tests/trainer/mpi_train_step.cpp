@@ -9,6 +9,8 @@
 // float32 ulps of the update per step: compared at 1e-3·lr absolute after 4 steps (lr = 5e-4).
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <limits>
 #include <random>
 
 #include "comm/comm.h"
@@ -102,6 +104,66 @@ TEST(DataParallel, EqualsOneProcessOnTheGlobalBatch) {
       float moved = 0;
       for (std::size_t i = 0; i < ws.params.size(); ++i) moved = std::max(moved, std::fabs(ws.params[i] - w0.params[i]));
       EXPECT_GT(moved, 0.5f * float(rc.optim.lr));
+    }
+  }
+  MPI_Comm_free(&solo_raw);
+}
+
+// The overlapped chunked reduction (TrainStep's, both progress modes) against ONE blocking MPI_Allreduce of the
+// same per-rank gradients, tensor by tensor: each rank's unreduced gradient is its step on the same slice through
+// a size-1 communicator; clipping is off so the arena holds the averaged gradient itself. At 2 ranks every
+// algorithm computes a + b (float addition commutes): equal bit for bit. At 3+ ranks the association of the sum
+// may differ between MPI's blocking and non-blocking algorithms: each element within 2(p − 1)·ε·Σ|g_r| / p, the
+// bound for two orders of a p-term float sum (a misplaced, missing or doubled chunk is off by a whole term).
+TEST(DataParallel, OverlappedReductionEqualsOneBlockingAllreducePerTensor) {
+  Comm world;
+  MPI_Comm solo_raw;
+  MPI_CHECK(MPI_Comm_split(world.raw(), world.rank(), 0, &solo_raw));
+  {
+    Comm solo(solo_raw);
+    const int64_t B = 2, T = 4;
+    const PredictorConfig c = cfg_of("adaln");
+    for (const char* progress : {"calls", "thread"}) {
+      RunConfig rc;
+      rc.predictor = c;
+      rc.data.train.frames = int(T);
+      rc.optim.clip_grad = 0;
+      rc.training.reduce_chunk = 300;  // not a divisor of the tensor sizes: chunks straddle tensor boundaries
+      rc.training.reduce_progress = progress;
+      auto wd = predictor_weights_make<float>(c, true, 7);
+      auto wl = predictor_weights_make<float>(c, true, 7);
+      TrainStep dp(world, rc, wd, B);
+      TrainStep local(solo, rc, wl, B);
+      const Batch gb = global_batch(c, B * world.size(), T, 300);
+      const Batch mine = slice(gb, world.rank() * B, B);
+      dp.run(mine, 0, 100);
+      local.run(mine, 0, 100);
+      std::vector<float> ref = wl.grads, mag(wl.grads.size());
+      for (std::size_t i = 0; i < mag.size(); ++i) mag[i] = std::fabs(wl.grads[i]);
+      MPI_CHECK(MPI_Allreduce(MPI_IN_PLACE, ref.data(), int(ref.size()), MPI_FLOAT, MPI_SUM, world.raw()));
+      MPI_CHECK(MPI_Allreduce(MPI_IN_PLACE, mag.data(), int(mag.size()), MPI_FLOAT, MPI_SUM, world.raw()));
+      const float inv = 1.0f / float(world.size());  // the one scaling GradAllreduce::finish applies
+      const double eps = std::numeric_limits<float>::epsilon();
+      int64_t nonzero = 0;
+      for (const auto& e : wd.table.entries) {
+        int64_t off = 0;
+        double worst = 0;
+        for (int64_t i = 0; i < e.numel; ++i) {
+          const std::size_t k = std::size_t(e.offset + i);
+          const float want = ref[k] * inv;
+          nonzero += want != 0;
+          if (world.size() == 2) {
+            if (wd.grads[k] != want && !off) off = i + 1;
+          } else {
+            const double d = std::fabs(double(wd.grads[k]) - double(want)), bound = 2.0 * (world.size() - 1) * eps * mag[k] * inv;
+            worst = std::max(worst, d / std::max(bound, 1e-30));
+            if (d > bound && !off) off = i + 1;
+          }
+        }
+        EXPECT_EQ(off, 0) << progress << ": tensor " << e.name << " element " << off - 1 << " differs from the blocking "
+                          << "all-reduce (worst " << worst << " of the bound)";
+      }
+      EXPECT_GT(nonzero, int64_t(wd.grads.size() / 2)) << "the gradient is mostly zero: the comparison is vacuous";
     }
   }
   MPI_Comm_free(&solo_raw);
