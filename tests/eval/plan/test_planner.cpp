@@ -2,6 +2,7 @@
 // quadratic and Rosenbrock, GD/Adam on convex objectives, Adam against torch.optim.Adam, the reference-quirk flag.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -127,6 +128,62 @@ TEST(Cmaes, MinimizesRosenbrock) {
   for (int i = 0; i < n; ++i) EXPECT_NEAR(r.actions[i], 1.0f, 1e-3) << i;
   EXPECT_LT(rosenbrock(r.actions.data(), n), 1e-6);
   EXPECT_LT(r.cost_per_iter.back(), 1e-6 * r.cost_per_iter.front());
+}
+
+// The first generations of separable CMA-ES against the numpy transcription of Hansen's tutorial and Ros & Hansen
+// 2008 (tests/reference/cmaes_ref.py, tests/golden/cmaes_sep.json), fed the same normal draws: every candidate
+// (which pins σ·√C of the previous update), every generation's lowest cost and the mean after each generation.
+// Two cases: Rosenbrock from σ 0.5, and a far sphere from σ 0.05, where h_σ turns 0 (the stalled p_c update and
+// its C correction). Tolerance: the two compute the same double expressions in another association, and the
+// candidates and the returned mean are float32: 1e-6 relative (a few ulps; a wrong constant is off by percents).
+TEST(Cmaes, FirstGenerationsMatchTheReference) {
+  std::ifstream f(std::string(JWM_SOURCE_DIR) + "/tests/golden/cmaes_sep.json");
+  ASSERT_TRUE(f) << "tests/golden/cmaes_sep.json missing: run /usr/bin/python3 tests/reference/cmaes_ref.py";
+  const auto golden = nlohmann::json::parse(f);
+  ASSERT_EQ(golden["cases"].size(), 2u);
+  for (const auto& j : golden["cases"]) {
+    const std::string obj = j["objective"];
+    const int64_t L = j["L"], A = j["A"], n = L * A;
+    PlannerConfig c;
+    c.kind = PlannerKind::cmaes;
+    c.samples = j["samples"], c.var_scale = j["var_scale"];
+    const uint64_t seed = j["seed"];
+    const auto& gens = j["generations"];
+    auto cost_fn = [&](std::vector<std::vector<float>>* seen) -> PlanBatchCost {
+      return [&, seen](const float* a, int64_t S, float* out) {
+        if (seen) seen->emplace_back(a, a + S * n);
+        for (int64_t s = 0; s < S; ++s) {
+          double v = 0;
+          if (obj == "rosenbrock") {
+            v = rosenbrock(a + s * n, n);
+          } else {
+            for (int64_t i = 0; i < n; ++i) v += std::pow(double(a[s * n + i]) - 3.0, 2);
+          }
+          out[s] = float(v);
+        }
+      };
+    };
+    std::vector<std::vector<float>> seen;
+    c.iterations = int64_t(gens.size());
+    const PlanResult all = plan_cmaes(c, L, A, cost_fn(&seen), seed);
+    ASSERT_EQ(seen.size(), gens.size());
+    for (std::size_t g = 0; g < gens.size(); ++g) {
+      const auto want = gens[g]["candidates"].get<std::vector<double>>();
+      ASSERT_EQ(seen[g].size(), want.size());
+      for (std::size_t k = 0; k < want.size(); ++k)
+        ASSERT_NEAR(seen[g][k], want[k], 1e-6 * (1 + std::fabs(want[k]))) << obj << " generation " << g << " value " << k;
+      const auto costs = gens[g]["costs"].get<std::vector<double>>();
+      EXPECT_NEAR(all.cost_per_iter[g], *std::min_element(costs.begin(), costs.end()), 1e-5 * (1 + costs[0]))
+          << obj << " generation " << g;
+      // the mean after generation g is the result of a run of g + 1 generations (same draws)
+      c.iterations = int64_t(g + 1);
+      const PlanResult r = plan_cmaes(c, L, A, cost_fn(nullptr), seed);
+      const auto mean = gens[g]["mean"].get<std::vector<double>>();
+      for (int64_t i = 0; i < n; ++i)
+        EXPECT_NEAR(r.actions[std::size_t(i)], mean[std::size_t(i)], 1e-6 * (1 + std::fabs(mean[std::size_t(i)])))
+            << obj << " generation " << g << " dim " << i;
+    }
+  }
 }
 
 namespace {
