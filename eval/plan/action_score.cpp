@@ -36,8 +36,8 @@ std::array<double, 4> action_errors(const float* planned, const float* expert, i
 
 double action_score_from_error(double mean_err_xyz) { return std::max(0.0, 800.0 * (0.1 - mean_err_xyz)); }
 
-ActionScoreResult action_score_run(Comm& comm, WorldModel& wm, const TrajectoryReader& val, const ActionScoreConfig& c,
-                                   const std::string& out_dir) {
+ActionScoreResult action_score_run(Comm& comm, WorldModel& wm, const NormStats& stats, const TrajectoryReader& val,
+                                   const ActionScoreConfig& c, const std::string& out_dir) {
   planner_config_check(c.planner, "action score: planner");
   const WmDims d = wm.dims();
   const auto& info = val.info();
@@ -46,6 +46,9 @@ ActionScoreResult action_score_run(Comm& comm, WorldModel& wm, const TrajectoryR
             info.action_dim, info.proprio_dim);
   JWM_CHECK(d.A == 7 && d.frameskip == 1, "action score: model action dim {} (frameskip {}): expected 7 (frameskip 1)",
             d.A, d.frameskip);
+  JWM_CHECK(stats.action_mean.size() == 7 && stats.action_std.size() == 7,
+            "action score: normalization has {} / {} action dims: expected 7", stats.action_mean.size(),
+            stats.action_std.size());
   const int64_t need = c.horizon + 1;
   std::vector<int64_t> ok;
   for (int64_t i = 0; i < val.n_episodes(); ++i)
@@ -66,7 +69,9 @@ ActionScoreResult action_score_run(Comm& comm, WorldModel& wm, const TrajectoryR
     if (wm.has_gradient()) gc = wm_grad_cost(wm, z0, zg, c.objective, c.horizon);
     const PlanResult pr =
         plan_run(c.planner, c.horizon, 7, wm_batch_cost(wm, z0, zg, c.objective, c.horizon), gc, rng_key(c.seed, uint64_t(e)));
-    const auto err = action_errors(pr.actions.data(), ep.actions.data() + s0 * 7, c.horizon);
+    std::vector<float> planned(pr.actions);  // (H, 7): model units → raw
+    for (std::size_t k = 0; k < planned.size(); ++k) planned[k] = planned[k] * stats.action_std[k % 7] + stats.action_mean[k % 7];
+    const auto err = action_errors(planned.data(), ep.actions.data() + s0 * 7, c.horizon);
     mine.insert(mine.end(), {double(e), double(traj), double(s0), err[0], err[1], err[2], err[3]});
   }
   std::string blob(reinterpret_cast<const char*>(mine.data()), mine.size() * sizeof(double));

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "comm/comm.h"
+#include "data/norm_stats.h"
 #include "eval/plan/planner.h"
 #include "eval/plan/world_model.h"
 
@@ -43,8 +44,12 @@ struct ActionScoreResult {
 
 // Episodes spread over ranks by index (e ≡ rank mod size); clip choice from (seed, e) only, so results do not
 // depend on the rank count. val: a DROID-layout trajectory dataset (jwm import-droid: 4 fps, 7-d pose proprio,
-// pose-difference actions, never normalized). Rank 0 writes <out_dir>/action_score.csv when out_dir is non-empty.
-ActionScoreResult action_score_run(Comm& comm, WorldModel& wm, const TrajectoryReader& val, const ActionScoreConfig& c,
-                                   const std::string& out_dir);
+// pose-difference actions, never normalized). The planner works in the model's normalized action units
+// (WorldModel::unroll); the planned actions are denormalized, a·σ + μ with the checkpoint's stats (7 action dims;
+// identity for a DROID-trained model, as in the reference), before they are compared with the recorded raw
+// actions of the clip's steps start .. start + H − 1. Rank 0 writes <out_dir>/action_score.csv when out_dir is
+// non-empty.
+ActionScoreResult action_score_run(Comm& comm, WorldModel& wm, const NormStats& stats, const TrajectoryReader& val,
+                                   const ActionScoreConfig& c, const std::string& out_dir);
 
 }  // namespace jwm

@@ -229,7 +229,7 @@ void action_score_register(CLI::App& app) {
     comm_agree_file(comm, "--data", o->data);
     PlanModel pm = plan_model_load(o->checkpoint, ec, o->encoder_weights);
     TrajectoryReader val(o->data);
-    const ActionScoreResult r = action_score_run(comm, *pm.wm, val, ac, o->out);
+    const ActionScoreResult r = action_score_run(comm, *pm.wm, pm.stats, val, ac, o->out);
     if (comm.is_root())
       std::printf("action score %.2f (mean xyz error %.4f, orientation %.4f, closure %.4f over %zu episodes) -> %s/action_score.csv\n",
                   r.score, r.mean_err_xyz, r.mean_err_orientation, r.mean_err_closure, r.episodes.size(), o->out.c_str());

@@ -205,7 +205,7 @@ TEST(ActionScore, ProtocolRunsOnADroidLayoutDataset) {
   ac.episodes = 3, ac.planner.samples = 16, ac.planner.elites = 4, ac.planner.iterations = 2;
   Comm comm;
   TrajectoryReader val(data);
-  const ActionScoreResult r = action_score_run(comm, *pm.wm, val, ac, (root / "out").string());
+  const ActionScoreResult r = action_score_run(comm, *pm.wm, pm.stats, val, ac, (root / "out").string());
   ASSERT_EQ(r.episodes.size(), 3u);
   double sx = 0;
   for (const auto& e : r.episodes) {
