@@ -2,7 +2,7 @@
 // evaluation config with the paper's per-environment defaults.
 // defines: GoalSource, EvalConfig, EpisodeRecord, eval_env_names, eval_env_make, eval_config_defaults,
 //          eval_config_from_yaml, eval_config_to_json, eval_config_check, eval_episode_seed, episode_run,
-//          episode_record_to_json, episode_record_from_json, EpisodeVideo
+//          EpisodeVideo (EpisodeRecord and its JSON line: eval/plan/episode_record.h)
 #pragma once
 #include <yaml-cpp/yaml.h>
 
@@ -14,6 +14,7 @@
 
 #include "data/norm_stats.h"
 #include "eval/envs/env.h"
+#include "eval/plan/episode_record.h"
 #include "eval/plan/objective.h"
 #include "eval/plan/planner.h"
 #include "eval/plan/world_model.h"
@@ -63,19 +64,6 @@ void eval_config_check(const EvalConfig& c, const std::string& where);
 // s = meta.seed, i.e. its rank-0 formula for every episode (the reference shifts s by rank, Q13).
 uint32_t eval_episode_seed(uint64_t seed, int64_t episode);
 
-struct EpisodeRecord {
-  int64_t episode = -1;
-  uint32_t seed = 0;
-  std::vector<double> init_state, goal_state, final_state;
-  bool success = false;
-  double final_dist = 0;    // ‖Δ‖ over the env's success coordinates (Wall, PointMaze xy; Push-T agent+block xy;
-                            // tabletop hand xyz), raw env units
-  double plan_seconds = 0;  // wall time inside the planners, summed over replans
-  double episode_seconds = 0;
-  std::vector<std::vector<double>> costs;  // per replan: lowest cost of each planner iteration
-};
-nlohmann::json episode_record_to_json(const EpisodeRecord& r);
-EpisodeRecord episode_record_from_json(const nlohmann::json& j, const std::string& where);
 
 // Runs global episode `episode`. goals: the goal dataset for GoalSource::dset (else null).
 EpisodeRecord episode_run(const EvalConfig& c, WorldModel& wm, Env& env, const NormStats& stats, int64_t episode,

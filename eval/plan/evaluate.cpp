@@ -66,18 +66,11 @@ std::vector<EpisodeRecord> eval_read_records(const std::string& dir) {
   }
   std::sort(files.begin(), files.end());
   for (const auto& f : files) {
-    int ln = 0;
-    for (const auto& line : read_complete_lines(f, nullptr)) {
-      ++ln;
-      nlohmann::json j;
-      try {
-        j = nlohmann::json::parse(line);
-      } catch (const nlohmann::json::exception& e) {
-        JWM_FAIL("{}:{}: not a JSON record: {}", f.string(), ln, e.what());
-      }
-      EpisodeRecord r = episode_record_from_json(j, fmt::format("{}:{}", f.string(), ln));
-      by_ep.emplace(r.episode, std::move(r));
-    }
+    std::ifstream in(f, std::ios::binary);
+    JWM_CHECK(in.good(), "{}: cannot open", f.string());
+    std::stringstream ss;
+    ss << in.rdbuf();
+    for (EpisodeRecord& r : episode_records_parse(ss.str(), f.string())) by_ep.emplace(r.episode, std::move(r));
   }
   std::vector<EpisodeRecord> out;
   for (auto& [k, r] : by_ep) out.push_back(std::move(r));
