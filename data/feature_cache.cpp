@@ -99,7 +99,7 @@ FeatureCacheReader::FeatureCacheReader(const std::string& path) : impl_(new Impl
   in.encoder = read_identity(f);
   in.grid_h = in.encoder.grid_h, in.grid_w = in.encoder.grid_w, in.width = in.encoder.width;
   in.n_tokens = static_cast<int>(h5::attr_read_i64(f, "n_tokens"));
-  JWM_CHECK(in.n_tokens == in.grid_h * in.grid_w && in.n_tokens > 0 && in.width > 0,
+  JWM_CHECK(in.grid_h > 0 && in.grid_w > 0 && int64_t(in.n_tokens) == int64_t(in.grid_h) * in.grid_w && in.width > 0,
             "{}: key /: n_tokens {} / grid {}x{} / width {}: expected n_tokens = grid_h·grid_w > 0 and width > 0", path,
             in.n_tokens, in.grid_h, in.grid_w, in.width);
   std::string dt = h5::attr_read_str(f, "dtype");
@@ -107,9 +107,17 @@ FeatureCacheReader::FeatureCacheReader(const std::string& path) : impl_(new Impl
             "{}: key /: attribute 'dtype': expected float32, float16 or bfloat16, got '{}'", path, dt);
   in.dtype = feature_dtype_parse(dt);
   in.compress = static_cast<int>(h5::attr_read_i64(f, "compress"));
-  in.action_dim = static_cast<int>(h5::attr_read_i64(f, "action_dim"));
-  in.proprio_dim = static_cast<int>(h5::attr_read_i64(f, "proprio_dim"));
-  in.state_dim = static_cast<int>(h5::attr_read_i64(f, "state_dim"));
+  // checked before narrowing: a negative size would also match any shape below (dset_expect: < 0 = any) and
+  // then size a vector by T · (−1) (found by the in-process fuzz harness, tests/fuzz/fuzz_feature_cache.cpp)
+  auto read_dim = [&](const char* key) {
+    const int64_t v = h5::attr_read_i64(f, key);
+    JWM_CHECK(v >= 0 && v < (1 << 24), "{}: key /: attribute '{}': expected a non-negative size, got {}", path, key,
+              v);
+    return static_cast<int>(v);
+  };
+  in.action_dim = read_dim("action_dim");
+  in.proprio_dim = read_dim("proprio_dim");
+  in.state_dim = read_dim("state_dim");
   in.source_path = h5::attr_read_str(f, "source_path");
   in.source_hash = h5::attr_read_str(f, "source_hash");
   in.env = h5::attr_read_str(f, "env");

@@ -337,6 +337,23 @@ TEST(FeatureCache, ReaderRefusesIncompleteAndForeignFiles) {
   e = error_of([&] { FeatureCacheReader r(bad); });
   EXPECT_NE(e.find("/episodes/000002/features"), std::string::npos) << e;
   EXPECT_NE(e.find("expected shape (3, 4, 3)"), std::string::npos) << e;
+  // Negative or wrapping sizes (found by tests/fuzz/fuzz_feature_cache.cpp): a negative action_dim matched any
+  // shape and then sized the actions vector by T · (−1) (std::length_error, naming nothing); 2^32 + 2 wrapped to 2.
+  for (int64_t v : {int64_t(-1), (int64_t(1) << 32) + 2}) {
+    const std::string neg = tmp_dir() + "/x_negdim.h5";
+    fs::copy_file(out, neg, fs::copy_options::overwrite_existing);
+    {
+      h5::Loc f = h5::file_open(neg, true);
+      h5::attr_write_i64(f, "action_dim", v);
+    }
+    h5::file_seal(neg);  // the reader trusts a sealed file's layout only as far as its own checks go
+    e = error_of([&] {
+      FeatureCacheReader r(neg);
+      (void)r.read_actions(0);
+    });
+    EXPECT_NE(e.find(fmt::format("attribute 'action_dim': expected a non-negative size, got {}", v)), std::string::npos)
+        << e;
+  }
   // Bad build inputs.
   e = error_of([&] { feature_cache_build(comm, enc, opts(tmp_dir() + "/nope.h5", tmp_dir() + "/nope_out.h5")); });
   EXPECT_NE(e.find("not found"), std::string::npos) << e;
