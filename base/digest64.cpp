@@ -73,7 +73,9 @@ uint64_t digest64_file_range(const std::string& path, uint64_t begin, uint64_t e
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   JWM_CHECK(fd >= 0, "{}: cannot open: {}", path, std::strerror(errno));
   Digest64 d;
-  std::vector<unsigned char> buf(std::size_t(4) << 20);
+  // 4 MiB blocks, but no larger than the range: a small file must not pay for zeroing 4 MiB (3 digests per
+  // sealed HDF5 input were most of the in-process fuzz harnesses' time under ASan)
+  std::vector<unsigned char> buf(std::size_t(std::clamp<uint64_t>(end > begin ? end - begin : 0, 1, uint64_t(4) << 20)));
   uint64_t at = begin;
   while (at < end) {
     const std::size_t want = static_cast<std::size_t>(std::min<uint64_t>(buf.size(), end - at));

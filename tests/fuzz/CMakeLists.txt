@@ -16,15 +16,18 @@ set(JWM_FUZZ_SRCS
     model/safetensors.cpp model/config.cpp
     data/hdf5_util.cpp data/trajectory.cpp data/feature_cache.cpp data/slices.cpp
     trainer/run_config.cpp
-    eval/actions_csv.cpp)
+    eval/actions_csv.cpp eval/plan/episode_record.cpp)
 list(TRANSFORM JWM_FUZZ_SRCS PREPEND ${CMAKE_SOURCE_DIR}/)
 add_library(jwm_fuzz_readers STATIC ${JWM_FUZZ_SRCS})
 target_compile_options(jwm_fuzz_readers PUBLIC ${JWM_FUZZ_SAN} PRIVATE -fsanitize=fuzzer-no-link)
 target_link_options(jwm_fuzz_readers PUBLIC -fsanitize=address,undefined)
 target_link_libraries(jwm_fuzz_readers PUBLIC hdf5::hdf5 fmt::fmt yaml-cpp nlohmann_json::nlohmann_json)
+# the HDF5 edit harnesses take their base files from the *_file harnesses' seed corpus (tests/fuzz/fuzz_hdf5_edit.h)
+target_compile_definitions(jwm_fuzz_readers PUBLIC JWM_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
 add_custom_target(fuzz_all)
-foreach(h safetensors trajectory feature_cache model_config run_config actions_csv)
+foreach(h safetensors trajectory feature_cache trajectory_file feature_cache_file model_config run_config actions_csv
+          eval_records)
   add_executable(fuzz_${h} ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_${h}.cpp)
   target_compile_options(fuzz_${h} PRIVATE -fsanitize=fuzzer)
   target_link_options(fuzz_${h} PRIVATE -fsanitize=fuzzer)

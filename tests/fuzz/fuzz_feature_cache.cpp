@@ -1,15 +1,17 @@
-// fuzz_feature_cache.cpp — libFuzzer harness: arbitrary bytes as a feature cache (data/feature_cache.h, HDF5).
-// Opens it with FeatureCacheReader and reads the first episodes' features (whole and scattered frames),
-// actions, proprio and state — what training reads.
+// fuzz_feature_cache.cpp — libFuzzer harness: a feature cache (data/feature_cache.h) edited by the fuzz bytes — keys,
+// attributes, shapes, element types and values of a valid sealed jwm cache changed with libhdf5
+// (tests/fuzz/fuzz_hdf5_edit.h) — read in-process, no fork, the way training reads it: FeatureCacheReader, the
+// first episodes' features (whole and scattered frames), actions, proprio and state. Arbitrary bytes as the
+// file: fuzz_feature_cache_file.cpp.
 #include <algorithm>
 #include <cstdint>
 #include <vector>
 
 #include "data/feature_cache.h"
-#include "tests/fuzz/fuzz_util.h"
+#include "tests/fuzz/fuzz_hdf5_edit.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-  const std::string& path = jwm::fuzz_write_input(data, size, ".h5");
+  const std::string& path = jwm::fuzz_hdf5_edited_input(data, size, "feature_cache_file");
   jwm::fuzz_expect_clean_failure([&] {
     jwm::FeatureCacheReader r(path);
     const auto& in = r.info();

@@ -12,13 +12,13 @@ T=$(mktemp -d /tmp/jwm_make_corpus.XXXXXX)
 trap 'rm -rf "$T"' EXIT
 export OMP_NUM_THREADS=1
 rm -rf "$C"
-mkdir -p "$C"/{safetensors,trajectory,feature_cache,model_config,run_config,actions_csv}
+mkdir -p "$C"/{safetensors,trajectory,feature_cache,trajectory_file,feature_cache_file,model_config,run_config,actions_csv,eval_records}
 
-# trajectories: two envs (2-d and 4-d proprio), 8x8 frames, 2 episodes of 3 steps; one deflated and one
+# trajectories (the file-level harness; the sealed ones are also the bases the in-process harness edits): two envs (2-d and 4-d proprio), 8x8 frames, 2 episodes of 3 steps; one deflated and one
 # without checksums (an h5py copy with the filters dropped: what files written before Fletcher-32 look like)
-"$JWM" gen-data --env wall --episodes 2 --steps 3 --render-size 8 --seed 1 --out "$C/trajectory/wall.h5" --no-progress
-"$JWM" gen-data --env pointmaze --episodes 1 --steps 2 --render-size 8 --seed 2 --out "$C/trajectory/pointmaze.h5" --no-progress
-/usr/bin/python3 - "$C/trajectory/wall.h5" "$C/trajectory/wall_unchecked.h5" <<'PY'
+"$JWM" gen-data --env wall --episodes 2 --steps 3 --render-size 8 --seed 1 --out "$C/trajectory_file/wall.h5" --no-progress
+"$JWM" gen-data --env pointmaze --episodes 1 --steps 2 --render-size 8 --seed 2 --out "$C/trajectory_file/pointmaze.h5" --no-progress
+/usr/bin/python3 - "$C/trajectory_file/wall.h5" "$C/trajectory_file/wall_unchecked.h5" <<'PY'
 import sys, h5py
 src, dst = sys.argv[1], sys.argv[2]
 with h5py.File(src, "r") as a, h5py.File(dst, "w", libver="earliest") as b:
@@ -34,8 +34,8 @@ with h5py.File(src, "r") as a, h5py.File(dst, "w", libver="earliest") as b:
 PY
 
 # feature caches of those: pyramid encoder at resolution 8, fp32, and fp16 + deflate
-"$JWM" cache --data "$C/trajectory/wall.h5" --out "$C/feature_cache/f32.h5" --encoder pyramid --resolution 8 --quiet
-"$JWM" cache --data "$C/trajectory/pointmaze.h5" --out "$C/feature_cache/f16z.h5" --encoder pyramid --resolution 8 \
+"$JWM" cache --data "$C/trajectory_file/wall.h5" --out "$C/feature_cache_file/f32.h5" --encoder pyramid --resolution 8 --quiet
+"$JWM" cache --data "$C/trajectory_file/pointmaze.h5" --out "$C/feature_cache_file/f16z.h5" --encoder pyramid --resolution 8 \
   --dtype fp16 --compress 1 --quiet
 
 # safetensors: every float dtype the reader converts, an integer tensor, metadata, an empty tensor
@@ -58,6 +58,23 @@ printf 'predictor:\n  variant: adaln_zero\n  depth: 1\n  frames: 2\n' > "$C/mode
 cp configs/train/wall_cpu.yaml "$C/run_config/"
 printf 'predictor: {variant: adaln, encoder_dim: 12, embed_dim: 16, depth: 1, heads: 2, frames: 3, grid_h: 2, grid_w: 2}\ndata: {cache: c.h5, encoder: pyramid, frames: 3}\noptimization: {lr: 1.0e-3, epochs: 1, global_batch: 2}\ntraining: {rollout_steps: 1, seed: 7}\n' \
   > "$C/run_config/flow.yaml"
+
+# the in-process HDF5 harnesses (tests/fuzz/fuzz_hdf5_edit.h): byte 0 picks the base file, the rest are edits;
+# seeds: each base unchanged, and one edit each of a few kinds (attribute i64 / string, dataset values, rename)
+for b in 0 1; do
+  printf "\\x0$b" > "$C/trajectory/base$b"; printf "\\x0$b" > "$C/feature_cache/base$b"
+  printf "\\x0$b\\x00\\x05\\x00\\x00\\x14" > "$C/trajectory/attr_root$b"
+  printf "\\x0$b\\x00\\x05\\x00\\x00\\x14" > "$C/feature_cache/attr_root$b"
+  printf "\\x0$b\\x05\\x02\\x00\\x05\\x05\\x00\\x02\\x14\\x15" > "$C/trajectory/values$b"
+  printf "\\x0$b\\x05\\x02\\x00\\x05\\x05\\x00\\x02\\x14\\x15" > "$C/feature_cache/values$b"
+done
+
+# episode records of jwm eval / sweep (eval/plan/episode_record.h): two records, and a torn last line
+printf '%s\n' '{"costs":[[1.5,0.25]],"episode":0,"episode_seconds":0.5,"final_dist":3.25,"final_state":[20.0,21.5],"goal_state":[20.0,20.0],"init_state":[10.0,12.0],"plan_seconds":0.25,"seed":1,"success":true}' \
+  '{"costs":[[2.0],[1.0]],"episode":1,"episode_seconds":1.0,"final_dist":7.0,"final_state":[1.0,2.0],"goal_state":[3.0,4.0],"init_state":[5.0,6.0],"plan_seconds":0.5,"seed":2,"success":false}' \
+  > "$C/eval_records/two.jsonl"
+printf '{"costs":[],"episode":3,"episode_seconds":0,"final_dist":0,"final_state":[],"goal_state":[],"init_state":[],"plan_seconds":0,"seed":4,"success":false}\n{"episode":4,"se' \
+  > "$C/eval_records/torn.jsonl"
 
 # actions CSV: header + 2-d rows, 4-d rows, spaces/CR/exponents
 printf 'a0,a1\n0.1,-0.2\n1e-3,5\n' > "$C/actions_csv/header.csv"
