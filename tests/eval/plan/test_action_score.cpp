@@ -154,7 +154,7 @@ TEST(ActionScore, StubModelAtTheExpertChunkScoresEighty) {
     EXPECT_LT(e.err[1], 0.01) << "episode " << e.episode;
     EXPECT_LT(e.err[2], 0.05) << "episode " << e.episode;
   }
-  EXPECT_GT(r.score, 72.0) << "mean xyz error " << r.mean_err_xyz;
+  EXPECT_GT(r.score, 78.0) << "mean xyz error " << r.mean_err_xyz;
   EXPECT_LE(r.score, 80.0);
   // the stats must match the protocol's 7 action dims
   EXPECT_NE(test::error_of([&] { action_score_run(comm, wm, norm_stats_identity(2, 7), val, ac, ""); })
