@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "base/check.h"
+#include "base/file_identity.h"
 
 namespace jwm {
 namespace {
@@ -70,8 +71,7 @@ uint64_t Digest64::digest() const {
 }
 
 uint64_t digest64_file_range(const std::string& path, uint64_t begin, uint64_t end) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  JWM_CHECK(fd >= 0, "{}: cannot open: {}", path, std::strerror(errno));
+  const int fd = file_open_read("digest of", path);  // a FIFO is refused, not waited on
   Digest64 d;
   std::vector<unsigned char> buf(std::size_t(4) << 20);
   uint64_t at = begin;

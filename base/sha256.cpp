@@ -8,7 +8,12 @@
 #include <cstring>
 #include <vector>
 
+#include <unistd.h>
+
+#include <cerrno>
+
 #include "base/check.h"
+#include "base/file_identity.h"
 
 namespace jwm {
 
@@ -75,15 +80,21 @@ std::string sha256_hex(const std::array<uint8_t, 32>& d) {
 }
 
 std::string sha256_file_hex(const std::string& path) {
-  std::FILE* f = std::fopen(path.c_str(), "rb");
-  JWM_CHECK(f, "cannot open weight file '{}' for hashing", path);
+  const int fd = file_open_read("hashing", path);  // a FIFO is refused, not waited on
   Sha256 h;
   std::vector<uint8_t> buf(1 << 20);
-  std::size_t n;
-  while ((n = std::fread(buf.data(), 1, buf.size(), f)) > 0) h.update(buf.data(), n);
-  const bool err = std::ferror(f);
-  std::fclose(f);
-  JWM_CHECK(!err, "read error while hashing '{}'", path);
+  for (;;) {
+    const ssize_t n = ::read(fd, buf.data(), buf.size());
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) {
+      const int err = errno;
+      ::close(fd);
+      JWM_FAIL("read error while hashing '{}': {}", path, std::strerror(err));
+    }
+    if (n == 0) break;
+    h.update(buf.data(), std::size_t(n));
+  }
+  ::close(fd);
   return sha256_hex(h.digest());
 }
 

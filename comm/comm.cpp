@@ -12,6 +12,7 @@
 #include <exception>
 #include <thread>
 
+#include "base/file_identity.h"
 #include "base/sha256.h"
 
 namespace jwm {
@@ -269,7 +270,7 @@ std::string comm_recv_idle(const Comm& comm, int src, int tag, int poll_ms) {
 void comm_agree_file(const Comm& comm, const std::string& what, const std::string& path) {
   std::string digest;
   comm.error_agree(error_capture([&] {
-    std::FILE* f = std::fopen(path.c_str(), "rb");
+    std::FILE* f = ::fdopen(file_open_read(what, path), "rb");  // a FIFO is refused, not waited on
     JWM_CHECK(f, "{} {}: cannot open: {}", what, path, std::strerror(errno));
     Sha256 h;
     std::vector<uint8_t> buf(64 << 10);

@@ -7,12 +7,15 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 
 #include "base/check.h"
 #include "base/digest64.h"
+#include "base/file_atomic.h"
 #include "base/file_identity.h"
+#include "base/sha256.h"
 #include "model/predictor_io.h"
 #include "model/safetensors.h"
 
@@ -65,44 +68,39 @@ void checkpoint_checksums_write(const std::string& dir) {
   nlohmann::json files = nlohmann::json::object();
   for (const auto& e : fs::directory_iterator(dir)) {
     const std::string name = e.path().filename().string();
-    if (!e.is_regular_file() || name == "checksums.json" || name == ".checksums.json.partial") continue;
+    if (!e.is_regular_file() || name == "checksums.json" || name == file_partial_path("checksums.json")) continue;
     const uint64_t size = e.file_size();
     files[name] = {{"size", size}, {"digest64", fmt::format("{:016x}", digest64_file_range(e.path().string(), 0, size))}};
   }
   const nlohmann::json j{{"format", "jwm-checksums"}, {"format_version", 1}, {"files", files}};
-  const std::string tmp = dir + "/.checksums.json.partial", fin = dir + "/checksums.json";
-  {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    JWM_CHECK(f, "{}: cannot open for writing", tmp);
-    f << j.dump(2) << "\n";
-    f.flush();
-    JWM_CHECK(f, "{}: write failed (disk full?)", tmp);
-  }
-  file_fsync(tmp);
-  std::error_code ec;
-  fs::rename(tmp, fin, ec);
-  JWM_CHECK(!ec, "{}: cannot rename from {}: {}", fin, tmp, ec.message());
+  file_write_atomic(dir + "/checksums.json", j.dump(2) + "\n");
 }
 
-bool checkpoint_checksums_verify(const std::string& dir) {
+bool checkpoint_checksums_verify(const std::string& dir, const std::vector<std::string>& required) {
   const std::string path = dir + "/checksums.json";
   struct stat st {};
-  if (::stat(path.c_str(), &st) != 0) return false;
+  if (::lstat(path.c_str(), &st) != 0) return false;  // (a dangling link is not "absent": the read below names it)
   nlohmann::json j;
   try {
-    std::ifstream f(path);
-    j = nlohmann::json::parse(f);
+    j = nlohmann::json::parse(file_read_all("checkpoint", path));
     JWM_CHECK(j.at("format").get<std::string>() == "jwm-checksums", "{}: format is not 'jwm-checksums'", path);
+    for (const auto& r : required)
+      JWM_CHECK(j.at("files").contains(r), "{}: does not list {}: expected the size and digest of every file of the "
+                "checkpoint (the writer left it unprotected)", path, r);
     for (const auto& [name, e] : j.at("files").items()) {
       const std::string p = dir + "/" + name;
       JWM_CHECK(name.find('/') == std::string::npos && name != ".." && name != ".", "{}: file name '{}': expected a "
                 "file of the checkpoint directory", path, name);
-      JWM_CHECK(::stat(p.c_str(), &st) == 0 && S_ISREG(st.st_mode), "{}: missing, but {} lists it", p, path);
+      JWM_CHECK(::stat(p.c_str(), &st) == 0, "{}: missing, but {} lists it", p, path);
+      JWM_CHECK(S_ISREG(st.st_mode), "{}: not a regular file (a FIFO or a directory?), but {} lists it", p, path);
       const uint64_t size = e.at("size").get<uint64_t>();
       JWM_CHECK(uint64_t(st.st_size) == size, "{}: damaged: {} bytes, {} lists {} (truncated or changed)", p,
                 st.st_size, path, size);
-      const std::string want = e.at("digest64").get<std::string>();
-      JWM_CHECK(fmt::format("{:016x}", digest64_file_range(p, 0, size)) == want,
+      const bool d64 = e.contains("digest64");
+      JWM_CHECK(d64 || e.contains("sha256"), "{}: entry '{}': expected a 'digest64' or 'sha256' digest", path, name);
+      const std::string want = e.at(d64 ? "digest64" : "sha256").get<std::string>();
+      const std::string got = d64 ? fmt::format("{:016x}", digest64_file_range(p, 0, size)) : sha256_file_hex(p);
+      JWM_CHECK(got == want,
                 "{}: damaged: its content does not match the digest in {} (changed after the checkpoint was written)", p,
                 path);
     }
@@ -128,18 +126,12 @@ void model_checkpoint_write(const std::string& dir, const PredictorWeights<float
   j["epoch"] = m.epoch;
   j["step"] = m.step;
   j["run_config"] = m.run_config;
-  {
-    std::ofstream f(meta, std::ios::binary | std::ios::trunc);
-    JWM_CHECK(f, "{}: cannot open for writing", meta);
-    f << j.dump(2) << "\n";
-    f.flush();
-    JWM_CHECK(f, "{}: write failed (disk full?)", meta);
-  }
-  for (const auto* p : {&model, &stats, &meta}) file_fsync(*p);
+  file_write_atomic(meta, j.dump(2) + "\n");  // (model and stats were published by their writers)
   checkpoint_checksums_write(dir);
 }
 
-ModelCheckpoint model_checkpoint_read(const std::string& dir) {
+ModelCheckpoint model_checkpoint_read(const std::string& dir, Unverified unverified,
+                                      const std::vector<std::string>& also_covered) {
   const std::string model = dir + "/model.safetensors", stats = dir + "/norm_stats.json", meta = dir + "/model.json";
   struct stat st {};
   JWM_CHECK(::stat(dir.c_str(), &st) == 0 && S_ISDIR(st.st_mode), "{}: not a checkpoint directory", dir);
@@ -147,15 +139,21 @@ ModelCheckpoint model_checkpoint_read(const std::string& dir) {
     JWM_CHECK(::stat(p->c_str(), &st) == 0, "{}: missing (incomplete or not a jwm checkpoint directory)", *p);
     JWM_CHECK(S_ISREG(st.st_mode), "{}: not a regular file", *p);
   }
-  checkpoint_checksums_verify(dir);  // before any file is parsed: a damaged byte is named as damage
+  // before any file is parsed: a damaged byte is named as damage
+  std::vector<std::string> required = kCheckpointModelFiles;
+  required.insert(required.end(), also_covered.begin(), also_covered.end());
+  if (!checkpoint_checksums_verify(dir, required)) {
+    JWM_CHECK(unverified == Unverified::trust, "{}/checksums.json: missing: every jwm checkpoint lists the size and "
+              "digest of its files there, so damage cannot be detected without it; expected it (or pass "
+              "--trust-unverified to read this checkpoint with its own checks only)", dir);
+    std::fprintf(stderr, "jwm: warning: %s: no checksums.json: read unverified (--trust-unverified); damage that keeps "
+                 "shapes and values finite cannot be detected\n", dir.c_str());
+  }
   nlohmann::json j;
-  {
-    std::ifstream f(meta);
-    try {
-      j = nlohmann::json::parse(f);
-    } catch (const nlohmann::json::exception& e) {
-      JWM_FAIL("{}: cannot parse JSON: {}", meta, e.what());
-    }
+  try {
+    j = nlohmann::json::parse(file_read_all("checkpoint", meta));
+  } catch (const nlohmann::json::exception& e) {
+    JWM_FAIL("{}: cannot parse JSON: {}", meta, e.what());
   }
   ModelCheckpoint ck;
   auto& m = ck.meta;

@@ -1,7 +1,7 @@
 // checkpoint.h — the model part of a checkpoint directory: what planning and evaluation need to use a trained
 // predictor (weights, dimensions, normalization statistics, encoder identity, data geometry).
 // defines: ModelCheckpointMeta, ModelCheckpoint, model_checkpoint_write, model_checkpoint_read,
-//          checkpoint_checksums_write, checkpoint_checksums_verify,
+//          checkpoint_checksums_write, checkpoint_checksums_verify, Unverified,
 //          encoder_identity_to_json, encoder_identity_from_json
 //
 // A directory holds (docs/data-formats.md "Checkpoints"):
@@ -15,6 +15,7 @@
 #include <cstdint>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 #include "data/norm_stats.h"
 #include "model/encoder.h"
@@ -40,17 +41,31 @@ struct ModelCheckpoint {
 // publishes the directory). Errors name the file.
 void model_checkpoint_write(const std::string& dir, const PredictorWeights<float>& w, const ModelCheckpointMeta& m);
 
-// Reads and validates a checkpoint directory: format and version, predictor dimensions, every tensor's name and
-// shape, finite weights, statistics whose lengths match the predictor (A = frameskip · A_env, Q), and an encoder
-// identity whose grid and width match the predictor. One-line errors naming the file and the key.
-ModelCheckpoint model_checkpoint_read(const std::string& dir);
+// A checkpoint directory without checksums.json. Every checkpoint jwm writes (and tools/convert_official.py) has
+// one, so a missing one is refused: deleting a file must not switch the integrity check off. `--trust-unverified`
+// (Unverified::trust) reads it anyway, with the reader's own checks only and a warning on stderr — for
+// checkpoints written before checksums existed (2026-12-19) or assembled by hand.
+enum class Unverified { refuse, trust };
+
+// The files checksums.json must list in every checkpoint (the model part); the trainer adds its own.
+inline const std::vector<std::string> kCheckpointModelFiles{"model.safetensors", "norm_stats.json", "model.json"};
+
+// Reads and validates a checkpoint directory: checksums.json first (checkpoint_checksums_verify, with the model
+// files and `also_covered` required to be listed; absent: refused unless unverified == Unverified::trust), then
+// format and version, predictor dimensions, every tensor's name and shape, finite weights, statistics whose lengths
+// match the predictor (A = frameskip · A_env, Q), and an encoder identity whose grid and width match the predictor.
+// One-line errors naming the file and the key.
+ModelCheckpoint model_checkpoint_read(const std::string& dir, Unverified unverified = Unverified::refuse,
+                                      const std::vector<std::string>& also_covered = {});
 
 // <dir>/checksums.json: the size and Digest64 (base/digest64.h) of every regular file of the checkpoint
 // directory but itself, written last (model_checkpoint_write; train_checkpoint_write again after its files).
 void checkpoint_checksums_write(const std::string& dir);
-// Checks every file checksums.json lists (one line naming the damaged file); false if the directory has no
-// checksums.json (checkpoints written before it), true if all match. model_checkpoint_read calls it first.
-bool checkpoint_checksums_verify(const std::string& dir);
+// Checks every file checksums.json lists against its size and digest ("digest64", or "sha256" as foreign
+// converters write it) and that each of `required` is listed (a writer that left a file out has not protected
+// it); one line naming the damaged or unlisted file. False if the directory has no checksums.json, true if all
+// match.
+bool checkpoint_checksums_verify(const std::string& dir, const std::vector<std::string>& required = kCheckpointModelFiles);
 
 nlohmann::json encoder_identity_to_json(const EncoderIdentity& id);
 EncoderIdentity encoder_identity_from_json(const nlohmann::json& j, const std::string& where);

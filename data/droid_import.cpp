@@ -7,11 +7,13 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
 #include "base/check.h"
+#include "base/file_identity.h"
 #include "base/progress.h"
 #include "data/hdf5_util.h"
 #include "data/trajectory.h"
@@ -116,9 +118,9 @@ std::string find_video(const fs::path& dir, const std::string& camera) {
   JWM_CHECK(!jsons.empty(), "{}: no metadata *.json in the episode directory (expected key {})", dir.string(), key);
   for (const fs::path& jp : jsons) {
     nlohmann::json j;
+    const std::string text = file_read_all("DROID metadata", jp.string());  // unreadable: an error, not skipped
     try {
-      std::ifstream f(jp);
-      j = nlohmann::json::parse(f);
+      j = nlohmann::json::parse(text);
     } catch (const std::exception&) {
       continue;  // the official loader also skips unparsable json files
     }
@@ -197,7 +199,7 @@ std::vector<fs::path> list_episodes(const std::string& in) {
   std::vector<fs::path> dirs;
   JWM_CHECK(fs::exists(in), "{}: not found (expected a DROID episode directory, a tree of them, or a list file)", in);
   if (fs::is_regular_file(in)) {
-    std::ifstream f(in);
+    std::istringstream f(file_read_all("--data", in));
     std::string line;
     while (std::getline(f, line)) {
       // The official CSV is space-delimited with the path first.

@@ -10,10 +10,10 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
-#include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "base/check.h"
+#include "base/file_atomic.h"
 #include "base/file_identity.h"
 #include "base/half.h"
 #include "base/progress.h"
@@ -52,7 +52,7 @@ std::string source_identity(const std::string& path, const TrajectoryReader& src
     const int64_t T = src.episode_length(i);
     h.update(&T, sizeof T);
   }
-  if (std::FILE* f = std::fopen(path.c_str(), "rb")) {
+  if (std::FILE* f = ::fdopen(file_open_read("--data", path), "rb")) {  // (opened by the reader already: a regular file)
     std::vector<uint8_t> buf(64 << 10);
     h.update(buf.data(), std::fread(buf.data(), 1, buf.size(), f));
     if (std::fseek(f, -static_cast<long>(buf.size()), SEEK_END) == 0)
@@ -86,28 +86,13 @@ nlohmann::json build_manifest(const EncoderIdentity& id, const FeatureCacheOptio
   return j;
 }
 
-void write_text_atomic(const std::string& path, const std::string& text) {
-  std::string tmp = path + ".partial";
-  {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    JWM_CHECK(f.good(), "{}: cannot write", tmp);
-    f << text;
-    f.flush();
-    JWM_CHECK(f.good(), "{}: write failed (disk full?)", tmp);
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  JWM_CHECK(!ec, "{}: cannot rename from {}: {}", path, tmp, ec.message());
-}
-
 // Creates <out>.parts/ with a manifest, or checks that an existing one is from the same command.
 void parts_prepare(const std::string& dir, const nlohmann::json& manifest) {
   const std::string mpath = dir + "/manifest.json";
   if (fs::exists(mpath)) {
     nlohmann::json old;
     try {
-      std::ifstream f(mpath);
-      old = nlohmann::json::parse(f);
+      old = nlohmann::json::parse(file_read_all("cache resume manifest", mpath));
     } catch (const std::exception& e) {
       JWM_FAIL("{}: unreadable resume manifest ({}); remove {} to start over", mpath, e.what(), dir);
     }
@@ -123,7 +108,7 @@ void parts_prepare(const std::string& dir, const nlohmann::json& manifest) {
   std::error_code ec;
   fs::create_directories(dir, ec);
   JWM_CHECK(!ec, "{}: cannot create directory: {}", dir, ec.message());
-  write_text_atomic(mpath, manifest.dump(2) + "\n");
+  file_write_atomic(mpath, manifest.dump(2) + "\n");
 }
 
 std::string part_path(const std::string& dir, int64_t ep) { return fmt::format("{}/ep_{:06d}.h5", dir, ep); }
@@ -145,7 +130,7 @@ void part_write(const std::string& p, FrameEncoder& enc, const FeatureCacheOptio
                 const Episode& ep, const std::string& source_hash, ProgressBar& prog) {
   const EncoderIdentity& id = enc.identity();
   const int64_t N = int64_t(id.grid_h) * id.grid_w, E = id.width, T = ep.T;
-  const std::string tmp = p + ".partial";
+  const std::string tmp = file_partial_path(p);
   {
     h5::Loc f = h5::file_create(tmp);
     h5::attr_write_i64(f, "complete", 0);
@@ -192,16 +177,14 @@ void part_write(const std::string& p, FrameEncoder& enc, const FeatureCacheOptio
     h5::file_flush(f);
   }
   h5::file_seal(tmp);
-  std::error_code ec;
-  fs::rename(tmp, p, ec);
-  JWM_CHECK(!ec, "{}: cannot rename from {}: {}", p, tmp, ec.message());
+  file_publish(tmp, p);
 }
 
 // Rank 0: parts in episode order → <out>.partial → <out>. Raw chunks are copied (no re-encoding).
 void parts_merge(const std::string& dir, const FeatureCacheOptions& o, const TrajectoryReader& src,
                  const EncoderIdentity& id, const std::string& source_hash) {
   const TrajectoryInfo& in = src.info();
-  const std::string tmp = o.out + ".partial";
+  const std::string tmp = file_partial_path(o.out);
   int64_t n_frames = 0;
   {
     // HDF5 1.10 crashes inside H5Ocopy when the disk fills mid-copy, so the space is checked first.
@@ -259,13 +242,7 @@ void parts_merge(const std::string& dir, const FeatureCacheOptions& o, const Tra
     fs::remove(tmp, ec);
     throw;
   }
-  std::error_code ec;
-  fs::rename(tmp, o.out, ec);
-  if (ec) {
-    std::error_code ec2;
-    fs::remove(tmp, ec2);
-    JWM_FAIL("{}: cannot rename from {}: {}", o.out, tmp, ec.message());
-  }
+  file_publish(tmp, o.out);  // (a failed rename removes tmp)
 }
 
 }  // namespace

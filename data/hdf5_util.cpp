@@ -169,7 +169,7 @@ bool seal_record_valid(const SealRecord& r) {
   return std::memcmp(r.magic, kSealMagic, 8) == 0 && r.check == seal_record_check(r);
 }
 bool seal_read(const std::string& path, SealRecord* r) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);  // a FIFO reads as no seal, never blocks
   if (fd < 0) return false;
   const bool ok = ::pread(fd, r, sizeof *r, 0) == ssize_t(sizeof *r);
   ::close(fd);

@@ -3,10 +3,11 @@
 
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "base/check.h"
+#include "base/file_atomic.h"
+#include "base/file_identity.h"
 #include "data/slices.h"
 
 namespace jwm {
@@ -160,24 +161,15 @@ void norm_stats_write(const std::string& path, const NormStats& s) {
   j["action_rows"] = s.action_rows;
   j["proprio_rows"] = s.proprio_rows;
   j["note"] = s.note;
-  const std::string tmp = path + ".partial";
-  {
-    std::ofstream f(tmp);
-    JWM_CHECK(f.good(), "{}: cannot open for writing", tmp);
-    // max_digits10 via nlohmann's shortest round-trip float printing: read back bit-exactly.
-    f << j.dump(2) << "\n";
-    f.close();
-    JWM_CHECK(f.good(), "{}: write failed", tmp);
-  }
-  JWM_CHECK(std::rename(tmp.c_str(), path.c_str()) == 0, "{}: cannot rename {} to it", path, tmp);
+  // max_digits10 via nlohmann's shortest round-trip float printing: read back bit-exactly.
+  file_write_atomic(path, j.dump(2) + "\n");
 }
 
 NormStats norm_stats_read(const std::string& path) {
-  std::ifstream f(path);
-  JWM_CHECK(f.good(), "{}: cannot open normalization statistics file", path);
+  const std::string text = file_read_all("normalization statistics file", path);
   nlohmann::json j;
   try {
-    j = nlohmann::json::parse(f);
+    j = nlohmann::json::parse(text);
   } catch (const nlohmann::json::exception& e) {
     JWM_FAIL("{}: not valid JSON ({})", path, e.what());
   }

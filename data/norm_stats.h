@@ -42,7 +42,7 @@ NormStats norm_stats_identity(int action_dim, int proprio_dim);  // μ = 0, σ =
 // one episode in memory at a time).
 void feature_stats_compute(NormStats& s, const SliceSource& src, const std::vector<int64_t>& train_episodes);
 
-// Writes path.partial then renames it to path (never a half-written file at path).
+// Writes path atomically (file_write_atomic: never a half-written file at path).
 void norm_stats_write(const std::string& path, const NormStats& s);
 // Errors name the file and the key that is missing or has the wrong length/type.
 NormStats norm_stats_read(const std::string& path);

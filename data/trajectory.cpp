@@ -7,6 +7,7 @@
 #include <set>
 
 #include "base/check.h"
+#include "base/file_atomic.h"
 #include "base/sha256.h"
 #include "data/hdf5_util.h"
 
@@ -53,7 +54,7 @@ TrajectoryWriter::TrajectoryWriter(const std::string& path, const TrajectoryInfo
             "{}: negative action/proprio/state dim", path);
   JWM_CHECK(info.n_episodes >= 0, "{}: negative n_episodes {}", path, info.n_episodes);
   impl_->path = path;
-  impl_->partial = path + ".partial";
+  impl_->partial = file_partial_path(path);
   impl_->info = info;
   impl_->file = h5::file_create(impl_->partial);
   const h5::Loc& f = impl_->file;
@@ -128,8 +129,7 @@ void TrajectoryWriter::finalize() {
     m.episodes = h5::Loc{};
     m.file = h5::Loc{};
     h5::file_seal(m.partial);
-    std::filesystem::rename(m.partial, m.path, ec);
-    JWM_CHECK(!ec, "{}: cannot rename {} to it: {}", m.path, m.partial, ec.message());
+    file_publish(m.partial, m.path);
   } catch (...) {
     std::filesystem::remove(m.partial, ec);
     throw;

@@ -46,9 +46,7 @@ std::vector<double> replay_parse_list(const std::string& text, const std::string
 }
 
 std::vector<double> replay_read_actions(const std::string& path, int width, int64_t& rows) {
-  file_check_regular("--actions", path);
-  std::ifstream f(path);
-  JWM_CHECK(f.good(), "{}: cannot open the actions CSV", path);
+  std::istringstream f(file_read_all("--actions", path));
   std::vector<double> out;
   std::string line;
   int64_t lineno = 0;

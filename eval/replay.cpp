@@ -11,6 +11,7 @@
 #include <opencv2/videoio.hpp>
 
 #include "base/check.h"
+#include "base/file_atomic.h"
 #include "base/file_identity.h"
 
 namespace fs = std::filesystem;
@@ -64,7 +65,7 @@ void replay_run(const ReplayOptions& o) {
     env->reset(*o.seed);
   }
 
-  TempPath csv_tmp{fs::path(o.out_csv + ".partial")};
+  TempPath csv_tmp{fs::path(file_partial_path(o.out_csv))};
   // VideoWriter picks the container from the extension, so the temporary name keeps ".mp4".
   TempPath mp4_tmp{o.frames_mp4.empty() ? fs::path() : fs::path(o.frames_mp4 + ".partial.mp4")};
   TempPath dir_tmp{o.frames_dir.empty() ? fs::path() : fs::path(o.frames_dir + ".partial")};
@@ -110,18 +111,15 @@ void replay_run(const ReplayOptions& o) {
 
   std::error_code ec;
   if (!o.frames_mp4.empty()) {
-    fs::rename(mp4_tmp.p, o.frames_mp4, ec);
-    JWM_CHECK(!ec, "{}: cannot rename {} to it: {}", o.frames_mp4, mp4_tmp.p.string(), ec.message());
+    file_publish(mp4_tmp.p.string(), o.frames_mp4);
     mp4_tmp.keep = true;
   }
   if (!o.frames_dir.empty()) {
     if (fs::exists(o.frames_dir)) fs::remove(o.frames_dir, ec);  // checked empty above
-    fs::rename(dir_tmp.p, o.frames_dir, ec);
-    JWM_CHECK(!ec, "{}: cannot rename {} to it: {}", o.frames_dir, dir_tmp.p.string(), ec.message());
+    file_publish(dir_tmp.p.string(), o.frames_dir, /*dir=*/true);
     dir_tmp.keep = true;
   }
-  fs::rename(csv_tmp.p, o.out_csv, ec);
-  JWM_CHECK(!ec, "{}: cannot rename {} to it: {}", o.out_csv, csv_tmp.p.string(), ec.message());
+  file_publish(csv_tmp.p.string(), o.out_csv);  // last: the states CSV marks a finished replay
   csv_tmp.keep = true;
 }
 

@@ -81,9 +81,9 @@ void predictor_config_finalize(PredictorConfig& c, const std::string& where) {
 YAML::Node config_load_yaml(const std::string& path) {
   struct stat st {};
   JWM_CHECK(::stat(path.c_str(), &st) == 0, "{}: cannot open config file: {}", path, std::strerror(errno));
-  file_check_regular("config", path);  // before YAML::LoadFile: a FIFO would block forever
+  const std::string text = file_read_all("config", path);  // a FIFO is refused, not waited on (Note [Checked open])
   try {
-    return YAML::LoadFile(path);
+    return YAML::Load(text);
   } catch (const YAML::BadFile&) {
     JWM_FAIL("{}: cannot open config file", path);
   } catch (const YAML::Exception& e) {

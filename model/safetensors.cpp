@@ -16,6 +16,7 @@
 #include <set>
 
 #include "base/check.h"
+#include "base/file_atomic.h"
 #include "base/file_identity.h"
 #include "base/half.h"
 
@@ -83,13 +84,12 @@ std::string st_shape_str(const std::vector<int64_t>& shape) {
 }
 
 SafetensorsFile::SafetensorsFile(const std::string& path) : path_(path) {
-  file_check_regular("safetensors file", path);  // before open(): O_RDONLY on a FIFO blocks forever
-  int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  JWM_CHECK(fd >= 0, "{}: cannot open safetensors file ({})", path, std::strerror(errno));
+  const int fd = file_open_read("safetensors file", path);  // a FIFO is refused, not waited on (Note [Checked open])
   struct stat st{};
-  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+  if (::fstat(fd, &st) != 0) {
+    const int err = errno;
     ::close(fd);
-    JWM_FAIL("{}: not a regular file", path);
+    JWM_FAIL("{}: cannot stat: {}", path, std::strerror(err));
   }
   map_size_ = st.st_size;
   if (map_size_ > 0) {
@@ -273,7 +273,7 @@ void safetensors_write(const std::string& path, const std::vector<StWrite>& tens
   hs.append((8 - hs.size() % 8) % 8, ' ');
   const uint64_t n = hs.size();
 
-  const std::string tmp = path + ".partial";
+  const std::string tmp = file_partial_path(path);
   FILE* f = std::fopen(tmp.c_str(), "wb");
   JWM_CHECK(f, "{}: cannot create ({})", tmp, std::strerror(errno));
   bool ok = std::fwrite(&n, 8, 1, f) == 1 && std::fwrite(hs.data(), 1, hs.size(), f) == hs.size();
@@ -285,11 +285,7 @@ void safetensors_write(const std::string& path, const std::vector<StWrite>& tens
     std::remove(tmp.c_str());
     JWM_FAIL("{}: write failed ({})", tmp, std::strerror(errno));
   }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    int err = errno;
-    std::remove(tmp.c_str());
-    JWM_FAIL("{}: cannot rename {} into place ({})", path, tmp, std::strerror(err));
-  }
+  file_publish(tmp, path);
 }
 
 }  // namespace jwm

@@ -63,7 +63,7 @@ struct StWrite {
   const void* data;
   int64_t nbytes;  // must equal numel · st_dtype_size(dtype)
 };
-// Writes atomically (path.partial then rename), header padded with spaces to 8 bytes, tensors in the
+// Writes atomically (path.partial, fsync, rename: base/file_atomic.h), header padded with spaces to 8 bytes, tensors in the
 // given order. Fails on duplicate names, unknown dtype or a byte count that does not match the shape.
 void safetensors_write(const std::string& path, const std::vector<StWrite>& tensors,
                        const std::map<std::string, std::string>& metadata = {});

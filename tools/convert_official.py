@@ -16,6 +16,7 @@ Writes the model part of a jwm checkpoint directory (data/checkpoint.h, read by 
                      (JEPA-WMs DATA_STATS, environments.md §0), or a given file
   model.json         encoder identity (a DINO architecture + the SHA-256 of its weight file, or given), frameskip
                      (A / env action dim), train_frames (the window), epoch and optimizer steps of the checkpoint
+  checksums.json     size and SHA-256 of each file above, written last (jwm refuses a checkpoint without it)
 The directory is built under a temporary name, fsynced and renamed at the end, so an error never leaves a
 complete-looking DIR.
 
@@ -195,6 +196,18 @@ def write_json_synced(path, obj):
         f.write(json.dumps(obj, indent=2) + "\n")
         f.flush()
         os.fsync(f.fileno())
+
+
+def write_checksums(d):
+    """<d>/checksums.json as jwm's checkpoint_checksums_write lays it out (data/checkpoint.h), with a "sha256"
+    digest per file (hashlib; jwm verifies either "digest64" or "sha256"): every regular file of d but itself."""
+    files = {}
+    for name in sorted(os.listdir(d)):
+        p = os.path.join(d, name)
+        if name == "checksums.json" or not os.path.isfile(p):
+            continue
+        files[name] = {"size": os.path.getsize(p), "sha256": sha256_file(p)}
+    write_json_synced(os.path.join(d, "checksums.json"), {"format": "jwm-checksums", "format_version": 1, "files": files})
 
 
 def read_json_object(path, what, keys):
@@ -432,6 +445,7 @@ def convert(args):
               "proprio_std": stats["proprio_std"], "action_rows": 0, "proprio_rows": 0, "note": note}
         write_json_synced(os.path.join(tmp, "norm_stats.json"), ns)
         write_json_synced(os.path.join(tmp, "model.json"), model_json)
+        write_checksums(tmp)  # last: jwm refuses a checkpoint without them (data/checkpoint.h)
         fsync_path(tmp)
         os.rename(tmp, out)
         fsync_path(parent)

@@ -4,7 +4,6 @@
 
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "base/check.h"
@@ -26,7 +25,7 @@ namespace {
 struct TrainArgs {
   std::string config, run_dir;
   std::vector<std::string> sets;
-  bool resume = false, debug = false, quiet = false;
+  bool resume = false, debug = false, quiet = false, trust_unverified = false;
   int64_t stop_after_steps = -1;
   int eval_ranks = 0;
   std::string encoder_weights;
@@ -45,11 +44,10 @@ void train_cli_run(const TrainArgs& a) {
   if (a.config.empty()) {
     JWM_CHECK(a.resume, "train: --config is required (only --resume may take the run directory's config.json)");
     const std::string cpath = a.run_dir + "/config.json";
-    std::ifstream f(cpath);
-    JWM_CHECK(f, "{}: cannot open (no --config given)", cpath);
+    const std::string text = file_read_all("--resume without --config: run config", cpath);
     nlohmann::json j;
     try {
-      j = nlohmann::json::parse(f);
+      j = nlohmann::json::parse(text);
     } catch (const std::exception& e) {
       JWM_FAIL("{}: corrupt JSON: {}", cpath, e.what());
     }
@@ -58,7 +56,7 @@ void train_cli_run(const TrainArgs& a) {
     const std::string epath = a.run_dir + "/eval/config.json";
     if (a.eval_ranks > 0 && std::filesystem::exists(epath)) {
       try {
-        eval_section = YAML::LoadFile(epath);
+        eval_section = YAML::Load(file_read_all("evaluation config", epath));
       } catch (const YAML::Exception& e) {
         JWM_FAIL("{}: cannot parse: {}", epath, e.what());
       }
@@ -85,6 +83,7 @@ void train_cli_run(const TrainArgs& a) {
   TrainOptions o;
   o.run_dir = a.run_dir;
   o.resume = a.resume;
+  o.trust_unverified = a.trust_unverified;
   o.progress = !a.quiet;
   o.stop_after_steps = a.stop_after_steps;
   const TrainSummary s = train_with_eval_ranks(comm, rc, o, eo);
@@ -103,6 +102,9 @@ void trainer_register_cli(CLI::App& app) {
   t->add_option("--set", ta->sets, "Override one key: section.key=value (repeatable)");
   t->add_option("--run-dir", ta->run_dir, "Run directory (config, logs, checkpoints)")->required();
   t->add_flag("--resume", ta->resume, "Continue from <run-dir>/checkpoints/latest");
+  t->add_flag("--trust-unverified", ta->trust_unverified,
+              "--resume from a checkpoint without checksums.json (written before checksums existed): read it with "
+              "its own checks only; without this flag it is refused");
   t->add_flag("--debug", ta->debug, "Shrink the run to seconds (depth <= 2, 2 epochs x 4 iterations, batch <= 4)");
   t->add_flag("--quiet,--no-progress", ta->quiet, "No progress output");
   t->add_option("--stop-after-steps", ta->stop_after_steps,

@@ -14,6 +14,7 @@
 #include <optional>
 
 #include "base/check.h"
+#include "base/file_atomic.h"
 #include "base/stop_signals.h"
 #include "eval/plan/checkpoint_eval.h"
 #include "trainer/train_checkpoint.h"
@@ -127,14 +128,7 @@ struct EvalSide {
       fs::create_directories(run / "eval");
       nlohmann::json j = eval_config_to_json(e.eval);
       j["memory_mb"] = e.eval.memory_mb, j["video_dir"] = e.eval.video_dir;
-      const fs::path p = run / "eval" / "config.json", tmp = p.string() + ".partial";
-      {
-        std::ofstream f(tmp);
-        f << j.dump(1) << "\n";
-        f.close();
-        JWM_CHECK(f.good(), "{}: write failed", tmp.string());
-      }
-      fs::rename(tmp, p);
+      file_write_atomic((run / "eval" / "config.json").string(), j.dump(1) + "\n");
     });
     if (!err.empty()) send_status();  // training stops at its next step
     std::optional<int64_t> pending;

@@ -11,12 +11,13 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <sstream>
 
 #include "data/checkpoint.h"
 #include "data/loader.h"
 #include "base/check.h"
+#include "base/file_atomic.h"
+#include "base/file_identity.h"
 #include "base/sha256.h"
 #include "base/stop_signals.h"
 #include "trainer/step.h"
@@ -66,31 +67,29 @@ struct EpochTimes {
   }
 };
 
-void append_line(const std::string& path, const std::string& line) {
-  std::ofstream f(path, std::ios::app);
-  JWM_CHECK(f, "{}: cannot open for appending", path);
-  f << line << '\n';
-  JWM_CHECK(f, "{}: write failed", path);
-}
+void append_line(const std::string& path, const std::string& line) { file_append(path, line + '\n'); }
 
 // Drops JSONL records with "step" >= from (a resumed run re-logs them; a kill -9 may have logged past the
-// checkpoint it resumes from). Rewritten via rename.
-void jsonl_truncate(const std::string& path, int64_t from) {
-  std::ifstream in(path);
-  if (!in) return;
+// checkpoint it resumes from) and calls on_kept with each record kept, in order. Rewritten atomically
+// (file_write_atomic): a failed write (a full disk) is an error and leaves the log as it was, never shortened.
+void jsonl_truncate(const std::string& path, int64_t from,
+                    const std::function<void(const nlohmann::json&)>& on_kept = nullptr) {
+  std::error_code ec;
+  if (!fs::exists(fs::symlink_status(path, ec))) return;
+  std::istringstream in(file_read_all("log", path));
   std::string out, line;
   while (std::getline(in, line)) {
+    nlohmann::json j;
     try {
-      if (nlohmann::json::parse(line).at("step").get<int64_t>() >= from) continue;
+      j = nlohmann::json::parse(line);
+      if (j.at("step").get<int64_t>() >= from) continue;
     } catch (...) {
       continue;  // a torn last line of a killed run
     }
     out += line + '\n';
+    if (on_kept) on_kept(j);
   }
-  in.close();
-  const std::string tmp = path + ".partial";
-  std::ofstream(tmp, std::ios::trunc) << out;
-  fs::rename(tmp, path);
+  file_write_atomic(path, out);
 }
 
 nlohmann::json loss_json(const LossReport& l) {
@@ -141,9 +140,10 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
     fs::create_directories(run / "checkpoints", ec);
     JWM_CHECK(!ec, "{}: cannot create run directory: {}", run.string(), ec.message());
     const std::string probe = (run / ".write-probe").string();
-    {
-      std::ofstream f(probe);
-      JWM_CHECK(f && (f << "x") && (f.close(), f), "{}: run directory is not writable", run.string());
+    try {
+      file_write_atomic(probe, "x");
+    } catch (const Error& e) {
+      JWM_FAIL("{}: run directory is not writable: {}", run.string(), e.what());
     }
     fs::remove(probe, ec);
     const bool has_ck = !train_checkpoint_latest(run.string()).empty();
@@ -151,16 +151,11 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
     if (!opt.resume) {
       JWM_CHECK(!has_ck, "{}: already holds a checkpoint (checkpoints/latest); pass --resume to continue it or choose "
                 "another --run-dir", run.string());
-      std::ofstream f(cpath + ".partial");
-      f << cfg_json.dump(2) << '\n';
-      f.close();
-      JWM_CHECK(f, "{}: write failed", cpath);
-      fs::rename(cpath + ".partial", cpath);
+      file_write_atomic(cpath, cfg_json.dump(2) + '\n');
     } else if (fs::exists(cpath)) {
-      std::ifstream f(cpath);
       nlohmann::json saved;
       try {
-        saved = nlohmann::json::parse(f);
+        saved = nlohmann::json::parse(file_read_all("run config", cpath));
       } catch (const std::exception& e) {
         JWM_FAIL("{}: corrupt JSON: {}", cpath, e.what());
       }
@@ -190,7 +185,8 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
     comm_run_agreed(comm, [&] {
       const std::string latest = train_checkpoint_latest(run.string());
       JWM_CHECK(!latest.empty(), "--resume: {} has no checkpoints/latest", run.string());
-      ck = std::make_unique<TrainCheckpoint>(train_checkpoint_read(latest));
+      ck = std::make_unique<TrainCheckpoint>(
+          train_checkpoint_read(latest, opt.trust_unverified ? Unverified::trust : Unverified::refuse));
       JWM_CHECK(ck->state.config_hash == cfg_hash, "{}: written by a run with another resolved config (hash {} vs {})",
                 ck->dir, ck->state.config_hash.substr(0, 12), cfg_hash.substr(0, 12));
       JWM_CHECK(ck->state.table_hash == param_table_hash(w.table), "{}: parameter table differs from the config's",
@@ -280,8 +276,20 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
 
   const std::string jsonl = (run / "train.jsonl").string(), vjsonl = (run / "val.jsonl").string(),
                     csv = (run / "epochs.csv").string(), ejsonl = (run / "epochs.jsonl").string();
+  // the epochs.csv row of an epoch resumed mid-way covers the whole epoch: its earlier steps are in train.jsonl
+  double epoch_loss = 0, epoch_tfv = 0, epoch_prior_s = 0;
+  int64_t epoch_n = 0;
   root_do(comm, [&] {
-    jsonl_truncate(jsonl, st.global_step);
+    jsonl_truncate(jsonl, st.global_step, [&](const nlohmann::json& j) {
+      try {
+        if (st.step_in_epoch == 0 || !j.contains("epoch") || j.at("epoch").get<int64_t>() != st.epoch) return;
+        epoch_loss += j.at("loss").at("total").get<double>(), epoch_tfv += j.at("loss").at("tf_visual").get<double>();
+        epoch_prior_s += j.at("time").at("step").get<double>() + j.at("time").at("loader_wait").get<double>();
+      } catch (const nlohmann::json::exception& e) {
+        JWM_FAIL("{}: step {}: malformed record: {}", jsonl, j.at("step").get<int64_t>(), e.what());
+      }
+      ++epoch_n;
+    });
     jsonl_truncate(vjsonl, st.global_step);
     jsonl_truncate(ejsonl, st.global_step);
     if (!fs::exists(csv)) append_line(csv, "epoch,steps,loss_mean,tf_visual_mean,val_l2_step1,copy_l2_step1,val_l1_step1,"
@@ -304,9 +312,8 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
   StopSignalsArmed signals;  // SIGTERM/SIGUSR1 (Slurm's preemption; mpirun forwards SIGUSR1): checkpoint and stop
   const double t_run = now_s();
   const int64_t step0 = st.global_step;
-  double epoch_loss = 0, epoch_tfv = 0, epoch_t0 = now_s();
-  int64_t epoch_n = 0;
-  EpochTimes etimes;  // rank 0's per-step times of this epoch, for the epochs.jsonl summary
+  double epoch_t0 = now_s();
+  EpochTimes etimes;  // rank 0's per-step times of this epoch in this process, for the epochs.jsonl summary
   ValReport last_val;
   auto checkpoint = [&](const std::string& name) {
     std::string dir;
@@ -392,24 +399,27 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
                                      epoch_tfv / epoch_n, hv ? fmt::format("{:.8g}", last_val.l2[0]) : "",
                                      hv ? fmt::format("{:.8g}", last_val.copy_l2[0]) : "",
                                      hv ? fmt::format("{:.8g}", last_val.l1[0]) : "",
-                                     hv ? fmt::format("{:.8g}", last_val.copy_l1[0]) : "", now_s() - epoch_t0));
+                                     hv ? fmt::format("{:.8g}", last_val.copy_l1[0]) : "",
+                                     now_s() - epoch_t0 + epoch_prior_s));
+        // epochs.jsonl measures this process's steps only (throughput): a resumed epoch's earlier steps are not timed
         const double secs = now_s() - epoch_t0;
+        const int64_t steps_here = int64_t(etimes.step.size());
         nlohmann::json ej = etimes.summary();
-        ej["step"] = st.global_step - 1, ej["epoch"] = st.epoch, ej["steps"] = epoch_n, ej["seconds"] = secs;
-        ej["samples_per_s"] = double(epoch_n * G) / secs;
+        ej["step"] = st.global_step - 1, ej["epoch"] = st.epoch, ej["steps"] = steps_here, ej["seconds"] = secs;
+        ej["samples_per_s"] = double(steps_here * G) / secs;
         ej["ranks"] = comm.size(), ej["global_batch"] = G, ej["threads_per_rank"] = omp_get_max_threads();
         append_line(ejsonl, ej.dump());
         if (opt.progress) {
           std::printf("epoch %lld: %.0f samples/s (%lld steps in %.1f s); step p50 %.2f ms, p90 %.2f ms; loader wait "
                       "p50 %.2f ms; all-reduce wait p50 %.2f ms\n",
-                      (long long)st.epoch, ej["samples_per_s"].get<double>(), (long long)epoch_n, secs,
+                      (long long)st.epoch, ej["samples_per_s"].get<double>(), (long long)steps_here, secs,
                       ej["step_ms"]["p50"].get<double>(), ej["step_ms"]["p90"].get<double>(),
                       ej["loader_wait_ms"]["p50"].get<double>(), ej["allreduce_wait_ms"]["p50"].get<double>());
           std::printf("checkpoint %s\n", dir.c_str());
         }
       }
       etimes = EpochTimes();
-      epoch_loss = epoch_tfv = 0, epoch_n = 0, epoch_t0 = now_s();
+      epoch_loss = epoch_tfv = epoch_prior_s = 0, epoch_n = 0, epoch_t0 = now_s();
       if (opt.on_epoch_end) opt.on_epoch_end(dir, st.epoch);
     }
     // preemption: every rank must agree (Slurm signals them all, but not at the same instant)

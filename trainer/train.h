@@ -24,6 +24,7 @@ using EpochEndHook = std::function<void(const std::string& checkpoint_dir, int64
 struct TrainOptions {
   std::string run_dir;
   bool resume = false;          // continue from <run_dir>/checkpoints/latest
+  bool trust_unverified = false;  // --trust-unverified: resume from a checkpoint without checksums.json (warned)
   bool progress = true;         // rank 0 progress line on stdout
   int64_t stop_after_steps = -1;  // testing: behave as if preempted after this many optimizer steps (this process)
   EpochEndHook on_epoch_end;

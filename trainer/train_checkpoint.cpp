@@ -10,9 +10,9 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
-#include <fstream>
 
 #include "base/check.h"
+#include "base/file_atomic.h"
 #include "base/file_identity.h"
 #include "model/safetensors.h"
 #include "base/sha256.h"
@@ -20,18 +20,6 @@
 namespace fs = std::filesystem;
 
 namespace jwm {
-
-namespace {
-
-void write_text(const std::string& path, const std::string& s) {
-  std::ofstream f(path, std::ios::binary | std::ios::trunc);
-  JWM_CHECK(f, "{}: cannot open for writing", path);
-  f << s;
-  f.close();
-  JWM_CHECK(f, "{}: write failed", path);
-}
-
-}  // namespace
 
 std::string param_table_hash(const ParamTable& t) {
   std::string s;
@@ -70,7 +58,6 @@ std::string train_checkpoint_write(const std::string& run_dir, const std::string
                     {{"adamw.exp_avg", "F32", {int64_t(opt.m.size())}, opt.m.data(), bytes},
                      {"adamw.exp_avg_sq", "F32", {int64_t(opt.v.size())}, opt.v.data(), bytes}},
                     {{"jwm.adamw_step", std::to_string(opt.step)}, {"jwm.table_hash", param_table_hash(w.table)}});
-  file_fsync(optim, false);
   const nlohmann::json sj{{"format", "jwm-trainer-state"},
                           {"format_version", 1},
                           {"global_step", st.global_step},
@@ -81,16 +68,13 @@ std::string train_checkpoint_write(const std::string& run_dir, const std::string
                           {"table_hash", st.table_hash},
                           {"last_loss", st.last_loss}};
   const std::string sp = (tmp / "trainer_state.json").string();
-  write_text(sp, sj.dump(2) + "\n");
-  file_fsync(sp, false);
+  file_write_atomic(sp, sj.dump(2) + "\n");
   checkpoint_checksums_write(tmp.string());  // again, now over the optimizer and trainer state too
-  file_fsync(tmp.string(), true);
 
   if (const char* c = std::getenv("JWM_TRAIN_CRASH_IN_CHECKPOINT"); c && name == c) ::kill(::getpid(), SIGKILL);
 
   fs::remove_all(fin, ec);  // a same-named older checkpoint (re-run of a resumed epoch): replaced whole
-  fs::rename(tmp, fin, ec);
-  JWM_CHECK(!ec, "{}: cannot rename from {}: {}", fin.string(), tmp.string(), ec.message());
+  file_publish(tmp.string(), fin.string(), /*dir=*/true);
   const fs::path lt = ck / ".latest.partial";
   fs::remove(lt, ec);
   fs::create_directory_symlink(name, lt, ec);
@@ -101,24 +85,21 @@ std::string train_checkpoint_write(const std::string& run_dir, const std::string
   return fin.string();
 }
 
-TrainCheckpoint train_checkpoint_read(const std::string& dir_in) {
+TrainCheckpoint train_checkpoint_read(const std::string& dir_in, Unverified unverified) {
   std::error_code ec;
   const fs::path dir = fs::canonical(dir_in, ec);
   JWM_CHECK(!ec, "{}: no checkpoint directory: {}", dir_in, ec.message());
   TrainCheckpoint ck;
   ck.dir = dir.string();
-  ck.model = model_checkpoint_read(dir.string());
+  // the optimizer and loop state are covered by checksums.json too: they resume the run as much as the weights do
+  ck.model = model_checkpoint_read(dir.string(), unverified, {"optim.safetensors", "trainer_state.json"});
   const ParamTable& t = ck.model.w.table;
   const std::string sp = (dir / "trainer_state.json").string();
   nlohmann::json sj;
-  {
-    std::ifstream f(sp);
-    JWM_CHECK(f, "{}: cannot open (not a training checkpoint?)", sp);
-    try {
-      sj = nlohmann::json::parse(f);
-    } catch (const std::exception& e) {
-      JWM_FAIL("{}: corrupt JSON: {}", sp, e.what());
-    }
+  try {
+    sj = nlohmann::json::parse(file_read_all("training checkpoint", sp));
+  } catch (const nlohmann::json::exception& e) {
+    JWM_FAIL("{}: corrupt JSON: {}", sp, e.what());
   }
   try {
     JWM_CHECK(sj.at("format").get<std::string>() == "jwm-trainer-state", "{}: key 'format' is not jwm-trainer-state", sp);

@@ -44,9 +44,11 @@ std::string train_checkpoint_write(const std::string& run_dir, const std::string
                                    const PredictorWeights<float>& w, const ModelCheckpointMeta& meta,
                                    const AdamWState& opt, const TrainerState& st);
 
-// Reads a checkpoint directory (or `latest` through its symlink); checks every file's integrity and that the
-// optimizer state matches the model's parameter table. Errors name the file and what is wrong.
-TrainCheckpoint train_checkpoint_read(const std::string& dir);
+// Reads a checkpoint directory (or `latest` through its symlink); checks every file's integrity (checksums.json
+// must list optim.safetensors and trainer_state.json as well as the model files; without checksums.json it is
+// refused unless Unverified::trust), that the optimizer state matches the model's parameter table and that the
+// AdamW moments are finite. Errors name the file and what is wrong.
+TrainCheckpoint train_checkpoint_read(const std::string& dir, Unverified unverified = Unverified::refuse);
 
 // <run>/checkpoints/latest if it exists, else "".
 std::string train_checkpoint_latest(const std::string& run_dir);

@@ -19,6 +19,7 @@
 
 #include <fmt/ranges.h>
 
+#include "base/file_atomic.h"
 #include "base/check.h"
 #include "base/progress.h"
 #include "base/rng.h"
@@ -179,7 +180,7 @@ void datagen_run(Comm& comm, const DatagenOptions& o) {
     });
   } catch (const Error&) {
     std::error_code ec;
-    if (me == 0) std::filesystem::remove(o.out + ".partial", ec);
+    if (me == 0) std::filesystem::remove(file_partial_path(o.out), ec);
     throw;
   }
 
@@ -238,7 +239,7 @@ void datagen_run(Comm& comm, const DatagenOptions& o) {
     if (!err.empty()) {
       writer.reset();  // closes the unfinished file before it is removed
       std::error_code ec;
-      std::filesystem::remove(o.out + ".partial", ec);
+      std::filesystem::remove(file_partial_path(o.out), ec);
     }
     // Stop every worker, then take what each still sends up to its end record, so no send is left pending.
     // Non-blocking stops: a worker blocked on a full send window only reads its stop once we drain it.

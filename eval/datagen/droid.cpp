@@ -6,8 +6,8 @@
 // own episode directories, so the output is the same for any rank count. Everything goes to
 // <out>.partial/ first; rank 0 writes episodes.csv and renames it to <out> only after every rank succeeded.
 #include <filesystem>
-#include <fstream>
 
+#include "base/file_atomic.h"
 #include "base/check.h"
 #include "base/progress.h"
 #include "base/rng.h"
@@ -69,7 +69,7 @@ void datagen_droid_run(Comm& comm, const DatagenOptions& o) {
   const int64_t T = o.steps > 0 ? o.steps : 48;
   const int R = o.render_size > 0 ? o.render_size : 224;
   JWM_CHECK(R >= 16 && R <= 1024, "gen-data: --render-size {}: expected 16..1024 for DROID videos", R);
-  const fs::path out(o.out), partial(o.out + ".partial");
+  const fs::path out(o.out), partial(file_partial_path(o.out));
   const int W = comm.size(), me = comm.rank();
 
   comm_run_agreed(comm, [&] {
@@ -100,11 +100,10 @@ void datagen_droid_run(Comm& comm, const DatagenOptions& o) {
   comm_run_agreed(comm, [&] {
     if (me != 0) return;
     // The episode list the official loader reads (it builds it with `find … -name trajectory.h5`).
-    std::ofstream csv(partial / "episodes.csv");
-    for (int64_t i = 0; i < N; ++i) csv << fs::absolute(out / episode_name(i)).string() << "\n";
-    csv.close();
-    JWM_CHECK(csv.good(), "gen-data: cannot write {}", (partial / "episodes.csv").string());
-    fs::rename(partial, out);
+    std::string csv;
+    for (int64_t i = 0; i < N; ++i) csv += fs::absolute(out / episode_name(i)).string() + "\n";
+    file_write_atomic((partial / "episodes.csv").string(), csv);
+    file_publish(partial.string(), out.string(), /*dir=*/true);
   });
 }
 

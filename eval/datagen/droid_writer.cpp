@@ -3,11 +3,11 @@
 #include "eval/datagen/droid_writer.h"
 
 #include <filesystem>
-#include <fstream>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
+#include "base/file_atomic.h"
 #include "base/check.h"
 #include "data/hdf5_util.h"
 
@@ -36,7 +36,7 @@ DroidEpisodeWriter::DroidEpisodeWriter(const std::string& dir, const std::string
   JWM_CHECK(h > 0 && w > 0 && fps > 0, "droid writer: bad video geometry {}x{} at {} fps", h, w, fps);
   JWM_CHECK(!cams.empty(), "droid writer: no cameras");
   m.dir = dir;
-  m.partial = dir + ".partial";
+  m.partial = file_partial_path(dir);
   m.uuid = uuid;
   m.cams = std::move(cams);
   m.h = h, m.w = w, m.fps = fps;
@@ -118,12 +118,8 @@ void DroidEpisodeWriter::finish(const std::string& extra_json) {
     j[c.role + "_cam_serial"] = c.serial;
   }
   const fs::path jp = m.partial / ("metadata_" + m.uuid + ".json");
-  {
-    std::ofstream out(jp);
-    out << j.dump(2) << "\n";
-    JWM_CHECK(out.good(), "droid writer: cannot write {}", jp.string());
-  }
-  fs::rename(m.partial, m.dir);
+  file_write_atomic(jp.string(), j.dump(2) + "\n");
+  file_publish(m.partial.string(), m.dir.string(), /*dir=*/true);
   m.done = true;
 }
 

@@ -6,8 +6,8 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <fstream>
 
+#include "base/file_atomic.h"
 #include "base/rng.h"
 #include "data/trajectory.h"
 #include "base/check.h"
@@ -86,16 +86,12 @@ ActionScoreResult action_score_run(Comm& comm, WorldModel& wm, const TrajectoryR
   r.score = action_score_from_error(r.mean_err_xyz);
   if (comm.is_root() && !out_dir.empty()) {
     std::filesystem::create_directories(out_dir);
-    const auto p = std::filesystem::path(out_dir) / "action_score.csv", tmp = std::filesystem::path(p.string() + ".partial");
-    std::ofstream o(tmp);
-    o << "episode,traj,start,ep_end_dist_xyz,ep_end_dist_orientation,ep_end_dist_closure,ep_end_dist\n";
+    std::string t = "episode,traj,start,ep_end_dist_xyz,ep_end_dist_orientation,ep_end_dist_closure,ep_end_dist\n";
     for (const auto& e : r.episodes)
-      o << fmt::format("{},{},{},{:.6f},{:.6f},{:.6f},{:.6f}\n", e.episode, e.traj, e.start, e.err[0], e.err[1], e.err[2], e.err[3]);
-    o << fmt::format("# mean xyz {:.6f}, orientation {:.6f}, closure {:.6f}, total {:.6f}; action score {:.3f}\n",
+      t += fmt::format("{},{},{},{:.6f},{:.6f},{:.6f},{:.6f}\n", e.episode, e.traj, e.start, e.err[0], e.err[1], e.err[2], e.err[3]);
+    t += fmt::format("# mean xyz {:.6f}, orientation {:.6f}, closure {:.6f}, total {:.6f}; action score {:.3f}\n",
                      r.mean_err_xyz, r.mean_err_orientation, r.mean_err_closure, r.mean_err_total, r.score);
-    o.close();
-    JWM_CHECK(o.good(), "{}: write failed", tmp.string());
-    std::filesystem::rename(tmp, p);
+    file_write_atomic((std::filesystem::path(out_dir) / "action_score.csv").string(), t);
   }
   return r;
 }

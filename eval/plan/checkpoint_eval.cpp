@@ -6,11 +6,12 @@
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
-#include <fstream>
 #include <sstream>
 
 #include "eval/plan/predictor_model.h"
 #include "base/check.h"
+#include "base/file_atomic.h"
+#include "base/file_identity.h"
 
 namespace jwm {
 
@@ -41,14 +42,16 @@ PlanModel plan_model_from_weights(const PredictorWeights<float>& w, const ModelC
   return pm;
 }
 
-PlanModel plan_model_load(const std::string& checkpoint_dir, const EvalConfig& c, const std::string& encoder_weights) {
-  const ModelCheckpoint ck = model_checkpoint_read(checkpoint_dir);
+PlanModel plan_model_load(const std::string& checkpoint_dir, const EvalConfig& c, const std::string& encoder_weights,
+                          Unverified unverified) {
+  const ModelCheckpoint ck = model_checkpoint_read(checkpoint_dir, unverified);
   return plan_model_from_weights(ck.w, ck.meta, c, encoder_weights);
 }
 
 bool eval_table_has(const std::string& table_csv, int64_t epoch) {
-  std::ifstream in(table_csv);
-  if (!in) return false;
+  std::error_code ec;
+  if (!std::filesystem::exists(std::filesystem::symlink_status(table_csv, ec))) return false;
+  std::istringstream in(file_read_all("evaluation table", table_csv));
   const std::string key = fmt::format("{},", epoch);
   for (std::string line; std::getline(in, line);)
     if (line.rfind(key, 0) == 0) return true;
@@ -61,12 +64,8 @@ void eval_table_append(const std::string& table_csv, int64_t epoch, int64_t step
   if (eval_table_has(table_csv, epoch)) return;  // this epoch is already in the table (a resumed evaluation)
   const bool fresh = !fs::exists(table_csv);
   if (fresh && fs::path(table_csv).has_parent_path()) fs::create_directories(fs::path(table_csv).parent_path());
-  std::ofstream out(table_csv, std::ios::app);
-  JWM_CHECK(out.good(), "{}: cannot open for appending", table_csv);
-  if (fresh) out << "epoch,step,checkpoint," << eval_summary_csv_header() << ",seconds\n";
-  out << fmt::format("{},{},{},{},{:.3f}\n", epoch, step, checkpoint, eval_summary_csv_row(s), seconds);
-  out.close();
-  JWM_CHECK(out.good(), "{}: write failed", table_csv);
+  const std::string row = fmt::format("{},{},{},{},{:.3f}\n", epoch, step, checkpoint, eval_summary_csv_row(s), seconds);
+  file_append(table_csv, (fresh ? "epoch,step,checkpoint," + eval_summary_csv_header() + ",seconds\n" : "") + row);
 }
 
 EvalSummary eval_weights(Comm& comm, const PredictorWeights<float>& w, const ModelCheckpointMeta& meta, const EvalConfig& c,

@@ -25,7 +25,9 @@ struct PlanModel {
 // Gradient planners (gd, adam) get weights with gradient buffers. c.frameskip is replaced by meta.frameskip.
 PlanModel plan_model_from_weights(const PredictorWeights<float>& w, const ModelCheckpointMeta& meta, const EvalConfig& c,
                                   const std::string& encoder_weights = "");
-PlanModel plan_model_load(const std::string& checkpoint_dir, const EvalConfig& c, const std::string& encoder_weights = "");
+// unverified: whether a checkpoint without checksums.json is read (--trust-unverified) or refused (data/checkpoint.h).
+PlanModel plan_model_load(const std::string& checkpoint_dir, const EvalConfig& c, const std::string& encoder_weights = "",
+                          Unverified unverified = Unverified::refuse);
 
 // The trainer's hook (evaluation ranks, their own communicator): evaluates checkpoint_dir with config c into
 // out_dir (resumable, as eval_run) and appends one row "epoch,step,checkpoint,<eval.csv columns>,seconds" to

@@ -22,6 +22,7 @@
 #include "eval/plan/plan_cli.h"
 #include "eval/plan/rollout.h"
 #include "base/check.h"
+#include "base/file_atomic.h"
 #include "base/file_identity.h"
 #include "base/cli_checks.h"
 #include "model/config.h"
@@ -71,6 +72,11 @@ NormStats plan_reference_stats(const std::string& env) {
 
 namespace {
 
+constexpr const char* kTrustUnverifiedHelp =
+    "read a checkpoint without checksums.json (written before checksums existed) with its own checks only; without "
+    "this flag it is refused";
+Unverified unverified(bool trust) { return trust ? Unverified::trust : Unverified::refuse; }
+
 std::vector<std::string> split_list(const std::string& s, const char* what) {
   std::vector<std::string> out;
   std::size_t b = 0;
@@ -88,6 +94,7 @@ void sweep_register(CLI::App& app) {
   struct SweepOpts {
     std::string config, checkpoints, planners = "cem", objectives = "L2", alphas, out, encoder_weights;
     std::vector<std::string> sets;
+    bool trust_unverified = false;
   };
   auto o = std::make_shared<SweepOpts>();
   CLI::App* c = app.add_subcommand("sweep", "Evaluate checkpoints x planners x objectives (x alphas); resumable; CSV + Markdown table");
@@ -99,6 +106,7 @@ void sweep_register(CLI::App& app) {
   c->add_option("--set", o->sets, "override one eval key (repeatable)");
   c->add_option("--encoder-weights", o->encoder_weights, "DINO encoder weights if the checkpoints need them");
   c->add_option("--out", o->out, "sweep directory")->required();
+  c->add_flag("--trust-unverified", o->trust_unverified, kTrustUnverifiedHelp);
   c->callback([o] {
     MpiSession mpi(nullptr, nullptr);
     Comm comm;
@@ -113,9 +121,11 @@ void sweep_register(CLI::App& app) {
       globfree(&g);
     }
     JWM_CHECK(!ckpts.empty(), "--checkpoints '{}': no checkpoint directory matches", o->checkpoints);
-    for (const auto& ck : ckpts)
+    for (const auto& ck : ckpts) {
       file_check_dir_not_input("--out", o->out, {"sweep.csv", "sweep.md"},
                                {{"--checkpoints", ck}, {"--config", o->config}, {"--encoder-weights", o->encoder_weights}});
+      file_check_dir_disjoint("--out", o->out, "--checkpoints", ck);  // its cells would land inside the checkpoint
+    }
     std::sort(ckpts.begin(), ckpts.end());
     const YAML::Node base = plan_load_eval_section(o->config, o->sets);
     const auto planners = split_list(o->planners, "--planners"), objectives = split_list(o->objectives, "--objectives");
@@ -159,7 +169,7 @@ void sweep_register(CLI::App& app) {
       }
       comm_agree_file(comm, "--checkpoints", cell.ck + "/model.safetensors");
       PlanModel pm;
-      comm_run_agreed(comm, [&] { pm = plan_model_load(cell.ck, cfg, o->encoder_weights); });
+      comm_run_agreed(comm, [&] { pm = plan_model_load(cell.ck, cfg, o->encoder_weights, unverified(o->trust_unverified)); });
       EvalRunOptions ro;
       ro.out_dir = cell.dir, ro.model = pm.wm->describe();
       const EvalSummary s = eval_run(comm, pm.cfg, *pm.wm, pm.stats, ro);
@@ -174,14 +184,8 @@ void sweep_register(CLI::App& app) {
                      cfg.objective.alpha, s.success);
     }
     if (comm.is_root()) {
-      for (const auto& [file, text] : {std::pair{"sweep.csv", csv}, std::pair{"sweep.md", md}}) {
-        const auto p = std::filesystem::path(o->out) / file, tmp = std::filesystem::path(p.string() + ".partial");
-        std::ofstream f(tmp);
-        f << text;
-        f.close();
-        JWM_CHECK(f.good(), "{}: write failed", tmp.string());
-        std::filesystem::rename(tmp, p);
-      }
+      for (const auto& [file, text] : {std::pair{"sweep.csv", csv}, std::pair{"sweep.md", md}})
+        file_write_atomic((std::filesystem::path(o->out) / file).string(), text);
       std::printf("%s", md.c_str());
     }
   });
@@ -194,6 +198,7 @@ void rollout_register(CLI::App& app) {
   c->add_option("--inputs", o->inputs, "HDF5 with z (B,N,E), q (B,Q) raw proprio, actions (B,L,A) normalized")->required();
   c->add_option("--out", o->out, "HDF5 to write: vis (B,L,N,E), prop (B,L,Pq)")->required();
   c->add_option("--window", o->window, "predictor context window W^p")->capture_default_str()->check(cli_int_in(1, 4096));
+  c->add_flag("--trust-unverified", o->trust_unverified, kTrustUnverifiedHelp);
   c->callback([o] { rollout_run(*o); });
 }
 
@@ -204,6 +209,7 @@ void action_score_register(CLI::App& app) {
     uint64_t seed = 1;
     int64_t window = 2;
     double memory_mb = 2048;
+    bool trust_unverified = false;
   };
   auto o = std::make_shared<AsOpts>();
   CLI::App* c = app.add_subcommand("action-score", "DROID-style offline action score of a checkpoint on a DROID-layout dataset");
@@ -214,6 +220,7 @@ void action_score_register(CLI::App& app) {
   c->add_option("--seed", o->seed, "clip-choice seed")->capture_default_str()->check(cli_int_in(0, INT64_MAX));
   c->add_option("--window", o->window, "predictor context window W^p")->capture_default_str()->check(cli_int_in(1, 4096));
   c->add_option("--encoder-weights", o->encoder_weights, "DINO encoder weights if the checkpoint needs them");
+  c->add_flag("--trust-unverified", o->trust_unverified, kTrustUnverifiedHelp);
   c->callback([o] {
     MpiSession mpi(nullptr, nullptr);
     Comm comm;
@@ -221,13 +228,14 @@ void action_score_register(CLI::App& app) {
     JWM_CHECK(o->episodes >= 1, "--episodes {}: expected >= 1", o->episodes);
     file_check_dir_not_input("--out", o->out, {"action_score.csv"},
                              {{"--checkpoint", o->checkpoint}, {"--data", o->data}, {"--encoder-weights", o->encoder_weights}});
+    file_check_dir_disjoint("--out", o->out, "--checkpoint", o->checkpoint);
     ActionScoreConfig ac = action_score_defaults();
     ac.episodes = o->episodes, ac.seed = o->seed;
     EvalConfig ec = eval_config_defaults("tabletop-reach");  // only the model-building keys matter here
     ec.window = o->window, ec.memory_mb = o->memory_mb, ec.planner = ac.planner, ec.act_steps = 1, ec.horizon = ac.horizon;
     comm_agree_file(comm, "--checkpoint", o->checkpoint + "/model.safetensors");
     comm_agree_file(comm, "--data", o->data);
-    PlanModel pm = plan_model_load(o->checkpoint, ec, o->encoder_weights);
+    PlanModel pm = plan_model_load(o->checkpoint, ec, o->encoder_weights, unverified(o->trust_unverified));
     TrajectoryReader val(o->data);
     const ActionScoreResult r = action_score_run(comm, *pm.wm, val, ac, o->out);
     if (comm.is_root())
@@ -243,7 +251,7 @@ void plan_register_cli(CLI::App& app) {
     std::string config, checkpoint, out, stats, env, encoder_weights;
     int grid = 8;
     std::vector<std::string> sets;
-    bool oracle = false, no_progress = false;
+    bool oracle = false, no_progress = false, trust_unverified = false;
     int64_t stop_after = -1;
   };
   auto o = std::make_shared<EvalOpts>();
@@ -259,6 +267,7 @@ void plan_register_cli(CLI::App& app) {
   c->add_option("--stop-after", o->stop_after, "each rank stops after this many episodes (testing resumption)")
       ->check(cli_int_in(1, INT64_MAX, -1));
   c->add_flag("--quiet,--no-progress", o->no_progress, "no per-episode lines on stderr");
+  c->add_flag("--trust-unverified", o->trust_unverified, kTrustUnverifiedHelp);
   c->add_option("--grid", o->grid, "--oracle: token grid of its pyramid encoder (grid x grid)")
       ->capture_default_str()->check(cli_int_in(1, 64));
   c->callback([o] {
@@ -273,6 +282,7 @@ void plan_register_cli(CLI::App& app) {
     file_check_dir_not_input("--out", o->out, {"eval_config.json", "episodes.csv", "eval.csv"},
                              {{"--checkpoint", o->checkpoint}, {"--config", o->config}, {"--stats", o->stats},
                               {"--encoder-weights", o->encoder_weights}, {"goal_dataset", cfg.goal_dataset}});
+    file_check_dir_disjoint("--out", o->out, "--checkpoint", o->checkpoint);  // e.g. ck/sub/.. or ck/results
     EvalRunOptions ro;
     ro.out_dir = o->out, ro.progress = !o->no_progress, ro.stop_after = o->stop_after;
     std::unique_ptr<WorldModel> wm;
@@ -285,7 +295,7 @@ void plan_register_cli(CLI::App& app) {
       wm = oracle_model_make(cfg.env, pyramid_encoder_make(pc), st, cfg.frameskip, cfg.render_size);
     } else {
       comm_agree_file(comm, "--checkpoint", o->checkpoint + "/model.safetensors");
-      PlanModel pm = plan_model_load(o->checkpoint, cfg, o->encoder_weights);
+      PlanModel pm = plan_model_load(o->checkpoint, cfg, o->encoder_weights, unverified(o->trust_unverified));
       wm = std::move(pm.wm), st = pm.stats, run = pm.cfg;
     }
     if (!cfg.goal_dataset.empty()) comm_agree_file(comm, "goal_dataset", cfg.goal_dataset);

@@ -13,6 +13,7 @@
 #include <opencv2/videoio.hpp>
 #include <set>
 
+#include "base/file_atomic.h"
 #include "base/rng.h"
 #include "data/trajectory.h"
 #include "eval/envs/tabletop_env.h"
@@ -363,7 +364,7 @@ EpisodeRecord episode_run(const EvalConfig& c, WorldModel& wm, Env& env, const N
   if (video) {
     std::filesystem::create_directories(c.video_dir);
     mp4 = std::filesystem::path(c.video_dir) / fmt::format("episode_{:06d}.mp4", episode);
-    mp4_tmp = mp4.string() + ".partial.mp4";
+    mp4_tmp = mp4.string() + ".partial.mp4";  // (OpenCV picks the container from the extension)
     vw.open(mp4_tmp.string(), cv::VideoWriter::fourcc('m', 'p', '4', 'v'), std::max(1.0, env.spec().control_hz),
             cv::Size(2 * R, R));
     JWM_CHECK(vw.isOpened(), "{}: OpenCV cannot open an mp4v video writer", mp4_tmp.string());
@@ -403,7 +404,7 @@ EpisodeRecord episode_run(const EvalConfig& c, WorldModel& wm, Env& env, const N
   if (video) {
     video_frame(fin);
     vw.release();
-    std::filesystem::rename(mp4_tmp, mp4);
+    file_publish(mp4_tmp.string(), mp4.string());
     write_cost_png((std::filesystem::path(c.video_dir) / fmt::format("episode_{:06d}_cost.png", episode)).string(),
                    rec.costs);
   }

@@ -6,14 +6,14 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <map>
 #include <memory>
 #include <set>
-#include <sstream>
 
 #include "data/trajectory.h"
 #include "base/check.h"
+#include "base/file_atomic.h"
+#include "base/file_identity.h"
 
 namespace jwm {
 namespace fs = std::filesystem;
@@ -22,11 +22,7 @@ namespace {
 
 // Complete lines of a records file; a torn last line (no '\n', the writer was killed) is ignored.
 std::vector<std::string> read_complete_lines(const fs::path& p, int64_t* complete_bytes) {
-  std::ifstream in(p, std::ios::binary);
-  JWM_CHECK(in.good(), "{}: cannot open", p.string());
-  std::stringstream ss;
-  ss << in.rdbuf();
-  const std::string s = ss.str();
+  const std::string s = file_read_all("evaluation records", p.string());
   std::vector<std::string> lines;
   std::size_t b = 0;
   for (std::size_t e; (e = s.find('\n', b)) != std::string::npos; b = e + 1)
@@ -40,18 +36,6 @@ double success_threshold(const std::string& env) {
   if (env == "pointmaze") return 0.5;
   if (env == "pusht") return 20;
   return 0.05;  // tabletop reach (Metaworld's radius)
-}
-
-void write_atomic(const fs::path& p, const std::string& text) {
-  const fs::path tmp = p.string() + ".partial";
-  {
-    std::ofstream o(tmp, std::ios::binary | std::ios::trunc);
-    JWM_CHECK(o.good(), "{}: cannot create", tmp.string());
-    o << text;
-    o.close();
-    JWM_CHECK(o.good(), "{}: write failed", tmp.string());
-  }
-  fs::rename(tmp, p);
 }
 
 }  // namespace
@@ -132,17 +116,16 @@ EvalSummary eval_run(Comm& comm, const EvalConfig& c, WorldModel& wm, const Norm
     fs::create_directories(dir);
     const fs::path cj = dir / "eval_config.json";
     if (fs::exists(cj)) {
-      std::ifstream in(cj);
       nlohmann::json old;
       try {
-        old = nlohmann::json::parse(in);
+        old = nlohmann::json::parse(file_read_all("evaluation config", cj.string()));
       } catch (const nlohmann::json::exception& e) {
         JWM_FAIL("{}: unreadable: {}", cj.string(), e.what());
       }
       JWM_CHECK(old == ident, "{}: this directory holds results of another evaluation (config or model differ): "
                 "use a new --out, or delete it to start over. recorded: {} now: {}", cj.string(), old.dump(), ident.dump());
     } else {
-      write_atomic(cj, ident.dump(1) + "\n");
+      file_write_atomic(cj.string(), ident.dump(1) + "\n");
     }
     // rank 0 reads the finished set and every rank gets its copy (one view of a possibly shared filesystem)
     std::set<int64_t> done;
@@ -221,8 +204,8 @@ EvalSummary eval_run(Comm& comm, const EvalConfig& c, WorldModel& wm, const Norm
       t += fmt::format("{},{},{},{:.6f},{:.3f},{:.3f},{},{:.6g}\n", r.episode, r.seed, r.success ? 1 : 0, r.final_dist,
                        r.plan_seconds, r.episode_seconds, r.costs.size(),
                        r.costs.empty() || r.costs.back().empty() ? NAN : r.costs.back().back());
-    write_atomic(dir / "episodes.csv", t);
-    write_atomic(dir / "eval.csv", eval_summary_csv_header() + "\n" + eval_summary_csv_row(s) + "\n");
+    file_write_atomic((dir / "episodes.csv").string(), t);
+    file_write_atomic((dir / "eval.csv").string(), eval_summary_csv_header() + "\n" + eval_summary_csv_row(s) + "\n");
   });
   return s;
 }

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "base/check.h"
+#include "base/file_atomic.h"
 #include "base/file_identity.h"
 #include "data/checkpoint.h"
 #include "data/hdf5_util.h"
@@ -18,7 +19,8 @@ void rollout_run(const RolloutOptions& o) {
   file_check_not_input("--out", o.out,
                        {{"--inputs", o.inputs}, {"--checkpoint", o.checkpoint + "/model.safetensors"},
                         {"--checkpoint", o.checkpoint + "/model.json"}, {"--checkpoint", o.checkpoint + "/norm_stats.json"}});
-  const ModelCheckpoint ck = model_checkpoint_read(o.checkpoint);
+  file_check_dir_disjoint("--out", o.out, "--checkpoint", o.checkpoint);  // never a file inside the checkpoint
+  const ModelCheckpoint ck = model_checkpoint_read(o.checkpoint, o.trust_unverified ? Unverified::trust : Unverified::refuse);
   const PredictorConfig& c = ck.w.cfg;
   const int64_t wmax = std::min<int64_t>(ck.meta.train_frames, c.frames) - 1;
   JWM_CHECK(o.window >= 1 && o.window <= wmax, "--window {}: expected 1..{} (the checkpoint's W)", o.window, wmax);
@@ -65,7 +67,7 @@ void rollout_run(const RolloutOptions& o) {
     if (Pq) std::copy(sp.begin() + (b * F + 1) * Pq, sp.begin() + (b + 1) * F * Pq, prop.begin() + b * L * Pq);
   }
   feature_stats_unapply(ck.meta.stats, vis.data(), B * L);
-  const std::string tmp = o.out + ".partial";
+  const std::string tmp = file_partial_path(o.out);
   {
     const h5::Loc f = h5::file_create(tmp);
     // Chunked per sample so each dataset carries HDF5's Fletcher-32 checksum (hdf5_util adds it to chunked sets).
@@ -76,13 +78,7 @@ void rollout_run(const RolloutOptions& o) {
     h5::attr_write_i64(f, "window", o.window);
   }
   h5::file_seal(tmp);
-  std::error_code ec;
-  std::filesystem::rename(tmp, o.out, ec);
-  if (ec) {
-    std::error_code ec2;
-    std::filesystem::remove(tmp, ec2);
-    JWM_FAIL("{}: cannot rename from {}: {}", o.out, tmp, ec.message());
-  }
+  file_publish(tmp, o.out);
 }
 
 }  // namespace jwm

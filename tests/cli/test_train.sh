@@ -3,7 +3,8 @@
 # np=2 training with validation and per-epoch checkpoints; --resume after a stop is bit-identical to the
 # uninterrupted run; SIGUSR1 (via mpirun) and SIGTERM (one process) finish the step, checkpoint, exit 0 and
 # resume bit-identically; a kill -9 inside the checkpoint write resumes from the previous good checkpoint;
-# NaN stops naming the step without touching the last checkpoint; bad input (config/cache mismatch,
+# NaN stops naming the step without touching the last checkpoint; a mid-epoch resume's epochs.csv row covers the
+# whole epoch; a resume whose train.jsonl rewrite fails (a full disk) is an error that keeps the log; bad input (config/cache mismatch,
 # unwritable run dir, corrupt checkpoint, existing run) gives a one-line error, non-zero exit, nothing written.
 # Usage: bash test_train.sh <path-to-jwm> <source-dir>
 set -u
@@ -47,6 +48,11 @@ losses "$T/b/train.jsonl" > "$T/b.loss"
 cmp -s "$T/a.loss" "$T/b.loss" && ok "stop + resume bit-identical" || fail "resume differs: $(diff "$T/a.loss" "$T/b.loss" | head -4)"
 cmp -s "$T/a/checkpoints/epoch-0002/model.safetensors" "$T/b/checkpoints/epoch-0002/model.safetensors" \
   || fail "final parameters differ after resume"
+# the epochs.csv row of the epoch resumed mid-way covers the whole epoch (3 steps, the same means as run a: its
+# first step comes from train.jsonl); before, it covered the resumed steps only (2 of 3)
+epoch_rows() { cut -d, -f1-8 "$1"; }
+[ "$(epoch_rows "$T/a/epochs.csv")" = "$(epoch_rows "$T/b/epochs.csv")" ] && ok "resumed epochs.csv rows cover the whole epoch" \
+  || fail "epochs.csv after a mid-epoch resume differs: $(diff <(epoch_rows "$T/a/epochs.csv") <(epoch_rows "$T/b/epochs.csv") | head -4)"
 
 # ---- SIGUSR1 through mpirun (forwarded to the ranks): finish the step, checkpoint, exit 0, resume identical
 LONG=(--set data.cache="$T/cache.h5" --set predictor.depth=2 --set optimization.epochs=40
@@ -109,6 +115,27 @@ err=$("$JWM" train --run-dir "$T/corrupt" --resume 2>&1) && fail "corrupt checkp
 echo "$err" | grep -q "model.safetensors" && ok "corrupt checkpoint: $err" || fail "corrupt checkpoint: $err"
 after=$(cd "$T/corrupt" && find . -type f | sort | xargs md5sum)
 [ "$before" = "$after" ] || fail "corrupt resume modified the run directory"
+
+# ---- a resume whose rewrite of train.jsonl fails (a nearly full disk: here a 2 MiB file-size limit with SIGXFSZ
+# ignored, so write(2) fails with EFBIG as it would with ENOSPC, and a log padded past 2 MiB with records of
+# epoch 0): one-line error, exit 1, the log intact. Before, the unchecked rewrite was renamed over train.jsonl and
+# the records before the checkpoint were lost.
+"$JWM" train --config "$CFG" "${SMALL[@]}" --run-dir "$T/full" --stop-after-steps 4 --quiet > /dev/null 2>&1 || fail "full: first run"
+$PY - "$T/full/train.jsonl" <<'PY'
+import json, sys
+p = sys.argv[1]
+real = open(p).read()
+pad = "".join(json.dumps({"step": 0, "epoch": 0, "pad": "x" * 1000}) + "\n" for _ in range(3000))
+open(p, "w").write(pad + real)
+PY
+log0=$(md5sum < "$T/full/train.jsonl")
+(trap '' XFSZ; ulimit -f 2048; exec "$JWM" train --run-dir "$T/full" --resume --quiet) > /dev/null 2> "$T/full.err"
+rc=$?
+[ $rc = 1 ] || fail "full disk resume: exit $rc, expected 1: $(cat "$T/full.err")"
+[ "$(wc -l < "$T/full.err")" = 1 ] && grep -q "train.jsonl.partial: write failed" "$T/full.err" \
+  && ok "full disk resume: $(cat "$T/full.err")" || fail "full disk resume: $(cat "$T/full.err")"
+[ "$(md5sum < "$T/full/train.jsonl")" = "$log0" ] || fail "full disk resume changed train.jsonl ($(wc -l < "$T/full/train.jsonl") records left)"
+[ -e "$T/full/train.jsonl.partial" ] && fail "full disk resume left train.jsonl.partial"
 
 echo "$fails failure(s)"
 [ "$fails" = 0 ]

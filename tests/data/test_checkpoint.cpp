@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "base/sha256.h"
 #include "data/checkpoint.h"
 #include "model/predictor_io.h"
 #include "tests/test_util.h"
@@ -88,7 +89,7 @@ TEST(Checkpoint, RefusesNonFiniteWeightsOnWriteAndRead) {
   w.params[std::size_t(w.table.at("predictor_norm.weight").offset)] = INFINITY;
   predictor_save(d.path + "/model.safetensors", w);
   fs::remove(d.path + "/checksums.json");  // (with it, the change is refused as damage: ChecksumsCatchAnyChange)
-  const auto e = test::error_of([&] { model_checkpoint_read(d.path); });
+  const auto e = test::error_of([&] { model_checkpoint_read(d.path, Unverified::trust); });
   EXPECT_NE(e.find("predictor_norm.weight"), std::string::npos) << e;
   EXPECT_NE(e.find("non-finite"), std::string::npos) << e;
 }
@@ -101,7 +102,7 @@ TEST(Checkpoint, ValidationErrorsNameFileAndKey) {
     model_checkpoint_write(d.path, w, meta_for(c));
     spoil(d.path);
     fs::remove(d.path + "/checksums.json");  // the reader's own checks, as for checkpoints written before checksums
-    const auto e = test::error_of([&] { model_checkpoint_read(d.path); });
+    const auto e = test::error_of([&] { model_checkpoint_read(d.path, Unverified::trust); });
     EXPECT_NE(e.find(needle), std::string::npos) << "expected '" << needle << "' in: " << e;
   };
   expect_error([](const std::string& p) { fs::remove(p + "/model.json"); }, "model.json: missing");
@@ -166,10 +167,68 @@ TEST(Checkpoint, ChecksumsCatchAnyChange) {
   EXPECT_NE(e.find("norm_stats.json: damaged: 10 bytes"), std::string::npos) << e;
   e = spoiled([](const std::string& p) { std::ofstream(p + "/checksums.json") << "{ nope"; });
   EXPECT_NE(e.find("checksums.json: malformed"), std::string::npos) << e;
-  // without checksums.json (written before it) the reader's own checks still run, and nothing is refused
+}
+
+TEST(Checkpoint, IntegrityCannotBeSwitchedOffByDeletingChecksums) {
+  // issue 21 class 5: with checksums.json removed, a flipped low mantissa bit loaded silently (the reader ignored
+  // checkpoint_checksums_verify's "absent", and this test required it). Now absence is refused, and only an
+  // explicit Unverified::trust (--trust-unverified) reads the checkpoint, with its own checks.
+  const auto c = small();
+  const auto w = predictor_weights_make<float>(c, false, 11);
   Dir d;
   model_checkpoint_write(d.path, w, meta_for(c));
   fs::remove(d.path + "/checksums.json");
   EXPECT_FALSE(checkpoint_checksums_verify(d.path));
-  EXPECT_EQ(model_checkpoint_read(d.path).w.params, w.params);
+  const std::string e = test::error_of([&] { model_checkpoint_read(d.path); });
+  EXPECT_NE(e.find(d.path + "/checksums.json: missing"), std::string::npos) << e;
+  EXPECT_NE(e.find("--trust-unverified"), std::string::npos) << e;
+  EXPECT_EQ(e.find('\n'), std::string::npos) << e;
+  EXPECT_EQ(model_checkpoint_read(d.path, Unverified::trust).w.params, w.params);
+  // a dangling checksums.json link is not "absent": it is named
+  fs::create_symlink(d.path + "/nowhere", d.path + "/checksums.json");
+  EXPECT_NE(test::error_of([&] { model_checkpoint_read(d.path, Unverified::trust); }).find("checksums.json: cannot open"),
+            std::string::npos);
+}
+
+TEST(Checkpoint, ChecksumsMustListEveryFileTheReaderNeeds) {
+  // a writer that leaves a file out of checksums.json has left it unprotected: refused, naming the file
+  const auto c = small();
+  const auto w = predictor_weights_make<float>(c, false, 11);
+  for (const char* n : {"model.safetensors", "norm_stats.json", "model.json"}) {
+    const std::string name = n;
+    Dir d;
+    model_checkpoint_write(d.path, w, meta_for(c));
+    edit_json(d.path + "/checksums.json", [&](auto& j) { j["files"].erase(name); });
+    const std::string e = test::error_of([&] { model_checkpoint_read(d.path); });
+    EXPECT_NE(e.find("checksums.json: does not list " + name), std::string::npos) << e;
+  }
+  // files the caller requires beyond the model's (the trainer's optimizer and loop state)
+  Dir d;
+  model_checkpoint_write(d.path, w, meta_for(c));
+  std::ofstream(d.path + "/optim.safetensors") << "late";  // written after checksums.json: not covered
+  const std::string e = test::error_of([&] { model_checkpoint_read(d.path, Unverified::refuse, {"optim.safetensors"}); });
+  EXPECT_NE(e.find("does not list optim.safetensors"), std::string::npos) << e;
+  checkpoint_checksums_write(d.path);
+  EXPECT_NO_THROW(model_checkpoint_read(d.path, Unverified::refuse, {"optim.safetensors"}));
+}
+
+TEST(Checkpoint, Sha256EntriesAsForeignConvertersWriteThem) {
+  // tools/convert_official.py writes "sha256" (Python's hashlib) instead of jwm's digest64; both are verified
+  const auto c = small();
+  const auto w = predictor_weights_make<float>(c, false, 11);
+  Dir d;
+  model_checkpoint_write(d.path, w, meta_for(c));
+  edit_json(d.path + "/checksums.json", [&](auto& j) {
+    for (auto& [name, e] : j["files"].items()) {
+      e.erase("digest64");
+      e["sha256"] = sha256_file_hex(d.path + "/" + name);
+    }
+  });
+  EXPECT_TRUE(checkpoint_checksums_verify(d.path));
+  edit_json(d.path + "/model.json", [](auto& j) { j["step"] = 121; });
+  std::string e = test::error_of([&] { model_checkpoint_read(d.path); });
+  EXPECT_NE(e.find("model.json: damaged"), std::string::npos) << e;
+  edit_json(d.path + "/checksums.json", [&](auto& j) { j["files"]["model.json"].erase("sha256"); });
+  e = test::error_of([&] { model_checkpoint_read(d.path); });
+  EXPECT_NE(e.find("entry 'model.json': expected a 'digest64' or 'sha256' digest"), std::string::npos) << e;
 }

@@ -12,7 +12,7 @@ find_package(nlohmann_json REQUIRED)
 set(JWM_FUZZ_SAN -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer -g -O1 -UNDEBUG)
 # Ground floor + the readers, one sanitized static library.
 set(JWM_FUZZ_SRCS
-    base/digest64.cpp base/file_identity.cpp base/rng.cpp base/sha256.cpp
+    base/digest64.cpp base/file_atomic.cpp base/file_identity.cpp base/rng.cpp base/sha256.cpp
     model/safetensors.cpp model/config.cpp
     data/hdf5_util.cpp data/trajectory.cpp data/feature_cache.cpp data/slices.cpp
     trainer/run_config.cpp

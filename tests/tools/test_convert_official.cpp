@@ -102,6 +102,8 @@ TEST_F(ConvertOfficial, ConvertedCheckpointReproducesTheReference) {
   const std::string out =
       convert_ok("jepa-latest.pth.tar", "ck", "--env wall --official-config train.yaml --encoder-identity encoder.json");
   SafetensorsFile ex(dir_ + "/expected.safetensors");
+  // the converter wrote checksums.json (verified, every model file listed): read with the default Unverified::refuse
+  EXPECT_TRUE(checkpoint_checksums_verify(out));
   const ModelCheckpoint ck = model_checkpoint_read(out);  // all of data/checkpoint.h's cross-checks
   const PredictorWeights<float>& w = ck.w;
   const PredictorConfig& c = w.cfg;
