@@ -75,6 +75,8 @@ void file_write_atomic(const std::string& path, std::string_view bytes) {
 
 void file_append(const std::string& path, std::string_view bytes) {
   const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC | O_NONBLOCK, 0644);
+  // ENXIO: a FIFO (or a device) without a reader, which a blocking open would have waited on
+  JWM_CHECK(fd >= 0 || errno != ENXIO, "{}: cannot append: is a FIFO or a device: expected a regular file", path);
   JWM_CHECK(fd >= 0, "{}: cannot open for appending: {}", path, std::strerror(errno));
   struct stat st {};
   if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {

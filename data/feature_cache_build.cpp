@@ -90,9 +90,10 @@ nlohmann::json build_manifest(const EncoderIdentity& id, const FeatureCacheOptio
 void parts_prepare(const std::string& dir, const nlohmann::json& manifest) {
   const std::string mpath = dir + "/manifest.json";
   if (fs::exists(mpath)) {
+    const std::string text = file_read_all("cache resume manifest", mpath);
     nlohmann::json old;
     try {
-      old = nlohmann::json::parse(file_read_all("cache resume manifest", mpath));
+      old = nlohmann::json::parse(text);
     } catch (const std::exception& e) {
       JWM_FAIL("{}: unreadable resume manifest ({}); remove {} to start over", mpath, e.what(), dir);
     }

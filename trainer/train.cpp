@@ -153,10 +153,11 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
                 "another --run-dir", run.string());
       file_write_atomic(cpath, cfg_json.dump(2) + '\n');
     } else if (fs::exists(cpath)) {
+      const std::string text = file_read_all("run config", cpath);
       nlohmann::json saved;
       try {
-        saved = nlohmann::json::parse(file_read_all("run config", cpath));
-      } catch (const std::exception& e) {
+        saved = nlohmann::json::parse(text);
+      } catch (const nlohmann::json::exception& e) {
         JWM_FAIL("{}: corrupt JSON: {}", cpath, e.what());
       }
       for (auto it = cfg_json.begin(); it != cfg_json.end(); ++it)

@@ -14,19 +14,21 @@ wall_stopped_run "$T"  # $T/run, latest -> step-00000004
 EVAL=(--env wall --set episodes=1 --set samples=8 --set elites=2 --set iterations=1 --no-progress)
 
 # no_hang <name> <setup> <cmd...>: in a fresh copy $R of the run ($C: its latest checkpoint), <setup> puts a FIFO
-# somewhere; the command must end within 60 s with exit 1 and one stderr line that says the path is not a regular
-# file.
+# somewhere; the command must end within 60 s with exit 1 and one stderr line (under mpirun: the same line from every
+# rank) that says the path is not a regular file.
 no_hang() {
   local name=$1 setup=$2; shift 2
   R="$T/$name"; rm -rf "$R"; cp -a "$T/run" "$R"
   C="$R/checkpoints/step-00000004"
   eval "$setup"
   local args=() a
-  for a in "$@"; do args+=("$(eval echo "\"$a\"")"); done
+  for a in "$@"; do args+=("$(eval printf %s "\"$a\"")"); done
   timeout 60 "${args[@]}" > /dev/null 2> "$T/err"
   local rc=$?
   if [ $rc = 124 ] || [ $rc = 137 ]; then fail "$name: hung (killed after 60 s): ${args[*]}"; return; fi
   [ $rc = 1 ] || { fail "$name: exit $rc (expected 1): $(head -3 "$T/err")"; return; }
+  # under mpirun: one line per rank, the same on each (mpirun adds its own banner)
+  [ "${args[0]}" = mpirun ] && { grep '^jwm: error' "$T/err" | sort -u > "$T/err.u"; mv "$T/err.u" "$T/err"; }
   [ "$(grep -c . "$T/err")" = 1 ] || fail "$name: expected one error line, got: $(cat "$T/err")"
   grep -q "FIFO\|regular file" "$T/err" && ok "$name: $(cut -c1-170 "$T/err")" || fail "$name: error does not say what is wrong: $(cat "$T/err")"
 }

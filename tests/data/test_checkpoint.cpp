@@ -225,9 +225,19 @@ TEST(Checkpoint, Sha256EntriesAsForeignConvertersWriteThem) {
     }
   });
   EXPECT_TRUE(checkpoint_checksums_verify(d.path));
-  edit_json(d.path + "/model.json", [](auto& j) { j["step"] = 121; });
+  EXPECT_NO_THROW(model_checkpoint_read(d.path));
+  // the same length, one digit changed: only the SHA-256 can see it
+  std::string text;
+  {
+    std::ifstream in(d.path + "/model.json");
+    text.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  const auto at = text.find("\"step\": 120");
+  ASSERT_NE(at, std::string::npos) << text;
+  text[at + 10] = '1';
+  std::ofstream(d.path + "/model.json") << text;
   std::string e = test::error_of([&] { model_checkpoint_read(d.path); });
-  EXPECT_NE(e.find("model.json: damaged"), std::string::npos) << e;
+  EXPECT_NE(e.find("model.json: damaged: its content does not match the digest"), std::string::npos) << e;
   edit_json(d.path + "/checksums.json", [&](auto& j) { j["files"]["model.json"].erase("sha256"); });
   e = test::error_of([&] { model_checkpoint_read(d.path); });
   EXPECT_NE(e.find("entry 'model.json': expected a 'digest64' or 'sha256' digest"), std::string::npos) << e;
