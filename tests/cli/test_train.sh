@@ -116,20 +116,20 @@ echo "$err" | grep -q "model.safetensors" && ok "corrupt checkpoint: $err" || fa
 after=$(cd "$T/corrupt" && find . -type f | sort | xargs md5sum)
 [ "$before" = "$after" ] || fail "corrupt resume modified the run directory"
 
-# ---- a resume whose rewrite of train.jsonl fails (a nearly full disk: here a 2 MiB file-size limit with SIGXFSZ
-# ignored, so write(2) fails with EFBIG as it would with ENOSPC, and a log padded past 2 MiB with records of
-# epoch 0): one-line error, exit 1, the log intact. Before, the unchecked rewrite was renamed over train.jsonl and
+# ---- a resume whose rewrite of train.jsonl fails (a nearly full disk: here an 8 MiB file-size limit with SIGXFSZ
+# ignored, so write(2) fails with EFBIG as it would with ENOSPC, and a log padded to 12 MB with records of epoch 0;
+# below about 4 MiB Open MPI's own shared-memory segments fail first): one-line error, exit 1, the log intact. Before, the unchecked rewrite was renamed over train.jsonl and
 # the records before the checkpoint were lost.
 "$JWM" train --config "$CFG" "${SMALL[@]}" --run-dir "$T/full" --stop-after-steps 4 --quiet > /dev/null 2>&1 || fail "full: first run"
 $PY - "$T/full/train.jsonl" <<'PY'
 import json, sys
 p = sys.argv[1]
 real = open(p).read()
-pad = "".join(json.dumps({"step": 0, "epoch": 0, "pad": "x" * 1000}) + "\n" for _ in range(3000))
+pad = "".join(json.dumps({"step": 0, "epoch": 0, "pad": "x" * 1000}) + "\n" for _ in range(12000))
 open(p, "w").write(pad + real)
 PY
 log0=$(md5sum < "$T/full/train.jsonl")
-(trap '' XFSZ; ulimit -f 2048; exec "$JWM" train --run-dir "$T/full" --resume --quiet) > /dev/null 2> "$T/full.err"
+(trap '' XFSZ; ulimit -f 8192; exec "$JWM" train --run-dir "$T/full" --resume --quiet) > /dev/null 2> "$T/full.err"
 rc=$?
 [ $rc = 1 ] || fail "full disk resume: exit $rc, expected 1: $(cat "$T/full.err")"
 [ "$(wc -l < "$T/full.err")" = 1 ] && grep -q "train.jsonl.partial: write failed" "$T/full.err" \
