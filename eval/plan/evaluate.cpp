@@ -50,11 +50,9 @@ std::vector<EpisodeRecord> eval_read_records(const std::string& dir) {
   }
   std::sort(files.begin(), files.end());
   for (const auto& f : files) {
-    std::ifstream in(f, std::ios::binary);
-    JWM_CHECK(in.good(), "{}: cannot open", f.string());
-    std::stringstream ss;
-    ss << in.rdbuf();
-    for (EpisodeRecord& r : episode_records_parse(ss.str(), f.string())) by_ep.emplace(r.episode, std::move(r));
+    // the checked open (Note [Checked open]): a FIFO in place of a records file is an error, not a hang
+    const std::string text = file_read_all("episode records", f.string());
+    for (EpisodeRecord& r : episode_records_parse(text, f.string())) by_ep.emplace(r.episode, std::move(r));
   }
   std::vector<EpisodeRecord> out;
   for (auto& [k, r] : by_ep) out.push_back(std::move(r));
