@@ -23,7 +23,7 @@
 // one large rendezvous transfer. `jwm bench train` measures how much of the reduction either mode hides.
 //
 // finish() requires that the ready() segments of this step tile [0, n) exactly (checked), then scales by
-// 1/size once (Note [Gradient average] in comm.h): the result is the mean of the ranks' gradients. Both modes
+// 1/size once (comm.h: the collectives only sum): the result is the mean of the ranks' gradients. Both modes
 // start the same chunks in the same order, so they give bit-identical results.
 #pragma once
 #include <atomic>

@@ -72,7 +72,7 @@ ObjectiveWork<T> objective_make_work(const PredictorConfig& c, int64_t B, int64_
 template <class T>
 LossReport objective_forward_backward(MatmulCtx& mm, ObjectiveWork<T>& k, PredictorWeights<T>& w, const T* z,
                                       const T* a, const T* q, int64_t B, int64_t T_, int rollout_t,
-                                      const ObjectiveConfig& oc, const GradReadyFn* on_ready) {
+                                      const TrainObjectiveConfig& oc, const GradReadyFn* on_ready) {
   const PredictorConfig& c = w.cfg;
   const int R = oc.rollout_steps;
   JWM_CHECK(B == k.B && T_ == k.Tf, "objective: batch (B={}, T={}) differs from the buffers' (B={}, T={})", B, T_, k.B,
@@ -185,7 +185,7 @@ StepResult TrainStep::run(const Batch& b, int64_t global_step, int64_t total_ste
             b.B, b.T, b.N, b.E, b.A, wk_.B, wk_.Tf, c.N, c.encoder_dim, c.action_dim);
   StepResult res;
   std::memset(w_.grads.data(), 0, w_.grads.size() * sizeof(float));
-  const ObjectiveConfig oc{rc_.training.rollout_steps, rc_.training.rollout_window};
+  const TrainObjectiveConfig oc{rc_.training.rollout_steps, rc_.training.rollout_window};
   const int t = rollout_t >= 0 ? rollout_t : rollout_prefix_draw(rc_.training, b.T, global_step);
   const GradReadyFn ready = [this](int64_t begin, int64_t end) { red_.ready(begin, end); };
   LossReport rep = objective_forward_backward(mm_, wk_, w_, b.z.data(), b.a.data(), b.q.data(), b.B, int64_t(b.T), t,
@@ -238,7 +238,7 @@ StepResult TrainStep::run(const Batch& b, int64_t global_step, int64_t total_ste
   template ObjectiveWork<T> objective_make_work<T>(const PredictorConfig&, int64_t, int64_t);                      \
   template LossReport objective_forward_backward<T>(MatmulCtx&, ObjectiveWork<T>&, PredictorWeights<T>&, const T*, \
                                                     const T*, const T*, int64_t, int64_t, int,                      \
-                                                    const ObjectiveConfig&, const GradReadyFn*);
+                                                    const TrainObjectiveConfig&, const GradReadyFn*);
 JWM_OBJ_INSTANTIATE(float)
 JWM_OBJ_INSTANTIATE(double)
 

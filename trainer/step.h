@@ -1,6 +1,6 @@
 // step.h — the training step: Batch → objective (teacher forcing + R-step rollout) → backward → gradient
 // all-reduce overlapped with the backward → clip → AdamW. `jwm train` and `jwm bench train` call this one step.
-// defines: ObjectiveConfig, LossReport, ObjectiveWork, objective_make_work, objective_forward_backward,
+// defines: TrainObjectiveConfig, LossReport, ObjectiveWork, objective_make_work, objective_forward_backward,
 //          rollout_prefix_draw, StepTimes, StepResult, TrainStep
 //
 // Objective (jepa-wms-code.md §3.3–3.4, docs/training.md "Objective"), for a batch of T = W+1 frames:
@@ -32,7 +32,7 @@
 
 namespace jwm {
 
-struct ObjectiveConfig {
+struct TrainObjectiveConfig {
   int rollout_steps = 2;   // R
   int rollout_window = 3;  // W^t
 };
@@ -65,7 +65,7 @@ ObjectiveWork<T> objective_make_work(const PredictorConfig& c, int64_t B, int64_
 template <class T>
 LossReport objective_forward_backward(MatmulCtx& mm, ObjectiveWork<T>& wk, PredictorWeights<T>& w, const T* z,
                                       const T* a, const T* q, int64_t B, int64_t T_, int rollout_t,
-                                      const ObjectiveConfig& oc, const GradReadyFn* on_ready);
+                                      const TrainObjectiveConfig& oc, const GradReadyFn* on_ready);
 
 // The rollout prefix t of global step `step`: "random" → uniform in 0..T−R−1 keyed by (seed, step), "first" → 0.
 int rollout_prefix_draw(const TrainingConfig& tc, int64_t T_, int64_t step);

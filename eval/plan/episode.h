@@ -2,7 +2,7 @@
 // evaluation config with the paper's per-environment defaults.
 // defines: GoalSource, EvalConfig, EpisodeRecord, eval_env_names, eval_env_make, eval_config_defaults,
 //          eval_config_from_yaml, eval_config_to_json, eval_config_check, eval_episode_seed, episode_run,
-//          episode_record_to_json, episode_record_from_json, EpisodeVideo
+//          episode_record_to_json, episode_record_from_json
 #pragma once
 #include <yaml-cpp/yaml.h>
 

@@ -53,7 +53,7 @@ TEST_P(TrainGolden, ObjectiveAndGradientsMatchInDouble) {
   MatmulCtx mm;
   auto wk = objective_make_work<double>(g.c, g.B, g.T);
   const LossReport r = objective_forward_backward(mm, wk, w, g.z.data(), g.a.data(), g.q.data(), g.B, g.T, g.t,
-                                                  ObjectiveConfig{g.R, g.Wt}, nullptr);
+                                                  TrainObjectiveConfig{g.R, g.Wt}, nullptr);
   EXPECT_NEAR(r.total, golden_read(f, "output.loss")[0], 1e-12);
   EXPECT_NEAR(r.tf_visual, golden_read(f, "output.tf_visual")[0], 1e-12);
   ASSERT_EQ(int(r.roll_visual.size()), g.R - 1);
@@ -152,7 +152,7 @@ double oracle_loss(const PredictorConfig& c, const std::vector<double>& theta, c
   w.params = theta, w0.params = frozen ? theta0 : theta;
   auto wk = objective_make_work<double>(c, B, T);
   // TF term at θ (the objective with R = 1 is L_TF alone; rescale its 1/(1+1)... no: R = 1 weight is 1/2)
-  double total = objective_forward_backward(mm, wk, w, z.data(), a.data(), q.data(), B, T, 0, ObjectiveConfig{1, Wt},
+  double total = objective_forward_backward(mm, wk, w, z.data(), a.data(), q.data(), B, T, 0, TrainObjectiveConfig{1, Wt},
                                             nullptr).total * 2.0 / (R + 1);
   // context from θ0 (frozen) or θ (total derivative)
   auto acts = predictor_acts_make<double>(c, B, T, false);
@@ -214,7 +214,7 @@ TEST(Rollout, GradientFlowsOnlyThroughTheLastCall) {
                q = randn(std::size_t(B * T * c.proprio_dim), 3);
     MatmulCtx mm;
     auto wk = objective_make_work<double>(c, B, T);
-    objective_forward_backward(mm, wk, w, z.data(), a.data(), q.data(), B, T, t, ObjectiveConfig{R, Wt}, nullptr);
+    objective_forward_backward(mm, wk, w, z.data(), a.data(), q.data(), B, T, t, TrainObjectiveConfig{R, Wt}, nullptr);
     const auto dir = randn(w.params.size(), 9);
     double gd = 0;
     for (std::size_t i = 0; i < dir.size(); ++i) gd += w.grads[i] * dir[i];
