@@ -30,7 +30,7 @@
 
 #include "base/cli_checks.h"
 #include "base/check.h"
-#include "base/subprocess.h"
+#include "bench/bench_util.h"
 #include "bench/cli.h"
 #include "eval/envs/wall_sim.h"
 #include "model/encoder.h"
@@ -45,22 +45,13 @@ namespace {
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
-std::string source_dir_default() {
-  if (const char* e = std::getenv("JWM_SOURCE_DIR")) return e;
-#ifdef JWM_SOURCE_DIR_DEFAULT
-  return JWM_SOURCE_DIR_DEFAULT;
-#else
-  return fs::path(__FILE__).parent_path().parent_path().string();  // bench/ → repository root
-#endif
-}
-
 // ---------------------------------------------------------------------------------------------------------
 // encoder throughput
 
 struct BenchEncOpts {
   bool json = false, no_pytorch = false;
   int batch = 8, reps = 3, threads = 2;
-  std::string source_dir = source_dir_default();
+  std::string source_dir = bench_source_dir();
 };
 
 double dinov2_flops_per_frame(const DinoArch& a, int res) {
@@ -96,16 +87,10 @@ void write_random_dino(const std::string& path, const DinoArch& a) {
 nlohmann::json run_pytorch(const BenchEncOpts& o) {
   const std::string script = o.source_dir + "/tests/reference/dino_ref.py";
   JWM_CHECK(fs::exists(script), "bench encoder: PyTorch reference '{}' not found (set --source-dir)", script);
-  const std::string cmd = fmt::format(
-      "env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE OMP_NUM_THREADS={} /usr/bin/python3 '{}' --bench {} {} {}",
-      o.threads, script, o.batch, o.reps, o.threads);
-  std::string out;
-  const int rc = subprocess_capture(cmd, out);
-  JWM_CHECK(rc != -1, "bench encoder: cannot run '{}'", cmd);
-  JWM_CHECK(rc == 0, "bench encoder: PyTorch reference failed (exit {}): {}", rc, cmd);
-  const size_t nl = out.rfind('{');
-  JWM_CHECK(nl != std::string::npos, "bench encoder: no JSON from the PyTorch reference: {}", out);
-  return nlohmann::json::parse(out.substr(nl));
+  std::string note;
+  auto j = bench_pytorch_run(script, fmt::format("--bench {} {} {}", o.batch, o.reps, o.threads), o.threads, note);
+  JWM_CHECK(j, "bench encoder: PyTorch reference: {}", note);
+  return *j;
 }
 
 void bench_encoder_run(const BenchEncOpts& o) {

@@ -9,14 +9,13 @@
 #include <fmt/format.h>
 #include <omp.h>
 
-#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "base/check.h"
-#include "base/subprocess.h"
+#include "base/clock.h"
 #include "base/cli_checks.h"
 #include "base/rng.h"
 #include "bench/bench_util.h"
@@ -43,7 +42,6 @@ struct PlanBenchOpts {
   std::vector<std::string> sets;  // section.key=value overrides of config
 };
 
-double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
 struct UnrollRun {
   double s = 0, flops = 0, cpu_s = 0;  // wall seconds, matmul FLOPs, process CPU seconds
@@ -55,7 +53,7 @@ struct UnrollRun {
 UnrollRun time_replan(MatmulCtx& mm, PlanUnroll& pu, const PredictorWeights<float>& w, int64_t N, int64_t J,
                       int64_t H, uint64_t seed) {
   const PredictorConfig& c = w.cfg;
-  const int64_t V = c.N * c.encoder_dim, Pq = unroll_proprio_floats(c);
+  const int64_t V = c.N * c.encoder_dim, Pq = predictor_proprio_floats(c);
   std::vector<float> ctx_v(static_cast<std::size_t>(V)), ctx_p(static_cast<std::size_t>(std::max<int64_t>(Pq, 1)));
   std::vector<float> goal_v(ctx_v.size()), goal_p(ctx_p.size());
   uint64_t st = rng_key(seed, 1);
@@ -77,33 +75,13 @@ UnrollRun time_replan(MatmulCtx& mm, PlanUnroll& pu, const PredictorWeights<floa
 }
 
 double run_pytorch(const PredictorConfig& c, int64_t K, int64_t H, int64_t W, int threads, std::string& note) {
-  const char* src = std::getenv("JWM_SOURCE_DIR");
-  const std::string script = std::string(src ? src : JWM_SOURCE_DIR_DEFAULT) + "/tests/reference/bench_planner_ref.py";
-  if (!std::ifstream(script)) {
-    note = "no " + script;
-    return -1;
-  }
-  const char* proprio = c.proprio == ProprioMode::none ? "none" : c.proprio == ProprioMode::feature ? "feature" : "token";
-  const std::string cmd = fmt::format(
-      "env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE OMP_NUM_THREADS={} /usr/bin/python3 {} --variant {} --K {} --H {} "
-      "--W {} --grid {} {} --E {} --P {} --depth {} --heads {} --mlp-hidden {} --A {} --Q {} --Qe {} --proprio {} "
-      "--threads {} 2>/dev/null",
-      threads, script, c.variant, K, H, W, c.grid_h, c.grid_w, c.encoder_dim, c.embed_dim, c.depth, c.heads, c.F,
-      c.action_dim, c.proprio_dim, c.proprio_embed_dim, proprio, threads);
-  std::string out;
-  const int rc = subprocess_capture(cmd, out);
-  if (rc != 0) {
-    note = fmt::format("reference exited with status {}", rc);
-    return -1;
-  }
-  try {
-    const auto j = nlohmann::json::parse(out.substr(out.rfind('{')));
-    note = j.value("blas", std::string(""));
-    return j.at("s").get<double>();
-  } catch (const std::exception& e) {
-    note = std::string("unparsable reference output: ") + e.what();
-    return -1;
-  }
+  const auto j = bench_pytorch_run(bench_source_dir() + "/tests/reference/bench_planner_ref.py",
+                                   fmt::format("{} --K {} --H {} --W {} --threads {}", bench_pytorch_predictor_args(c),
+                                               K, H, W, threads),
+                                   threads, note);
+  if (!j || !j->contains("s")) return -1;
+  note = j->value("blas", std::string(""));
+  return j->at("s").get<double>();
 }
 
 void bench_planner_run(const PlanBenchOpts& o) {

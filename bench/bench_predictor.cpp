@@ -12,7 +12,6 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -25,6 +24,7 @@
 
 #include "base/cli_checks.h"
 #include "base/check.h"
+#include "base/clock.h"
 #include "base/subprocess.h"
 #include "bench/cli.h"
 #include "comm/comm.h"
@@ -69,7 +69,6 @@ PredictorConfig bench_cpu_config(const std::string& variant) {
 
 namespace {
 
-double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
 int64_t rss_peak_kib() {
   std::ifstream f("/proc/self/status");
@@ -209,37 +208,14 @@ Measured run_plan(const BenchCase& bc, Precision prec, int iters, int64_t chunk)
 
 // Runs the PyTorch reference in a child process; returns its median ms or a negative value with a reason.
 double run_pytorch(const BenchCase& bc, const std::string& mode, int iters, int threads, std::string& note) {
-  const char* src = std::getenv("JWM_SOURCE_DIR");
-  std::string root = src ? src : JWM_SOURCE_DIR_DEFAULT;
-  std::string script = root + "/tests/reference/bench_predictor_ref.py";
-  if (!std::ifstream(script)) {
-    note = "no " + script;
-    return -1;
-  }
-  const auto& c = bc.cfg;
-  const char* proprio = c.proprio == ProprioMode::none ? "none" : c.proprio == ProprioMode::feature ? "feature" : "token";
-  // Debian's torch uses the system BLAS: an honest baseline runs it with OpenBLAS's own kernel choice
-  std::string cmd = fmt::format(
-      "env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE OMP_NUM_THREADS={} /usr/bin/python3 {} --variant {} --B {} --T {} "
-      "--grid {} {} --E {} --P {} --depth {} --heads {} --mlp-hidden {} --A {} --Q {} --Qe {} --proprio {} --mode {} "
-      "--iters {} --warmup {} --threads {} 2>/dev/null",
-      threads, script, c.variant, bc.B, bc.T, c.grid_h, c.grid_w, c.encoder_dim, c.embed_dim, c.depth, c.heads, c.F,
-      c.action_dim, c.proprio_dim, c.proprio_embed_dim, proprio, mode, iters, iters > 1 ? 1 : 0, threads);
-  std::string out;
-  const int rc = subprocess_capture(cmd, out);
-  if (rc != 0) {
-    note = fmt::format("reference exited with status {}", rc);
-    return -1;
-  }
-  try {
-    auto pos = out.rfind('{');
-    auto j = nlohmann::json::parse(out.substr(pos));
-    note = j.value("blas", std::string(""));
-    return j.at("ms").get<double>();
-  } catch (const std::exception& e) {
-    note = std::string("unparsable reference output: ") + e.what();
-    return -1;
-  }
+  const auto j = bench_pytorch_run(bench_source_dir() + "/tests/reference/bench_predictor_ref.py",
+                                   fmt::format("{} --B {} --T {} --mode {} --iters {} --warmup {} --threads {}",
+                                               bench_pytorch_predictor_args(bc.cfg), bc.B, bc.T, mode, iters,
+                                               iters > 1 ? 1 : 0, threads),
+                                   threads, note);
+  if (!j || !j->contains("ms")) return -1;
+  note = j->value("blas", std::string(""));
+  return j->at("ms").get<double>();
 }
 
 // `--case attn`: the attention alone at the paper's and the CPU-scale per-rank shapes, fused kernel against the

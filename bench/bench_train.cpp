@@ -25,7 +25,6 @@
 
 #include <algorithm>
 #include <array>
-#include <chrono>
 #include <cstdio>
 #include <cstring>
 #include <nlohmann/json.hpp>
@@ -34,6 +33,7 @@
 #include "comm/comm.h"
 #include "data/loader.h"
 #include "base/check.h"
+#include "base/clock.h"
 #include "base/subprocess.h"
 #include "base/cli_checks.h"
 #include "bench/cli.h"
@@ -51,7 +51,6 @@ struct Opts {
   std::string progress = "calls";  // training.reduce_progress of the step
 };
 
-double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
 RunConfig case_config(const std::string& name, int64_t batch_per_rank, int world, const std::string& progress) {
   RunConfig rc;  // paper defaults: Wall JEPA-WM, TF + R = 2 rollout, W^t = 3, frameskip 5, T = 4

@@ -1,4 +1,5 @@
-// bench_util.cpp — the statistics of interleaved repetitions (Note [Interleaved peak]) and the named cpu configs.
+// bench_util.cpp — the statistics of interleaved repetitions (Note [Interleaved peak]), the named cpu configs and
+// the one runner of the PyTorch references.
 #include "bench/bench_util.h"
 
 #include <fmt/format.h>
@@ -8,8 +9,10 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdlib>
+#include <filesystem>
 
 #include "base/check.h"
+#include "base/subprocess.h"
 
 namespace jwm {
 
@@ -76,6 +79,38 @@ BenchPeak bench_peak_measure(Precision p, int reps) {
     if (cs > 0) pk.cpu_gflops = std::max(pk.cpu_gflops, fl / cs / 1e9);
   }
   return pk;
+}
+
+std::optional<nlohmann::json> bench_pytorch_run(const std::string& script, const std::string& args, int threads,
+                                                std::string& note) {
+  if (!std::filesystem::exists(script)) {
+    note = "no " + script;
+    return std::nullopt;
+  }
+  const std::string cmd = fmt::format(
+      "env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE OMP_NUM_THREADS={} /usr/bin/python3 '{}' {}", threads, script, args);
+  std::string out;
+  const int rc = subprocess_capture(cmd, out);
+  if (rc != 0) {
+    note = rc == -1 ? "cannot run " + cmd : fmt::format("reference exited with status {}: {}", rc, cmd);
+    return std::nullopt;
+  }
+  const std::size_t pos = out.rfind('{');
+  try {
+    if (pos == std::string::npos) throw std::runtime_error("no JSON object in its output");
+    return nlohmann::json::parse(out.substr(pos));
+  } catch (const std::exception& e) {
+    note = std::string("unparsable reference output: ") + e.what();
+    return std::nullopt;
+  }
+}
+
+std::string bench_pytorch_predictor_args(const PredictorConfig& c) {
+  const char* proprio = c.proprio == ProprioMode::none ? "none" : c.proprio == ProprioMode::feature ? "feature" : "token";
+  return fmt::format("--variant {} --grid {} {} --E {} --P {} --depth {} --heads {} --mlp-hidden {} --A {} --Q {} --Qe {} "
+                     "--proprio {}",
+                     c.variant, c.grid_h, c.grid_w, c.encoder_dim, c.embed_dim, c.depth, c.heads, c.F, c.action_dim,
+                     c.proprio_dim, c.proprio_embed_dim, proprio);
 }
 
 }  // namespace jwm

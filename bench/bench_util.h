@@ -1,7 +1,9 @@
 // bench_util.h — pieces shared by the bench cases (defined in bench_predictor.cpp).
 // defines: bench_paper_config, bench_cpu_config, bench_cpu_config_names, bench_cpu_config_path, BenchStat,
-//          bench_stat, bench_verdict, bench_source_dir
+//          bench_stat, bench_verdict, bench_source_dir, bench_pytorch_run, bench_pytorch_predictor_args
 #pragma once
+#include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -20,6 +22,14 @@ std::vector<std::string> bench_cpu_config_names();
 std::string bench_cpu_config_path(const std::string& name);
 // The repository root: $JWM_SOURCE_DIR, else the source tree jwm was built from.
 std::string bench_source_dir();
+// Runs the PyTorch reference `script` (a path) with `args` in a child process on `threads` threads and returns
+// the last JSON object it prints on stdout; nullopt, with `note` saying why, when the script is missing, exits
+// non-zero or prints no JSON. OpenBLAS keeps its own kernel choice (Debian's torch uses the system BLAS: an
+// honest baseline is not run with a tuning forced on it by the environment). The one runner of the benches.
+std::optional<nlohmann::json> bench_pytorch_run(const std::string& script, const std::string& args, int threads,
+                                                std::string& note);
+// The predictor options of bench_predictor_ref.py and bench_planner_ref.py for c: "--variant … --proprio …".
+std::string bench_pytorch_predictor_args(const PredictorConfig& c);
 
 // Note [Interleaved peak]: at small shapes one case takes milliseconds and the machine's speed drifts between a peak
 // measured once and the case measured later (another process, a frequency step), which printed fractions of peak

@@ -4,11 +4,10 @@
 #include <algorithm>
 #include <chrono>
 
+#include "base/clock.h"
+
 namespace jwm {
 
-static double now_s() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
 
 ReduceProgress reduce_progress_parse(const std::string& s, const std::string& where) {
   if (s == "calls") return ReduceProgress::calls;

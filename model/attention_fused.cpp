@@ -7,7 +7,6 @@
 #include <omp.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <type_traits>
@@ -15,6 +14,7 @@
 
 
 #include "base/check.h"
+#include "base/clock.h"
 #include "base/half.h"
 #include "model/fastmath.h"
 #include "model/layers.h"
@@ -381,7 +381,6 @@ double flops_per_product(int64_t B, int64_t H, const Geometry& g) {
   return 2.0 * double(B * H) * double(g.S) * double(g.S) * double(g.Tf * (g.Tf + 1) / 2) * double(g.Dh);
 }
 
-double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
 
 // bf16 copies of one head for the dot-product kernels (only in bf16 mode): rows of bf16 with the head width

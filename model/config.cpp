@@ -215,6 +215,10 @@ std::string config_closest_key(const std::string& key, const std::vector<std::st
   return best;
 }
 
+int64_t predictor_proprio_floats(const PredictorConfig& c) {
+  return c.proprio == ProprioMode::feature ? c.N * c.proprio_embed_dim : c.proprio == ProprioMode::token ? c.D : 0;
+}
+
 std::string predictor_config_describe(const PredictorConfig& c) {
   return fmt::format(
       "variant={} E={} P={} D={} depth={} heads={} (Dh={}) F={} T={} grid={}x{} C={} A={} proprio={} Q={} Qe={}",

@@ -45,6 +45,9 @@ PredictorConfig predictor_config_from_yaml(const YAML::Node& n, const std::strin
 nlohmann::json predictor_config_to_json(const PredictorConfig& c);
 PredictorConfig predictor_config_from_json(const nlohmann::json& j, const std::string& where);
 std::string predictor_config_describe(const PredictorConfig& c);
+// Floats of one frame's per-token proprio (the predicted proprio and the embedding fed back in rollouts):
+// N·Qe (feature: every token carries the embedding), D (token: one extra token), 0 (none).
+int64_t predictor_proprio_floats(const PredictorConfig& c);
 
 // The one YAML file loader of every config (model-info, bench predictor, jwm train, jwm eval/sweep): the path
 // must be a regular file (a FIFO would block), and unreadable or malformed YAML is one line naming the file.

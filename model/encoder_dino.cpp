@@ -39,16 +39,6 @@ std::string layer_prefix(const DinoArch& a, int i) {
   return a.family == DinoFamily::dinov2 ? fmt::format("encoder.layer.{}.", i) : fmt::format("layer.{}.", i);
 }
 
-// splitmix64 → uniform → Box-Muller: a portable normal stream (std::normal_distribution is not).
-struct Normal {
-  uint64_t s;
-  double next_u() {
-    const uint64_t z = rng_splitmix64(s);
-    return (static_cast<double>(z >> 11) + 0.5) / 9007199254740992.0;
-  }
-  double next() { return std::sqrt(-2.0 * std::log(next_u())) * std::cos(2.0 * std::numbers::pi * next_u()); }
-};
-
 class DinoEncoder final : public FrameEncoder {
  public:
   DinoEncoder(const DinoArch& a, DinoWeights w, EncoderIdentity id) : a_(a), w_(std::move(w)), id_(std::move(id)) {
@@ -384,11 +374,11 @@ std::unique_ptr<FrameEncoder> random_vit_encoder_make(const RandomVitConfig& c) 
   a.width = c.width, a.depth = c.depth, a.heads = c.heads, a.mlp = c.mlp, a.patch = c.patch, a.registers = 0;
   a.pos_grid = c.resolution / c.patch, a.eps = 1e-6, a.resolution = c.resolution;
   const int64_t D = c.width, F = c.mlp, K = 3 * c.patch * c.patch, G = a.pos_grid;
-  Normal rng{c.seed * 0x2545F4914F6CDD1DULL + 1};
+  uint64_t rng = c.seed * 0x2545F4914F6CDD1DULL + 1;
   auto randn = [&](int64_t n, int64_t fan_in) {
     std::vector<float> v(n);
     const double s = 1.0 / std::sqrt(static_cast<double>(fan_in));
-    for (auto& x : v) x = static_cast<float>(s * rng.next());
+    for (auto& x : v) x = static_cast<float>(s * rng_normal(rng));
     return v;
   };
   DinoWeights w;
@@ -420,7 +410,9 @@ std::unique_ptr<FrameEncoder> random_vit_encoder_make(const RandomVitConfig& c) 
     w.layers.push_back(std::move(l));
   }
   w.normw.assign(D, 1.0f), w.normb.assign(D, 0.0f);
-  EncoderIdentity id = dino_identity(a, c.resolution, fmt::format("builtin:random_vit:r{}:p{}:w{}:d{}:h{}:f{}:seed{}",
+  // v2: the weights are drawn by base/rng.h's rng_normal (v1 had its own Box–Muller stream, other numbers), so a
+  // feature cache of v1 weights is not taken for this encoder's
+  EncoderIdentity id = dino_identity(a, c.resolution, fmt::format("builtin:random_vit:v2:r{}:p{}:w{}:d{}:h{}:f{}:seed{}",
                                                                   c.resolution, c.patch, c.width, c.depth, c.heads,
                                                                   c.mlp, c.seed));
   return std::make_unique<DinoEncoder>(a, std::move(w), std::move(id));

@@ -112,8 +112,7 @@ PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_
   take(&a.rstdf, "final norm stats", M);
   take(&a.xv, "visual slice", BTN * c.embed_dim);
   take(&a.vis, "visual out", BTN * c.encoder_dim);
-  take(&a.prop, "proprio out",
-       c.proprio == ProprioMode::feature ? BTN * c.proprio_embed_dim : c.proprio == ProprioMode::token ? BT * D : 0);
+  take(&a.prop, "proprio out", BT * predictor_proprio_floats(c));
 
   a.blocks.resize(std::size_t(nblk));
   T* shared_qkv = nullptr;
@@ -415,32 +414,37 @@ void predictor_backward(MatmulCtx& mm, PredictorActs<T>& acts, PredictorWeights<
 }
 
 template <class T>
+double loss_mse_rows(const T* pred, int64_t ps, const T* tgt, int64_t ts, T* dpred, int64_t B, int64_t n, double weight) {
+  const double cnt = double(B * n);
+  double s = 0;
+  for (int64_t b = 0; b < B; ++b) {
+    const T* p = pred + b * ps;
+    const T* t = tgt + b * ts;
+    T* d = dpred ? dpred + b * ps : nullptr;
+    double sb = 0;
+#pragma omp parallel for reduction(+ : sb) schedule(static)
+    for (int64_t i = 0; i < n; ++i) {
+      const double e = double(p[i]) - double(t[i]);
+      sb += e * e;
+      if (d) d[i] = T(2.0 * weight * e / cnt);
+    }
+    s += sb;
+  }
+  return s / cnt;
+}
+
+template <class T>
 LossParts predictor_loss_tf(const PredictorConfig& c, const T* vis, const T* z, const T* prop, const T* qe, T* dvis,
                             T* dprop, T* dqe, int64_t B, int64_t T_, double weight) {
   JWM_CHECK(T_ >= 2, "teacher-forcing loss needs at least 2 frames, got {}", T_);
   const int64_t N = c.N, E = c.encoder_dim, fr = N * E;
   LossParts out;
-  const double nv = double(B * (T_ - 1) * N * E);
-  double sv = 0;
-  for (int64_t b = 0; b < B; ++b)
-    for (int64_t t = 0; t < T_; ++t) {
-      const T* pv = vis + (b * T_ + t) * fr;
-      T* dv = dvis ? dvis + (b * T_ + t) * fr : nullptr;
-      if (t == T_ - 1) {
-        if (dv) zero(dv, fr);
-        continue;
-      }
-      const T* tz = z + (b * T_ + t + 1) * fr;
-      double s = 0;
-#pragma omp parallel for reduction(+ : s) schedule(static)
-      for (int64_t i = 0; i < fr; ++i) {
-        const double e = double(pv[i]) - double(tz[i]);
-        s += e * e;
-        if (dv) dv[i] = T(2.0 * weight * e / nv);
-      }
-      sv += s;
-    }
-  out.visual = sv / nv;
+  // per sample, frames 0..T−2 of vis against frames 1..T−1 of z: one contiguous row of (T−1)·N·E values
+  out.visual = loss_mse_rows(vis, T_ * fr, z + fr, T_ * fr, dvis, B, (T_ - 1) * fr, weight);
+  if (dvis)
+    for (int64_t b = 0; b < B; ++b) zero(dvis + (b * T_ + T_ - 1) * fr, fr);  // the last frame predicts nothing
+  // proprio: the target is the per-frame embedding broadcast over a frame's N rows (feature), and it is not
+  // detached (dqe), so it is not a loss_mse_rows
   if (c.proprio != ProprioMode::none) {
     const int64_t Qe = c.proprio_embed_dim;
     const int64_t per = c.proprio == ProprioMode::feature ? N : 1;  // prediction rows per frame
@@ -491,6 +495,7 @@ std::string predictor_arena_summary(const PredictorConfig& c, int64_t param_floa
   template void predictor_encode_proprio<T>(MatmulCtx&, T*, const PredictorWeights<T>&, const T*, int64_t);        \
   template void predictor_backward<T>(MatmulCtx&, PredictorActs<T>&, PredictorWeights<T>&, const T*, const T*,      \
                                       const T*, T*, T*, T*, int64_t, int64_t, const GradReadyFn*, bool);           \
+  template double loss_mse_rows<T>(const T*, int64_t, const T*, int64_t, T*, int64_t, int64_t, double);           \
   template LossParts predictor_loss_tf<T>(const PredictorConfig&, const T*, const T*, const T*, const T*, T*, T*, T*, \
                                           int64_t, int64_t, double);
 JWM_PRED_INSTANTIATE(float)

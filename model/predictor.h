@@ -106,6 +106,12 @@ struct LossParts {
   double total = 0, visual = 0, proprio = 0;
 };
 
+// The one MSE of the objectives (teacher forcing here, the rollout steps in trainer/step.h): B rows of n
+// contiguous values, pred row b at pred + b·ps, target row b at tgt + b·ts. Returns the mean over B·n squared
+// errors; writes (overwrites) dpred (pred's layout) with the gradient of weight · mean when dpred is non-null.
+template <class T>
+double loss_mse_rows(const T* pred, int64_t ps, const T* tgt, int64_t ts, T* dpred, int64_t B, int64_t n, double weight);
+
 // Teacher-forcing MSE (docs/predictor.md "Loss"): predictions at frames t < T−1 against targets at t+1.
 // vis (B,T,N,E) vs z (B,T,N,E); prop vs qe (B·T, Qe). Writes (overwrites) dvis, dprop (same shapes, scaled by
 // `weight`), and dqe (B·T, Qe): the gradient into the proprio target embedding (not detached). Any d* may be null.

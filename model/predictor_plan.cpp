@@ -51,9 +51,7 @@ void plan_forward_run(MatmulCtx& mm, PlanForward<T>& pf, const PredictorWeights<
   const PredictorConfig& c = w.cfg;
   JWM_CHECK(K >= 1 && K <= pf.K, "planning forward: {} candidates, sized for 1..{}", K, pf.K);
   const int64_t T_ = pf.Tf, zs = T_ * c.N * c.encoder_dim, as = T_ * c.action_dim, qs = T_ * c.proprio_dim;
-  const int64_t ps = c.proprio == ProprioMode::feature ? T_ * c.N * c.proprio_embed_dim
-                     : c.proprio == ProprioMode::token ? T_ * c.D
-                                                       : 0;
+  const int64_t ps = T_ * predictor_proprio_floats(c);
   for (int64_t k0 = 0; k0 < K; k0 += pf.chunk) {
     const int64_t n = std::min(pf.chunk, K - k0);
     predictor_forward(mm, pf.acts, w, z + k0 * zs, a + k0 * as, c.proprio != ProprioMode::none ? q + k0 * qs : q, n, T_);

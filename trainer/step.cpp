@@ -1,44 +1,16 @@
 // step.cpp — the objective (teacher forcing + last-gradient-only rollout) and the distributed step.
 #include "trainer/step.h"
 
-#include <chrono>
 #include <cmath>
 #include <cstring>
 
+#include "base/clock.h"
 #include "base/rng.h"
 #include "base/check.h"
 
 namespace jwm {
 
 namespace {
-
-double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
-
-int64_t proprio_tok_floats(const PredictorConfig& c) {
-  return c.proprio == ProprioMode::feature ? c.N * c.proprio_embed_dim : c.proprio == ProprioMode::token ? c.D : 0;
-}
-
-// MSE over B samples of `n` contiguous values each (pred at b·ps, target at b·ts); writes dpred (same
-// layout, scaled by weight) when non-null. Returns the mean over B·n.
-template <class T>
-double mse_rows(const T* pred, int64_t ps, const T* tgt, int64_t ts, T* dpred, int64_t B, int64_t n, double weight) {
-  const double cnt = double(B * n);
-  double s = 0;
-  for (int64_t b = 0; b < B; ++b) {
-    const T* p = pred + b * ps;
-    const T* t = tgt + b * ts;
-    T* d = dpred ? dpred + b * ps : nullptr;
-    double sb = 0;
-#pragma omp parallel for reduction(+ : sb) schedule(static)
-    for (int64_t i = 0; i < n; ++i) {
-      const double e = double(p[i]) - double(t[i]);
-      sb += e * e;
-      if (d) d[i] = T(2.0 * weight * e / cnt);
-    }
-    s += sb;
-  }
-  return s / cnt;
-}
 
 // dst (B, len, w) ← src (B, srcT, w) frames [from, from+len)
 template <class T>
@@ -54,7 +26,7 @@ ObjectiveWork<T> objective_make_work(const PredictorConfig& c, int64_t B, int64_
   ObjectiveWork<T> k;
   k.cfg = c;
   k.B = B, k.Tf = T_;
-  k.ptok = proprio_tok_floats(c);
+  k.ptok = predictor_proprio_floats(c);
   k.acts = predictor_acts_make<T>(c, B, T_, true);
   const int64_t BT = B * T_, fr = c.N * c.encoder_dim;
   k.dvis.assign(std::size_t(BT * fr), T(0));
@@ -128,12 +100,12 @@ LossReport objective_forward_backward(MatmulCtx& mm, ObjectiveWork<T>& k, Predic
     const double wgt = 1.0 / R;
     std::fill(k.dvis.begin(), k.dvis.begin() + B * Tw * fr, T(0));
     // the last frame of each sample: vis (B, Tw, N, E) row b·Tw + Tw−1 against z frame e+1
-    const double lv = mse_rows(acts.vis + (Tw - 1) * fr, Tw * fr, z + (e + 1) * fr, T_ * fr,
+    const double lv = loss_mse_rows(acts.vis + (Tw - 1) * fr, Tw * fr, z + (e + 1) * fr, T_ * fr,
                                k.dvis.data() + (Tw - 1) * fr, B, fr, wgt);
     double lp = 0;
     if (prop) {
       std::fill(k.dprop.begin(), k.dprop.begin() + B * Tw * pt, T(0));
-      lp = mse_rows(acts.prop + (Tw - 1) * pt, Tw * pt, k.qe_tok.data() + (e + 1) * pt, T_ * pt,
+      lp = loss_mse_rows(acts.prop + (Tw - 1) * pt, Tw * pt, k.qe_tok.data() + (e + 1) * pt, T_ * pt,
                     k.dprop.data() + (Tw - 1) * pt, B, pt, wgt);
     }
     rep.roll_visual.push_back(lv);

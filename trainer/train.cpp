@@ -7,7 +7,6 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -17,6 +16,7 @@
 #include "data/checkpoint.h"
 #include "data/loader.h"
 #include "base/check.h"
+#include "base/clock.h"
 #include "base/sha256.h"
 #include "base/stop_signals.h"
 #include "trainer/step.h"
@@ -29,7 +29,6 @@ namespace jwm {
 
 namespace {
 
-double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
 // Runs f on rank 0 only; its error (if any) is agreed (Note [Error agreement]) so every rank fails with the same
 // one line instead of the others hanging in the next collective.

@@ -9,14 +9,10 @@
 
 namespace jwm {
 
-static int64_t prop_tok(const PredictorConfig& c) {
-  return c.proprio == ProprioMode::feature ? c.N * c.proprio_embed_dim : c.proprio == ProprioMode::token ? c.D : 0;
-}
-
 ValidationWork validation_make_work(const PredictorConfig& c, int64_t B, int64_t Tv, int64_t Wt) {
   ValidationWork k;
   k.acts = predictor_acts_make<float>(c, B, Wt, false);
-  const int64_t pt = std::max<int64_t>(prop_tok(c), 1), fr = c.N * c.encoder_dim;
+  const int64_t pt = std::max<int64_t>(predictor_proprio_floats(c), 1), fr = c.N * c.encoder_dim;
   k.qe_tok.resize(std::size_t(B * Tv * pt));
   k.ctx_z.resize(std::size_t(B * Tv * fr));
   k.ctx_q.resize(std::size_t(B * Tv * pt));
@@ -31,7 +27,7 @@ ValReport validate_rollout(const Comm& comm, MatmulCtx& mm, ValidationWork& k, c
                            const Batch& vb, const TrainingConfig& tc, uint64_t noise_key) {
   const PredictorConfig& c = w.cfg;
   const int64_t B = vb.B, Tv = vb.T, K = tc.val_steps, Wt = tc.rollout_window, fr = c.N * c.encoder_dim,
-                A = c.action_dim, pt = prop_tok(c);
+                A = c.action_dim, pt = predictor_proprio_floats(c);
   JWM_CHECK(Tv >= K + 1, "validation: {} frames cannot give {} unroll steps", Tv, K);
   JWM_CHECK(B <= k.acts.B, "validation: batch {} exceeds the buffers' {}", B, k.acts.B);
   const bool prop = c.proprio != ProprioMode::none;

@@ -39,7 +39,7 @@ class PredictorModel final : public WorldModel {
     JWM_CHECK(st.feature_mean.empty() || int64_t(st.feature_mean.size()) == c.N * c.encoder_dim,
               "feature statistics have {} entries, the predictor expects {} tokens x {} features", st.feature_mean.size(),
               c.N, c.encoder_dim);
-    d_.N = c.N, d_.E = c.encoder_dim, d_.Pq = unroll_proprio_floats(c), d_.A = c.action_dim;
+    d_.N = c.N, d_.E = c.encoder_dim, d_.Pq = predictor_proprio_floats(c), d_.A = c.action_dim;
     d_.frameskip = o.frameskip, d_.window = o.window;
     // the planning working memory is sized here, once (Note [One chunk rule]); unroll never allocates
     pu_ = plan_unroll_make(c, std::max<int64_t>(o.max_candidates, 1), std::max<int64_t>(o.horizon, 1), o.window,

@@ -28,7 +28,7 @@ void rollout_run(const RolloutOptions& o) {
   const auto ad = h5::dset_expect(in, "actions", h5::Dtype::f32, {B, -1, c.action_dim});
   const int64_t L = int64_t(ad[1]);
   JWM_CHECK(B >= 1 && L >= 1, "{}: z has {} samples and actions {} steps: expected >= 1 each", o.inputs, B, L);
-  const int64_t V = c.N * c.encoder_dim, Pq = unroll_proprio_floats(c), F = L + 1, A = c.action_dim;
+  const int64_t V = c.N * c.encoder_dim, Pq = predictor_proprio_floats(c), F = L + 1, A = c.action_dim;
   std::vector<float> z(static_cast<std::size_t>(B * V)), a(static_cast<std::size_t>(B * L * A));
   h5::dset_read(in, "z", h5::Dtype::f32, z.data());
   h5::dset_read(in, "actions", h5::Dtype::f32, a.data());

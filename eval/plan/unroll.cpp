@@ -9,10 +9,6 @@
 
 namespace jwm {
 
-int64_t unroll_proprio_floats(const PredictorConfig& c) {
-  return c.proprio == ProprioMode::feature ? c.N * c.proprio_embed_dim : c.proprio == ProprioMode::token ? c.D : 0;
-}
-
 namespace {
 // proprio none has no embedding to feed back: the plain forward (which ignores q) is the same computation
 template <class T>
@@ -40,7 +36,7 @@ template <class T>
 void predictor_unroll_forward(MatmulCtx& mm, PredictorActs<T>& acts, const PredictorWeights<T>& w, T* seq_v, T* seq_p,
                               const T* actions, int64_t B, int64_t L, int64_t W, UnrollScratch<T>& s) {
   const PredictorConfig& c = w.cfg;
-  const int64_t V = c.N * c.encoder_dim, Pq = unroll_proprio_floats(c), A = c.action_dim, F = L + 1;
+  const int64_t V = c.N * c.encoder_dim, Pq = predictor_proprio_floats(c), A = c.action_dim, F = L + 1;
   JWM_CHECK(W >= 1 && W <= c.frames, "unroll: window {} outside 1..frames ({})", W, c.frames);
   for (int64_t h = 0; h < L; ++h) {
     const int64_t Tw = std::min(W, h + 1), f0 = h + 1 - Tw;
@@ -61,7 +57,7 @@ void predictor_unroll_backward(MatmulCtx& mm, PredictorActs<T>& acts, PredictorW
                                UnrollScratch<T>& s) {
   const PredictorConfig& c = w.cfg;
   JWM_CHECK(acts.train, "unroll backward: needs training activations");
-  const int64_t V = c.N * c.encoder_dim, Pq = unroll_proprio_floats(c), A = c.action_dim, F = L + 1,
+  const int64_t V = c.N * c.encoder_dim, Pq = predictor_proprio_floats(c), A = c.action_dim, F = L + 1,
                 Pw = std::max<int64_t>(Pq, 1);
   s.dvis.resize(std::size_t(W * V)), s.dz.resize(std::size_t(W * V));
   s.dprop.resize(std::size_t(W * Pw)), s.dq.resize(std::size_t(W * Pw)), s.da.resize(std::size_t(W * A));
@@ -91,7 +87,7 @@ PlanUnroll plan_unroll_make(const PredictorConfig& c, int64_t S_max, int64_t L, 
             c.frames);
   PlanUnroll pu;
   pu.S_max = S_max, pu.L_max = L, pu.W = W;
-  const int64_t Tw = std::min(W, L), V = c.N * c.encoder_dim, Pq = unroll_proprio_floats(c), A = c.action_dim;
+  const int64_t Tw = std::min(W, L), V = c.N * c.encoder_dim, Pq = predictor_proprio_floats(c), A = c.action_dim;
   pu.chunk = plan_chunk_choose(c, S_max, Tw, memory_mb);
   pu.acts = predictor_acts_make<float>(c, pu.chunk, Tw, false);
   pu.seq_v.resize(std::size_t(pu.chunk * (L + 1) * V));
@@ -107,7 +103,7 @@ void plan_unroll_run(MatmulCtx& mm, PlanUnroll& pu, const PredictorWeights<float
   const PredictorConfig& c = w.cfg;
   JWM_CHECK(S >= 1 && S <= pu.S_max && L >= 1 && L <= pu.L_max,
             "planning unroll: {} candidates of horizon {}, sized for 1..{} of 1..{}", S, L, pu.S_max, pu.L_max);
-  const int64_t V = c.N * c.encoder_dim, Pq = unroll_proprio_floats(c), A = c.action_dim, Lo = last_only ? 1 : L,
+  const int64_t V = c.N * c.encoder_dim, Pq = predictor_proprio_floats(c), A = c.action_dim, Lo = last_only ? 1 : L,
                 F = L + 1;
   for (int64_t s0 = 0; s0 < S; s0 += pu.chunk) {
     const int64_t B = std::min(pu.chunk, S - s0);

@@ -1,8 +1,8 @@
 // unroll.h — the planning unroll of the predictor (EncPredWM.unroll) as a pair of free functions: the autoregressive
 // forward over a sliding window of W^p frames that feeds back the predicted visual tokens and per-token proprio
 // embeddings, and its backward to the actions (for the gradient planners).
-// defines: UnrollScratch, predictor_unroll_forward, predictor_unroll_backward, unroll_proprio_floats,
-//          PlanUnroll, plan_unroll_make, plan_unroll_run
+// defines: UnrollScratch, predictor_unroll_forward, predictor_unroll_backward, PlanUnroll, plan_unroll_make,
+//          plan_unroll_run
 //
 // Frame f of a sequence is paired with action f (the action chunk executed after it), as in training. Step h
 // (0 ≤ h < L) runs the predictor on frames [h+1−T, h] with T = min(W^p, h+1) and appends its last output as frame
@@ -15,9 +15,6 @@
 #include "model/predictor.h"
 
 namespace jwm {
-
-// Pq: floats of one frame's per-token proprio embedding ((N, Qe) feature, (D) token, 0 none).
-int64_t unroll_proprio_floats(const PredictorConfig& c);
 
 template <class T>
 struct UnrollScratch {

@@ -158,7 +158,7 @@ double oracle_loss(const PredictorConfig& c, const std::vector<double>& theta, c
   auto acts = predictor_acts_make<double>(c, B, T, false);
   predictor_forward(mm, acts, w0, z.data(), a.data(), q.data(), B, T);
   const int64_t fr = c.N * c.encoder_dim;
-  const int64_t pt = c.proprio == ProprioMode::feature ? c.N * c.proprio_embed_dim : c.proprio == ProprioMode::token ? c.D : 0;
+  const int64_t pt = predictor_proprio_floats(c);
   std::vector<double> qtok(std::size_t(std::max<int64_t>(B * T * pt, 1))), ctx_z(z.size()), ctx_q(qtok.size());
   if (pt) predictor_encode_proprio(mm, qtok.data(), w0, q.data(), B * T);
   ctx_z = z, ctx_q = qtok;

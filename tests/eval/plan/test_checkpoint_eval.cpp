@@ -131,7 +131,7 @@ TEST(CheckpointEval, RefusesAnotherEncoderAndTooWideAWindow) {
 TEST(Rollout, WritesTheUnrollOfTheGivenInputs) {
   TmpCkpt ck("rollout");
   const PredictorConfig c = small_cfg();
-  const int64_t B = 2, L = 3, V = c.N * c.encoder_dim, Pq = unroll_proprio_floats(c);
+  const int64_t B = 2, L = 3, V = c.N * c.encoder_dim, Pq = predictor_proprio_floats(c);
   std::vector<float> z(B * V), q(B * 2), a(B * L * c.action_dim);
   uint64_t st = 5;
   for (auto& v : z) v = float(rng_normal(st));

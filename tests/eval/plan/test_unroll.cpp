@@ -38,7 +38,7 @@ Golden<T> load(const std::string& variant) {
     for (int64_t i = 0; i < e.numel; ++i) g.w.params[std::size_t(e.offset + i)] = T(v[std::size_t(i)]);
   }
   g.S = std::stoll(md.at("S")), g.L = std::stoll(md.at("L")), g.W = std::stoll(md.at("W"));
-  g.V = g.c.N * g.c.encoder_dim, g.Pq = unroll_proprio_floats(g.c);
+  g.V = g.c.N * g.c.encoder_dim, g.Pq = predictor_proprio_floats(g.c);
   g.ctx_vis = golden_read(f, "input.ctx_vis"), g.ctx_q = golden_read(f, "input.ctx_q");
   g.actions = golden_read(f, "input.actions"), g.cv = golden_read(f, "input.cv"), g.cp = golden_read(f, "input.cp");
   g.seq_vis = golden_read(f, "output.seq_vis"), g.seq_prop = golden_read(f, "output.seq_prop");
