@@ -2,13 +2,10 @@ cmake_minimum_required(VERSION 3.25)
 project(jwm LANGUAGES C CXX)
 
 # jwm: CPU-only JEPA world models (training over MPI, CEM planning).
-# Libraries, one per top-level folder (eval/envs/ is its own leaf), dependencies point one way:
-#   jwm_base (base/: check macros, SplitMix64/seed mixer, fp32<->bf16/fp16, sha256, progress bar; includes nothing of ours)
-#   <- jwm_model, jwm_comm (independent of each other)  <- jwm_data
-#   <- jwm_envs (eval/envs/: simulators, Env + DataPolicy; no MPI, no data/, no model/ beyond base)
-#   <- jwm_eval (eval/: dataset generation in eval/datagen/, planning in eval/plan/)
-#   <- jwm_trainer (trainer/ may include eval/: evaluation ranks beside training)  <- jwm_bench  <- tools/ (jwm executable)
-# A library includes only headers of libraries below it; scripts/check-layering.sh enforces this (ctest: layering).
+# Libraries, one per top-level folder (eval/envs/ is its own leaf); the order they build on each other (the
+# floors) is stated once, in cmake/floors.cmake, which gives each its include interface and its links to the
+# floors below: a library can include only headers of itself and the floors below it, and the compiler
+# enforces it (an upward #include is not found). scripts/check-layering.sh (ctest: layering) checks the rest.
 
 option(JWM_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(JWM_NATIVE "Compile for this machine's ISA (-march=native)" ON)
@@ -27,7 +24,7 @@ if(JWM_NATIVE)
 endif()
 
 if(JWM_FUZZ)  # a separate build tree (build-fuzz/): nothing else is configured, the normal build is untouched
-  include_directories(${CMAKE_SOURCE_DIR})
+  include_directories(${CMAKE_SOURCE_DIR})  # the harnesses compile the sources they fuzz into one target each
   add_subdirectory(tests/fuzz)
   return()
 endif()
@@ -44,7 +41,27 @@ find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 
-include_directories(${CMAKE_SOURCE_DIR})
+# No global include directory: each floor's include directory is ${CMAKE_BINARY_DIR}/include/<floor>, holding
+# one link, <folder> -> the source folder, so `#include "<folder>/x.h"` resolves only where the floor is visible.
+function(jwm_floor name folder)
+  set(dir ${CMAKE_BINARY_DIR}/include/${name})
+  get_filename_component(parent ${dir}/${folder} DIRECTORY)
+  file(MAKE_DIRECTORY ${parent})
+  if(NOT IS_SYMLINK ${dir}/${folder})
+    file(CREATE_LINK ${CMAKE_SOURCE_DIR}/${folder} ${dir}/${folder} SYMBOLIC)
+  endif()
+  if(name STREQUAL "tools")  # the executable: nothing builds on it
+    target_include_directories(jwm PRIVATE ${dir})
+    foreach(below ${ARGN})
+      target_link_libraries(jwm PRIVATE jwm_${below})
+    endforeach()
+    return()
+  endif()
+  target_include_directories(jwm_${name} PUBLIC ${dir})
+  foreach(below ${ARGN})
+    target_link_libraries(jwm_${name} PUBLIC jwm_${below})
+  endforeach()
+endfunction()
 
 add_subdirectory(base)
 add_subdirectory(model)
@@ -54,6 +71,7 @@ add_subdirectory(eval)
 add_subdirectory(trainer)
 add_subdirectory(bench)
 add_subdirectory(tools)
+include(cmake/floors.cmake)
 
 if(JWM_BUILD_TESTS)
   enable_testing()

@@ -160,7 +160,7 @@ std::string build_synth_cache(const std::string& dir, const BenchLoaderOpts& o, 
     }
     w.finalize();
   }
-  Comm comm(MPI_COMM_SELF);  // a private cache in this process's temp dir, whatever mpirun started
+  Comm comm = Comm::self();  // a private cache in this process's temp dir, whatever mpirun started
   SynthEncoder enc(grid, o.width);
   FeatureCacheOptions fo;
   fo.data = data;

@@ -159,7 +159,7 @@ Measured run_train(const BenchCase& bc, Precision prec, int iters) {
   rc.training.precision = precision_name(prec);
   rc.optim.global_batch = bc.B;
   auto w = predictor_weights_make<float>(c, true, 1);
-  const Comm self(MPI_COMM_SELF);
+  const Comm self = Comm::self();
   TrainStep step(self, rc, w, bc.B);
   const BenchInputs in(bc);
   Batch b;

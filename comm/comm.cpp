@@ -13,6 +13,7 @@
 #include <thread>
 
 #include "base/sha256.h"
+#include "comm/mpi_detail.h"
 
 namespace jwm {
 
@@ -53,14 +54,24 @@ MpiSession::~MpiSession() {
   if (!finalized) MPI_Finalize();
 }
 
-Comm::Comm(MPI_Comm c) : comm_(c), max_chunk_(std::size_t(INT_MAX) / 2) {
-  MPI_CHECK(MPI_Comm_rank(comm_, &rank_));
-  MPI_CHECK(MPI_Comm_size(comm_, &size_));
+Comm::Handle::~Handle() {
+  int finalized = 0;
+  MPI_Finalized(&finalized);
+  if (owned && !finalized) MPI_Comm_free(&c);
 }
+
+Comm::Comm(std::shared_ptr<const Handle> h) : h_(std::move(h)), max_chunk_(std::size_t(INT_MAX) / 2) {
+  MPI_CHECK(MPI_Comm_rank(h_->c, &rank_));
+  MPI_CHECK(MPI_Comm_size(h_->c, &size_));
+}
+
+Comm::Comm() : Comm(std::make_shared<Handle>(MPI_COMM_WORLD, false)) {}
+
+Comm Comm::self() { return Comm(std::make_shared<Handle>(MPI_COMM_SELF, false)); }
 
 int Comm::node_size() const {
   MPI_Comm node;
-  MPI_CHECK(MPI_Comm_split_type(comm_, MPI_COMM_TYPE_SHARED, rank_, MPI_INFO_NULL, &node));
+  MPI_CHECK(MPI_Comm_split_type(h_->c, MPI_COMM_TYPE_SHARED, rank_, MPI_INFO_NULL, &node));
   int n = 1;
   MPI_CHECK(MPI_Comm_size(node, &n));
   MPI_CHECK(MPI_Comm_free(&node));
@@ -69,17 +80,11 @@ int Comm::node_size() const {
 
 Comm Comm::split(int color, int key) const {
   MPI_Comm c;
-  MPI_CHECK(MPI_Comm_split(comm_, color, key, &c));
+  MPI_CHECK(MPI_Comm_split(h_->c, color, key, &c));
+  auto h = std::make_shared<Handle>(c, true);  // freed with the last copy, also if the next call fails
   MPI_CHECK(MPI_Comm_set_errhandler(c, MPI_ERRORS_RETURN));
-  Comm out(c);
+  Comm out(std::move(h));
   out.max_chunk_ = max_chunk_;
-  out.owner_ = std::shared_ptr<void>(new MPI_Comm(c), [](void* p) {
-    auto* q = static_cast<MPI_Comm*>(p);
-    int finalized = 0;
-    MPI_Finalized(&finalized);
-    if (!finalized) MPI_Comm_free(q);
-    delete q;
-  });
   return out;
 }
 
@@ -88,11 +93,12 @@ void Comm::set_max_chunk(std::size_t n) {
   max_chunk_ = n;
 }
 
-void Comm::barrier() const { MPI_CHECK(MPI_Barrier(comm_)); }
+void Comm::barrier() const { MPI_CHECK(MPI_Barrier(h_->c)); }
 
 Comm::Request Comm::ibarrier() const {
   Request r;
-  MPI_CHECK(MPI_Ibarrier(comm_, &r.req_));
+  r.h_ = std::make_unique<Request::Handle>();
+  MPI_CHECK(MPI_Ibarrier(h_->c, &r.h_->r));
   return r;
 }
 
@@ -105,24 +111,24 @@ static void allreduce_chunks(MPI_Comm c, std::size_t chunk, T* buf, std::size_t 
 }
 
 void Comm::allreduce_sum(float* buf, std::size_t n) const {
-  if (size_ > 1) allreduce_chunks(comm_, max_chunk_, buf, n, MPI_FLOAT, MPI_SUM);
+  if (size_ > 1) allreduce_chunks(h_->c, max_chunk_, buf, n, MPI_FLOAT, MPI_SUM);
 }
 void Comm::allreduce_sum(double* buf, std::size_t n) const {
-  if (size_ > 1) allreduce_chunks(comm_, max_chunk_, buf, n, MPI_DOUBLE, MPI_SUM);
+  if (size_ > 1) allreduce_chunks(h_->c, max_chunk_, buf, n, MPI_DOUBLE, MPI_SUM);
 }
 void Comm::allreduce_sum(int64_t* buf, std::size_t n) const {
-  if (size_ > 1) allreduce_chunks(comm_, max_chunk_, buf, n, MPI_INT64_T, MPI_SUM);
+  if (size_ > 1) allreduce_chunks(h_->c, max_chunk_, buf, n, MPI_INT64_T, MPI_SUM);
 }
 double Comm::allreduce_sum(double v) const {
   allreduce_sum(&v, 1);
   return v;
 }
 int64_t Comm::allreduce_max(int64_t v) const {
-  if (size_ > 1) MPI_CHECK(MPI_Allreduce(MPI_IN_PLACE, &v, 1, MPI_INT64_T, MPI_MAX, comm_));
+  if (size_ > 1) MPI_CHECK(MPI_Allreduce(MPI_IN_PLACE, &v, 1, MPI_INT64_T, MPI_MAX, h_->c));
   return v;
 }
 int64_t Comm::allreduce_min(int64_t v) const {
-  if (size_ > 1) MPI_CHECK(MPI_Allreduce(MPI_IN_PLACE, &v, 1, MPI_INT64_T, MPI_MIN, comm_));
+  if (size_ > 1) MPI_CHECK(MPI_Allreduce(MPI_IN_PLACE, &v, 1, MPI_INT64_T, MPI_MIN, h_->c));
   return v;
 }
 
@@ -131,7 +137,7 @@ void Comm::bcast(void* buf, std::size_t bytes, int root) const {
   char* p = static_cast<char*>(buf);
   for (std::size_t off = 0; off < bytes; off += max_chunk_) {
     const int cnt = int(std::min(max_chunk_, bytes - off));
-    MPI_CHECK(MPI_Bcast(p + off, cnt, MPI_BYTE, root, comm_));
+    MPI_CHECK(MPI_Bcast(p + off, cnt, MPI_BYTE, root, h_->c));
   }
 }
 
@@ -165,9 +171,10 @@ void Comm::error_agree(const std::string& my_error) const {
     const std::string& m = all[std::size_t(r)];
     if (m.empty()) continue;
     AgreedError e(r == rank_ ? m : fmt::format("rank {}: {}", r, m));
-    // The communicator outlives this Comm (owner_ keeps a split one alive, MpiSession keeps MPI up while an
+    // The communicator outlives this Comm (the handle keeps a split one alive, MpiSession keeps MPI up while an
     // exception unwinds), so the top level can still meet the other ranks after printing.
-    e.settle = [c = comm_, keep = owner_] {
+    e.settle = [h = h_] {
+      const MPI_Comm c = h->c;
       int fin = 0;
       MPI_Finalized(&fin);
       if (fin) return;
@@ -192,46 +199,44 @@ static int message_count(std::size_t bytes, std::size_t max_chunk, const char* w
   return int(bytes);
 }
 
-Comm::Request& Comm::Request::operator=(Request&& o) noexcept {
-  if (this != &o) {
-    if (req_ != MPI_REQUEST_NULL) MPI_Wait(&req_, MPI_STATUS_IGNORE);
-    req_ = o.req_;
-    o.req_ = MPI_REQUEST_NULL;
-  }
-  return *this;
+Comm::Request::Handle::~Handle() {
+  if (r != MPI_REQUEST_NULL) MPI_Wait(&r, MPI_STATUS_IGNORE);
 }
 
-Comm::Request::~Request() {
-  if (req_ != MPI_REQUEST_NULL) MPI_Wait(&req_, MPI_STATUS_IGNORE);
-}
+Comm::Request::Request() = default;
+Comm::Request::Request(Request&& o) noexcept = default;
+Comm::Request& Comm::Request::operator=(Request&& o) noexcept = default;  // the old handle waits as it goes
+Comm::Request::~Request() = default;
+bool Comm::Request::done() const { return !h_ || h_->r == MPI_REQUEST_NULL; }
 
 void Comm::send(const void* buf, std::size_t bytes, int dest, int tag) const {
   const int n = message_count(bytes, max_chunk_, "send", dest, tag);
-  MPI_CHECK(MPI_Send(buf, n, MPI_BYTE, dest, tag, comm_));
+  MPI_CHECK(MPI_Send(buf, n, MPI_BYTE, dest, tag, h_->c));
 }
 
 Comm::Request Comm::isend(const void* buf, std::size_t bytes, int dest, int tag) const {
   const int n = message_count(bytes, max_chunk_, "isend", dest, tag);
   Request r;
-  MPI_CHECK(MPI_Isend(buf, n, MPI_BYTE, dest, tag, comm_, &r.req_));
+  r.h_ = std::make_unique<Request::Handle>();
+  MPI_CHECK(MPI_Isend(buf, n, MPI_BYTE, dest, tag, h_->c, &r.h_->r));
   return r;
 }
 
 bool Comm::test(Request& r) const {
   if (r.done()) return true;
   int flag = 0;
-  MPI_CHECK(MPI_Test(&r.req_, &flag, MPI_STATUS_IGNORE));
+  MPI_CHECK(MPI_Test(&r.h_->r, &flag, MPI_STATUS_IGNORE));
   return flag != 0;
 }
 
 void Comm::wait(Request& r) const {
-  if (!r.done()) MPI_CHECK(MPI_Wait(&r.req_, MPI_STATUS_IGNORE));
+  if (!r.done()) MPI_CHECK(MPI_Wait(&r.h_->r, MPI_STATUS_IGNORE));
 }
 
 std::optional<std::size_t> Comm::iprobe(int src, int tag) const {
   int ready = 0;
   MPI_Status st;
-  MPI_CHECK(MPI_Iprobe(src, tag, comm_, &ready, &st));
+  MPI_CHECK(MPI_Iprobe(src, tag, h_->c, &ready, &st));
   if (!ready) return std::nullopt;
   int count = 0;
   MPI_CHECK(MPI_Get_count(&st, MPI_BYTE, &count));
@@ -241,7 +246,7 @@ std::optional<std::size_t> Comm::iprobe(int src, int tag) const {
 void Comm::recv(void* buf, std::size_t bytes, int src, int tag) const {
   const int n = message_count(bytes, max_chunk_, "recv", src, tag);
   MPI_Status st;
-  MPI_CHECK(MPI_Recv(buf, n, MPI_BYTE, src, tag, comm_, &st));
+  MPI_CHECK(MPI_Recv(buf, n, MPI_BYTE, src, tag, h_->c, &st));
   int count = 0;
   MPI_CHECK(MPI_Get_count(&st, MPI_BYTE, &count));
   JWM_CHECK(count == n, "recv from rank {} (tag {}): got {} bytes, expected {}", src, tag, count, n);
@@ -249,12 +254,33 @@ void Comm::recv(void* buf, std::size_t bytes, int src, int tag) const {
 
 std::string Comm::recv(int src, int tag) const {
   MPI_Status st;
-  MPI_CHECK(MPI_Probe(src, tag, comm_, &st));
+  MPI_CHECK(MPI_Probe(src, tag, h_->c, &st));
   int count = 0;
   MPI_CHECK(MPI_Get_count(&st, MPI_BYTE, &count));
   std::string b(std::size_t(count), '\0');
-  MPI_CHECK(MPI_Recv(b.data(), count, MPI_BYTE, src, tag, comm_, MPI_STATUS_IGNORE));
+  MPI_CHECK(MPI_Recv(b.data(), count, MPI_BYTE, src, tag, h_->c, MPI_STATUS_IGNORE));
   return b;
+}
+
+// ---- shared counter ------------------------------------------------------------------------------------
+
+SharedCounter::SharedCounter(const Comm& comm) : comm_(comm), win_(std::make_unique<Window>()) {
+  const MPI_Aint bytes = comm_.is_root() ? MPI_Aint(sizeof(int64_t)) : 0;
+  MPI_CHECK(MPI_Win_allocate(bytes, int(sizeof(int64_t)), MPI_INFO_NULL, comm_.handle().c, &win_->value, &win_->win));
+  if (comm_.is_root()) *win_->value = 0;
+  comm_.barrier();  // nobody adds before rank 0 has set the value
+}
+
+SharedCounter::~SharedCounter() {
+  if (win_->win != MPI_WIN_NULL) MPI_Win_free(&win_->win);  // collective: every rank of the group
+}
+
+int64_t SharedCounter::fetch_add(int64_t n) const {
+  int64_t prev = 0;
+  MPI_CHECK(MPI_Win_lock(MPI_LOCK_SHARED, 0, 0, win_->win));
+  MPI_CHECK(MPI_Fetch_and_op(&n, &prev, MPI_INT64_T, 0, 0, MPI_SUM, win_->win));
+  MPI_CHECK(MPI_Win_unlock(0, win_->win));
+  return prev;
 }
 
 void comm_wait_idle(const Comm& comm, Comm::Request& r, int poll_ms) {

@@ -1,9 +1,11 @@
 // comm.h — the one handle through which jwm talks MPI, and the one home of its protocol: typed collectives,
 // typed point-to-point messages and cross-rank error agreement. Passed explicitly as Comm&; no global MPI state.
-// defines: jwm::MpiSession, jwm::Comm, jwm::Comm::Request, error_capture, comm_run_agreed, comm_wait_idle,
-//          comm_recv_idle, comm_agree_file, MPI_CHECK
+// defines: jwm::MpiSession, jwm::Comm, jwm::Comm::Request, jwm::SharedCounter, error_capture, comm_run_agreed,
+//          comm_wait_idle, comm_recv_idle, comm_agree_file
 //
-// A Comm wraps an MPI communicator (MPI_COMM_WORLD by default). Everything is blocking unless named i…
+// No MPI type is visible here (only comm/'s own sources include <mpi.h>, through comm/mpi_detail.h): callers
+// outside comm/ cannot make an MPI call, so every protocol of jwm is written in comm/.
+// A Comm wraps an MPI communicator (MPI_COMM_WORLD by default, Comm::self() for this process alone). Everything is blocking unless named i…
 // (isend/iprobe). Counts above INT_MAX (MPI counts are int) are moved in chunks of at most max_chunk()
 // elements; sums never scale (averaging is the caller's division by size()).
 //
@@ -12,16 +14,6 @@
 // failed, every rank throws jwm::Error — the failing rank its own message, the others "rank r: <message>"
 // of the lowest failing rank r — so every process exits with the same one-line cause.
 #pragma once
-// Only the C API is used: keep Open MPI's / MPICH's C++ bindings out, otherwise every TU that includes
-// mpi.h references libmpi_cxx symbols that jwm_comm (linked to MPI::MPI_C) does not provide.
-#ifndef OMPI_SKIP_MPICXX
-#define OMPI_SKIP_MPICXX 1
-#endif
-#ifndef MPICH_SKIP_MPICXX
-#define MPICH_SKIP_MPICXX 1
-#endif
-#include <mpi.h>
-
 #include <cstddef>
 #include <cstdint>
 #include <exception>
@@ -33,19 +25,9 @@
 #include "base/check.h"
 
 namespace jwm {
+
 // This process's rank in MPI_COMM_WORLD, or -1 before MPI_Init / after MPI_Finalize (for error messages).
 int mpi_world_rank();
-[[noreturn]] void mpi_fail(const char* file, int line, const char* call, int rc);
-}  // namespace jwm
-
-// Throws jwm::Error "file:line: rank R: MPI call <call> failed: <MPI's error string>".
-#define MPI_CHECK(call)                                                     \
-  do {                                                                      \
-    const int mpi_rc_ = (call);                                             \
-    if (mpi_rc_ != MPI_SUCCESS) [[unlikely]] ::jwm::mpi_fail(__FILE__, __LINE__, #call, mpi_rc_); \
-  } while (0)
-
-namespace jwm {
 
 // Initializes MPI for the lifetime of the object (MPI_THREAD_SERIALIZED: one thread at a time calls MPI —
 // the main thread, or the gradient all-reduce's progress thread while the main thread waits for it
@@ -60,13 +42,16 @@ class MpiSession {
 
 class Comm {
  public:
-  explicit Comm(MPI_Comm c = MPI_COMM_WORLD);
+  struct Handle;  // the MPI communicator (defined in comm/mpi_detail.h); shared by copies of a Comm
+  Comm();         // MPI_COMM_WORLD
+  static Comm self();  // this process alone (MPI_COMM_SELF): a private cache, a one-process reference run
   int rank() const { return rank_; }
   int size() const { return size_; }
   // Ranks of this communicator on this rank's node (shared-memory domain; MPI_COMM_TYPE_SHARED). Collective.
   int node_size() const;
   bool is_root() const { return rank_ == 0; }
-  MPI_Comm raw() const { return comm_; }  // for MPI calls jwm does not wrap; no jwm code needs it
+  // For comm/'s own sources (comm/mpi_detail.h completes the type); useless anywhere else.
+  const Handle& handle() const { return *h_; }
 
   // Ranks with the same color form a new communicator, ordered by key (MPI_Comm_split); freed with its
   // last copy.
@@ -91,15 +76,16 @@ class Comm {
   // ---- point-to-point (byte messages of at most max_chunk() bytes; tags chosen by the protocol) ----
   class Request {
    public:
-    Request() = default;
-    Request(Request&& o) noexcept : req_(o.req_) { o.req_ = MPI_REQUEST_NULL; }
-    Request& operator=(Request&& o) noexcept;
+    struct Handle;  // the MPI request (comm/mpi_detail.h)
+    Request();
+    Request(Request&& o) noexcept;
+    Request& operator=(Request&& o) noexcept;  // a still-pending request assigned over is waited for first
     ~Request();  // a still-pending request is waited for: a buffer is never freed under a send
-    bool done() const { return req_ == MPI_REQUEST_NULL; }
+    bool done() const;
 
    private:
     friend class Comm;
-    MPI_Request req_ = MPI_REQUEST_NULL;
+    std::unique_ptr<Handle> h_;
   };
   // A collective, here because it returns a Request. Starts a barrier (MPI_Ibarrier): a rank with nothing to do can wait for the others without spinning
   // (test() + sleep) where a blocking collective would busy-poll a core another rank needs.
@@ -121,11 +107,30 @@ class Comm {
   void set_max_chunk(std::size_t n);
 
  private:
-  MPI_Comm comm_;
+  explicit Comm(std::shared_ptr<const Handle> h);
+  std::shared_ptr<const Handle> h_;  // a communicator created by split() is freed with its last copy
   int rank_ = 0;
   int size_ = 1;
   std::size_t max_chunk_;
-  std::shared_ptr<void> owner_;  // set for communicators created by split(): frees them
+};
+
+// A 64-bit counter on rank 0 of a group that every rank advances atomically (one-sided fetch-and-add, MPI-3
+// RMA), without rank 0's participation: ranks take work items (episodes) in the order they ask for them.
+// Construction (value 0) and destruction are collective: every rank of the group constructs it and every rank
+// destroys it, failed or not, so keep what may throw between the two under error_capture.
+class SharedCounter {
+ public:
+  explicit SharedCounter(const Comm& comm);
+  ~SharedCounter();
+  SharedCounter(const SharedCounter&) = delete;
+  SharedCounter& operator=(const SharedCounter&) = delete;
+  // Adds n and returns the value before (the values handed out over all ranks are each handed out once).
+  int64_t fetch_add(int64_t n) const;
+
+ private:
+  struct Window;  // comm/mpi_detail.h
+  Comm comm_;
+  std::unique_ptr<Window> win_;
 };
 
 // Runs f and returns "" or the message of what it threw, so a failing rank still reaches error_agree.

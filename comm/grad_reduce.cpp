@@ -5,8 +5,11 @@
 #include <chrono>
 
 #include "base/clock.h"
+#include "comm/mpi_detail.h"
 
 namespace jwm {
+
+struct GradAllreduce::Requests : std::vector<MPI_Request> {};
 
 
 ReduceProgress reduce_progress_parse(const std::string& s, const std::string& where) {
@@ -16,7 +19,7 @@ ReduceProgress reduce_progress_parse(const std::string& s, const std::string& wh
 }
 
 GradAllreduce::GradAllreduce(const Comm& comm, float* grads, int64_t n, int64_t chunk_floats, ReduceProgress mode)
-    : comm_(comm), g_(grads), n_(n), chunk_(chunk_floats), mode_(mode) {
+    : comm_(comm), g_(grads), n_(n), chunk_(chunk_floats), mode_(mode), reqs_(std::make_unique<Requests>()) {
   JWM_CHECK(n >= 0 && chunk_floats > 0 && chunk_floats <= (int64_t(1) << 30),
             "gradient all-reduce: n={} chunk={}: expected n >= 0 and 0 < chunk <= 2^30", n, chunk_floats);
   if (mode_ == ReduceProgress::thread && comm_.size() > 1) {
@@ -43,7 +46,7 @@ GradAllreduce::~GradAllreduce() {
     cv_.notify_all();
     th_.join();
   }
-  for (auto& r : reqs_)
+  for (auto& r : *reqs_)
     if (r != MPI_REQUEST_NULL) MPI_Wait(&r, MPI_STATUS_IGNORE);
 }
 
@@ -71,21 +74,21 @@ void GradAllreduce::ready(int64_t begin, int64_t end) {
 void GradAllreduce::start_chunks(int64_t begin, int64_t end) {
   for (int64_t o = begin; o < end; o += chunk_) {
     const int cnt = int(std::min(chunk_, end - o));
-    reqs_.push_back(MPI_REQUEST_NULL);
-    MPI_CHECK(MPI_Iallreduce(MPI_IN_PLACE, g_ + o, cnt, MPI_FLOAT, MPI_SUM, comm_.raw(), &reqs_.back()));
+    reqs_->push_back(MPI_REQUEST_NULL);
+    MPI_CHECK(MPI_Iallreduce(MPI_IN_PLACE, g_ + o, cnt, MPI_FLOAT, MPI_SUM, comm_.handle().c, &reqs_->back()));
   }
 }
 
 void GradAllreduce::test_some() {
-  if (reqs_.empty() || done_.load(std::memory_order_relaxed) == int64_t(reqs_.size())) return;
-  done_idx_.resize(reqs_.size());
+  if (reqs_->empty() || done_.load(std::memory_order_relaxed) == int64_t(reqs_->size())) return;
+  done_idx_.resize(reqs_->size());
   int outcount = 0;
-  MPI_CHECK(MPI_Testsome(int(reqs_.size()), reqs_.data(), &outcount, done_idx_.data(), MPI_STATUSES_IGNORE));
+  MPI_CHECK(MPI_Testsome(int(reqs_->size()), reqs_->data(), &outcount, done_idx_.data(), MPI_STATUSES_IGNORE));
   if (outcount != MPI_UNDEFINED) done_.fetch_add(outcount, std::memory_order_relaxed);
 }
 
 void GradAllreduce::progress() {
-  if (mode_ == ReduceProgress::thread || reqs_.empty() || done_.load(std::memory_order_relaxed) == int64_t(reqs_.size()))
+  if (mode_ == ReduceProgress::thread || reqs_->empty() || done_.load(std::memory_order_relaxed) == int64_t(reqs_->size()))
     return;  // nothing outstanding: no MPI call, no timing (called after every GEMM)
   const double t0 = now_s();
   test_some();
@@ -109,8 +112,8 @@ void GradAllreduce::thread_main() {
         for (const auto& [b, e] : segs) start_chunks(b, e);
         if (drain) {
           thread_progress_s_ += now_s() - t0;
-          MPI_CHECK(MPI_Waitall(int(reqs_.size()), reqs_.data(), MPI_STATUSES_IGNORE));
-          done_.store(int64_t(reqs_.size()), std::memory_order_relaxed);
+          MPI_CHECK(MPI_Waitall(int(reqs_->size()), reqs_->data(), MPI_STATUSES_IGNORE));
+          done_.store(int64_t(reqs_->size()), std::memory_order_relaxed);
           lk.lock();
           break;
         }
@@ -162,7 +165,7 @@ GradReduceStats GradAllreduce::finish() {
       s.progress_seconds = thread_progress_s_;  // read after the hand-back (ordered by mu_)
       thread_progress_s_ = 0;
     } else {
-      MPI_CHECK(MPI_Waitall(int(reqs_.size()), reqs_.data(), MPI_STATUSES_IGNORE));
+      MPI_CHECK(MPI_Waitall(int(reqs_->size()), reqs_->data(), MPI_STATUSES_IGNORE));
     }
     s.wait_seconds = now_s() - t0;
     const float inv = 1.0f / float(comm_.size());
@@ -171,7 +174,7 @@ GradReduceStats GradAllreduce::finish() {
   } else {
     s.chunks_done_before_finish = 1.0;
   }
-  reqs_.clear();
+  reqs_->clear();
   segs_.clear();
   done_ = 0;
   st_ = GradReduceStats{};

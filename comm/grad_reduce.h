@@ -30,6 +30,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <exception>
+#include <memory>
 #include <mutex>
 #include <string>
 #include <thread>
@@ -77,7 +78,8 @@ class GradAllreduce {
   float* g_;
   int64_t n_, chunk_;
   ReduceProgress mode_;
-  std::vector<MPI_Request> reqs_;
+  struct Requests;  // the chunks' MPI requests (grad_reduce.cpp)
+  std::unique_ptr<Requests> reqs_;
   std::vector<int> done_idx_;
   std::atomic<int64_t> done_{0};  // chunks complete (written by the MPI-owning thread)
   std::vector<std::pair<int64_t, int64_t>> segs_;

@@ -4,5 +4,5 @@ add_subdirectory(envs)
 file(GLOB JWM_EVAL_SRCS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/datagen/*.cpp
                                           ${CMAKE_CURRENT_SOURCE_DIR}/plan/*.cpp)
 add_library(jwm_eval ${JWM_EVAL_SRCS})
-target_link_libraries(jwm_eval PUBLIC jwm_envs jwm_data jwm_comm jwm_model ${OpenCV_LIBS} fmt::fmt CLI11::CLI11)
+target_link_libraries(jwm_eval PUBLIC ${OpenCV_LIBS} fmt::fmt CLI11::CLI11)
 target_include_directories(jwm_eval PUBLIC ${OpenCV_INCLUDE_DIRS})

@@ -1,6 +1,15 @@
 # One test executable per test file, mirroring the source tree: tests/<dir>/test_<name>.cpp
 # links the library of <dir> (and what it depends on); target <dir with / as _>_test_<name>.
 # Asserts stay on in tests.
+# The tests' own helpers (tests/test_util.h, tests/model/*_util.h): an include directory beside their library's,
+# exposing tests/ only (a test sees its library's floors and these, like a source of that library).
+add_library(jwm_test_support INTERFACE)
+file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/include/tests)
+if(NOT IS_SYMLINK ${CMAKE_BINARY_DIR}/include/tests/tests)
+  file(CREATE_LINK ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/include/tests/tests SYMBOLIC)
+endif()
+target_include_directories(jwm_test_support INTERFACE ${CMAKE_BINARY_DIR}/include/tests)
+
 # Sets out_targets to one executable per tests/<dir>/<pattern> file, linked to the given libraries.
 function(jwm_test_executables out_targets dir pattern)
   file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/${pattern})
@@ -11,7 +20,7 @@ function(jwm_test_executables out_targets dir pattern)
     set(target ${prefix}_${name})
     add_executable(${target} ${src})
     target_compile_options(${target} PRIVATE -UNDEBUG)
-    target_link_libraries(${target} PRIVATE ${ARGN} GTest::gtest)
+    target_link_libraries(${target} PRIVATE ${ARGN} jwm_test_support GTest::gtest)
     target_compile_definitions(${target} PRIVATE JWM_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
     list(APPEND targets ${target})
   endforeach()
@@ -52,14 +61,18 @@ function(jwm_add_mpi_tests_in dir)
     endforeach()
   endforeach()
 endfunction()
-jwm_add_mpi_tests_in(comm jwm_comm NP 1 2 3)
+jwm_add_mpi_tests_in(comm jwm_comm MPI::MPI_C NP 1 2 3)  # MPI: the tests call it too (comm/mpi_detail.h)
 jwm_add_mpi_tests_in(data    jwm_data)
 jwm_add_mpi_tests_in(trainer jwm_trainer)
 jwm_add_mpi_tests_in(eval/datagen jwm_eval)
 jwm_add_mpi_tests_in(eval/plan    jwm_eval)
 
-# The layering stated atop CMakeLists.txt: no library includes a header of a library above it.
+# The layering of cmake/floors.cmake: no library includes a header of a library above it.
 add_test(NAME layering COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/check-layering.sh ${CMAKE_SOURCE_DIR})
+# ... and a planted upward include fails it in every form, and fails to compile (this build's compile commands)
+add_test(NAME scripts_test_check_layering
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/scripts/test_check_layering.py ${CMAKE_SOURCE_DIR}
+                 ${CMAKE_BINARY_DIR})
 # the data-parallel step is also checked at 3 ranks (a rank count that does not divide the batch evenly in
 # powers of two)
 add_test(NAME trainer_mpi_train_step_np3 COMMAND ${MPIEXEC_EXECUTABLE} --oversubscribe -n 3 $<TARGET_FILE:trainer_mpi_train_step>)

@@ -5,8 +5,8 @@
 //
 // Note [Rank-count-independent evaluation]: episode e's seed depends on (meta.seed, e) only
 // (eval_episode_seed) and its planner seeds on (episode seed, replan index), so an episode gives the same record
-// on whichever rank runs it; ranks take the next unfinished episode from a shared counter (MPI_Fetch_and_op on
-// rank 0's window), so a slow episode never idles the others. Each rank appends to its own
+// on whichever rank runs it; ranks take the next unfinished episode from a shared counter (SharedCounter,
+// comm/comm.h), so a slow episode never idles the others. Each rank appends to its own
 // <out>/episodes.r<rank>.jsonl (one line per episode, flushed at once); a restart reads every episodes.*.jsonl,
 // drops a torn last line, and runs only the missing episodes — with any rank count. A rank that fails (an
 // episode, a file) pushes the shared counter past the end and every rank ends with its message (Note [Error

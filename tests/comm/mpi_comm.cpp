@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "comm/comm.h"
+#include "comm/mpi_detail.h"  // the test counts and makes MPI calls itself
 
 using namespace jwm;
 
@@ -257,6 +258,61 @@ TEST(Comm, SplitByColor) {
   EXPECT_EQ(solo.size(), 1);
   EXPECT_EQ(solo.rank(), 0);
   c.barrier();
+}
+
+TEST(Comm, SelfIsThisProcessAlone) {
+  const Comm self = Comm::self();
+  EXPECT_EQ(self.size(), 1);
+  EXPECT_EQ(self.rank(), 0);
+  EXPECT_EQ(self.allreduce_sum(double(Comm().rank() + 1)), double(Comm().rank() + 1));  // nobody else's
+}
+
+// Every rank takes values as fast as it can, with steps of its own size: the intervals handed out must tile
+// [0, total) with no gap and no overlap (a non-atomic or per-rank counter hands a value out twice or never).
+TEST(SharedCounter, HandsOutEveryValueOnceAcrossRanks) {
+  const Comm c;
+  const int64_t total = 600, step = c.rank() + 1;
+  std::vector<int64_t> mine;  // begin of each interval this rank got
+  {
+    const SharedCounter counter(c);
+    for (;;) {
+      const int64_t v = counter.fetch_add(step);
+      if (v >= total) break;
+      mine.push_back(v);
+    }
+  }
+  std::string blob(reinterpret_cast<const char*>(mine.data()), mine.size() * sizeof(int64_t));
+  const std::vector<std::string> all = c.allgather(blob);
+  std::vector<std::pair<int64_t, int64_t>> got;  // [begin, end)
+  for (int r = 0; r < c.size(); ++r) {
+    const auto& b = all[std::size_t(r)];
+    for (std::size_t i = 0; i < b.size() / sizeof(int64_t); ++i) {
+      int64_t v;
+      std::memcpy(&v, b.data() + i * sizeof(int64_t), sizeof v);
+      got.push_back({v, v + r + 1});
+    }
+  }
+  std::sort(got.begin(), got.end());
+  ASSERT_FALSE(got.empty());
+  EXPECT_EQ(got.front().first, 0);
+  for (std::size_t i = 1; i < got.size(); ++i)
+    ASSERT_EQ(got[i].first, got[i - 1].second) << "interval " << i << " of " << got.size();
+  EXPECT_GE(got.back().second, total);
+  EXPECT_LT(got.back().first, total);
+}
+
+// A second counter on the same group starts at 0 again and is independent of the first.
+TEST(SharedCounter, StartsAtZeroAndCountersAreIndependent) {
+  const Comm c;
+  const SharedCounter a(c), b(c);
+  c.barrier();
+  if (c.is_root()) a.fetch_add(5);
+  c.barrier();
+  EXPECT_GE(a.fetch_add(1), 5);
+  EXPECT_LT(b.fetch_add(1), c.size());  // b saw only the size() increments of this line
+  c.barrier();
+  EXPECT_EQ(a.fetch_add(0), 5 + c.size());
+  EXPECT_EQ(b.fetch_add(0), c.size());
 }
 
 TEST(Comm, MpiCheckNamesRankCallAndLocation) {

@@ -54,10 +54,8 @@ Batch slice(const Batch& g, int64_t from, int64_t n) {
 
 TEST(DataParallel, EqualsOneProcessOnTheGlobalBatch) {
   Comm world;
-  MPI_Comm solo_raw;
-  MPI_CHECK(MPI_Comm_split(world.raw(), world.rank(), 0, &solo_raw));
   {
-    Comm solo(solo_raw);
+    const Comm solo = world.split(world.rank(), 0);
     const int64_t G = 6, T = 4, steps = 4;  // G divisible by 1, 2, 3
     for (const char* variant : {"adaln", "feature_rope"}) {
       const PredictorConfig c = cfg_of(variant);
@@ -104,7 +102,6 @@ TEST(DataParallel, EqualsOneProcessOnTheGlobalBatch) {
       EXPECT_GT(moved, 0.5f * float(rc.optim.lr));
     }
   }
-  MPI_Comm_free(&solo_raw);
 }
 
 }  // namespace

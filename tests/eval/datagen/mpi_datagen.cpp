@@ -30,7 +30,7 @@ int main(int argc, char** argv) {
       o.out = (dir / fmt::format("{}_np{}.h5", env, world.size())).string();
       datagen_run(world, o);
       if (world.is_root()) {
-        Comm self(MPI_COMM_SELF);
+        Comm self = Comm::self();
         DatagenOptions o1 = o;
         o1.out = (dir / fmt::format("{}_np1.h5", env)).string();
         datagen_run(self, o1);
