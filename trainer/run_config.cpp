@@ -165,8 +165,8 @@ void validate(RunConfig& c, Shadow& s, const std::string& where) {
        std::to_string(t.rollout_steps), fmt::format("1..data.frames−1 ({})", s.frames - 1).c_str());
   need(t.rollout_window >= 1 && t.rollout_window <= p.frames, "training.rollout_window",
        std::to_string(t.rollout_window), fmt::format("1..predictor.frames ({})", p.frames).c_str());
-  need(t.rollout_prefixes == "random" || t.rollout_prefixes == "first", "training.rollout_prefixes",
-       "'" + t.rollout_prefixes + "'", "random or first");
+  need(t.rollout_prefixes == "random" || t.rollout_prefixes == "first" || t.rollout_prefixes == "all",
+       "training.rollout_prefixes", "'" + t.rollout_prefixes + "'", "random, first or all");
   need(t.precision == "fp32" || t.precision == "bf16", "training.precision", "'" + t.precision + "'", "fp32 or bf16");
   need(t.val_every >= 0, "training.val_every", std::to_string(t.val_every), "≥ 0 (0: no validation)");
   need(t.val_batch >= 1 && t.val_batch <= (1 << 20), "training.val_batch", std::to_string(t.val_batch), "1..2^20");

@@ -38,7 +38,7 @@ struct OptimConfig {
 struct TrainingConfig {
   int rollout_steps = 2;            // R (1: teacher forcing only)
   int rollout_window = 3;           // W^t: frames the predictor sees in a rollout call
-  std::string rollout_prefixes = "random";  // "random" (t ~ U{0..T−R−1}) or "first" (t = 0)
+  std::string rollout_prefixes = "random";  // "random" (t ~ U{0..T−R−1}), "first" (t = 0), "all" (every t)
   uint64_t seed = 234;              // meta.seed: parameter init and rollout prefixes
   std::string precision = "fp32";   // matmul precision: fp32 or bf16 (parameters, grads, AdamW stay fp32)
   int64_t val_every = 200;          // light_eval_freq (validation when step % val_every == val_every − 1); 0: off

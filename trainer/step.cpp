@@ -35,6 +35,8 @@ ObjectiveWork<T> objective_make_work(const PredictorConfig& c, int64_t B, int64_
   k.qe_tok.assign(std::size_t(std::max<int64_t>(BT * k.ptok, 1)), T(0));
   k.ctx_z.assign(std::size_t(BT * fr), T(0));
   k.ctx_q.assign(k.qe_tok.size(), T(0));
+  k.tf_vis.assign(std::size_t(BT * fr), T(0));
+  k.tf_prop.assign(k.qe_tok.size(), T(0));
   k.win_z.assign(std::size_t(BT * fr), T(0));
   k.win_a.assign(std::size_t(BT * c.action_dim), T(0));
   k.win_q.assign(k.qe_tok.size(), T(0));
@@ -52,7 +54,8 @@ LossReport objective_forward_backward(MatmulCtx& mm, ObjectiveWork<T>& k, Predic
   JWM_CHECK(R >= 1 && R <= T_ - 1, "objective: rollout_steps {} needs 1..T−1 = {}", R, T_ - 1);
   JWM_CHECK(oc.rollout_window >= 1 && oc.rollout_window <= k.acts.Tf, "objective: rollout_window {} outside 1..{}",
             oc.rollout_window, k.acts.Tf);
-  if (R > 1)
+  const bool all = rollout_t == kRolloutAllPrefixes;
+  if (R > 1 && !all)
     JWM_CHECK(rollout_t >= 0 && rollout_t <= T_ - R - 1, "objective: rollout prefix t={} outside 0..T−R−1 = {}",
               rollout_t, T_ - R - 1);
   const bool prop = c.proprio != ProprioMode::none;
@@ -68,18 +71,10 @@ LossReport objective_forward_backward(MatmulCtx& mm, ObjectiveWork<T>& k, Predic
                                             prop ? k.dprop.data() : nullptr, prop ? k.dqe.data() : nullptr, B, T_,
                                             1.0 / (R + 1));
   rep.tf_visual = tf.visual, rep.tf_proprio = tf.proprio, rep.total = tf.total;
-  if (R > 1) {
-    // rollout context, detached: frames 0..t from the data, frame t+1 = the TF prediction of it
-    const int64_t t = rollout_t;
+  if (R > 1) {  // the TF predictions (detached) end every prefix's context; the rollouts overwrite acts
     if (prop) predictor_encode_proprio(mm, k.qe_tok.data(), w, q, B * T_);
-    for (int64_t b = 0; b < B; ++b) {
-      std::memcpy(k.ctx_z.data() + b * T_ * fr, z + b * T_ * fr, sizeof(T) * std::size_t((t + 1) * fr));
-      std::memcpy(k.ctx_z.data() + (b * T_ + t + 1) * fr, acts.vis + (b * T_ + t) * fr, sizeof(T) * std::size_t(fr));
-      if (prop) {
-        std::memcpy(k.ctx_q.data() + b * T_ * pt, k.qe_tok.data() + b * T_ * pt, sizeof(T) * std::size_t((t + 1) * pt));
-        std::memcpy(k.ctx_q.data() + (b * T_ + t + 1) * pt, acts.prop + (b * T_ + t) * pt, sizeof(T) * std::size_t(pt));
-      }
-    }
+    std::memcpy(k.tf_vis.data(), acts.vis, sizeof(T) * std::size_t(B * T_ * fr));
+    if (prop) std::memcpy(k.tf_prop.data(), acts.prop, sizeof(T) * std::size_t(B * T_ * pt));
   }
   double t1 = now_s();
   rep.forward_s += t1 - t0;
@@ -87,49 +82,67 @@ LossReport objective_forward_backward(MatmulCtx& mm, ObjectiveWork<T>& k, Predic
                      (T*)nullptr, (T*)nullptr, (T*)nullptr, B, T_, R == 1 ? on_ready : nullptr);
   rep.backward_s += now_s() - t1;
 
-  // ---- rollout steps h = 0..R−2, weight 1/R each, gradient through the last call only
-  for (int h = 0; h + 2 <= R; ++h) {
-    t0 = now_s();
-    const int64_t e = rollout_t + 1 + h;  // last context frame; its output predicts frame e+1
-    const int64_t s = std::max<int64_t>(0, e + 1 - oc.rollout_window), Tw = e - s + 1;
-    copy_frames(k.win_z.data(), k.ctx_z.data(), B, T_, s, Tw, fr);
-    copy_frames(k.win_a.data(), a, B, T_, s, Tw, A);
-    if (prop) copy_frames(k.win_q.data(), k.ctx_q.data(), B, T_, s, Tw, pt);
-    if (prop) predictor_forward_qe(mm, acts, w, k.win_z.data(), k.win_a.data(), k.win_q.data(), B, Tw);
-    else predictor_forward(mm, acts, w, k.win_z.data(), k.win_a.data(), (const T*)nullptr, B, Tw);
-    const double wgt = 1.0 / R;
-    std::fill(k.dvis.begin(), k.dvis.begin() + B * Tw * fr, T(0));
-    // the last frame of each sample: vis (B, Tw, N, E) row b·Tw + Tw−1 against z frame e+1
-    const double lv = loss_mse_rows(acts.vis + (Tw - 1) * fr, Tw * fr, z + (e + 1) * fr, T_ * fr,
-                               k.dvis.data() + (Tw - 1) * fr, B, fr, wgt);
-    double lp = 0;
-    if (prop) {
-      std::fill(k.dprop.begin(), k.dprop.begin() + B * Tw * pt, T(0));
-      lp = loss_mse_rows(acts.prop + (Tw - 1) * pt, Tw * pt, k.qe_tok.data() + (e + 1) * pt, T_ * pt,
-                    k.dprop.data() + (Tw - 1) * pt, B, pt, wgt);
-    }
-    rep.roll_visual.push_back(lv);
-    rep.roll_proprio.push_back(lp);
-    rep.total += wgt * (lv + lp);
-    if (h + 2 < R)  // feed the prediction back (detached) for the next step
-      for (int64_t b = 0; b < B; ++b) {
-        std::memcpy(k.ctx_z.data() + (b * T_ + e + 1) * fr, acts.vis + (b * Tw + Tw - 1) * fr,
-                    sizeof(T) * std::size_t(fr));
-        if (prop)
-          std::memcpy(k.ctx_q.data() + (b * T_ + e + 1) * pt, acts.prop + (b * Tw + Tw - 1) * pt,
-                      sizeof(T) * std::size_t(pt));
+  // ---- per prefix t (one, or all 0..T−R−1: P of them), rollout steps h = 0..R−2, weight 1/(R·P) each,
+  // gradient through the last call only
+  const int P = R > 1 && all ? int(T_) - R : 1;
+  if (R > 1) rep.roll_visual.assign(std::size_t(R - 1), 0.0), rep.roll_proprio.assign(std::size_t(R - 1), 0.0);
+  for (int p = 0; p < P && R > 1; ++p) {
+    const int64_t t = all ? p : rollout_t;
+    // rollout context, detached: frames 0..t from the data, frame t+1 = the TF prediction of it
+    for (int64_t b = 0; b < B; ++b) {
+      std::memcpy(k.ctx_z.data() + b * T_ * fr, z + b * T_ * fr, sizeof(T) * std::size_t((t + 1) * fr));
+      std::memcpy(k.ctx_z.data() + (b * T_ + t + 1) * fr, k.tf_vis.data() + (b * T_ + t) * fr,
+                  sizeof(T) * std::size_t(fr));
+      if (prop) {
+        std::memcpy(k.ctx_q.data() + b * T_ * pt, k.qe_tok.data() + b * T_ * pt, sizeof(T) * std::size_t((t + 1) * pt));
+        std::memcpy(k.ctx_q.data() + (b * T_ + t + 1) * pt, k.tf_prop.data() + (b * T_ + t) * pt,
+                    sizeof(T) * std::size_t(pt));
       }
-    t1 = now_s();
-    rep.forward_s += t1 - t0;
-    predictor_backward(mm, acts, w, k.dvis.data(), prop ? k.dprop.data() : nullptr, (const T*)nullptr, (T*)nullptr,
-                       (T*)nullptr, (T*)nullptr, B, Tw, h + 2 == R ? on_ready : nullptr);
-    rep.backward_s += now_s() - t1;
+    }
+    for (int h = 0; h + 2 <= R; ++h) {
+      t0 = now_s();
+      const int64_t e = t + 1 + h;  // last context frame; its output predicts frame e+1
+      const int64_t s = std::max<int64_t>(0, e + 1 - oc.rollout_window), Tw = e - s + 1;
+      copy_frames(k.win_z.data(), k.ctx_z.data(), B, T_, s, Tw, fr);
+      copy_frames(k.win_a.data(), a, B, T_, s, Tw, A);
+      if (prop) copy_frames(k.win_q.data(), k.ctx_q.data(), B, T_, s, Tw, pt);
+      if (prop) predictor_forward_qe(mm, acts, w, k.win_z.data(), k.win_a.data(), k.win_q.data(), B, Tw);
+      else predictor_forward(mm, acts, w, k.win_z.data(), k.win_a.data(), (const T*)nullptr, B, Tw);
+      const double wgt = 1.0 / (R * P);
+      std::fill(k.dvis.begin(), k.dvis.begin() + B * Tw * fr, T(0));
+      // the last frame of each sample: vis (B, Tw, N, E) row b·Tw + Tw−1 against z frame e+1
+      const double lv = loss_mse_rows(acts.vis + (Tw - 1) * fr, Tw * fr, z + (e + 1) * fr, T_ * fr,
+                                      k.dvis.data() + (Tw - 1) * fr, B, fr, wgt);
+      double lp = 0;
+      if (prop) {
+        std::fill(k.dprop.begin(), k.dprop.begin() + B * Tw * pt, T(0));
+        lp = loss_mse_rows(acts.prop + (Tw - 1) * pt, Tw * pt, k.qe_tok.data() + (e + 1) * pt, T_ * pt,
+                           k.dprop.data() + (Tw - 1) * pt, B, pt, wgt);
+      }
+      rep.roll_visual[std::size_t(h)] += lv / P;  // unweighted, averaged over the prefixes
+      rep.roll_proprio[std::size_t(h)] += lp / P;
+      rep.total += wgt * (lv + lp);
+      if (h + 2 < R)  // feed the prediction back (detached) for the next step
+        for (int64_t b = 0; b < B; ++b) {
+          std::memcpy(k.ctx_z.data() + (b * T_ + e + 1) * fr, acts.vis + (b * Tw + Tw - 1) * fr,
+                      sizeof(T) * std::size_t(fr));
+          if (prop)
+            std::memcpy(k.ctx_q.data() + (b * T_ + e + 1) * pt, acts.prop + (b * Tw + Tw - 1) * pt,
+                        sizeof(T) * std::size_t(pt));
+        }
+      t1 = now_s();
+      rep.forward_s += t1 - t0;
+      predictor_backward(mm, acts, w, k.dvis.data(), prop ? k.dprop.data() : nullptr, (const T*)nullptr, (T*)nullptr,
+                         (T*)nullptr, (T*)nullptr, B, Tw, h + 2 == R && p + 1 == P ? on_ready : nullptr);
+      rep.backward_s += now_s() - t1;
+    }
   }
   return rep;
 }
 
 int rollout_prefix_draw(const TrainingConfig& tc, int64_t T_, int64_t step) {
   if (tc.rollout_steps <= 1 || tc.rollout_prefixes == "first") return 0;
+  if (tc.rollout_prefixes == "all") return kRolloutAllPrefixes;
   uint64_t st = rng_key(tc.seed, 0x524f4c4cULL /* "ROLL" */, uint64_t(step));
   return int(rng_uniform_below(st, uint64_t(T_ - tc.rollout_steps)));
 }
@@ -158,7 +171,7 @@ StepResult TrainStep::run(const Batch& b, int64_t global_step, int64_t total_ste
   StepResult res;
   std::memset(w_.grads.data(), 0, w_.grads.size() * sizeof(float));
   const TrainObjectiveConfig oc{rc_.training.rollout_steps, rc_.training.rollout_window};
-  const int t = rollout_t >= 0 ? rollout_t : rollout_prefix_draw(rc_.training, b.T, global_step);
+  const int t = rollout_t != -1 ? rollout_t : rollout_prefix_draw(rc_.training, b.T, global_step);
   const GradReadyFn ready = [this](int64_t begin, int64_t end) { red_.ready(begin, end); };
   LossReport rep = objective_forward_backward(mm_, wk_, w_, b.z.data(), b.a.data(), b.q.data(), b.B, int64_t(b.T), t,
                                               oc, &ready);

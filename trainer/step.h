@@ -4,10 +4,11 @@
 //          rollout_prefix_draw, StepTimes, StepResult, TrainStep
 //
 // Objective (jepa-wms-code.md §3.3–3.4, docs/training.md "Objective"), for a batch of T = W+1 frames:
-//   L = L_TF / (R+1) + Σ_{h=0}^{R−2} L_h / R
+//   L = L_TF / (R+1) + Σ_t Σ_{h=0}^{R−2} L_{t,h} / (R·P), over the step's P prefixes (1, or T−R for "all")
 //   * L_TF: predictor_loss_tf on the frame-causal forward over all T frames (visual MSE + proprio MSE, the
 //     proprio target embedding NOT detached: its gradient reaches the proprio encoder, quirk Q6).
-//   * rollout ("last-gradient only"): one prefix t per global step (rollout_prefix_draw, same on every rank),
+//   * rollout ("last-gradient only"): one prefix t per global step (rollout_prefix_draw, same on every rank; or
+//     every prefix, kRolloutAllPrefixes),
 //     context frames [z_0..z_t, P_t] with per-token proprio [qe_0..qe_t, P^prop_t] (P_t = the TF prediction of
 //     frame t+1; proprio_rollout_mode = predict_proprio: the predictor's own per-token output is fed back,
 //     not a re-encoded raw proprio). Step h appends a_{t+1+h}, runs the predictor on the last W^t frames with
@@ -41,7 +42,7 @@ struct LossReport {
   double total = 0;                 // the weighted objective L
   double tf_visual = 0, tf_proprio = 0;         // unweighted TF terms
   std::vector<double> roll_visual, roll_proprio;  // (R−1) unweighted rollout terms
-  int rollout_t = -1;
+  int rollout_t = -1;  // the prefix; -1 without rollout (R = 1), kRolloutAllPrefixes for all
   double forward_s = 0, backward_s = 0;  // wall time in forward (incl. loss) and backward calls
 };
 
@@ -54,20 +55,27 @@ struct ObjectiveWork {
   std::vector<T> dvis, dprop, dqe;     // (B, T, N, E), (shape of acts.prop), (B·T, Qe)
   std::vector<T> qe_tok;               // (B, T, ptok) encoded proprio per token (detached rollout context/targets)
   std::vector<T> ctx_z, ctx_q;         // (B, T, N, E), (B, T, ptok) rollout context
+  std::vector<T> tf_vis, tf_prop;      // (B, T, N, E), (B, T, ptok) TF predictions: frame t+1 of prefix t's context
   std::vector<T> win_z, win_a, win_q;  // (B, W^t, N, E), (B, W^t, A), (B, W^t, ptok) contiguous window
 };
 
 template <class T>
 ObjectiveWork<T> objective_make_work(const PredictorConfig& c, int64_t B, int64_t T_);
 
+// rollout_t for every prefix in one step (training.rollout_prefixes: all): the reference's
+// train_rollout_prefixes "all", each prefix's rollout terms weighted 1/(number of prefixes = T−R).
+inline constexpr int kRolloutAllPrefixes = -2;
+
 // Accumulates dL/dθ into w.grads (the caller zeroes it). z (B,T,N,E), a (B,T,A), q (B,T,Q); rollout_t in
-// 0..T−R−1 (ignored when R = 1). on_ready (may be null) is passed to the step's last backward.
+// 0..T−R−1 or kRolloutAllPrefixes (ignored when R = 1). on_ready (may be null) is passed to the step's last
+// backward. LossReport::roll_* are the unweighted terms, averaged over the prefixes.
 template <class T>
 LossReport objective_forward_backward(MatmulCtx& mm, ObjectiveWork<T>& wk, PredictorWeights<T>& w, const T* z,
                                       const T* a, const T* q, int64_t B, int64_t T_, int rollout_t,
                                       const TrainObjectiveConfig& oc, const GradReadyFn* on_ready);
 
-// The rollout prefix t of global step `step`: "random" → uniform in 0..T−R−1 keyed by (seed, step), "first" → 0.
+// The rollout prefix t of global step `step`: "random" → uniform in 0..T−R−1 keyed by (seed, step), "first" → 0,
+// "all" → kRolloutAllPrefixes.
 int rollout_prefix_draw(const TrainingConfig& tc, int64_t T_, int64_t step);
 
 struct StepTimes {
@@ -93,7 +101,7 @@ class TrainStep {
   // optimizer steps taken before this one (0-based) and keys the rollout prefix and the WD schedule.
   // Throws jwm::Error naming the tensor and step if the loss or a gradient is not finite (before any
   // parameter changes).
-  // rollout_t ≥ 0 overrides the drawn prefix (tests).
+  // rollout_t ≥ 0 or kRolloutAllPrefixes overrides the drawn prefix (tests).
   StepResult run(const Batch& b, int64_t global_step, int64_t total_steps, int rollout_t = -1);
   AdamWState& optimizer() { return opt_; }
   MatmulCtx& matmul() { return mm_; }

@@ -5,9 +5,11 @@
 train_step_<case>.safetensors — the objective of jepa-wms-code.md §3.3–3.4 written from the reference's loss
 definitions (VideoWM.compute_loss / step_model / rollout), in float64, then clip_grad_norm_(1.0) and one
 torch.optim.AdamW step with the reference's parameter groups and the cosine WD schedule stepped once:
-  L = L_TF/(R+1) + sum_h L_h/R; TF proprio targets NOT detached; rollout: prefix t, context [z_0..z_t, P_t]
-  with per-token proprio [qe_0..qe_t, P^prop_t] (predict_proprio mode), every predictor input detached,
-  last W^t frames per call, the last output vs detached targets z_{t+2+h}, qe_{t+2+h}.
+  L = L_TF/(R+1) + sum_t sum_h L_{t,h}/(R·P); TF proprio targets NOT detached; rollout: prefix t, context
+  [z_0..z_t, P_t] with per-token proprio [qe_0..qe_t, P^prop_t] (predict_proprio mode), every predictor input
+  detached, last W^t frames per call, the last output vs detached targets z_{t+2+h}, qe_{t+2+h}. One prefix
+  (P = 1), or train_rollout_prefixes "all": every t in 0..T−R−1 (P = T−R), the reference's step_model loop
+  `for t in prefixes: world_model.rollout(..., loss_weight=1.0 / len(prefixes), t=t)`.
 adamw.safetensors — four float32 steps of clip_grad_norm_ + torch.optim.AdamW (decay groups, cosine WD schedule
 stepped before each step) on given gradients, some above the clip norm and some below.
 lr_schedule.json — the learning rate the reference's WarmupCosineSchedule (src/utils/schedulers.py, the I-JEPA
@@ -37,6 +39,11 @@ CASES = {
     "sequence_r3": (dict(variant="sequence_rope", proprio="token", proprio_embed_dim=24, frames=5), 2, 5, 3, 3, 1),
     # no proprio, feature conditioning, t = 0
     "feature_r2": (dict(variant="feature_rope", proprio="none", proprio_embed_dim=4, frames=4), 2, 4, 2, 2, 0),
+    # train_rollout_prefixes "all": T = 5, R = 2 → prefixes t ∈ {0, 1, 2}, each weighted 1/3
+    "adaln_all_r2": (dict(variant="adaln", proprio="feature", proprio_embed_dim=4, frames=5), 2, 5, 2, 3, "all"),
+    # "all" with R = 3 (a fed-back prediction per prefix) and a window that drops frames: t ∈ {0, 1}
+    "sequence_all_r3": (dict(variant="sequence_rope", proprio="token", proprio_embed_dim=24, frames=5), 2, 5, 3, 3,
+                        "all"),
 }
 LR, WD_REF, WD_FINAL, T_MAX, BETAS, EPS, CLIP = 1e-2, 0.05, 0.5, 5, (0.9, 0.999), 1e-8, 1.0
 
@@ -50,7 +57,7 @@ def proprio_tokens(model, qe):
 
 
 def objective(model, z, a, q, R, Wt, t):
-    """→ total loss, dict of unweighted terms."""
+    """→ total loss, dict of unweighted terms (the rollout terms averaged over the prefixes). t: a prefix or "all"."""
     c = model.cfg
     vis, prop, qe = model(z, a, q)  # teacher forcing over all T frames (frame-causal)
     tf_v = ((vis[:, :-1] - z[:, 1:].detach()) ** 2).mean()
@@ -61,7 +68,9 @@ def objective(model, z, a, q, R, Wt, t):
         terms["tf_proprio"] = tf_p
         tf = tf + tf_p
     total = tf / (R + 1)
-    if R > 1:
+    prefixes = list(range(z.shape[1] - R)) if t == "all" else [t]
+    for t in (prefixes if R > 1 else []):
+        P = len(prefixes)
         ctx_z = [z[:, i] for i in range(t + 1)] + [vis[:, t]]
         if prop is not None:
             qtok = proprio_tokens(model, qe)
@@ -74,13 +83,13 @@ def objective(model, z, a, q, R, Wt, t):
             qw = torch.stack(ctx_q[s:e + 1], dim=1).detach() if prop is not None else None
             pv, pp = model.forward_qe(zw, aw, qw)
             lv = ((pv[:, -1] - z[:, e + 1].detach()) ** 2).mean()
-            terms[f"roll_visual.{h}"] = lv
+            terms[f"roll_visual.{h}"] = terms.get(f"roll_visual.{h}", 0.0) + lv / P
             lh = lv
             if prop is not None:
                 lp = ((pp[:, -1] - proprio_tokens(model, qe)[:, e + 1].detach()) ** 2).mean()
-                terms[f"roll_proprio.{h}"] = lp
+                terms[f"roll_proprio.{h}"] = terms.get(f"roll_proprio.{h}", 0.0) + lp / P
                 lh = lh + lp
-            total = total + lh / R
+            total = total + lh / (R * P)
             ctx_z.append(pv[:, -1])
             if prop is not None:
                 ctx_q.append(pp[:, -1])

@@ -107,6 +107,14 @@ TEST(RunConfig, SetOverridesGoThroughTheSameChecks) {
   EXPECT_NE(error_of([&] { run_config_load(path + ".missing"); }).find("cannot open config file"), std::string::npos);
 }
 
+TEST(RunConfig, RolloutPrefixesRandomFirstOrAll) {
+  for (const char* v : {"random", "first", "all"})
+    EXPECT_EQ(parse(std::string(kMin) + "training: {rollout_prefixes: " + v + "}\n").training.rollout_prefixes, v);
+  const std::string e = error_of([&] { parse(std::string(kMin) + "training: {rollout_prefixes: every}\n"); });
+  EXPECT_NE(e.find("training.rollout_prefixes"), std::string::npos) << e;
+  EXPECT_NE(e.find("random, first or all"), std::string::npos) << e;
+}
+
 TEST(RunConfig, JsonRoundTripAndHash) {
   RunConfig c = parse(std::string(kMin) + "data: {cache: /x/c.h5, mode: droid_random, shuffle: false}\n"
                                           "training: {seed: 7, rollout_prefixes: first}\n");

@@ -38,7 +38,8 @@ Golden golden_open(const SafetensorsFile& f) {
   Golden g;
   g.c = predictor_config_from_json(nlohmann::json::parse(md.at("config")), f.path());
   g.B = std::stoll(md.at("B")), g.T = std::stoll(md.at("T"));
-  g.R = std::stoi(md.at("rollout_steps")), g.Wt = std::stoi(md.at("rollout_window")), g.t = std::stoi(md.at("rollout_t"));
+  g.R = std::stoi(md.at("rollout_steps")), g.Wt = std::stoi(md.at("rollout_window"));
+  g.t = md.at("rollout_t") == "all" ? kRolloutAllPrefixes : std::stoi(md.at("rollout_t"));
   g.z = golden_read(f, "input.z"), g.a = golden_read(f, "input.a"), g.q = golden_read(f, "input.q");
   return g;
 }
@@ -75,6 +76,8 @@ TEST_P(TrainGolden, FullFloatStepWithClipAndAdamW) {
   rc.predictor = g.c;
   rc.data.train.frames = int(g.T);
   rc.training.rollout_steps = g.R, rc.training.rollout_window = g.Wt;
+  // "all" goes through the config (training.rollout_prefixes → rollout_prefix_draw), a single prefix is forced
+  if (g.t == kRolloutAllPrefixes) rc.training.rollout_prefixes = "all";
   rc.optim.lr = std::stod(md.at("lr"));
   rc.optim.weight_decay = std::stod(md.at("weight_decay"));
   rc.optim.final_weight_decay = std::stod(md.at("final_weight_decay"));
@@ -88,7 +91,7 @@ TEST_P(TrainGolden, FullFloatStepWithClipAndAdamW) {
   b.B = g.B, b.T = int(g.T), b.N = int(g.c.N), b.E = int(g.c.encoder_dim), b.A = int(g.c.action_dim),
   b.Q = int(g.c.proprio_dim);
   b.z.assign(g.z.begin(), g.z.end()), b.a.assign(g.a.begin(), g.a.end()), b.q.assign(g.q.begin(), g.q.end());
-  const StepResult r = step.run(b, 0, std::stoll(md.at("t_max")), g.t);
+  const StepResult r = step.run(b, 0, std::stoll(md.at("t_max")), g.t == kRolloutAllPrefixes ? -1 : g.t);
   EXPECT_NEAR(r.loss.total, golden_read(f, "output.loss")[0], 1e-5 * golden_read(f, "output.loss")[0]);
   EXPECT_NEAR(r.grad_norm, golden_read(f, "output.grad_norm")[0], 1e-5 * golden_read(f, "output.grad_norm")[0]);
   EXPECT_GT(r.grad_norm, 1.0);  // the clip is active in every case
@@ -119,7 +122,9 @@ TEST_P(TrainGolden, FullFloatStepWithClipAndAdamW) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Cases, TrainGolden, ::testing::Values("adaln_r2", "sequence_r3", "feature_r2"));
+// *_all_*: training.rollout_prefixes all (every prefix in one step, each weighted 1/(T−R))
+INSTANTIATE_TEST_SUITE_P(Cases, TrainGolden, ::testing::Values("adaln_r2", "sequence_r3", "feature_r2", "adaln_all_r2",
+                                                               "sequence_all_r3"));
 
 // ---- last-gradient-only: the rollout's gradient is the gradient of its LAST predictor call with every
 // input held at its value (context from the unperturbed parameters), not the total derivative.
