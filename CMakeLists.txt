@@ -47,9 +47,7 @@ function(jwm_floor name folder)
   set(dir ${CMAKE_BINARY_DIR}/include/${name})
   get_filename_component(parent ${dir}/${folder} DIRECTORY)
   file(MAKE_DIRECTORY ${parent})
-  if(NOT IS_SYMLINK ${dir}/${folder})
-    file(CREATE_LINK ${CMAKE_SOURCE_DIR}/${folder} ${dir}/${folder} SYMBOLIC)
-  endif()
+  file(CREATE_LINK ${CMAKE_SOURCE_DIR}/${folder} ${dir}/${folder} SYMBOLIC)  # replaces a stale one
   if(name STREQUAL "tools")  # the executable: nothing builds on it
     target_include_directories(jwm PRIVATE ${dir})
     foreach(below ${ARGN})

@@ -5,9 +5,7 @@
 # exposing tests/ only (a test sees its library's floors and these, like a source of that library).
 add_library(jwm_test_support INTERFACE)
 file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/include/tests)
-if(NOT IS_SYMLINK ${CMAKE_BINARY_DIR}/include/tests/tests)
-  file(CREATE_LINK ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/include/tests/tests SYMBOLIC)
-endif()
+file(CREATE_LINK ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/include/tests/tests SYMBOLIC)
 target_include_directories(jwm_test_support INTERFACE ${CMAKE_BINARY_DIR}/include/tests)
 
 # Sets out_targets to one executable per tests/<dir>/<pattern> file, linked to the given libraries.
