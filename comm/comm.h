@@ -5,8 +5,8 @@
 //
 // No MPI type is visible here (only comm/'s own sources include <mpi.h>, through comm/mpi_detail.h): callers
 // outside comm/ cannot make an MPI call, so every protocol of jwm is written in comm/.
-// A Comm wraps an MPI communicator (MPI_COMM_WORLD by default, Comm::self() for this process alone). Everything is blocking unless named i…
-// (isend/iprobe). Counts above INT_MAX (MPI counts are int) are moved in chunks of at most max_chunk()
+// A Comm wraps an MPI communicator (MPI_COMM_WORLD by default, Comm::self() for this process alone). Everything
+// is blocking unless named i… (isend/iprobe). Counts above INT_MAX (MPI counts are int) are moved in chunks of at most max_chunk()
 // elements; sums never scale (averaging is the caller's division by size()).
 //
 // Note [Error agreement]: a rank that fails inside a phase must not leave the others waiting in the next

@@ -168,34 +168,33 @@ EvalSummary eval_run(Comm& comm, const EvalConfig& c, WorldModel& wm, const Norm
     env = eval_env_make(c.env);
   });
 
-  std::string err;
-  {
-    const SharedCounter counter(comm);  // collective; freed (collectively) at the end of this block
-    int64_t ran = 0;
-    err = error_capture([&] {
-      for (;;) {
-        if (o.stop_after > 0 && ran >= o.stop_after) break;
-        const int64_t next = counter.fetch_add(1);
-        if (next >= int64_t(todo.size())) break;
-        const int64_t ep = todo[std::size_t(next)];
-        const EpisodeRecord r = episode_run(c, wm, *env, stats, ep, goals.get());
-        const std::string line = episode_record_to_json(r).dump() + "\n";
-        if (!f) {  // opened at the first record: a rank with nothing to do leaves no file behind
-          f = std::fopen(mine.c_str(), "ab");
-          JWM_CHECK(f, "{}: cannot open for appending", mine.string());
-        }
-        // one write + flush per record: a kill leaves at most one torn line, which the next run drops
-        JWM_CHECK(std::fwrite(line.data(), 1, line.size(), f) == line.size() && std::fflush(f) == 0,
-                  "{}: write failed", mine.string());
-        ++ran;
-        if (o.progress)
-          std::fprintf(stderr, "eval [rank %d] episode %lld: %s, end distance %.3f, plan %.1f s\n", comm.rank(),
-                       (long long)ep, r.success ? "success" : "failure", r.final_dist, r.plan_seconds);
+  // collective; every rank leaves eval_run together (normally, or by an agreed error), so its collective free
+  // in the destructor is reached by all
+  const SharedCounter counter(comm);
+  int64_t ran = 0;
+  const std::string err = error_capture([&] {
+    for (;;) {
+      if (o.stop_after > 0 && ran >= o.stop_after) break;
+      const int64_t next = counter.fetch_add(1);
+      if (next >= int64_t(todo.size())) break;
+      const int64_t ep = todo[std::size_t(next)];
+      const EpisodeRecord r = episode_run(c, wm, *env, stats, ep, goals.get());
+      const std::string line = episode_record_to_json(r).dump() + "\n";
+      if (!f) {  // opened at the first record: a rank with nothing to do leaves no file behind
+        f = std::fopen(mine.c_str(), "ab");
+        JWM_CHECK(f, "{}: cannot open for appending", mine.string());
       }
-    });
-    // a failed rank moves the shared counter past the end, so the others stop after their current episode
-    if (!err.empty()) counter.fetch_add(int64_t(1) << 40);
-  }  // every rank gets here, failed or not: the counter's collective free
+      // one write + flush per record: a kill leaves at most one torn line, which the next run drops
+      JWM_CHECK(std::fwrite(line.data(), 1, line.size(), f) == line.size() && std::fflush(f) == 0,
+                "{}: write failed", mine.string());
+      ++ran;
+      if (o.progress)
+        std::fprintf(stderr, "eval [rank %d] episode %lld: %s, end distance %.3f, plan %.1f s\n", comm.rank(),
+                     (long long)ep, r.success ? "success" : "failure", r.final_dist, r.plan_seconds);
+    }
+  });
+  // a failed rank moves the shared counter past the end, so the others stop after their current episode
+  if (!err.empty()) counter.fetch_add(int64_t(1) << 40);
   if (f) std::fclose(f);
   comm.error_agree(err);
 
