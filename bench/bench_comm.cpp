@@ -11,12 +11,12 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cstdio>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "base/check.h"
+#include "base/clock.h"
 #include "base/cli_checks.h"
 #include "bench/cli.h"
 #include "comm/comm.h"
@@ -26,7 +26,6 @@ namespace {
 
 constexpr int kTagPing = 7101, kTagPong = 7102;
 
-double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
 // "8,64K,1M" -> bytes; K/M are binary. Every size must lie in [1, 1 GiB].
 std::vector<int64_t> bench_comm_parse_sizes(const std::string& s) {
