@@ -26,7 +26,6 @@ namespace {
 
 constexpr int kTagPing = 7101, kTagPong = 7102;
 
-
 // "8,64K,1M" -> bytes; K/M are binary. Every size must lie in [1, 1 GiB].
 std::vector<int64_t> bench_comm_parse_sizes(const std::string& s) {
   std::vector<int64_t> out;
