@@ -23,13 +23,14 @@
 // one large rendezvous transfer. `jwm bench train` measures how much of the reduction either mode hides.
 //
 // finish() requires that the ready() segments of this step tile [0, n) exactly (checked), then scales by
-// 1/size once (Note [Gradient average] in comm.h): the result is the mean of the ranks' gradients. Both modes
+// 1/size once (comm.h: the collectives only sum): the result is the mean of the ranks' gradients. Both modes
 // start the same chunks in the same order, so they give bit-identical results.
 #pragma once
 #include <atomic>
 #include <condition_variable>
 #include <cstdint>
 #include <exception>
+#include <memory>
 #include <mutex>
 #include <string>
 #include <thread>
@@ -79,7 +80,8 @@ class GradAllreduce {
   float* g_;
   int64_t n_, chunk_;
   ReduceProgress mode_;
-  std::vector<MPI_Request> reqs_;
+  struct Requests;  // the chunks' MPI requests (grad_reduce.cpp)
+  std::unique_ptr<Requests> reqs_;
   std::vector<int> done_idx_;
   std::atomic<int64_t> done_{0};  // chunks complete (written by the MPI-owning thread)
   std::vector<std::pair<int64_t, int64_t>> segs_;

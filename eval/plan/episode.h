@@ -1,8 +1,8 @@
 // episode.h — one planning episode on a simulated task: goal source, MPC loop, success and distance; the typed
 // evaluation config with the paper's per-environment defaults.
-// defines: GoalSource, EvalConfig, EpisodeRecord, eval_env_names, eval_env_make, eval_config_defaults,
+// defines: GoalSource, EvalConfig, eval_env_names, eval_env_make, eval_config_defaults,
 //          eval_config_from_yaml, eval_config_to_json, eval_config_check, eval_episode_seed, episode_run,
-//          EpisodeVideo (EpisodeRecord and its JSON line: eval/plan/episode_record.h)
+//          (EpisodeRecord and its JSON line: eval/plan/episode_record.h)
 #pragma once
 #include <yaml-cpp/yaml.h>
 

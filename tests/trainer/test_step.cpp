@@ -38,7 +38,8 @@ Golden golden_open(const SafetensorsFile& f) {
   Golden g;
   g.c = predictor_config_from_json(nlohmann::json::parse(md.at("config")), f.path());
   g.B = std::stoll(md.at("B")), g.T = std::stoll(md.at("T"));
-  g.R = std::stoi(md.at("rollout_steps")), g.Wt = std::stoi(md.at("rollout_window")), g.t = std::stoi(md.at("rollout_t"));
+  g.R = std::stoi(md.at("rollout_steps")), g.Wt = std::stoi(md.at("rollout_window"));
+  g.t = md.at("rollout_t") == "all" ? kRolloutAllPrefixes : std::stoi(md.at("rollout_t"));
   g.z = golden_read(f, "input.z"), g.a = golden_read(f, "input.a"), g.q = golden_read(f, "input.q");
   return g;
 }
@@ -53,7 +54,7 @@ TEST_P(TrainGolden, ObjectiveAndGradientsMatchInDouble) {
   MatmulCtx mm;
   auto wk = objective_make_work<double>(g.c, g.B, g.T);
   const LossReport r = objective_forward_backward(mm, wk, w, g.z.data(), g.a.data(), g.q.data(), g.B, g.T, g.t,
-                                                  ObjectiveConfig{g.R, g.Wt}, nullptr);
+                                                  TrainObjectiveConfig{g.R, g.Wt}, nullptr);
   EXPECT_NEAR(r.total, golden_read(f, "output.loss")[0], 1e-12);
   EXPECT_NEAR(r.tf_visual, golden_read(f, "output.tf_visual")[0], 1e-12);
   ASSERT_EQ(int(r.roll_visual.size()), g.R - 1);
@@ -75,6 +76,8 @@ TEST_P(TrainGolden, FullFloatStepWithClipAndAdamW) {
   rc.predictor = g.c;
   rc.data.train.frames = int(g.T);
   rc.training.rollout_steps = g.R, rc.training.rollout_window = g.Wt;
+  // "all" goes through the config (training.rollout_prefixes → rollout_prefix_draw), a single prefix is forced
+  if (g.t == kRolloutAllPrefixes) rc.training.rollout_prefixes = "all";
   rc.optim.lr = std::stod(md.at("lr"));
   rc.optim.weight_decay = std::stod(md.at("weight_decay"));
   rc.optim.final_weight_decay = std::stod(md.at("final_weight_decay"));
@@ -88,7 +91,7 @@ TEST_P(TrainGolden, FullFloatStepWithClipAndAdamW) {
   b.B = g.B, b.T = int(g.T), b.N = int(g.c.N), b.E = int(g.c.encoder_dim), b.A = int(g.c.action_dim),
   b.Q = int(g.c.proprio_dim);
   b.z.assign(g.z.begin(), g.z.end()), b.a.assign(g.a.begin(), g.a.end()), b.q.assign(g.q.begin(), g.q.end());
-  const StepResult r = step.run(b, 0, std::stoll(md.at("t_max")), g.t);
+  const StepResult r = step.run(b, 0, std::stoll(md.at("t_max")), g.t == kRolloutAllPrefixes ? -1 : g.t);
   EXPECT_NEAR(r.loss.total, golden_read(f, "output.loss")[0], 1e-5 * golden_read(f, "output.loss")[0]);
   EXPECT_NEAR(r.grad_norm, golden_read(f, "output.grad_norm")[0], 1e-5 * golden_read(f, "output.grad_norm")[0]);
   EXPECT_GT(r.grad_norm, 1.0);  // the clip is active in every case
@@ -119,7 +122,9 @@ TEST_P(TrainGolden, FullFloatStepWithClipAndAdamW) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Cases, TrainGolden, ::testing::Values("adaln_r2", "sequence_r3", "feature_r2"));
+// *_all_*: training.rollout_prefixes all (every prefix in one step, each weighted 1/(T−R))
+INSTANTIATE_TEST_SUITE_P(Cases, TrainGolden, ::testing::Values("adaln_r2", "sequence_r3", "feature_r2", "adaln_all_r2",
+                                                               "sequence_all_r3"));
 
 // ---- last-gradient-only: the rollout's gradient is the gradient of its LAST predictor call with every
 // input held at its value (context from the unperturbed parameters), not the total derivative.
@@ -152,13 +157,13 @@ double oracle_loss(const PredictorConfig& c, const std::vector<double>& theta, c
   w.params = theta, w0.params = frozen ? theta0 : theta;
   auto wk = objective_make_work<double>(c, B, T);
   // TF term at θ (the objective with R = 1 is L_TF alone; rescale its 1/(1+1)... no: R = 1 weight is 1/2)
-  double total = objective_forward_backward(mm, wk, w, z.data(), a.data(), q.data(), B, T, 0, ObjectiveConfig{1, Wt},
+  double total = objective_forward_backward(mm, wk, w, z.data(), a.data(), q.data(), B, T, 0, TrainObjectiveConfig{1, Wt},
                                             nullptr).total * 2.0 / (R + 1);
   // context from θ0 (frozen) or θ (total derivative)
   auto acts = predictor_acts_make<double>(c, B, T, false);
   predictor_forward(mm, acts, w0, z.data(), a.data(), q.data(), B, T);
   const int64_t fr = c.N * c.encoder_dim;
-  const int64_t pt = c.proprio == ProprioMode::feature ? c.N * c.proprio_embed_dim : c.proprio == ProprioMode::token ? c.D : 0;
+  const int64_t pt = predictor_proprio_floats(c);
   std::vector<double> qtok(std::size_t(std::max<int64_t>(B * T * pt, 1))), ctx_z(z.size()), ctx_q(qtok.size());
   if (pt) predictor_encode_proprio(mm, qtok.data(), w0, q.data(), B * T);
   ctx_z = z, ctx_q = qtok;
@@ -214,7 +219,7 @@ TEST(Rollout, GradientFlowsOnlyThroughTheLastCall) {
                q = randn(std::size_t(B * T * c.proprio_dim), 3);
     MatmulCtx mm;
     auto wk = objective_make_work<double>(c, B, T);
-    objective_forward_backward(mm, wk, w, z.data(), a.data(), q.data(), B, T, t, ObjectiveConfig{R, Wt}, nullptr);
+    objective_forward_backward(mm, wk, w, z.data(), a.data(), q.data(), B, T, t, TrainObjectiveConfig{R, Wt}, nullptr);
     const auto dir = randn(w.params.size(), 9);
     double gd = 0;
     for (std::size_t i = 0; i < dir.size(); ++i) gd += w.grads[i] * dir[i];
