@@ -97,3 +97,10 @@ add_test(NAME reference_env_fixtures COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SO
 # Provenance of the PyTorch-derived Wall step rows and render checksums (test_env_wall.cpp): the torch 1.13
 # transcription of DotWall.step / rendering must reproduce every number exactly.
 add_test(NAME reference_wall_fixtures COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/reference/wall_fixtures.py --check)
+
+# tools/convert_official.py's record-table reader under 10 000 random mutations of a real checkpoint's zip records
+# and pickle (tests/tools/fuzz_convert_official.py): any exception but its one-line error, or an input over 5 s,
+# fails. Python with torch is a hard dependency here as in tools_test_convert_official.
+add_test(NAME tools_fuzz_convert_official
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/tools/fuzz_convert_official.py --inputs 10000)
+set_tests_properties(tools_fuzz_convert_official PROPERTIES TIMEOUT 1500)

@@ -28,13 +28,16 @@ Bad input → one line on stderr naming the file and key, exit status 1.
 """
 import argparse
 import hashlib
+import io
 import json
 import math
 import os
 import pickle
 import shutil
+import stat
+import struct
 import sys
-import types
+import zipfile
 
 import torch
 
@@ -96,56 +99,210 @@ def strip_module(sd, where):
     return out
 
 
-class _TensorsOnlyUnpickler(pickle.Unpickler):
-    """Unpickles tensors, containers and numbers only: a checkpoint never runs code. (torch 1.13's weights_only
-    loader rejects the plain floats every official checkpoint holds — lr, betas, scaler state.)"""
+# dtype of each storage class a checkpoint may name (torch.<Name>Storage), with its element size.
+STORAGE_DTYPES = {"FloatStorage": (torch.float32, 4), "DoubleStorage": (torch.float64, 8),
+                  "HalfStorage": (torch.float16, 2), "BFloat16Storage": (torch.bfloat16, 2),
+                  "LongStorage": (torch.int64, 8), "IntStorage": (torch.int32, 4), "ShortStorage": (torch.int16, 2),
+                  "CharStorage": (torch.int8, 1), "ByteStorage": (torch.uint8, 1), "BoolStorage": (torch.bool, 1)}
+
+# Inflated-size budget of the whole zip: torch.save stores its records uncompressed, so a real checkpoint inflates
+# to its own size; a re-zipped one (deflated float weights) to little more. Anything beyond this is a zip bomb.
+INFLATE_RATIO, INFLATE_SLACK = 4, 64 << 20
+# Values an unpickled checkpoint may hold in all (containers count their items): bounds a pickle whose memo
+# references multiply a small file into a huge tree (the same budget as YAML aliases below).
+MAX_TREE_VALUES = 1 << 22
+
+
+def is_int(v):
+    """An integer that is not a bool (True is an int to Python; no checkpoint field means it)."""
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+class _StorageType:
+    def __init__(self, name):
+        self.name, (self.dtype, self.size) = name, STORAGE_DTYPES[name]
+
+
+class _Storage:
+    """One storage record of the zip, read whole: a flat tensor of `numel` elements."""
+
+    def __init__(self, flat, key):
+        self.flat, self.key = flat, key
+
+
+def _rebuild_tensor_v2(storage, offset, size, stride, requires_grad=False, hooks=None, *rest):
+    """torch._utils._rebuild_tensor_v2 with every field checked: the view lies inside its storage."""
+    if not isinstance(storage, _Storage):
+        raise ConvertError(f"a tensor's storage is {type(storage).__name__}, expected a storage record")
+    where = f"tensor on storage record 'data/{storage.key}'"
+    if not is_int(offset) or offset < 0:
+        raise ConvertError(f"{where}: storage offset {offset!r}: expected an integer >= 0")
+    if not isinstance(size, tuple) or not isinstance(stride, tuple) or len(size) != len(stride) or len(size) > 16 \
+            or not all(is_int(v) and 0 <= v < (1 << 62) for v in size + stride):
+        raise ConvertError(f"{where}: size {size!r} / stride {stride!r}: expected two tuples of as many integers >= 0")
+    numel = math.prod(size)
+    extent = offset + sum((n - 1) * st for n, st in zip(size, stride)) + 1 if numel else 0
+    if numel > storage.flat.numel():  # stride 0 would let a 4-byte record be viewed as 2^40 elements
+        raise ConvertError(f"{where}: view of {list(size)} has {numel} elements, more than the record's "
+                           f"{storage.flat.numel()}")
+    if extent > storage.flat.numel():
+        raise ConvertError(f"{where}: view of {list(size)} at offset {offset} reaches element {extent}, but the "
+                           f"record holds {storage.flat.numel()}")
+    return torch.as_strided(storage.flat, size, stride, offset) if numel else storage.flat.new_empty(size)
+
+
+def _rebuild_parameter(data, requires_grad=False, hooks=None, *rest):
+    if not isinstance(data, torch.Tensor):
+        raise ConvertError(f"a parameter holds {type(data).__name__}, expected a tensor")
+    return data
+
+
+class _CheckpointUnpickler(pickle._Unpickler):
+    """Unpickles tensors, containers and numbers only: a checkpoint never runs code, and every storage is read from
+    its zip record by this loader, bounded by the size the record declares (torch's own reader copies `numel`
+    elements whatever the record holds: a short record gave a SIGSEGV or heap memory in the weights).
+    The pure-Python unpickler, not the C one: C pickle sizes its memo table by the largest index a PUT names, so a
+    LONG_BINPUT of 2^31 in a 4 kB pickle made it allocate 16 GiB (tests/tools/fuzz_convert_official.py); Python's
+    memo is a dict. Its cost is nothing beside the tensors (a 4 kB pickle per checkpoint)."""
+
+    def __init__(self, f, records):
+        super().__init__(f, encoding="utf-8")
+        self.records, self.storages = records, {}
 
     def find_class(self, module, name):
-        if (module, name) in {("collections", "OrderedDict"), ("torch._utils", "_rebuild_tensor_v2"),
-                              ("torch._utils", "_rebuild_parameter"), ("torch", "Size"), ("torch", "device")} \
-                or (module == "torch" and name.endswith("Storage")):
+        if (module, name) == ("collections", "OrderedDict"):
             return super().find_class(module, name)
+        if (module, name) == ("torch._utils", "_rebuild_tensor_v2"):
+            return _rebuild_tensor_v2
+        if (module, name) == ("torch._utils", "_rebuild_parameter"):
+            return _rebuild_parameter
+        if (module, name) == ("torch", "Size"):
+            return tuple
+        if module == "torch" and name in STORAGE_DTYPES:
+            return _StorageType(name)
         raise pickle.UnpicklingError(f"global '{module}.{name}' is not allowed in a checkpoint")
 
+    def persistent_load(self, pid):
+        if not (isinstance(pid, tuple) and len(pid) == 5 and pid[0] in ("storage", b"storage")):
+            raise ConvertError(f"persistent id {str(pid)[:80]}: expected ('storage', type, key, location, numel)")
+        _, st, key, _location, numel = pid
+        if not isinstance(st, _StorageType) or not isinstance(key, str) or not is_int(numel) or numel < 0:
+            raise ConvertError(f"storage record {str(pid)[:80]}: expected (storage type, key, location, numel >= 0)")
+        if key in self.storages:
+            got = self.storages[key]
+            if got.flat.dtype != st.dtype or got.flat.numel() != numel:
+                raise ConvertError(f"storage record 'data/{key}' is declared twice, as {got.flat.numel()} x "
+                                   f"{got.flat.dtype} and as {numel} x {st.dtype}")
+            return got
+        info = self.records.get(f"data/{key}")
+        if info is None:
+            raise ConvertError(f"storage record 'data/{key}' is missing from the zip")
+        if info.file_size != numel * st.size:
+            raise ConvertError(f"storage record 'data/{key}' holds {info.file_size} bytes, but its {st.name} "
+                               f"declares {numel} elements ({numel * st.size} bytes)")
+        buf = bytearray(self.zf.read(info))  # zipfile checks the CRC and never returns more than file_size
+        if len(buf) != info.file_size:
+            raise ConvertError(f"storage record 'data/{key}': read {len(buf)} of {info.file_size} bytes")
+        flat = torch.frombuffer(buf, dtype=st.dtype) if numel else torch.empty(0, dtype=st.dtype)
+        self.storages[key] = _Storage(flat, key)
+        return self.storages[key]
 
-_tensors_only_pickle = types.ModuleType("tensors_only_pickle")
-_tensors_only_pickle.Unpickler = _TensorsOnlyUnpickler
-_tensors_only_pickle.load = lambda f, **kw: _TensorsOnlyUnpickler(f, **kw).load()
+
+def tree_check_size(obj, what, budget=MAX_TREE_VALUES):
+    """Counts the values of a loaded tree, shared references counted each time they are reached (as json.dumps and
+    every walk reaches them), and fails beyond `budget`: an alias or memo bomb is an error within a second."""
+    stack, n = [obj], 0
+    while stack:
+        v = stack.pop()
+        n += 1
+        if n > budget:
+            fail(f"{what}: expands to more than {budget} values (repeated aliases or references?)")
+        if isinstance(v, dict):
+            stack.extend(v.keys())
+            stack.extend(v.values())
+        elif isinstance(v, (list, tuple)):
+            stack.extend(v)
+
+
+def open_regular(path, what):
+    """Opens an input file for reading: a regular file, or one line (a FIFO would block open() forever)."""
+    try:
+        st = os.stat(path)
+    except OSError as e:
+        fail(f"{path}: {what} not found ({e.strerror})")
+    if not stat.S_ISREG(st.st_mode):
+        fail(f"{path}: {what} is not a regular file")
+    try:
+        return open(path, "rb")
+    except OSError as e:
+        fail(f"{path}: cannot open {what} ({e.strerror})")
+
+
+def read_torch_zip(f, file_size, src):
+    """The dict a zip-format torch.save wrote to `f` (file_size bytes), every record bounded before it is read."""
+    try:
+        zf = zipfile.ZipFile(f)
+        infos = zf.infolist()
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError, NotImplementedError, struct.error) as e:
+        fail(f"{src}: not a zip-format torch.save file, the format of every torch >= 1.6 checkpoint "
+             f"({' '.join(str(e).split())[:120]})")
+    names = [i.filename for i in infos]
+    if len(set(names)) != len(names):
+        dup = next(n for n in names if names.count(n) > 1)
+        fail(f"{src}: zip record '{dup}' appears twice")
+    pkl = [n for n in names if n.endswith("/data.pkl") and n.count("/") == 1]
+    if len(pkl) != 1:
+        fail(f"{src}: expected one '<name>/data.pkl' record in the zip, found {len(pkl)}")
+    prefix = pkl[0][:-len("data.pkl")]
+    budget = INFLATE_RATIO * file_size + INFLATE_SLACK
+    total = 0
+    for i in infos:
+        if i.header_offset + i.compress_size > file_size or i.compress_size < 0 or i.file_size < 0:
+            fail(f"{src}: zip record '{i.filename}' declares {i.compress_size} bytes at offset {i.header_offset}, "
+                 f"beyond the file's {file_size} bytes")
+        total += i.file_size
+    if total > budget:
+        fail(f"{src}: the zip's records inflate to {total} bytes, more than {INFLATE_RATIO} x the file's {file_size} "
+             f"bytes + {INFLATE_SLACK >> 20} MiB (torch.save stores them uncompressed: a zip bomb?)")
+    records = {n[len(prefix):]: i for n, i in zip(names, infos) if n.startswith(prefix)}
+    try:
+        up = _CheckpointUnpickler(io.BytesIO(zf.read(records["data.pkl"])), records)
+        up.zf = zf
+        ck = up.load()
+        tree_check_size(ck, f"{src}: data.pkl")
+    except ConvertError as e:
+        fail(f"{src}: {e}")
+    except RecursionError:
+        fail(f"{src}: data.pkl nests too deeply")
+    except Exception as e:  # noqa: BLE001 — a damaged pickle or zip raises many types; report it on one line
+        msg = " ".join(str(e).split())[:200]
+        fail(f"{src}: not a readable PyTorch checkpoint ({type(e).__name__}: {msg})")
+    return ck
 
 
 def load_checkpoint(path):
-    if not os.path.isfile(path):
-        fail(f"{path}: checkpoint file not found")
-    try:
-        # torch.load itself cannot do this in 1.13: weights_only rejects floats and a pickle_module argument is
-        # ignored (replaced by `pickle`), so read the zip container with the serialization internals it uses.
-        with open(path, "rb") as f:
-            if not torch.serialization._is_zipfile(f):
-                fail(f"{path}: not a zip-format torch.save file (the format of every torch >= 1.6 checkpoint)")
-            with torch.serialization._open_zipfile_reader(f) as zf:
-                ck = torch.serialization._load(zf, "cpu", _tensors_only_pickle, encoding="utf-8")
-    except ConvertError:
-        raise
-    except Exception as e:  # noqa: BLE001 — torch raises many types; report its message on one line
-        msg = " ".join(str(e).split())[:200]
-        fail(f"{path}: not a readable PyTorch checkpoint ({type(e).__name__}: {msg})")
+    with open_regular(path, "checkpoint file") as f:
+        ck = read_torch_zip(f, os.fstat(f.fileno()).st_size, path)
     if not isinstance(ck, dict):
         fail(f"{path}: top level is {type(ck).__name__}, expected the official dict with key 'predictor'")
     if "predictor" not in ck:
-        fail(f"{path}: no key 'predictor' (keys: {', '.join(sorted(map(str, ck)))}); expected jepa-latest.pth.tar")
+        fail(f"{path}: no key 'predictor' (keys: {', '.join(sorted(map(str, ck)))[:200]}); expected jepa-latest.pth.tar")
     return ck
 
 
 def read_official_config(path):
     """→ (dict heads, grid, frames, variant; the model section) from the official training YAML."""
     import yaml  # Debian python3-yaml; only needed with --official-config
-    if not os.path.isfile(path):
-        fail(f"{path}: official config file not found")
     try:
-        with open(path) as f:
+        with open_regular(path, "official config file") as f:
             y = yaml.safe_load(f)
     except yaml.YAMLError as e:
         fail(f"{path}: not valid YAML ({' '.join(str(e).split())[:200]})")
+    except (RecursionError, UnicodeDecodeError) as e:
+        fail(f"{path}: not valid YAML ({type(e).__name__})")
+    # Aliases are shared, not copied, by safe_load: the tree is small in memory, but the model section is written
+    # into model.json, where json.dumps expands every alias (a 1 kB alias bomb was a MemoryError after 72 s).
+    tree_check_size(y, path, budget=100000)
 
     def get(keys, default=None, required=True):
         node = y
@@ -166,9 +323,46 @@ def read_official_config(path):
     if get(["model", "proprio_encoder", "proprio_encoder_inpred"], False, required=False):
         fail(f"{path}: key 'model.proprio_encoder.proprio_encoder_inpred' is true: the AdaLN predictor asserts it false")
     factor = get(["model", "predictor", "init_scale_factor_adaln"], 10, required=False)
-    dims = dict(heads=int(get(["model", "predictor", "pred_num_heads"])), grid=int(get(["model", "grid_size"])),
-                frames=int(get(["model", "num_frames_pred"])), variant="adaln_zero" if factor == 0 else "adaln")
+    if isinstance(factor, bool) or not isinstance(factor, (int, float)) or not math.isfinite(factor):
+        fail(f"{path}: key 'model.predictor.init_scale_factor_adaln' = {factor!r}: expected a finite number")
+
+    def dim(keys):
+        v = get(keys)
+        if not is_int(v) or not 1 <= v <= 4096:
+            fail(f"{path}: key '{'.'.join(keys)}' = {v!r}: expected an integer 1..4096")
+        return v
+    dims = dict(heads=dim(["model", "predictor", "pred_num_heads"]), grid=dim(["model", "grid_size"]),
+                frames=dim(["model", "num_frames_pred"]), variant="adaln_zero" if factor == 0 else "adaln")
+    json_check(y["model"], f"{path}: key 'model'")
     return dims, y["model"]
+
+
+def json_check(v, where):
+    """v is plain JSON (it is copied into model.json): dicts with string keys, lists, strings, finite numbers, bools,
+    null. (YAML also gives dates, bytes and .nan, which json.dumps would refuse or write as invalid JSON.)"""
+    if isinstance(v, dict):
+        for k, x in v.items():
+            if not isinstance(k, str):
+                fail(f"{where}: key {k!r} is not a string")
+            json_check(x, f"{where}.{k}")
+    elif isinstance(v, list):
+        for i, x in enumerate(v):
+            json_check(x, f"{where}[{i}]")
+    elif isinstance(v, float) and not math.isfinite(v):
+        fail(f"{where} = {v!r}: expected a finite number")
+    elif not (v is None or isinstance(v, (str, int, float, bool))):
+        fail(f"{where} is {type(v).__name__}: expected JSON (mapping, list, string, number, bool or null)")
+
+
+def number_list(v, where, n=None, positive=False):
+    """A list of finite numbers (not bools, not strings), of length n if given, all > 0 if positive."""
+    ok = isinstance(v, list) and (n is None or len(v) == n) and len(v) > 0 and all(
+        isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and (x > 0 or not positive)
+        and abs(x) < 3e38 for x in v)  # float32 range: jwm stores them as float
+    if not ok:
+        fail(f"{where} = {str(v)[:80]}: expected {'a list of' if n is None else f'{n}'} finite "
+             f"{'positive ' if positive else ''}numbers")
+    return v
 
 
 def shape_of(entry):
@@ -212,10 +406,12 @@ def write_checksums(d):
 
 def read_json_object(path, what, keys):
     """A JSON object with at least `keys`; errors name the file and the key."""
+    def no_constant(c):
+        fail(f"{path}: {what} holds {c}: expected finite numbers (JSON has no NaN or Infinity)")
     try:
-        with open(path) as f:
-            obj = json.load(f)
-    except (OSError, ValueError) as e:
+        with open_regular(path, what) as f:
+            obj = json.loads(f.read(1 << 24).decode("utf-8"), parse_constant=no_constant)
+    except (OSError, ValueError, RecursionError) as e:
         fail(f"{path}: cannot read {what} ({' '.join(str(e).split())[:160]})")
     if not isinstance(obj, dict):
         fail(f"{path}: {what} is not a JSON object")
@@ -225,13 +421,20 @@ def read_json_object(path, what, keys):
     return obj
 
 
-def optimizer_steps(opt):
+def optimizer_steps(opt, src):
     """Optimizer steps taken, from the AdamW state's per-parameter `step` (0 when the checkpoint has none)."""
     try:
         steps = [v.get("step", 0) for v in opt["state"].values() if isinstance(v, dict)]
-        return int(max((float(x) for x in steps), default=0))
     except (TypeError, KeyError, AttributeError, ValueError):
         return 0
+    best = 0
+    for x in steps:
+        if isinstance(x, torch.Tensor) and x.numel() == 1 and (x.is_floating_point() or not x.dtype == torch.bool):
+            x = x.item()
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or not (0 <= x <= 1e15) or x != int(x):
+            fail(f"{src}: key 'opt.state.*.step' = {str(x)[:40]}: expected an integer 0..10^15 (optimizer steps)")
+        best = max(best, int(x))
+    return best
 
 
 def encoder_identity(args, E, grid):
@@ -241,6 +444,17 @@ def encoder_identity(args, E, grid):
         enc = read_json_object(args.encoder_identity, "the encoder identity",
                                ("name", "weights_hash", "resolution", "mean", "std", "grid", "width"))
         where = args.encoder_identity
+        for k in ("name", "weights_hash"):
+            if not isinstance(enc[k], str) or not enc[k]:
+                fail(f"{where}: key '{k}' = {str(enc[k])[:40]}: expected a non-empty string")
+        for k in ("resolution", "width"):
+            if not is_int(enc[k]) or not 1 <= enc[k] <= 1 << 16:
+                fail(f"{where}: key '{k}' = {str(enc[k])[:40]}: expected an integer 1..65536")
+        number_list(enc["mean"], f"{where}: key 'mean'", 3)
+        number_list(enc["std"], f"{where}: key 'std'", 3, positive=True)
+        if not isinstance(enc["grid"], list) or len(enc["grid"]) != 2 or not all(
+                is_int(g) and 1 <= g <= 4096 for g in enc["grid"]):
+            fail(f"{where}: key 'grid' = {str(enc['grid'])[:40]}: expected two integers 1..4096")
     else:
         name = args.encoder
         if name not in DINO_ENCODERS:
@@ -263,9 +477,12 @@ def encoder_identity(args, E, grid):
     return enc
 
 
-def convert(args):
-    ck = load_checkpoint(args.checkpoint)
+def convert(args, ck=None, write=True):
+    """Converts args.checkpoint (or the already loaded dict `ck`); write=False validates everything and stops before
+    the output (the fuzz harness, tests/tools/fuzz_convert_official.py)."""
     src = args.checkpoint
+    if ck is None:
+        ck = load_checkpoint(src)
     pred = strip_module(ck["predictor"], f"{src}: 'predictor'")
     prop_key = "proprio_encoder" if "proprio_encoder" in ck else ("state_encoder" if "state_encoder" in ck else None)
     prop = strip_module(ck[prop_key], f"{src}: '{prop_key}'") if prop_key and ck[prop_key] is not None else None
@@ -287,8 +504,8 @@ def convert(args):
         fail(f"{' '.join(missing)} not given: the checkpoint's tensors do not carry "
              "them; pass --official-config (the run's training YAML) or the flags")
     for k in ("heads", "grid", "frames"):
-        if dims[k] <= 0:
-            fail(f"{ {'grid': '--grid-size'}.get(k, '--' + k)} = {dims[k]}: expected a positive integer")
+        if not 1 <= dims[k] <= 4096:
+            fail(f"{ {'grid': '--grid-size'}.get(k, '--' + k)} = {dims[k]}: expected an integer 1..4096")
     variant = dims["variant"] or "adaln"
 
     def need(name, where=pred, label="predictor"):
@@ -395,8 +612,11 @@ def convert(args):
         stats = read_json_object(args.norm_stats, "normalization statistics",
                                  ("action_mean", "action_std", "proprio_mean", "proprio_std"))
         for k in ("action_mean", "action_std", "proprio_mean", "proprio_std"):
-            if not isinstance(stats[k], list):
-                fail(f"{args.norm_stats}: key '{k}' is not an array of numbers")
+            number_list(stats[k], f"{args.norm_stats}: key '{k}'", positive=k.endswith("std"))
+        for q in ("action", "proprio"):
+            if len(stats[q + "_mean"]) != len(stats[q + "_std"]):
+                fail(f"{args.norm_stats}: key '{q}_std' has {len(stats[q + '_std'])} entries, '{q}_mean' "
+                     f"{len(stats[q + '_mean'])}: expected one std per mean")
         note = f"from {os.path.basename(args.norm_stats)}"
     else:
         stats = OFFICIAL_NORM_STATS[args.env]
@@ -412,26 +632,31 @@ def convert(args):
              f"models use frameskip {FRAMESKIP[args.env]} (A = {FRAMESKIP[args.env] * a_env})")
     if proprio != "none" and Q != len(stats["proprio_mean"]):
         fail(f"{src}: '{prop_key}' input Q = {Q} but the statistics have {len(stats['proprio_mean'])} proprio dims")
-    for k in ("action_std", "proprio_std"):
-        if any(not (isinstance(v, (int, float)) and v > 0 and math.isfinite(v)) for v in stats[k]):
-            fail(f"{args.norm_stats or args.env}: '{k}' has a non-positive or non-finite entry")
 
     encoder = encoder_identity(args, E, grid)
+    epoch = ck.get("epoch")
+    if not is_int(epoch) or not 0 <= epoch <= 1000000:
+        fail(f"{src}: key 'epoch' = {str(epoch)[:40]}: expected an integer 0..10^6 (epochs completed)")
+    step = optimizer_steps(ck.get("opt"), src)
+    if not write:
+        return None
 
     # Output: build DIR.partial-<pid>, then rename to DIR.
     out = args.out.rstrip("/")
-    if os.path.exists(out):
-        fail(f"{out}: already exists; refusing to overwrite (remove it or choose another --out)")
+    if not out:
+        fail(f"--out '{args.out}': expected a new directory's path")
+    if os.path.lexists(out):  # also a dangling symlink: rename() would not replace it with a directory
+        fail(f"{out}: already exists{' (a dangling symlink)' if not os.path.exists(out) else ''}; refusing to "
+             "overwrite (remove it or choose another --out)")
     parent = os.path.dirname(os.path.abspath(out))
     if not os.path.isdir(parent):
         fail(f"{out}: parent directory {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        fail(f"{out}: parent directory {parent} is not writable")
     tmp = f"{out}.partial-{os.getpid()}"
     sha = sha256_file(args.checkpoint)
-    epoch = ck.get("epoch")
-    if not isinstance(epoch, int) or epoch < 0:
-        fail(f"{src}: key 'epoch' = {epoch!r}: expected a non-negative integer (epochs completed)")
     model_json = {"format": "jwm-model-checkpoint", "version": 1, "encoder": encoder, "frameskip": frameskip,
-                  "train_frames": cfg["frames"], "epoch": epoch, "step": optimizer_steps(ck.get("opt")),
+                  "train_frames": cfg["frames"], "epoch": epoch, "step": step,
                   "run_config": {"converted_from": {"file": os.path.basename(args.checkpoint), "sha256": sha,
                                                     "tool": "tools/convert_official.py"},
                                  "official_model_config": model_section}}
@@ -449,6 +674,9 @@ def convert(args):
         fsync_path(tmp)
         os.rename(tmp, out)
         fsync_path(parent)
+    except OSError as e:  # a full disk, a directory made read-only meanwhile: one line, nothing left behind
+        shutil.rmtree(tmp, ignore_errors=True)
+        fail(f"{out}: cannot write the checkpoint ({e.strerror or e}{': ' + str(e.filename) if e.filename else ''})")
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

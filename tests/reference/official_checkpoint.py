@@ -31,6 +31,7 @@ import argparse
 import json
 import os
 import sys
+import zipfile
 
 import torch
 
@@ -71,6 +72,51 @@ def external_action_layout(ck):
     w, b = pred.pop("action_encoder.weight"), pred.pop("action_encoder.bias")
     return {"predictor": pred, "action_encoder": {"patch_embed.weight": w[:, :, None].clone(), "patch_embed.bias": b},
             "state_encoder": {k[len("module."):]: v for k, v in ck["proprio_encoder"].items()}, "epoch": EPOCH}
+
+
+def rezip(src, dst, edit):
+    """Copies the zip `src` to `dst` record by record (valid CRCs), `edit(name, data)` → new data or None (drop)."""
+    with zipfile.ZipFile(src) as zi, zipfile.ZipFile(dst, "w", zipfile.ZIP_STORED) as zo:
+        for info in zi.infolist():
+            data = edit(info.filename, zi.read(info))
+            if data is not None:
+                zo.writestr(info.filename, data)
+
+
+def write_bad_zips(d):
+    """Checkpoints whose zip records lie (issue 21 class 8): each is a valid zip with correct CRCs."""
+    good = os.path.join(d, "jepa-latest.pth.tar")
+    # A storage record shorter than the numel its pickle declares: torch's reader copied past its end.
+    rezip(good, os.path.join(d, "bad_short.pth.tar"), lambda n, b: b[:len(b) // 2] if n.endswith("/data/3") else b)
+    # A zip bomb: an extra record of zeros, deflated 1000:1, inflating to 256 MiB (above 4 x the file + 64 MiB).
+    rezip(good, os.path.join(d, "bad_bomb.pth.tar"), lambda n, b: b)
+    with zipfile.ZipFile(os.path.join(d, "bad_bomb.pth.tar"), "a", zipfile.ZIP_DEFLATED) as z:
+        with z.open("jepa-latest/extra", "w", force_zip64=True) as f:
+            zeros = bytes(1 << 20)
+            for _ in range(256):
+                f.write(zeros)
+
+
+def write_bad_side_files(d, cfg):
+    """Norm stats, encoder identities and official configs with one bad field each."""
+    ns = {"action_mean": [0.0, 0.0], "action_std": [1.0, 1.0], "proprio_mean": [0.0, 0.0], "proprio_std": [1.0, 1.0]}
+    with open(os.path.join(d, "ns_good.json"), "w") as f:
+        json.dump(ns, f)
+    with open(os.path.join(d, "ns_nan.json"), "w") as f:
+        f.write(json.dumps(ns).replace('"proprio_mean": [0.0', '"proprio_mean": [NaN'))
+    with open(os.path.join(d, "ns_string.json"), "w") as f:
+        json.dump({**ns, "action_mean": ["0.1", 0.0]}, f)
+    enc = {"name": "test_tiny", "weights_hash": "builtin:test_tiny", "resolution": 42, "mean": [0.485, 0.456, 0.406],
+           "std": [0.229, 0.224, 0.225], "grid": [cfg.grid_h, cfg.grid_w], "width": cfg.E}
+    with open(os.path.join(d, "enc_nan.json"), "w") as f:
+        f.write(json.dumps(enc).replace('"mean": [0.485', '"mean": [NaN'))
+    # A billion-laughs alias bomb in the model section: 10 levels of 10 aliases, 10^10 values once expanded.
+    lines = ["model:", "  grid_size: 3", "  num_frames_pred: 3", "  predictor: {pred_type: AdaLN, pred_num_heads: 2}",
+             "  l0: &l0 [x, x, x, x, x, x, x, x, x, x]"]
+    for i in range(1, 10):
+        lines.append(f"  l{i}: &l{i} [{', '.join([f'*l{i - 1}'] * 10)}]")
+    with open(os.path.join(d, "bomb.yaml"), "w") as f:
+        f.write("\n".join(lines) + "\n")
 
 
 def unroll_ref(model, z0, q0, a):
@@ -146,6 +192,10 @@ model:
     torch.save({**ck, "hook": CodeOnLoad()}, os.path.join(d, "bad_code.pth.tar"))
     with open(os.path.join(d, "bad_text.pth.tar"), "w") as f:
         f.write("this is not a checkpoint\n")
+    for name, epoch in (("epoch_huge", 1e30), ("epoch_2p63", 2 ** 63), ("epoch_true", True)):
+        bad(name, lambda c, e=epoch: c.update({"epoch": e}))
+    write_bad_zips(d)
+    write_bad_side_files(d, cfg)
 
     # Reference outputs.
     with torch.no_grad():

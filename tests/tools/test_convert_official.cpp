@@ -226,6 +226,23 @@ TEST_F(ConvertOfficial, BadInputIsOneLineNamingTheKeyAndLeavesNothing) {
       {"jepa-latest.pth.tar", "--env wall --official-config train.yaml", "--encoder-weights", "not given"},
       {"jepa-latest.pth.tar", "--env wall --official-config train.yaml --encoder-weights train.yaml",
        "--encoder dinov2_vits14", "16x16 tokens x 384 but the checkpoint's predictor takes 3x3 x 20"},
+      // Issue 21 class 8: the converter reads only what is there and copies only what it validated.
+      // A storage record half as long as its pickle declares (torch's reader copied heap memory past its end).
+      {"bad_short.pth.tar", good, "storage record 'data/3' holds 56 bytes", "declares 28 elements (112 bytes)"},
+      // 393 kB inflating to 256 MiB: refused from the zip's directory, before anything is inflated.
+      {"bad_bomb.pth.tar", good, "inflate to 268562461 bytes", "zip bomb"},
+      {"bad_epoch_huge.pth.tar", good, "key 'epoch' = 1e+30", "expected an integer 0..10^6"},
+      {"bad_epoch_2p63.pth.tar", good, "key 'epoch' = 9223372036854775808", "expected an integer 0..10^6"},
+      {"bad_epoch_true.pth.tar", good, "key 'epoch' = True", "expected an integer 0..10^6"},
+      {"jepa-latest.pth.tar", "--norm-stats ns_nan.json --official-config train.yaml --encoder-identity encoder.json",
+       "ns_nan.json", "holds NaN"},
+      {"jepa-latest.pth.tar", "--norm-stats ns_string.json --official-config train.yaml --encoder-identity encoder.json",
+       "ns_string.json: key 'action_mean'", "expected a list of finite numbers"},
+      {"jepa-latest.pth.tar", "--env wall --official-config train.yaml --encoder-identity enc_nan.json", "enc_nan.json",
+       "holds NaN"},
+      // 10 levels of 10 aliases: 10^10 values once json.dumps expands them into model.json (was a MemoryError)
+      {"jepa-latest.pth.tar", "--env wall --official-config bomb.yaml --encoder-identity encoder.json", "bomb.yaml",
+       "expands to more than 100000 values"},
   };
   int i = 0;
   for (const auto& k : cases) {
@@ -240,6 +257,21 @@ TEST_F(ConvertOfficial, BadInputIsOneLineNamingTheKeyAndLeavesNothing) {
       EXPECT_NE(e.path().filename().string().rfind(out, 0), 0u) << k.ckpt << " left " << e.path();
   }
   EXPECT_FALSE(fs::exists(dir_ + "/code_ran")) << "loading bad_code.pth.tar executed pickled code";
+
+  // Outputs that cannot be written: a dangling symlink (rename() refused to replace it: a traceback) and a
+  // directory nobody can create entries in, not even root (/proc): one line each, nothing left behind.
+  fs::create_symlink("/nonexistent/jwm_convert_target", dir_ + "/dangling");
+  for (const auto& [out, expect] : std::vector<std::pair<std::string, std::string>>{
+           {"dangling", "dangling: already exists (a dangling symlink)"},
+           {"/proc/jwm_convert_test", "/proc/jwm_convert_test: "}}) {
+    const Cmd c = run(dir_, converter() + " --checkpoint jepa-latest.pth.tar --out " + out + " " + good);
+    EXPECT_EQ(c.status, 1) << out;
+    EXPECT_EQ(std::count(c.err.begin(), c.err.end(), '\n'), 1) << "expected one error line: " << c.err;
+    EXPECT_EQ(c.err.rfind("convert_official: error: " + expect, 0), 0u) << c.err;
+  }
+  EXPECT_TRUE(fs::is_symlink(dir_ + "/dangling"));
+  for (const auto& e : fs::directory_iterator(dir_))
+    EXPECT_EQ(e.path().filename().string().find(".partial"), std::string::npos) << "left " << e.path();
 
   // An existing output is never overwritten.
   fs::create_directory(dir_ + "/taken");
