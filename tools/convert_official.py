@@ -113,6 +113,11 @@ INFLATE_RATIO, INFLATE_SLACK = 4, 64 << 20
 MAX_TREE_VALUES = 1 << 22
 
 
+def short(v, n=80):
+    """A value for an error message: one line (a tensor prints over several), at most n characters."""
+    return " ".join(str(v).split())[:n]
+
+
 def is_int(v):
     """An integer that is not a bool (True is an int to Python; no checkpoint field means it)."""
     return isinstance(v, int) and not isinstance(v, bool)
@@ -184,10 +189,10 @@ class _CheckpointUnpickler(pickle._Unpickler):
 
     def persistent_load(self, pid):
         if not (isinstance(pid, tuple) and len(pid) == 5 and pid[0] in ("storage", b"storage")):
-            raise ConvertError(f"persistent id {str(pid)[:80]}: expected ('storage', type, key, location, numel)")
+            raise ConvertError(f"persistent id {short(pid)}: expected ('storage', type, key, location, numel)")
         _, st, key, _location, numel = pid
         if not isinstance(st, _StorageType) or not isinstance(key, str) or not is_int(numel) or numel < 0:
-            raise ConvertError(f"storage record {str(pid)[:80]}: expected (storage type, key, location, numel >= 0)")
+            raise ConvertError(f"storage record {short(pid)}: expected (storage type, key, location, numel >= 0)")
         if key in self.storages:
             got = self.storages[key]
             if got.flat.dtype != st.dtype or got.flat.numel() != numel:
@@ -360,7 +365,7 @@ def number_list(v, where, n=None, positive=False):
         isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and (x > 0 or not positive)
         and abs(x) < 3e38 for x in v)  # float32 range: jwm stores them as float
     if not ok:
-        fail(f"{where} = {str(v)[:80]}: expected {'a list of' if n is None else f'{n}'} finite "
+        fail(f"{where} = {short(v)}: expected {'a list of' if n is None else f'{n}'} finite "
              f"{'positive ' if positive else ''}numbers")
     return v
 
@@ -432,7 +437,7 @@ def optimizer_steps(opt, src):
         if isinstance(x, torch.Tensor) and x.numel() == 1 and (x.is_floating_point() or not x.dtype == torch.bool):
             x = x.item()
         if isinstance(x, bool) or not isinstance(x, (int, float)) or not (0 <= x <= 1e15) or x != int(x):
-            fail(f"{src}: key 'opt.state.*.step' = {str(x)[:40]}: expected an integer 0..10^15 (optimizer steps)")
+            fail(f"{src}: key 'opt.state.*.step' = {short(x)}: expected an integer 0..10^15 (optimizer steps)")
         best = max(best, int(x))
     return best
 
@@ -446,15 +451,15 @@ def encoder_identity(args, E, grid):
         where = args.encoder_identity
         for k in ("name", "weights_hash"):
             if not isinstance(enc[k], str) or not enc[k]:
-                fail(f"{where}: key '{k}' = {str(enc[k])[:40]}: expected a non-empty string")
+                fail(f"{where}: key '{k}' = {short(enc[k])}: expected a non-empty string")
         for k in ("resolution", "width"):
             if not is_int(enc[k]) or not 1 <= enc[k] <= 1 << 16:
-                fail(f"{where}: key '{k}' = {str(enc[k])[:40]}: expected an integer 1..65536")
+                fail(f"{where}: key '{k}' = {short(enc[k])}: expected an integer 1..65536")
         number_list(enc["mean"], f"{where}: key 'mean'", 3)
         number_list(enc["std"], f"{where}: key 'std'", 3, positive=True)
         if not isinstance(enc["grid"], list) or len(enc["grid"]) != 2 or not all(
                 is_int(g) and 1 <= g <= 4096 for g in enc["grid"]):
-            fail(f"{where}: key 'grid' = {str(enc['grid'])[:40]}: expected two integers 1..4096")
+            fail(f"{where}: key 'grid' = {short(enc['grid'])}: expected two integers 1..4096")
     else:
         name = args.encoder
         if name not in DINO_ENCODERS:
@@ -636,7 +641,7 @@ def convert(args, ck=None, write=True):
     encoder = encoder_identity(args, E, grid)
     epoch = ck.get("epoch")
     if not is_int(epoch) or not 0 <= epoch <= 1000000:
-        fail(f"{src}: key 'epoch' = {str(epoch)[:40]}: expected an integer 0..10^6 (epochs completed)")
+        fail(f"{src}: key 'epoch' = {short(epoch)}: expected an integer 0..10^6 (epochs completed)")
     step = optimizer_steps(ck.get("opt"), src)
     if not write:
         return None
@@ -712,7 +717,7 @@ def main(argv=None):
             fail("give exactly one of --env (official statistics) and --norm-stats FILE")
         print(convert(args))
     except ConvertError as e:
-        print(f"convert_official: error: {e}", file=sys.stderr)
+        print(f"convert_official: error: {short(e, 2000)}", file=sys.stderr)  # one line, whatever it quotes
         return 1
     return 0
 
