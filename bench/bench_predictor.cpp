@@ -157,7 +157,7 @@ Measured run_train(const BenchCase& bc, Precision prec, int iters) {
   rc.predictor = c;
   rc.data.train.frames = int(bc.T);
   rc.training.rollout_steps = 1;
-  rc.training.precision = precision_name(prec);
+  rc.training.precision = prec;
   rc.optim.global_batch = bc.B;
   auto w = predictor_weights_make<float>(c, true, 1);
   const Comm self(MPI_COMM_SELF);

@@ -63,7 +63,7 @@ RunConfig case_config(const std::string& name, int64_t batch_per_rank, int world
   }
   predictor_config_finalize(rc.predictor, "bench train " + name);
   rc.optim.global_batch = batch_per_rank * world;
-  rc.training.reduce_progress = progress;
+  rc.training.reduce_progress = reduce_progress_parse(progress, "--progress");
   return rc;
 }
 

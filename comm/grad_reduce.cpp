@@ -16,6 +16,8 @@ ReduceProgress reduce_progress_parse(const std::string& s, const std::string& wh
   JWM_FAIL("{} '{}': expected calls or thread", where, s);
 }
 
+const char* reduce_progress_name(ReduceProgress p) { return p == ReduceProgress::calls ? "calls" : "thread"; }
+
 GradAllreduce::GradAllreduce(const Comm& comm, float* grads, int64_t n, int64_t chunk_floats, ReduceProgress mode)
     : comm_(comm), g_(grads), n_(n), chunk_(chunk_floats), mode_(mode) {
   JWM_CHECK(n >= 0 && chunk_floats > 0 && chunk_floats <= (int64_t(1) << 30),

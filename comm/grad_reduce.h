@@ -42,6 +42,7 @@ namespace jwm {
 enum class ReduceProgress { calls, thread };
 // "calls" | "thread" (training.reduce_progress); anything else is an error naming `where` and the value.
 ReduceProgress reduce_progress_parse(const std::string& s, const std::string& where);
+const char* reduce_progress_name(ReduceProgress p);
 
 struct GradReduceStats {
   double wait_seconds = 0;       // inside finish() waiting for outstanding chunks

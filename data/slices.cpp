@@ -61,6 +61,8 @@ SliceMode slice_mode_parse(const std::string& s) {
   JWM_FAIL("slice mode '{}': expected every_offset or droid_random", s);
 }
 
+const char* slice_mode_name(SliceMode m) { return m == SliceMode::every_offset ? "every_offset" : "droid_random"; }
+
 int64_t slice_count(int64_t T, const SliceSpec& spec) {
   JWM_CHECK(spec.frames >= 1 && spec.frameskip >= 1, "slice spec: frames ({}) and frameskip ({}) must be >= 1",
             spec.frames, spec.frameskip);

@@ -85,6 +85,7 @@ struct SliceRef {
 
 enum class SliceMode { every_offset, droid_random };
 SliceMode slice_mode_parse(const std::string& s);  // "every_offset" | "droid_random"
+const char* slice_mode_name(SliceMode m);
 
 // max(0, T − (W+1)·f + 1).
 int64_t slice_count(int64_t T, const SliceSpec& spec);

@@ -13,17 +13,12 @@
 
 #include "base/check.h"
 #include "base/file_identity.h"
+#include "model/config_fields.h"
 
 namespace jwm {
 
 static const char* proprio_name(ProprioMode p) {
   return p == ProprioMode::none ? "none" : p == ProprioMode::feature ? "feature" : "token";
-}
-static ProprioMode proprio_parse(const std::string& s, const std::string& where) {
-  if (s == "none") return ProprioMode::none;
-  if (s == "feature") return ProprioMode::feature;
-  if (s == "token") return ProprioMode::token;
-  JWM_FAIL("{}: key 'proprio' = '{}': expected none, feature or token", where, s);
 }
 
 void predictor_config_finalize(PredictorConfig& c, const std::string& where) {
@@ -41,23 +36,28 @@ void predictor_config_finalize(PredictorConfig& c, const std::string& where) {
     JWM_FAIL("{}: key 'variant' = '{}': expected adaln, adaln_zero, feature_sincos, feature_rope or sequence_rope", where,
              c.variant);
   }
-  auto positive = [&](const char* key, int64_t v) {
-    JWM_CHECK(v > 0, "{}: key '{}' = {}: expected a positive integer", where, key, v);
+  // Upper bounds far beyond any model (ViT-g: width 1536, depth 40) and far from overflow: every width below 2^24
+  // keeps width x width products below 2^50; the parameter count is then formed by size_mul (model/params.cpp) and
+  // checked against the memory budget. (embed_dim = 2^62 wrapped the parameter count: jwm train segfaulted.)
+  constexpr int64_t kWidth = int64_t(1) << 24;
+  auto in_range = [&](const char* key, int64_t v, int64_t hi, const char* hi_text) {
+    JWM_CHECK(v >= 1 && v <= hi, "{}: key '{}' = {}: expected an integer 1..{}", where, key, v, hi_text);
   };
-  positive("encoder_dim", c.encoder_dim);
-  positive("embed_dim", c.embed_dim);
-  positive("depth", c.depth);
-  positive("heads", c.heads);
-  positive("frames", c.frames);
-  positive("grid_h", c.grid_h);
-  positive("grid_w", c.grid_w);
-  positive("action_dim", c.action_dim);
-  if (c.cond == Cond::feature) positive("action_embed_dim", c.action_embed_dim);
+  in_range("encoder_dim", c.encoder_dim, kWidth, "2^24");
+  in_range("embed_dim", c.embed_dim, kWidth, "2^24");
+  in_range("depth", c.depth, 100000, "10^5");
+  in_range("heads", c.heads, 65536, "2^16");
+  in_range("frames", c.frames, 4096, "4096");
+  in_range("grid_h", c.grid_h, 4096, "4096");
+  in_range("grid_w", c.grid_w, 4096, "4096");
+  in_range("action_dim", c.action_dim, 65536, "2^16");
+  if (c.cond == Cond::feature) in_range("action_embed_dim", c.action_embed_dim, kWidth, "2^24");
   if (c.proprio != ProprioMode::none) {
-    positive("proprio_dim", c.proprio_dim);
-    positive("proprio_embed_dim", c.proprio_embed_dim);
+    in_range("proprio_dim", c.proprio_dim, 65536, "2^16");
+    in_range("proprio_embed_dim", c.proprio_embed_dim, kWidth, "2^24");
   }
-  JWM_CHECK(c.mlp_hidden >= 0, "{}: key 'mlp_hidden' = {}: expected >= 0 (0 = 4 x width)", where, c.mlp_hidden);
+  JWM_CHECK(c.mlp_hidden >= 0 && c.mlp_hidden <= kWidth, "{}: key 'mlp_hidden' = {}: expected 0..2^24 (0 = 4 x width)",
+            where, c.mlp_hidden);
   JWM_CHECK(c.ln_eps > 0 && c.ln_eps < 1, "{}: key 'ln_eps' = {}: expected in (0, 1)", where, c.ln_eps);
 
   c.D = c.embed_dim + (c.proprio == ProprioMode::feature ? c.proprio_embed_dim : 0) +
@@ -82,13 +82,16 @@ YAML::Node config_load_yaml(const std::string& path) {
   struct stat st {};
   JWM_CHECK(::stat(path.c_str(), &st) == 0, "{}: cannot open config file: {}", path, std::strerror(errno));
   const std::string text = file_read_all("config", path);  // a FIFO is refused, not waited on (Note [Checked open])
+  YAML::Node root;
   try {
-    return YAML::Load(text);
+    root = YAML::Load(text);
   } catch (const YAML::BadFile&) {
     JWM_FAIL("{}: cannot open config file", path);
   } catch (const YAML::Exception& e) {
     JWM_FAIL("{}: cannot parse YAML: {}", path, e.what());
   }
+  config_tree_check(root, path);  // before anything walks it: duplicate keys, alias bombs
+  return root;
 }
 
 std::string config_key(const YAML::Node& key, const std::string& where) {
@@ -102,60 +105,40 @@ PredictorConfig predictor_config_load(const std::string& path) {
   return predictor_config_from_yaml(root["predictor"], path + ": predictor");
 }
 
+namespace {
+// The predictor section's schema (docs/predictor.md): one row per key.
+std::vector<ConfigField> predictor_fields(PredictorConfig& c) {
+  return {{"", "variant", &c.variant},
+          {"", "encoder_dim", &c.encoder_dim},
+          {"", "embed_dim", &c.embed_dim},
+          {"", "depth", &c.depth},
+          {"", "heads", &c.heads},
+          {"", "mlp_hidden", &c.mlp_hidden},
+          {"", "frames", &c.frames},
+          {"", "grid_h", &c.grid_h},
+          {"", "grid_w", &c.grid_w},
+          {"", "action_dim", &c.action_dim},
+          {"", "action_embed_dim", &c.action_embed_dim},
+          {"", "proprio", config_choice(&c.proprio, {ProprioMode::none, ProprioMode::feature, ProprioMode::token},
+                                         proprio_name)},
+          {"", "proprio_dim", &c.proprio_dim},
+          {"", "proprio_embed_dim", &c.proprio_embed_dim},
+          {"", "ln_eps", &c.ln_eps}};
+}
+}  // namespace
+
 PredictorConfig predictor_config_from_yaml(const YAML::Node& n, const std::string& where) {
   JWM_CHECK(n && n.IsMap(), "{}: expected a mapping of predictor keys", where);
-  static const std::set<std::string> known{"variant",    "encoder_dim",      "embed_dim",   "depth",
-                                           "heads",      "mlp_hidden",       "frames",      "grid_h",
-                                           "grid_w",     "action_dim",       "action_embed_dim", "proprio",
-                                           "proprio_dim", "proprio_embed_dim", "ln_eps"};
   PredictorConfig c;
-  for (const auto& kv : n) {
-    const std::string key = config_key(kv.first, where);
-    JWM_CHECK(known.count(key), "{}: unknown key '{}' (closest valid key: '{}')", where, key,
-              config_closest_key(key, std::vector<std::string>(known.begin(), known.end())));
-    try {
-      if (key == "variant") c.variant = kv.second.as<std::string>();
-      else if (key == "proprio") c.proprio = proprio_parse(kv.second.as<std::string>(), where);
-      else if (key == "ln_eps") c.ln_eps = kv.second.as<double>();
-      else {
-        const int64_t v = kv.second.as<int64_t>();
-        if (key == "encoder_dim") c.encoder_dim = v;
-        else if (key == "embed_dim") c.embed_dim = v;
-        else if (key == "depth") c.depth = v;
-        else if (key == "heads") c.heads = v;
-        else if (key == "mlp_hidden") c.mlp_hidden = v;
-        else if (key == "frames") c.frames = v;
-        else if (key == "grid_h") c.grid_h = v;
-        else if (key == "grid_w") c.grid_w = v;
-        else if (key == "action_dim") c.action_dim = v;
-        else if (key == "action_embed_dim") c.action_embed_dim = v;
-        else if (key == "proprio_dim") c.proprio_dim = v;
-        else if (key == "proprio_embed_dim") c.proprio_embed_dim = v;
-      }
-    } catch (const YAML::Exception&) {
-      JWM_FAIL("{}: key '{}' = '{}': wrong type", where, key, YAML::Dump(kv.second));
-    }
-  }
+  config_fields_read(predictor_fields(c), n, "", where);
   predictor_config_finalize(c, where);
   return c;
 }
 
-nlohmann::json predictor_config_to_json(const PredictorConfig& c) {
-  return nlohmann::json{{"variant", c.variant},
-                        {"encoder_dim", c.encoder_dim},
-                        {"embed_dim", c.embed_dim},
-                        {"depth", c.depth},
-                        {"heads", c.heads},
-                        {"mlp_hidden", c.F},
-                        {"frames", c.frames},
-                        {"grid_h", c.grid_h},
-                        {"grid_w", c.grid_w},
-                        {"action_dim", c.action_dim},
-                        {"action_embed_dim", c.action_embed_dim},
-                        {"proprio", proprio_name(c.proprio)},
-                        {"proprio_dim", c.proprio_dim},
-                        {"proprio_embed_dim", c.proprio_embed_dim},
-                        {"ln_eps", c.ln_eps}};
+nlohmann::json predictor_config_to_json(const PredictorConfig& cc) {
+  PredictorConfig c = cc;
+  c.mlp_hidden = c.F;  // resolved: the checkpoint states the MLP width it holds
+  return config_fields_to_json(predictor_fields(c));
 }
 
 PredictorConfig predictor_config_from_json(const nlohmann::json& j, const std::string& where) {

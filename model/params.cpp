@@ -5,6 +5,7 @@
 #include <random>
 
 #include "base/check.h"
+#include "base/size_check.h"
 
 namespace jwm {
 
@@ -26,10 +27,10 @@ ParamTable predictor_param_table(const PredictorConfig& c) {
     e.name = name;
     e.shape = std::move(shape);
     e.numel = 1;
-    for (auto s : e.shape) e.numel *= s;
+    for (auto s : e.shape) e.numel = size_mul(e.numel, s, "predictor parameter " + name);
     e.offset = t.total;
     e.decay = e.shape.size() >= 2 && name.find("bias") == std::string::npos;
-    t.total += e.numel;
+    t.total = size_add(t.total, e.numel, "predictor parameter count");
     t.entries.push_back(std::move(e));
   };
   const int64_t D = c.D, F = c.F;
@@ -59,6 +60,11 @@ ParamTable predictor_param_table(const PredictorConfig& c) {
     if (c.cond == Cond::adaln) {
       add(p + "adaLN_modulation.1.weight", {6 * D, D});
       add(p + "adaLN_modulation.1.bias", {6 * D});
+    }
+    if (i == 0) {  // all blocks are alike: bound the whole arena before building depth − 1 more rows
+      const std::string what = "predictor parameters (" + predictor_config_describe(c) + ")";
+      const int64_t all = size_add(t.total, size_mul(c.depth - 1, t.total - t.block_begin[0], what), what);
+      memory_check(4.0 * double(all), what);
     }
   }
   t.block_begin.push_back(t.total);

@@ -4,36 +4,33 @@
 #include <fmt/format.h>
 
 #include <cmath>
-#include <variant>
+#include <set>
 
 #include "base/check.h"
 #include "base/sha256.h"
+#include "base/size_check.h"
+#include "model/config_fields.h"
+#include "model/params.h"
+#include "model/predictor.h"
 
 namespace jwm {
 
 namespace {
 
-using FieldRef = std::variant<double*, int64_t*, int*, uint64_t*, bool*, std::string*>;
-struct Field {
-  const char* section;
-  const char* key;
-  FieldRef ref;
-};
-
-// data.mode is stored as a string here and converted once at the end (slice_mode_parse validates it).
+// data.frames is stored here and resolved once at the end (0: predictor.frames).
 struct Shadow {
-  std::string mode = "every_offset";
-  int frames = 0;  // 0: predictor.frames
+  int frames = 0;
 };
 
-std::vector<Field> fields(RunConfig& c, Shadow& s) {
+// The run config's schema: one row per key (model/config_fields.h), in docs/training.md's order.
+std::vector<ConfigField> fields(RunConfig& c, Shadow& s) {
   auto& d = c.data;
   auto& o = c.optim;
   auto& t = c.training;
   return {
       {"data", "cache", &c.cache},
       {"data", "encoder", &c.encoder},
-      {"data", "mode", &s.mode},
+      {"data", "mode", config_choice(&d.mode, {SliceMode::every_offset, SliceMode::droid_random}, slice_mode_name)},
       {"data", "frames", &s.frames},
       {"data", "frameskip", &d.train.frameskip},
       {"data", "val_frames", &d.val_frames},
@@ -59,61 +56,22 @@ std::vector<Field> fields(RunConfig& c, Shadow& s) {
       {"optimization", "global_batch", &o.global_batch},
       {"training", "rollout_steps", &t.rollout_steps},
       {"training", "rollout_window", &t.rollout_window},
-      {"training", "rollout_prefixes", &t.rollout_prefixes},
+      {"training", "rollout_prefixes",
+       config_choice(&t.rollout_prefixes, {RolloutPrefixes::random, RolloutPrefixes::first}, rollout_prefixes_name)},
       {"training", "seed", &t.seed},
-      {"training", "precision", &t.precision},
+      {"training", "precision", config_choice(&t.precision, {Precision::fp32, Precision::bf16}, precision_name)},
       {"training", "val_every", &t.val_every},
       {"training", "val_batch", &t.val_batch},
       {"training", "val_steps", &t.val_steps},
       {"training", "val_action_noise", &t.val_action_noise},
       {"training", "log_every", &t.log_every},
       {"training", "reduce_chunk", &t.reduce_chunk},
-      {"training", "reduce_progress", &t.reduce_progress},
+      {"training", "reduce_progress",
+       config_choice(&t.reduce_progress, {ReduceProgress::calls, ReduceProgress::thread}, reduce_progress_name)},
   };
 }
 
 const char* const kSections[] = {"predictor", "data", "optimization", "training"};
-
-std::vector<std::string> section_keys(const std::vector<Field>& fs, const std::string& sec) {
-  std::vector<std::string> out;
-  for (const auto& f : fs)
-    if (sec == f.section) out.push_back(f.key);
-  return out;
-}
-
-void set_from_yaml(const Field& f, const YAML::Node& v, const std::string& where) {
-  const std::string name = fmt::format("{}.{}", f.section, f.key);
-  try {
-    std::visit(
-        [&](auto* p) {
-          using T = std::remove_pointer_t<decltype(p)>;
-          if constexpr (std::is_same_v<T, bool>) {
-            *p = v.as<bool>();
-          } else if constexpr (std::is_same_v<T, std::string>) {
-            JWM_CHECK(v.IsScalar(), "{}: key '{}': expected a string", where, name);
-            *p = v.as<std::string>();
-            config_check_text(*p, where, name);
-          } else if constexpr (std::is_same_v<T, double>) {
-            *p = v.as<double>();  // an unset key may default to NaN ("follow another key"); a set one never is
-            JWM_CHECK(std::isfinite(*p), "{}: key '{}' = {}: expected a finite number", where, name, YAML::Dump(v));
-          } else {
-            // integers: refuse 2.5 silently becoming 2
-            const std::string txt = v.as<std::string>();
-            const long double x = v.as<long double>();
-            JWM_CHECK(std::floor(x) == x, "{}: key '{}' = '{}': expected an integer", where, name, txt);
-            if constexpr (std::is_same_v<T, uint64_t>) {
-              JWM_CHECK(x >= 0, "{}: key '{}' = '{}': expected a non-negative integer", where, name, txt);
-              *p = v.as<uint64_t>();
-            } else {
-              *p = v.as<T>();
-            }
-          }
-        },
-        f.ref);
-  } catch (const YAML::Exception&) {
-    JWM_FAIL("{}: key '{}' = '{}': wrong type", where, name, YAML::Dump(v));
-  }
-}
 
 void validate(RunConfig& c, Shadow& s, const std::string& where) {
   predictor_config_finalize(c.predictor, where + ": predictor");
@@ -124,11 +82,6 @@ void validate(RunConfig& c, Shadow& s, const std::string& where) {
   auto need = [&](bool ok, const char* key, const std::string& val, const char* expected) {
     JWM_CHECK(ok, "{}: key '{}' = {}: expected {}", where, key, val, expected);
   };
-  try {
-    d.mode = slice_mode_parse(s.mode);
-  } catch (const Error&) {
-    JWM_FAIL("{}: key 'data.mode' = '{}': expected every_offset or droid_random", where, s.mode);
-  }
   if (s.frames == 0) s.frames = int(p.frames);
   need(s.frames >= 2 && s.frames <= p.frames, "data.frames", std::to_string(s.frames),
        fmt::format("2..predictor.frames ({}) (W+1 frames per training slice)", p.frames).c_str());
@@ -147,6 +100,9 @@ void validate(RunConfig& c, Shadow& s, const std::string& where) {
   optim_resolve_lr(o);
   finite_pos(o.start_lr, "optimization.start_lr", true);
   finite_pos(o.final_lr, "optimization.final_lr", true);
+  // Upper bounds keep sizes far from overflow and from a bare std::bad_alloc (batch tables are allocated from them).
+  // epochs first: warmup's range is stated in it (epochs: 0 was reported as a bad optimization.warmup).
+  need(o.epochs >= 1 && o.epochs <= 1000000, "optimization.epochs", std::to_string(o.epochs), "1..10^6");
   need(std::isfinite(o.warmup) && o.warmup >= 0 && o.warmup < double(o.epochs), "optimization.warmup",
        fmt::format("{}", o.warmup), fmt::format("epochs in [0, optimization.epochs = {})", o.epochs).c_str());
   finite_pos(o.weight_decay, "optimization.weight_decay", true);
@@ -155,8 +111,6 @@ void validate(RunConfig& c, Shadow& s, const std::string& where) {
   finite_pos(o.clip_grad, "optimization.clip_grad", true);
   need(o.beta1 >= 0 && o.beta1 < 1, "optimization.beta1", fmt::format("{}", o.beta1), "in [0, 1)");
   need(o.beta2 >= 0 && o.beta2 < 1, "optimization.beta2", fmt::format("{}", o.beta2), "in [0, 1)");
-  // Upper bounds keep sizes far from overflow and from a bare std::bad_alloc (batch tables are allocated from them).
-  need(o.epochs >= 1 && o.epochs <= 1000000, "optimization.epochs", std::to_string(o.epochs), "1..10^6");
   need(o.iterations_per_epoch >= 0 && o.iterations_per_epoch <= 1000000000, "optimization.iterations_per_epoch",
        std::to_string(o.iterations_per_epoch), "0..10^9 (0: from the data)");
   need(o.global_batch >= 1 && o.global_batch <= (1 << 20), "optimization.global_batch", std::to_string(o.global_batch),
@@ -165,9 +119,6 @@ void validate(RunConfig& c, Shadow& s, const std::string& where) {
        std::to_string(t.rollout_steps), fmt::format("1..data.frames−1 ({})", s.frames - 1).c_str());
   need(t.rollout_window >= 1 && t.rollout_window <= p.frames, "training.rollout_window",
        std::to_string(t.rollout_window), fmt::format("1..predictor.frames ({})", p.frames).c_str());
-  need(t.rollout_prefixes == "random" || t.rollout_prefixes == "first", "training.rollout_prefixes",
-       "'" + t.rollout_prefixes + "'", "random or first");
-  need(t.precision == "fp32" || t.precision == "bf16", "training.precision", "'" + t.precision + "'", "fp32 or bf16");
   need(t.val_every >= 0, "training.val_every", std::to_string(t.val_every), "≥ 0 (0: no validation)");
   need(t.val_batch >= 1 && t.val_batch <= (1 << 20), "training.val_batch", std::to_string(t.val_batch), "1..2^20");
   need(t.val_steps >= 1 && t.val_steps <= d.val_frames - 1, "training.val_steps", std::to_string(t.val_steps),
@@ -177,8 +128,6 @@ void validate(RunConfig& c, Shadow& s, const std::string& where) {
   need(t.log_every >= 1, "training.log_every", std::to_string(t.log_every), "≥ 1");
   need(t.reduce_chunk >= 1024 && t.reduce_chunk <= (int64_t(1) << 30), "training.reduce_chunk",
        std::to_string(t.reduce_chunk), "1024..2^30 floats");
-  need(t.reduce_progress == "calls" || t.reduce_progress == "thread", "training.reduce_progress",
-       "'" + t.reduce_progress + "'", "calls or thread");
 }
 
 }  // namespace
@@ -190,8 +139,10 @@ RunConfig run_config_from_yaml(const YAML::Node& root, const std::string& where)
   const auto fs = fields(c, s);
   const std::vector<std::string> secs(std::begin(kSections), std::end(kSections));
   bool have_predictor = false;
+  std::set<std::string> seen;
   for (const auto& kv : root) {
     const std::string sec = config_key(kv.first, where);
+    JWM_CHECK(seen.insert(sec).second, "{}: section '{}' is given twice (expected each section once)", where, sec);
     if (sec == "eval") continue;  // read by `jwm eval` and `jwm train --eval-ranks` (run_config_yaml)
     JWM_CHECK(std::find(secs.begin(), secs.end(), sec) != secs.end(),
               "{}: unknown section '{}' (closest valid section: '{}')", where, sec, config_closest_key(sec, secs));
@@ -202,21 +153,14 @@ RunConfig run_config_from_yaml(const YAML::Node& root, const std::string& where)
     }
     if (kv.second.IsNull()) continue;
     JWM_CHECK(kv.second.IsMap(), "{}: section '{}': expected a mapping of keys", where, sec);
-    const auto keys = section_keys(fs, sec);
-    for (const auto& e : kv.second) {
-      const std::string key = config_key(e.first, where + ": " + sec);
-      const Field* f = nullptr;
-      for (const auto& x : fs)
-        if (sec == x.section && key == x.key) f = &x;
-      JWM_CHECK(f, "{}: unknown key '{}.{}' (closest valid key: '{}.{}')", where, sec, key, sec,
-                config_closest_key(key, keys));
-      set_from_yaml(*f, e.second, where);
-    }
+    config_fields_read(fs, kv.second, sec, where);
   }
   JWM_CHECK(have_predictor, "{}: missing section 'predictor'", where);
   validate(c, s, where);
   return c;
 }
+
+const char* rollout_prefixes_name(RolloutPrefixes p) { return p == RolloutPrefixes::random ? "random" : "first"; }
 
 YAML::Node run_config_yaml(const std::string& path, const std::vector<std::string>& sets) {
   YAML::Node root = config_load_yaml(path);
@@ -236,6 +180,7 @@ YAML::Node run_config_yaml(const std::string& path, const std::vector<std::strin
     JWM_CHECK(root[sec].IsMap(), "--set '{}': section '{}' of {} is not a mapping", kv, sec, path);
     root[sec][key] = v;
   }
+  if (!sets.empty()) config_tree_check(root, path + " with --set");  // a --set value may hold aliases too
   return root;
 }
 
@@ -252,11 +197,9 @@ nlohmann::json run_config_to_json(const RunConfig& cc) {
   RunConfig c = cc;
   optim_resolve_lr(c.optim);  // JSON has no NaN
   Shadow s;
-  s.mode = c.data.mode == SliceMode::every_offset ? "every_offset" : "droid_random";
   s.frames = c.data.train.frames;
-  nlohmann::json j;
+  nlohmann::json j = config_fields_to_json(fields(c, s));
   j["predictor"] = predictor_config_to_json(c.predictor);
-  for (const auto& f : fields(c, s)) std::visit([&](auto* p) { j[f.section][f.key] = *p; }, f.ref);
   return j;
 }
 
@@ -279,6 +222,36 @@ void run_config_apply_debug(RunConfig& c) {
   c.optim.global_batch = std::min<int64_t>(c.optim.global_batch, 4);
   c.training.val_every = 2;
   c.training.val_batch = std::min<int64_t>(c.training.val_batch, 2);
+}
+
+void run_config_memory_check(const RunConfig& c, int ranks) {
+  const PredictorConfig& p = c.predictor;
+  const int64_t B = c.optim.global_batch / std::max(ranks, 1), T = c.data.train.frames;
+  // parameters, gradients, the two AdamW moments and the initialization copy: 5 arenas of the parameter count
+  const double params = 5.0 * 4.0 * double(predictor_param_table(p).total);
+  memory_check(params, "predictor (" + predictor_config_describe(p) + "): parameters, gradients and AdamW moments");
+  // a floating-point estimate first: predictor_acts_make refuses sizes beyond 2^62 naming no key
+  const double per_sample = double(T) * double(p.S) * double(std::max(p.D, p.F)) * double(p.depth + 8);
+  memory_check(4.0 * per_sample * double(B),
+               fmt::format("optimization.global_batch = {} ({} per rank): training activations", c.optim.global_batch, B));
+  const double train = 4.0 * double(predictor_acts_make<float>(p, B, T, true, false).floats);
+  memory_check(train, fmt::format("optimization.global_batch = {} ({} per rank): training activations",
+                                  c.optim.global_batch, B));
+  const double batch = 4.0 * double(B) * double(T) * double(p.N * p.encoder_dim + p.action_dim + p.proprio_dim);
+  const double loader = batch * double(c.prefetch + 1);
+  memory_check(loader, fmt::format("data.prefetch = {} batches of optimization.global_batch = {} ({} per rank)",
+                                   c.prefetch, c.optim.global_batch, B));
+  const int64_t Vb = c.training.val_batch, Wt = c.training.rollout_window;
+  memory_check(4.0 * double(Wt) * double(p.S) * double(std::max(p.D, p.F)) * double(p.depth + 8) * double(Vb),
+               fmt::format("training.val_batch = {}: validation activations", Vb));
+  const double val = c.training.val_every > 0
+                         ? 4.0 * double(predictor_acts_make<float>(p, Vb, Wt, false, false).floats) +
+                               4.0 * double(Vb) * double(c.data.val_frames) * double(p.N * p.encoder_dim)
+                         : 0.0;
+  memory_check(val, fmt::format("training.val_batch = {}: validation activations", Vb));
+  memory_check(params + train + loader + val,
+               fmt::format("the training run (parameters {:.3g} GB, activations {:.3g} GB, loader {:.3g} GB, "
+                           "validation {:.3g} GB)", params / 1e9, train / 1e9, loader / 1e9, val / 1e9));
 }
 
 std::string run_config_hash(const RunConfig& c) {

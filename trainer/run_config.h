@@ -1,6 +1,7 @@
 // run_config.h — the typed training run configuration: predictor + data + optimization + training sections.
 // defines: OptimConfig, TrainingConfig, RunConfig, run_config_load, run_config_from_yaml, run_config_to_json,
-//          run_config_from_json, optim_resolve_lr, run_config_apply_debug, run_config_hash, run_config_yaml
+//          run_config_from_json, optim_resolve_lr, run_config_apply_debug, run_config_hash, run_config_yaml,
+//          RolloutPrefixes, rollout_prefixes_name, run_config_memory_check
 //
 // Loud validation: an unknown key is an error naming the file, section and key and the closest valid key; a
 // value of the wrong type or out of range is an error naming the key, the value and what was expected.
@@ -16,8 +17,10 @@
 #include <string>
 #include <vector>
 
+#include "comm/grad_reduce.h"
 #include "data/loader.h"
 #include "model/config.h"
+#include "model/matmul.h"
 
 namespace jwm {
 
@@ -35,19 +38,26 @@ struct OptimConfig {
   int64_t global_batch = 128;              // G; per-rank batch = G / ranks (must divide)
 };
 
+// training.rollout_prefixes: where the rollout's context starts in a slice (step.cpp rollout_prefix).
+enum class RolloutPrefixes {
+  random,  // t ~ U{0..T−R−1}
+  first    // t = 0
+};
+const char* rollout_prefixes_name(RolloutPrefixes p);
+
 struct TrainingConfig {
   int rollout_steps = 2;            // R (1: teacher forcing only)
   int rollout_window = 3;           // W^t: frames the predictor sees in a rollout call
-  std::string rollout_prefixes = "random";  // "random" (t ~ U{0..T−R−1}) or "first" (t = 0)
+  RolloutPrefixes rollout_prefixes = RolloutPrefixes::random;
   uint64_t seed = 234;              // meta.seed: parameter init and rollout prefixes
-  std::string precision = "fp32";   // matmul precision: fp32 or bf16 (parameters, grads, AdamW stay fp32)
+  Precision precision = Precision::fp32;  // matmul precision (parameters, grads, AdamW stay fp32)
   int64_t val_every = 200;          // light_eval_freq (validation when step % val_every == val_every − 1); 0: off
   int64_t val_batch = 4;            // validation slices per rank and validation
   int val_steps = 6;                // open-loop unroll steps (≤ data.val_frames − 1)
   double val_action_noise = 0.05;   // noisy variant: actions replaced by N(0, σ²) (quirk Q7)
   int64_t log_every = 1;            // progress line period (JSONL is written every iteration)
   int64_t reduce_chunk = 262144;    // floats per MPI_Iallreduce (comm/grad_reduce.h)
-  std::string reduce_progress = "calls";  // who drives the all-reduce: calls (after every GEMM) or thread
+  ReduceProgress reduce_progress = ReduceProgress::calls;  // who drives the all-reduce: calls (after every GEMM) or thread
 };
 
 struct RunConfig {
@@ -76,6 +86,10 @@ RunConfig run_config_from_json(const nlohmann::json& j, const std::string& where
 // The `--debug` preset, a run of seconds: predictor depth ≤ 2 (the widths must stay those of the cache),
 // 2 epochs of 4 iterations, global batch ≤ 4, validation every 2 iterations on ≤ 2 slices per rank.
 void run_config_apply_debug(RunConfig& c);
+// Before anything is allocated: the memory the run needs on one of `ranks` ranks (parameters with gradients and
+// AdamW moments, the step's activations for the per-rank batch, the loader's prefetched batches, validation),
+// each part and the sum checked against the memory budget (base/size_check.h), naming the key that sizes it.
+void run_config_memory_check(const RunConfig& c, int ranks);
 // Hex SHA-256 of the resolved config's canonical JSON.
 std::string run_config_hash(const RunConfig& c);
 

@@ -157,7 +157,7 @@ LossReport objective_forward_backward(MatmulCtx& mm, ObjectiveWork<T>& k, Predic
 }
 
 int rollout_prefix_draw(const TrainingConfig& tc, int64_t T_, int64_t step) {
-  if (tc.rollout_steps <= 1 || tc.rollout_prefixes == "first") return 0;
+  if (tc.rollout_steps <= 1 || tc.rollout_prefixes == RolloutPrefixes::first) return 0;
   uint64_t st = rng_key(tc.seed, 0x524f4c4cULL /* "ROLL" */, uint64_t(step));
   return int(rng_uniform_below(st, uint64_t(T_ - tc.rollout_steps)));
 }
@@ -168,11 +168,11 @@ TrainStep::TrainStep(const Comm& comm, const RunConfig& rc, PredictorWeights<flo
     : comm_(comm),
       rc_(rc),
       w_(w),
-      mm_(precision_parse(rc.training.precision)),
+      mm_(rc.training.precision),
       wk_(objective_make_work<float>(w.cfg, local_batch, rc.data.train.frames)),
       opt_(adamw_init(w.table)),
       red_(comm, w.grads.data(), w.table.total, rc.training.reduce_chunk,
-           reduce_progress_parse(rc.training.reduce_progress, "training.reduce_progress")) {
+           rc.training.reduce_progress) {
   // progress between the backward's GEMMs, not only between its blocks: a 1 MiB chunk needs several rounds
   if (red_.mode() == ReduceProgress::calls) mm_.after_call = [this] { red_.progress(); };
 }

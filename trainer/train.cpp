@@ -173,6 +173,7 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
   const int64_t G = rc.optim.global_batch;
   JWM_CHECK(G % comm.size() == 0, "optimization.global_batch = {} is not divisible by the {} ranks", G, comm.size());
   const int64_t b_local = G / comm.size();
+  run_config_memory_check(rc, comm.size());  // a size beyond memory names its key, not a bare std::bad_alloc
   PredictorWeights<float> w = predictor_weights_make<float>(rc.predictor, true, rc.training.seed);
 
   // ---- resume point

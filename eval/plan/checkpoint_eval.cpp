@@ -12,6 +12,7 @@
 #include "base/check.h"
 #include "base/file_atomic.h"
 #include "base/file_identity.h"
+#include "base/size_check.h"
 
 namespace jwm {
 
@@ -38,6 +39,13 @@ PlanModel plan_model_from_weights(const PredictorWeights<float>& w, const ModelC
   o.frameskip = meta.frameskip, o.window = c.window, o.train_frames = meta.train_frames, o.memory_mb = c.memory_mb;
   o.gradients = grads;
   o.max_candidates = c.planner.samples, o.horizon = c.horizon;
+  // The planners' candidate buffers (CEM: samples x horizon x A floats; CMA-ES also its draws in double; the
+  // costs), formed in floating point before any int64 product, against the memory budget (base/size_check.h).
+  // (A memory_mb below one candidate is refused by plan_chunk_choose.)
+  const double cand = double(c.planner.samples) * double(c.horizon) * double(w.cfg.action_dim);
+  memory_check(cand * (4.0 + 8.0) + double(c.planner.samples) * 8.0,
+               fmt::format("eval: key 'samples' = {} (horizon {}, action dim {}): planner candidate buffers",
+                           c.planner.samples, c.horizon, w.cfg.action_dim));
   pm.wm = predictor_model_make(std::move(wc), std::move(enc), meta.stats, o);
   return pm;
 }

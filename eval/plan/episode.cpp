@@ -18,6 +18,7 @@
 #include "data/trajectory.h"
 #include "eval/envs/tabletop_env.h"
 #include "model/config.h"
+#include "model/config_fields.h"
 #include "base/check.h"
 
 namespace jwm {
@@ -34,12 +35,6 @@ std::unique_ptr<Env> eval_env_make(const std::string& name) {
 namespace {
 const char* goal_source_name(GoalSource g) {
   return g == GoalSource::random_state ? "random_state" : g == GoalSource::dset ? "dset" : "expert";
-}
-GoalSource goal_source_parse(const std::string& s, const std::string& where) {
-  if (s == "random_state") return GoalSource::random_state;
-  if (s == "dset") return GoalSource::dset;
-  if (s == "expert") return GoalSource::expert;
-  JWM_FAIL("{}: key 'goal_source' = '{}': expected random_state, dset or expert", where, s);
 }
 // Coordinates the success rule and ep_end_dist look at.
 int dist_dims(const std::string& env) {
@@ -96,109 +91,76 @@ void eval_config_check(const EvalConfig& c, const std::string& where) {
   planner_config_check(c.planner, where + ": planner");
 }
 
+namespace {
+// The eval section's schema (docs/planning.md): one row per key but `env`, which picks the defaults the other
+// keys override (eval_config_from_yaml reads it first). betas: adam_betas, two values (checked after reading).
+std::vector<ConfigField> eval_fields(EvalConfig& c, std::vector<double>& betas) {
+  PlannerConfig& p = c.planner;
+  auto init_name = [](bool zeros) { return zeros ? "zeros" : "randn"; };
+  return {{"", "env", &c.env},
+          {"", "episodes", &c.episodes},
+          {"", "seed", &c.seed},
+          {"", "goal_source",
+           config_choice(&c.goal_source, {GoalSource::random_state, GoalSource::dset, GoalSource::expert},
+                         goal_source_name)},
+          {"", "goal_dataset", &c.goal_dataset},
+          {"", "frameskip", &c.frameskip},
+          {"", "goal_H", &c.goal_H},
+          {"", "max_steps", &c.max_steps},
+          {"", "horizon", &c.horizon},
+          {"", "act_steps", &c.act_steps},
+          {"", "window", &c.window},
+          {"", "planner",
+           config_choice(&p.kind, {PlannerKind::cem, PlannerKind::cmaes, PlannerKind::gd, PlannerKind::adam},
+                         planner_kind_name)},
+          {"", "samples", &p.samples},
+          {"", "elites", &p.elites},
+          {"", "iterations", &p.iterations},
+          {"", "var_scale", &p.var_scale},
+          {"", "momentum_mu", &p.momentum_mu},
+          {"", "momentum_sigma", &p.momentum_sigma},
+          {"", "max_norms", &p.max_norms},
+          {"", "gd_iterations", &p.gd_iterations},
+          {"", "lr", &p.lr},
+          {"", "action_noise", &p.action_noise},
+          {"", "init", config_choice(&p.init_zeros, {false, true}, init_name)},
+          {"", "adam_betas", &betas},
+          {"", "adam_eps", &p.adam_eps},
+          {"", "adam_reference_quirk", &p.adam_reference_quirk},
+          {"", "objective",
+           config_choice(&c.objective.kind, {ObjectiveKind::l2, ObjectiveKind::l1}, objective_kind_name, true)},
+          {"", "alpha", &c.objective.alpha},
+          {"", "sum_all", &c.objective.sum_all},
+          {"", "render_size", &c.render_size},
+          // budgets and side outputs: they do not change the results, so they are not part of the record
+          {"", "memory_mb", &c.memory_mb, false},
+          {"", "video_dir", &c.video_dir, false}};
+}
+}  // namespace
+
 EvalConfig eval_config_from_yaml(const YAML::Node& n, const std::string& where) {
   JWM_CHECK(n && n.IsMap(), "{}: expected a mapping of eval keys", where);
-  static const std::set<std::string> known{
-      "env",       "episodes",   "seed",        "goal_source",  "goal_dataset",   "frameskip",   "goal_H",
-      "max_steps", "horizon",    "act_steps",   "window",       "planner",        "samples",     "elites",
-      "iterations", "var_scale", "momentum_mu", "momentum_sigma", "max_norms",    "gd_iterations", "lr",
-      "action_noise", "init",    "adam_betas",  "adam_eps",     "adam_reference_quirk", "objective", "alpha",
-      "sum_all",   "render_size", "memory_mb",  "video_dir"};
-  for (const auto& kv : n) {
-    const std::string k = config_key(kv.first, where);
-    JWM_CHECK(known.count(k), "{}: unknown key '{}' (closest valid key: '{}')", where, k,
-              config_closest_key(k, std::vector<std::string>(known.begin(), known.end())));
+  EvalConfig c;
+  std::vector<double> betas;
+  {  // env first: it picks the defaults
+    EvalConfig e;
+    const auto fs = eval_fields(e, betas);
+    for (const auto& kv : n)
+      if (config_key(kv.first, where) == "env") config_field_set(fs[0], kv.second, where);
+    c = eval_config_defaults(e.env);
   }
-  auto get = [&](const char* key, auto& dst) {
-    if (!n[key]) return;
-    try {
-      dst = n[key].as<std::decay_t<decltype(dst)>>();
-    } catch (const YAML::Exception&) {
-      JWM_FAIL("{}: key '{}' = '{}': wrong type", where, key, YAML::Dump(n[key]));
-    }
-  };
-  std::string env = "wall";
-  get("env", env);
-  EvalConfig c = eval_config_defaults(env);
-  std::string s;
-  get("episodes", c.episodes);
-  get("seed", c.seed);
-  if (n["goal_source"]) get("goal_source", s), c.goal_source = goal_source_parse(s, where);
-  get("goal_dataset", c.goal_dataset);
-  get("frameskip", c.frameskip);
-  get("goal_H", c.goal_H);
-  get("max_steps", c.max_steps);
-  get("horizon", c.horizon);
-  get("act_steps", c.act_steps);
-  get("window", c.window);
-  if (n["planner"]) get("planner", s), c.planner.kind = planner_kind_parse(s);
-  get("samples", c.planner.samples);
-  get("elites", c.planner.elites);
-  get("iterations", c.planner.iterations);
-  get("var_scale", c.planner.var_scale);
-  get("momentum_mu", c.planner.momentum_mu);
-  get("momentum_sigma", c.planner.momentum_sigma);
-  get("max_norms", c.planner.max_norms);
-  get("gd_iterations", c.planner.gd_iterations);
-  get("lr", c.planner.lr);
-  get("action_noise", c.planner.action_noise);
-  if (n["init"]) {
-    get("init", s);
-    JWM_CHECK(s == "randn" || s == "zeros", "{}: key 'init' = '{}': expected randn or zeros", where, s);
-    c.planner.init_zeros = s == "zeros";
-  }
-  if (n["adam_betas"]) {
-    std::vector<double> b;
-    get("adam_betas", b);
-    JWM_CHECK(b.size() == 2, "{}: key 'adam_betas': expected two values, got {}", where, b.size());
-    c.planner.adam_beta1 = b[0], c.planner.adam_beta2 = b[1];
-  }
-  get("adam_eps", c.planner.adam_eps);
-  get("adam_reference_quirk", c.planner.adam_reference_quirk);
-  if (n["objective"]) get("objective", s), c.objective.kind = objective_kind_parse(s);
-  get("alpha", c.objective.alpha);
-  get("sum_all", c.objective.sum_all);
-  get("render_size", c.render_size);
-  get("memory_mb", c.memory_mb);
-  get("video_dir", c.video_dir);
-  config_check_text(c.goal_dataset, where, "goal_dataset");
-  config_check_text(c.video_dir, where, "video_dir");
+  betas = {c.planner.adam_beta1, c.planner.adam_beta2};
+  config_fields_read(eval_fields(c, betas), n, "", where, {"env"});
+  JWM_CHECK(betas.size() == 2, "{}: key 'adam_betas': expected two values, got {}", where, betas.size());
+  c.planner.adam_beta1 = betas[0], c.planner.adam_beta2 = betas[1];
   eval_config_check(c, where);
   return c;
 }
 
-nlohmann::json eval_config_to_json(const EvalConfig& c) {
-  const PlannerConfig& p = c.planner;
-  return {{"env", c.env},
-          {"episodes", c.episodes},
-          {"seed", c.seed},
-          {"goal_source", goal_source_name(c.goal_source)},
-          {"goal_dataset", c.goal_dataset},
-          {"frameskip", c.frameskip},
-          {"goal_H", c.goal_H},
-          {"max_steps", c.max_steps},
-          {"horizon", c.horizon},
-          {"act_steps", c.act_steps},
-          {"window", c.window},
-          {"planner", planner_kind_name(p.kind)},
-          {"samples", p.samples},
-          {"elites", p.elites},
-          {"iterations", p.iterations},
-          {"var_scale", p.var_scale},
-          {"momentum_mu", p.momentum_mu},
-          {"momentum_sigma", p.momentum_sigma},
-          {"max_norms", p.max_norms},
-          {"gd_iterations", p.gd_iterations},
-          {"lr", p.lr},
-          {"action_noise", p.action_noise},
-          {"init", p.init_zeros ? "zeros" : "randn"},
-          {"adam_betas", {p.adam_beta1, p.adam_beta2}},
-          {"adam_eps", p.adam_eps},
-          {"adam_reference_quirk", p.adam_reference_quirk},
-          {"objective", objective_kind_name(c.objective.kind)},
-          {"alpha", c.objective.alpha},
-          {"sum_all", c.objective.sum_all},
-          {"render_size", c.render_size}};
+nlohmann::json eval_config_to_json(const EvalConfig& cc) {
+  EvalConfig c = cc;
+  std::vector<double> betas{c.planner.adam_beta1, c.planner.adam_beta2};
+  return config_fields_to_json(eval_fields(c, betas));
 }
 
 uint32_t eval_episode_seed(uint64_t seed, int64_t episode) {

@@ -73,7 +73,7 @@ TEST(DataParallel, EqualsOneProcessOnTheGlobalBatch) {
       TrainStep dp(world, rc, wd, G / world.size());
       TrainStep single(solo, rc, ws, G);
       RunConfig rct = rc;
-      rct.training.reduce_progress = "thread";  // the progress thread drives the same chunks: same bits
+      rct.training.reduce_progress = ReduceProgress::thread;  // the progress thread drives the same chunks: same bits
       TrainStep dpt(world, rct, wt, G / world.size());
       for (int64_t k = 0; k < steps; ++k) {
         const Batch gb = global_batch(c, G, T, 100 + uint64_t(k));

@@ -1,6 +1,7 @@
 // test_run_config.cpp — the typed run config: defaults = paper Wall run, unknown keys named with the closest
 // valid key, --set overrides through the same checks, JSON round trip, hash.
 #include <gtest/gtest.h>
+#include <stdlib.h>
 
 #include "tests/test_util.h"
 #include "trainer/run_config.h"
@@ -121,3 +122,77 @@ TEST(RunConfig, JsonRoundTripAndHash) {
 }
 
 }  // namespace
+
+TEST(RunConfig, EpochsErrorsNameEpochs) {
+  // warmup's range is stated in epochs: epochs 0 or -1 was reported as a bad optimization.warmup
+  for (const char* e : {"0", "-1"}) {
+    const std::string err = error_of([&] { parse(std::string(kMin) + "optimization: {epochs: " + e + "}\n"); });
+    EXPECT_NE(err.find(std::string("key 'optimization.epochs' = ") + e + ": expected 1..10^6"), std::string::npos) << err;
+    EXPECT_EQ(err.find("warmup"), std::string::npos) << err;
+  }
+  const std::string oct = error_of([] { parse(std::string(kMin) + "optimization: {epochs: 010}\n"); });
+  EXPECT_NE(oct.find("key 'optimization.epochs' = '010': expected an integer without leading zeros"),
+            std::string::npos)
+      << oct;
+  const std::string dup = error_of([] { parse(std::string(kMin) + "optimization: {epochs: 3, epochs: 4}\n"); });
+  EXPECT_NE(dup.find("key 'optimization.epochs' is given twice"), std::string::npos) << dup;
+}
+
+TEST(RunConfig, StringEnumsAreTypedAtLoad) {
+  const RunConfig c = parse(std::string(kMin) +
+                            "training: {precision: bf16, reduce_progress: thread, rollout_prefixes: first}\n"
+                            "data: {mode: droid_random}\n");
+  EXPECT_EQ(c.training.precision, Precision::bf16);
+  EXPECT_EQ(c.training.reduce_progress, ReduceProgress::thread);
+  EXPECT_EQ(c.training.rollout_prefixes, RolloutPrefixes::first);
+  EXPECT_EQ(c.data.mode, SliceMode::droid_random);
+  const auto j = run_config_to_json(c);  // written back by name, as config.json always held them
+  EXPECT_EQ(j["training"]["precision"], "bf16");
+  EXPECT_EQ(j["training"]["reduce_progress"], "thread");
+  EXPECT_EQ(j["training"]["rollout_prefixes"], "first");
+  EXPECT_EQ(j["data"]["mode"], "droid_random");
+  EXPECT_NE(error_of([] { parse(std::string(kMin) + "training: {reduce_progress: threads}\n"); })
+                .find("key 'training.reduce_progress' = 'threads': expected calls or thread"),
+            std::string::npos);
+  EXPECT_NE(error_of([] { parse(std::string(kMin) + "training: {rollout_prefixes: last}\n"); })
+                .find("key 'training.rollout_prefixes' = 'last': expected random or first"),
+            std::string::npos);
+}
+
+TEST(RunConfig, MemoryBeyondTheBudgetNamesTheKeyAndTheBytes) {
+  // Each of these in-range sizes ended in a bare `jwm: error: std::bad_alloc` after setup (23 GiB machine). A stated
+  // budget of 16 GiB makes the test the same on every machine (the default is the machine's physical memory).
+  setenv("JWM_MEMORY_BUDGET_MB", "16384", 1);
+  const std::string cpu = std::string("predictor: {encoder_dim: 12, embed_dim: 48, depth: 3, heads: 4, frames: 4, "
+                                      "grid_h: 2, grid_w: 2, proprio_embed_dim: 16}\n");
+  auto check = [&](const std::string& extra) {
+    return error_of([&] { run_config_memory_check(parse(cpu + extra), 1); });
+  };
+  EXPECT_EQ(check(""), "");  // the cpu config fits
+  const std::string b = check("optimization: {global_batch: 1048576}\n");
+  EXPECT_NE(b.find("optimization.global_batch = 1048576 (1048576 per rank): training activations: needs"),
+            std::string::npos)
+      << b;
+  EXPECT_NE(b.find("GiB), more than the memory budget of"), std::string::npos) << b;
+  EXPECT_EQ(error_of([&] { run_config_memory_check(parse(cpu + "optimization: {global_batch: 1024}\n"), 1024); }), "")
+      << "1 sample per rank on 1024 ranks fits";
+  EXPECT_NE(check("training: {val_batch: 1048576}\n").find("training.val_batch = 1048576: validation activations: needs"),
+            std::string::npos)
+      << check("training: {val_batch: 1048576}\n");
+  const std::string wide = error_of([&] {
+    run_config_memory_check(parse("predictor: {embed_dim: 1000000, heads: 1, proprio: none, frames: 4}\n"), 1);
+  });
+  EXPECT_NE(wide.find("predictor parameters (variant=adaln E=384 P=1000000 D=1000000 depth=6"), std::string::npos)
+      << wide;
+  const std::string deep = error_of([&] {
+    run_config_memory_check(parse("predictor: {embed_dim: 4096, heads: 16, depth: 100000, frames: 4}\n"), 1);
+  });
+  EXPECT_NE(deep.find("predictor parameters ("), std::string::npos) << deep;
+  EXPECT_NE(deep.find("depth=100000"), std::string::npos) << deep;
+  const std::string mlp = error_of([&] {
+    run_config_memory_check(parse("predictor: {embed_dim: 4096, heads: 16, mlp_hidden: 16777216, frames: 4}\n"), 1);
+  });
+  EXPECT_NE(mlp.find("F=16777216"), std::string::npos) << mlp;
+  EXPECT_NE(mlp.find("more than the memory budget of 1.718e+10 bytes (JWM_MEMORY_BUDGET_MB"), std::string::npos) << mlp;
+  unsetenv("JWM_MEMORY_BUDGET_MB");
+}
