@@ -33,6 +33,7 @@ import json
 import math
 import os
 import pickle
+import re
 import shutil
 import stat
 import struct
@@ -193,6 +194,8 @@ class _CheckpointUnpickler(pickle._Unpickler):
         _, st, key, _location, numel = pid
         if not isinstance(st, _StorageType) or not isinstance(key, str) or not is_int(numel) or numel < 0:
             raise ConvertError(f"storage record {short(pid)}: expected (storage type, key, location, numel >= 0)")
+        if not re.fullmatch(r"[A-Za-z0-9_.]{1,64}", key):  # torch names them 0, 1, ...; a name is quoted in errors
+            raise ConvertError(f"storage key {short(repr(key))}: expected a record name (letters, digits, '_', '.')")
         if key in self.storages:
             got = self.storages[key]
             if got.flat.dtype != st.dtype or got.flat.numel() != numel:
