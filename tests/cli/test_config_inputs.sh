@@ -72,8 +72,9 @@ open(p, "wb").write(struct.pack("<Q", len(hb)) + hb + b[8 + n:])
 PYEOF
 TRUST=()
 "$JWM" eval --help 2>&1 | grep -q -- --trust-unverified && TRUST=(--trust-unverified)
-timeout 120 "$JWM" eval --checkpoint "$T/huge" "${TRUST[@]}" --env wall --set episodes=1 --out "$T/eo" > /dev/null 2> "$T/err"
+timeout 120 "$JWM" eval --checkpoint "$T/huge" "${TRUST[@]}" --env wall --set episodes=1 --out "$T/eo" > /dev/null 2> "$T/err0"
 rc=$?
+grep -v "^jwm: warning: .*no checksums.json: read unverified" "$T/err0" > "$T/err"  # the --trust-unverified warning
 one_line_error "eval on a checkpoint with embed_dim 2^62" "key 'embed_dim' = 4611686018427387904" "expected an integer 1..2^24"
 
 eval_case() {  # eval_case <name> <patterns (|-separated)> <--set ...>
