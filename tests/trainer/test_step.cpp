@@ -77,7 +77,7 @@ TEST_P(TrainGolden, FullFloatStepWithClipAndAdamW) {
   rc.data.train.frames = int(g.T);
   rc.training.rollout_steps = g.R, rc.training.rollout_window = g.Wt;
   // "all" goes through the config (training.rollout_prefixes → rollout_prefix_draw), a single prefix is forced
-  if (g.t == kRolloutAllPrefixes) rc.training.rollout_prefixes = "all";
+  if (g.t == kRolloutAllPrefixes) rc.training.rollout_prefixes = RolloutPrefixes::all;
   rc.optim.lr = std::stod(md.at("lr"));
   rc.optim.weight_decay = std::stod(md.at("weight_decay"));
   rc.optim.final_weight_decay = std::stod(md.at("final_weight_decay"));
