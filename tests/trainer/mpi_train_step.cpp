@@ -114,13 +114,11 @@ TEST(DataParallel, EqualsOneProcessOnTheGlobalBatch) {
 // bound for two orders of a p-term float sum (a misplaced, missing or doubled chunk is off by a whole term).
 TEST(DataParallel, OverlappedReductionEqualsOneBlockingAllreducePerTensor) {
   Comm world;
-  MPI_Comm solo_raw;
-  MPI_CHECK(MPI_Comm_split(world.raw(), world.rank(), 0, &solo_raw));
   {
-    Comm solo(solo_raw);
+    const Comm solo = Comm::self();
     const int64_t B = 2, T = 4;
     const PredictorConfig c = cfg_of("adaln");
-    for (const char* progress : {"calls", "thread"}) {
+    for (const ReduceProgress progress : {ReduceProgress::calls, ReduceProgress::thread}) {
       RunConfig rc;
       rc.predictor = c;
       rc.data.train.frames = int(T);
@@ -137,8 +135,8 @@ TEST(DataParallel, OverlappedReductionEqualsOneBlockingAllreducePerTensor) {
       local.run(mine, 0, 100);
       std::vector<float> ref = wl.grads, mag(wl.grads.size());
       for (std::size_t i = 0; i < mag.size(); ++i) mag[i] = std::fabs(wl.grads[i]);
-      MPI_CHECK(MPI_Allreduce(MPI_IN_PLACE, ref.data(), int(ref.size()), MPI_FLOAT, MPI_SUM, world.raw()));
-      MPI_CHECK(MPI_Allreduce(MPI_IN_PLACE, mag.data(), int(mag.size()), MPI_FLOAT, MPI_SUM, world.raw()));
+      world.allreduce_sum(ref.data(), ref.size());  // one blocking MPI_Allreduce of the whole arena
+      world.allreduce_sum(mag.data(), mag.size());
       const float inv = 1.0f / float(world.size());  // the one scaling GradAllreduce::finish applies
       const double eps = std::numeric_limits<float>::epsilon();
       int64_t nonzero = 0;
@@ -157,13 +155,12 @@ TEST(DataParallel, OverlappedReductionEqualsOneBlockingAllreducePerTensor) {
             if (d > bound && !off) off = i + 1;
           }
         }
-        EXPECT_EQ(off, 0) << progress << ": tensor " << e.name << " element " << off - 1 << " differs from the blocking "
+        EXPECT_EQ(off, 0) << reduce_progress_name(progress) << ": tensor " << e.name << " element " << off - 1 << " differs from the blocking "
                           << "all-reduce (worst " << worst << " of the bound)";
       }
       EXPECT_GT(nonzero, int64_t(wd.grads.size() / 2)) << "the gradient is mostly zero: the comparison is vacuous";
     }
   }
-  MPI_Comm_free(&solo_raw);
 }
 
 }  // namespace
