@@ -35,7 +35,7 @@ void file_check_regular(const std::string& what, const std::string& path) {
   JWM_CHECK(S_ISREG(st.st_mode), "{} {}: is {}: expected a regular file", what, path, file_kind(st.st_mode));
 }
 
-// Note [Checked open]
+// Note [Checked open]:
 // A reader that calls open() (or std::ifstream, fopen) on a FIFO blocks until some process opens it for writing:
 // forever, with no message. A stat() before the open closes the common case but leaves a window in which the
 // path can be replaced. So the one open every reader uses asks for O_NONBLOCK — open() of a FIFO for reading then
