@@ -220,8 +220,7 @@ std::string checkpoint_content_id(const std::string& dir) {
   struct stat st {};
   if (::stat(cs.c_str(), &st) == 0) {
     try {
-      std::ifstream f(cs);
-      listed = nlohmann::json::parse(f).at("files");
+      listed = nlohmann::json::parse(file_read_all("checkpoint checksums", cs)).at("files");  // Note [Checked open]
     } catch (const nlohmann::json::exception& e) {
       JWM_FAIL("{}: malformed: {}", cs, e.what());
     }
@@ -233,7 +232,11 @@ std::string checkpoint_content_id(const std::string& dir) {
     std::string digest;
     if (listed.is_object() && listed.contains(name)) {
       try {
-        size = listed.at(name).at("size").get<uint64_t>(), digest = listed.at(name).at("digest64").get<std::string>();
+        // a jwm checksums.json lists digest64; a converter's may list sha256 instead (checkpoint_checksums_verify
+        // accepts either): the identity takes whichever is there, tagged so the two cannot collide
+        const auto& e = listed.at(name);
+        size = e.at("size").get<uint64_t>();
+        digest = e.contains("digest64") ? e.at("digest64").get<std::string>() : "sha256:" + e.at("sha256").get<std::string>();
       } catch (const nlohmann::json::exception& e) {
         JWM_FAIL("{}: malformed entry '{}': {}", cs, name, e.what());
       }

@@ -53,8 +53,8 @@ void train_agree_launch(const Comm& comm, const nlohmann::json& mine) {
 void train_cli_run(const TrainArgs& a) {
   MpiSession session(nullptr, nullptr);
   Comm comm;
-  const ThreadLayout threads = threads_per_rank_apply(comm.node_size());  // Note [Threads per rank]
-  if (comm.is_root() && !a.quiet) std::printf("layout: %d rank(s), %s\n", comm.size(), threads.describe().c_str());
+  // Note [Threads per rank]; the layout is printed with the training line, once the inputs have been checked
+  threads_per_rank_apply(comm.node_size());
   train_agree_launch(comm, {{"--eval-ranks", a.eval_ranks},
                             {"--resume", a.resume},
                             {"--debug", a.debug},

@@ -293,8 +293,9 @@ TrainSummary train_run(const Comm& comm, const RunConfig& rc, const TrainOptions
                                            "copy_l1_step1,seconds");
   });
   if (comm.is_root() && opt.progress)
-    std::printf("training: %d rank(s) x batch %lld = global %lld, %lld iterations/epoch, %lld epochs, from step %lld; %s\n",
-                comm.size(), (long long)b_local, (long long)G, (long long)ipe, (long long)rc.optim.epochs,
+    std::printf("training: %d rank(s) x %d thread(s) x batch %lld = global %lld, %lld iterations/epoch, %lld epochs, "
+                "from step %lld; %s\n",
+                comm.size(), omp_get_max_threads(), (long long)b_local, (long long)G, (long long)ipe, (long long)rc.optim.epochs,
                 (long long)st.global_step, predictor_config_describe(rc.predictor).c_str());
 
   ModelCheckpointMeta meta;

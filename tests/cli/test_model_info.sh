@@ -7,7 +7,7 @@ out="$("$JWM" model-info --config "$SRC/configs/predictor/wall_adaln.yaml" --ten
 echo "$out" | grep -q "parameters: 17626528 " || fail "paper parameter count: $out"
 echo "$out" | grep -q "predictor_blocks.5.adaLN_modulation.1.weight" || fail "tensor list"
 echo "$out" | grep -q "planning   (K=300, window=2)" || fail "planning arena line"
-echo "$out" | grep -q "planning, chunked (2 candidates per chunk)" || fail "chunked planning arena line"
+echo "$out" | grep -q "planning, chunked (2 candidates per chunk, as jwm eval with memory_mb 2048)" || fail "chunked planning arena line"
 # fused attention: training keeps the row log-sum-exp (6 blocks x 8 x 16 heads x 1024 tokens x 4 B = 3.0 MiB), no probabilities
 echo "$out" | grep -qE "attention row stats +3.0 MiB" || fail "attention row stats: $out"
 if echo "$out" | grep -qi "probabilit"; then fail "training activations hold attention probabilities: $out"; fi

@@ -89,6 +89,12 @@ $MPI -n 2 "$JWM" sweep "${ARGS[@]}" --out "$T/k" > "$T/k1.log" 2>&1 &
 BG=$!
 for _ in $(seq 1 600); do [ "$(records k)" -ge 6 ] && break; sleep 0.05; done
 kill -9 $BG; wait $BG 2>/dev/null; BG=
+# kill -9 of mpirun does not stop its ranks at once: they may write records after it. Kill them and wait until
+# none is left, so the count below is what the resumed sweep finds (a rank finishing a cell late made it 2 vs 3)
+for _ in $(seq 1 200); do
+  pkill -9 -f -- "--out $T/k" 2> /dev/null || break
+  sleep 0.05
+done
 n=$(records k)
 [ "$n" -lt $((CELLS * 3)) ] || fail "the sweep finished before it could be killed ($n records)"
 [ -f "$T/k/sweep.csv" ] && fail "a killed sweep left a sweep.csv"

@@ -165,7 +165,7 @@ TEST(RunConfig, StringEnumsAreTypedAtLoad) {
                 .find("key 'training.reduce_progress' = 'threads': expected calls or thread"),
             std::string::npos);
   EXPECT_NE(error_of([] { parse(std::string(kMin) + "training: {rollout_prefixes: last}\n"); })
-                .find("key 'training.rollout_prefixes' = 'last': expected random or first"),
+                .find("key 'training.rollout_prefixes' = 'last': expected random, first or all"),
             std::string::npos);
 }
 
