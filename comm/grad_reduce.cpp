@@ -12,13 +12,6 @@ namespace jwm {
 struct GradAllreduce::Requests : std::vector<MPI_Request> {};
 
 
-ReduceProgress reduce_progress_parse(const std::string& s, const std::string& where) {
-  if (s == "calls") return ReduceProgress::calls;
-  if (s == "thread") return ReduceProgress::thread;
-  JWM_FAIL("{} '{}': expected calls or thread", where, s);
-}
-
-const char* reduce_progress_name(ReduceProgress p) { return p == ReduceProgress::calls ? "calls" : "thread"; }
 
 GradAllreduce::GradAllreduce(const Comm& comm, float* grads, int64_t n, int64_t chunk_floats, ReduceProgress mode)
     : comm_(comm), g_(grads), n_(n), chunk_(chunk_floats), mode_(mode), reqs_(std::make_unique<Requests>()) {

@@ -84,6 +84,9 @@ foreach(t ${cli_tests})
   # exit 77 = skipped (ctest lists it as "Skipped" with the script's reason); used only where a test truly cannot run
   set_tests_properties(cli_${name} PROPERTIES ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1"
                                               SKIP_RETURN_CODE 77)
+  if(name STREQUAL "test_bench_train")  # asserts that the all-reduce overlaps: 2 ranks need the 2 cores to themselves
+    set_tests_properties(cli_${name} PROPERTIES RUN_SERIAL TRUE)
+  endif()
   if(name MATCHES "slurm")  # each starts its own Slurm daemons and runs multi-task jobs: one at a time, and slower
     set_tests_properties(cli_${name} PROPERTIES RESOURCE_LOCK slurm TIMEOUT 1800)
   endif()

@@ -7,7 +7,7 @@ JWM="$1"; SRC="$2"
 . "$SRC/tests/cli/cli_test_lib.sh" bench_train
 need_mpirun
 for mode in calls thread; do
-"$JWM" bench train --case cpu --iters 1 --batch 1 --progress $mode --json > "$T/out.json" 2> "$T/err.txt" \
+"$JWM" bench train --case cpu --iters 3 --batch 1 --progress $mode --json > "$T/out.json" 2> "$T/err.txt" \
   || { echo "FAIL: bench train --progress $mode exited $?: $(tail -3 "$T/err.txt")"; exit 1; }
 "$PY" - "$T/out.json" $mode <<'EOF' || fail "bench train --progress $mode JSON"
 import json, sys

@@ -110,7 +110,14 @@ LONG=(--set data.cache="$T/cache.h5" --set predictor.depth=1 --set optimization.
       --set eval.episodes=2 --set eval.samples=16 --set eval.elites=4 --set eval.iterations=2)
 $MPI -n 4 "$JWM" train --config "$CFG" "${LONG[@]}" --eval-ranks 2 --run-dir "$T/u" > "$T/u1.log" 2>&1 &
 BG=$!
-for _ in $(seq 1 150); do [ -s "$T/u/eval/epochs.csv" ] && [ "$(wc -l < "$T/u/train.jsonl")" -ge 3 ] && break; sleep 0.2; done
+# wait until both sides run (a signal before the ranks arm their routing ends them, by design): up to 120 s, since
+# on a loaded machine the 4 oversubscribed ranks took more than the 30 s this waited before
+ready=0
+for _ in $(seq 1 600); do
+  [ -s "$T/u/eval/epochs.csv" ] && [ "$(wc -l < "$T/u/train.jsonl" 2> /dev/null || echo 0)" -ge 3 ] && { ready=1; break; }
+  sleep 0.2
+done
+[ $ready = 1 ] || fail "SIGUSR1: the job was not training and evaluating after 120 s: $(tail -3 "$T/u1.log")"
 kill -USR1 $BG
 wait $BG && ok "SIGUSR1 with two evaluation ranks: exit 0" || fail "SIGUSR1: exit status $? $(tail -3 "$T/u1.log")"
 BG=

@@ -12,8 +12,8 @@ find_package(nlohmann_json REQUIRED)
 set(JWM_FUZZ_SAN -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer -g -O1 -UNDEBUG)
 # Ground floor + the readers, one sanitized static library.
 set(JWM_FUZZ_SRCS
-    base/digest64.cpp base/file_atomic.cpp base/file_identity.cpp base/rng.cpp base/sha256.cpp
-    model/safetensors.cpp model/config.cpp
+    base/digest64.cpp base/file_atomic.cpp base/file_identity.cpp base/rng.cpp base/sha256.cpp base/size_check.cpp
+    model/safetensors.cpp model/config.cpp model/config_fields.cpp model/precision.cpp comm/reduce_progress.cpp
     data/hdf5_util.cpp data/trajectory.cpp data/feature_cache.cpp data/slices.cpp
     trainer/run_config.cpp
     eval/actions_csv.cpp eval/plan/episode_record.cpp)
