@@ -16,10 +16,15 @@ void config_int_text_check(const std::string& txt, const std::string& where, con
   bool ok = i < txt.size();
   for (std::size_t k = i; k < txt.size(); ++k) ok = ok && txt[k] >= '0' && txt[k] <= '9';
   JWM_CHECK(ok, "{}: key '{}' = '{}': expected an integer (decimal digits only)", where, key, txt);
-  JWM_CHECK(txt[i] != '0' || txt.size() == i + 1,
-            "{}: key '{}' = '{}': expected an integer without leading zeros (YAML 1.1 reads it as octal, "
-            "YAML 1.2 as decimal: write {} or 0o{})",
-            where, key, txt, txt.substr(txt.find_first_not_of("+-0")), txt.substr(txt.find_first_not_of("+-0")));
+  if (txt[i] == '0' && txt.size() > i + 1) {
+    // the digits without the leading zeros ("00" → "0": find_first_not_of gives npos there, found by fuzz_model_config)
+    const std::size_t nz = txt.find_first_not_of('0', i);
+    const std::string digits = nz == std::string::npos ? "0" : txt.substr(nz);
+    const std::string sign = txt[0] == '-' && digits != "0" ? "-" : "";
+    JWM_FAIL("{}: key '{}' = '{}': expected an integer without leading zeros (YAML 1.1 reads it as octal, "
+             "YAML 1.2 as decimal: write {}{} or {}0o{})",
+             where, key, txt, sign, digits, sign, digits);
+  }
 }
 
 void config_field_set(const ConfigField& f, const YAML::Node& v, const std::string& where) {

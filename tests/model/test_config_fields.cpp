@@ -59,6 +59,13 @@ TEST(ConfigFields, IntegersAreDecimalWithoutLeadingZeros) {
       << e;
   for (const char* bad : {"{epochs: 0x10}", "{epochs: 1e3}", "{epochs: 2.5}", "{epochs: 0o10}", "{epochs: '1 0'}"})
     EXPECT_NE(read_error(bad).find("expected an integer"), std::string::npos) << bad << ": " << read_error(bad);
+  // only zeros (and a sign): one line suggesting 0, not a std::out_of_range from the message (found by fuzz_model_config)
+  for (const char* zeros : {"{epochs: 00}", "{epochs: -00}", "{epochs: +000}"}) {
+    const std::string z = read_error(zeros);
+    EXPECT_NE(z.find("without leading zeros"), std::string::npos) << zeros << ": " << z;
+    EXPECT_NE(z.find("write 0 or 0o0"), std::string::npos) << zeros << ": " << z;
+  }
+  EXPECT_NE(read_error("{epochs: -012}").find("write -12 or -0o12"), std::string::npos) << read_error("{epochs: -012}");
   config_fields_read(demo_fields(d), YAML::Load("{epochs: 0}"), "optimization", "run.yaml");  // 0 itself is decimal
   EXPECT_EQ(d.epochs, 0);
   config_fields_read(demo_fields(d), YAML::Load("{epochs: -7}"), "optimization", "run.yaml");
