@@ -21,7 +21,8 @@ SECONDS_PER=${1:-60}
 B="${JWM_FUZZ_BUILD_DIR:-build-fuzz}"
 JOBS="${JWM_JOBS:-$(nproc)}"
 HARNESSES=(${JWM_FUZZ_ONLY:-safetensors trajectory feature_cache model_config run_config actions_csv eval_records})
-REPLAY=( $( [ -z "${JWM_FUZZ_ONLY:-}" ] && echo trajectory_file feature_cache_file ) )
+REPLAY=()  # (a failing command substitution here ended the script under set -e whenever JWM_FUZZ_ONLY was set)
+if [ -z "${JWM_FUZZ_ONLY:-}" ]; then REPLAY=(trajectory_file feature_cache_file); fi
 command -v clang++ > /dev/null || { echo "fuzz.sh: clang++ missing (bash scripts/install-deps.sh)" >&2; exit 1; }
 
 cmake -S . -B "$B" -G Ninja -DJWM_FUZZ=ON -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ > "$B.configure.log" 2>&1 \
