@@ -98,7 +98,9 @@ BAD=(--set data.cache="$T/cache.h5" --set predictor.depth=1 --set optimization.e
      --set optimization.iterations_per_epoch=1 --set optimization.global_batch=2 --set training.val_every=0
      --set eval.env=pusht --set "eval.goal_dataset=$T/missing.h5" --set eval.episodes=1)
 $MPI -n 3 "$JWM" train --config "$CFG" "${BAD[@]}" --eval-ranks 1 --run-dir "$T/f" > "$T/f.log" 2>&1 && fail "eval failure: exit 0"
-[ "$(grep -c "jwm: error: .*evaluation of .*epoch-0001.*missing.h5" "$T/f.log")" = 3 ] \
+# the first epoch evaluated fails; which one that is depends on timing (an evaluation rank that starts after
+# training has passed epoch 1 skips ahead to the newest checkpoint), so any epoch-NNNN, the same on all 3 ranks
+[ "$(grep -c "jwm: error: .*evaluation of .*epoch-[0-9]\{4\}.*missing.h5" "$T/f.log")" = 3 ] \
   && ok "eval failure on all 3 ranks: $(grep -m1 'jwm: error' "$T/f.log")" || fail "eval failure message: $(grep error "$T/f.log")"
 grep -q "stopping after step .*(the evaluation ranks failed)" "$T/f.log" || fail "training did not stop for the failure"
 [ "$(wc -l < "$T/f/train.jsonl")" -lt 200 ] || fail "training ran all 200 steps despite the failed evaluation"
