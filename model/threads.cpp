@@ -1,7 +1,6 @@
 // threads.cpp — threads_per_rank_apply (Note [Threads per rank]).
 #include "model/threads.h"
 
-#include <fmt/format.h>
 #include <omp.h>
 #include <sched.h>
 
@@ -9,11 +8,6 @@
 #include <cstdlib>
 
 namespace jwm {
-
-std::string ThreadLayout::describe() const {
-  return fmt::format("{} OpenMP thread(s) per rank ({}; {} rank(s) on this node, {} CPU(s) in this rank's mask)",
-                     threads, from_env ? "OMP_NUM_THREADS" : "chosen: CPUs / ranks on the node", node_ranks, cpus);
-}
 
 ThreadLayout threads_per_rank_apply(int node_ranks) {
   ThreadLayout l;

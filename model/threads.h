@@ -11,8 +11,6 @@
 // Thread count changes the order of a few reductions (bias and norm gradients); a run's numbers are reproducible
 // for the same layout.
 #pragma once
-#include <string>
-
 namespace jwm {
 
 struct ThreadLayout {
@@ -20,7 +18,6 @@ struct ThreadLayout {
   int node_ranks = 1;      // ranks on this rank's node
   int cpus = 1;            // CPUs in this rank's affinity mask
   bool from_env = false;   // OMP_NUM_THREADS was set: left as the user chose
-  std::string describe() const;
 };
 
 // Sets omp_set_num_threads per Note [Threads per rank] (unless OMP_NUM_THREADS is set) and returns the layout.

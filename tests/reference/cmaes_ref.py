@@ -2,7 +2,7 @@
 (tests/eval/plan/test_planner.cpp, Cmaes.FirstGenerationsMatchTheReference).
 
 The official planner is nevergrad's NGOpt, which resolves to DiagonalCMA (pycma with CMA_diagonal) for this budget
-(/work/shared/reference/jepa-wms-code.md §4.5). What is transcribed here, in numpy float64:
+(../shared/reference/jepa-wms-code.md §4.5). What is transcribed here, in numpy float64:
   * Hansen, "The CMA Evolution Strategy: A Tutorial" (arXiv:1604.00772), Table 1 defaults with c_m = 1:
     mu = floor(lambda/2), w_i = ln(mu + 1/2) - ln i normalized (= ln((lambda+1)/2) - ln i for the even lambda used
     here), mu_eff, c_sigma, d_sigma, c_c, c_1, c_mu (alpha_mu = 2), E||N(0, I)||; the updates of m, p_sigma (with
