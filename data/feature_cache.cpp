@@ -109,12 +109,7 @@ FeatureCacheReader::FeatureCacheReader(const std::string& path) : impl_(new Impl
   in.compress = static_cast<int>(h5::attr_read_i64(f, "compress"));
   // checked before narrowing: a negative size would also match any shape below (dset_expect: < 0 = any) and
   // then size a vector by T · (−1) (found by the in-process fuzz harness, tests/fuzz/fuzz_feature_cache.cpp)
-  auto read_dim = [&](const char* key) {
-    const int64_t v = h5::attr_read_i64(f, key);
-    JWM_CHECK(v >= 0 && v < (1 << 24), "{}: key /: attribute '{}': expected a non-negative size, got {}", path, key,
-              v);
-    return static_cast<int>(v);
-  };
+  auto read_dim = [&](const char* key) { return h5::attr_read_dim(f, key, path); };
   in.action_dim = read_dim("action_dim");
   in.proprio_dim = read_dim("proprio_dim");
   in.state_dim = read_dim("state_dim");

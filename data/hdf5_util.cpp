@@ -593,6 +593,12 @@ std::string attr_read_str(const Loc& loc, const std::string& name) {
   return s;
 }
 
+int attr_read_dim(const Loc& loc, const std::string& name, const std::string& path) {
+  const int64_t v = attr_read_i64(loc, name);
+  JWM_CHECK(v >= 0 && v < (1 << 24), "{}: key /: attribute '{}': expected a non-negative size, got {}", path, name, v);
+  return static_cast<int>(v);
+}
+
 int64_t attr_read_i64(const Loc& loc, const std::string& name) {
   Handle a = open_attr(loc, name);
   Handle t(H5Aget_type(a.get()));

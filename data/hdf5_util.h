@@ -93,6 +93,9 @@ void attr_write_f64(const Loc& loc, const std::string& name, double v);
 void attr_write_f32_vec(const Loc& loc, const std::string& name, const std::vector<float>& v);
 std::string attr_read_str(const Loc& loc, const std::string& name);
 int64_t attr_read_i64(const Loc& loc, const std::string& name);
+// A size attribute, checked before it is narrowed to int: 0 <= v < 2^24, else an error naming file and key (a
+// negative size would match any shape in dset_expect and then size a vector by T·(−1)).
+int attr_read_dim(const Loc& loc, const std::string& name, const std::string& path);
 double attr_read_f64(const Loc& loc, const std::string& name);
 std::vector<float> attr_read_f32_vec(const Loc& loc, const std::string& name, std::size_t expect_n);
 

@@ -161,12 +161,7 @@ TrajectoryReader::TrajectoryReader(const std::string& path) : impl_(new Impl) {
   in.control_hz = h5::attr_read_f64(f, "control_hz");
   in.provenance = h5::attr_read_str(f, "provenance");
   in.n_episodes = h5::attr_read_i64(f, "n_episodes");
-  auto read_dim = [&](const char* key) {
-    int64_t v = h5::attr_read_i64(f, key);
-    JWM_CHECK(v >= 0 && v < (1 << 24), "{}: key /: attribute '{}': expected a non-negative size, got {}", path, key,
-              v);
-    return static_cast<int>(v);
-  };
+  auto read_dim = [&](const char* key) { return h5::attr_read_dim(f, key, path); };
   in.action_dim = read_dim("action_dim");
   in.proprio_dim = read_dim("proprio_dim");
   in.state_dim = read_dim("state_dim");
