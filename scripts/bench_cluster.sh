@@ -57,7 +57,7 @@ for cs in $cases; do
   for r in $ranks; do
     head -n "$r" "$NC_HOSTFILE" > "$work/hosts$r"
     for pm in $progress; do
-      shm=$(mpirun --oversubscribe -n "$r" "$JWM" $(worker "$cs" "$batch" "$pm") 2> "$work/err" | grep '^{') \
+      shm=$(mpirun --oversubscribe --bind-to none -n "$r" "$JWM" $(worker "$cs" "$batch" "$pm") 2> "$work/err" | grep '^{') \
         || { echo "bench_cluster.sh: one-node run ($cs, $r ranks, $pm) failed: $(tail -3 "$work/err")" >&2; exit 1; }
       echo "$shm" | /usr/bin/python3 -c "
 import json, sys

@@ -129,7 +129,10 @@ netns_cluster_start() {
   netns_cluster_set_rate "$rate" || return 1
   _nc_write_agent
   NC_HOSTFILE=$NC_DIR/hostfile
-  NC_MPI_ARGS=(--mca plm_rsh_agent "$NC_DIR/agent" --mca pml ob1 --mca btl tcp,self
+  # --bind-to none: every node's daemon binds its own first rank to "its" core 0, and all nodes share this machine's
+  # cores, so by default every node's rank 0 lands on the same physical core (measured: forward 2x slower over TCP
+  # than on one node with no communication in it); unbound, the kernel spreads the ranks as on one node.
+  NC_MPI_ARGS=(--bind-to none --mca plm_rsh_agent "$NC_DIR/agent" --mca pml ob1 --mca btl tcp,self
                --mca btl_tcp_if_include "$NC_SUBNET.0/24" --mca oob_tcp_if_include "$NC_SUBNET.0/24"
                --mca oob_tcp_keepalive_time "$NC_KEEPALIVE_IDLE" --mca oob_tcp_keepalive_intvl "$NC_KEEPALIVE_INTVL"
                --mca oob_tcp_keepalive_probes "$NC_KEEPALIVE_PROBES")
