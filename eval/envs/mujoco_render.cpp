@@ -64,8 +64,11 @@ MujocoRenderer::MujocoRenderer(const mjModel* m, int max_h, int max_w)
   // The offscreen framebuffer size is read from the model at context creation: give a private copy the
   // requested size so the caller's model stays untouched.
   mjModel* mc = mj_copyModel(nullptr, m);
-  mc->vis.global.offwidth = std::max(max_w, m->vis.global.offwidth);
-  mc->vis.global.offheight = std::max(max_h, m->vis.global.offheight);
+  // The offscreen buffer is exactly the largest render, not the model's 640x480 default: every render resolves
+  // (MSAA) and clears the whole buffer, so a 224x224 frame paid for 640x480 (1.6x the time per PointMaze frame;
+  // the pixels are bit-identical, tests/eval/envs/test_mujoco_render.cpp).
+  mc->vis.global.offwidth = max_w;
+  mc->vis.global.offheight = max_h;
   mjr_makeContext(mc, &r.con, mjFONTSCALE_100);
   mj_deleteModel(mc);
   mjr_setBuffer(mjFB_OFFSCREEN, &r.con);

@@ -307,6 +307,29 @@ TEST(MujocoRenderer, FixedCameraByNameAndIdAndFlip) {
   EXPECT_THROW(r.render_camera(a.data(), d.get(), 0, 96, 64, false), std::exception);  // larger than created for
 }
 
+// The offscreen buffer is sized to the renderer's largest frame (eval/envs/mujoco_render.cpp): the pixels of a frame
+// must not depend on how large the buffer is — the PointMaze scene (shadows, reflections, MSAA) drawn through a
+// buffer of exactly 224x224 and through one of 480x640 (MuJoCo's default 640x480 and more) is bit-identical.
+TEST(MujocoRenderer, PixelsDoNotDependOnTheBufferSize) {
+  MujocoModelPtr m(mujoco_model_from_xml(pointmaze_mjcf()));
+  MujocoDataPtr d(mj_makeData(m.get()));
+  d->qpos[0] = 1.7, d->qpos[1] = 2.8;
+  mj_forward(m.get(), d.get());
+  mjvCamera cam;
+  mjv_defaultFreeCamera(m.get(), &cam);
+  MujocoRenderer exact(m.get(), 224, 224), large(m.get(), 480, 640);
+  std::vector<uint8_t> a(224 * 224 * 3), b(224 * 224 * 3), c(64 * 64 * 3), e(64 * 64 * 3);
+  exact.render(a.data(), d.get(), cam, 224, 224, false);
+  large.render(b.data(), d.get(), cam, 224, 224, false);
+  EXPECT_EQ(a, b);
+  exact.render(c.data(), d.get(), cam, 64, 64, false);  // a smaller frame through the same buffers
+  large.render(e.data(), d.get(), cam, 64, 64, false);
+  EXPECT_EQ(c, e);
+  long lit = 0;  // the frame is a scene, not a cleared buffer
+  for (uint8_t v : a) lit += v > 20;
+  EXPECT_GT(lit, 224 * 224);
+}
+
 // Finite actions are clipped to [-1, 1] as the reference; ±inf (silently clipped before) is refused, and
 // start states inside the inner block or outside the maze are refused.
 TEST(PointMazeEnv, RefusesNonFiniteActionsAndStatesInsideWalls) {
