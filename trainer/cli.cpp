@@ -1,4 +1,5 @@
-// cli.cpp — the trainer library's subcommands (see trainer/cli.h): `jwm train` (trainer/train.h).
+// cli.cpp — the trainer library's subcommands (see trainer/cli.h): `jwm train` (trainer/train.h) and `jwm study`
+// (trainer/study.h).
 #include <fmt/format.h>
 #include <yaml-cpp/yaml.h>
 
@@ -17,6 +18,7 @@
 #include <CLI/CLI.hpp>
 #include "data/feature_cache.h"
 #include "trainer/eval_ranks.h"
+#include "trainer/study.h"
 #include "trainer/train.h"
 
 namespace jwm {
@@ -148,6 +150,22 @@ void trainer_register_cli(CLI::App& app) {
   t->add_option("--encoder-weights", ta->encoder_weights,
                 "DINO encoder weights for the evaluation ranks, if the cache's encoder needs them");
   t->callback([ta] { train_cli_run(*ta); });
+
+  auto so = std::make_shared<StudyOptions>();
+  CLI::App* st = app.add_subcommand(
+      "study", "Train and evaluate a grid of configs x seeds from a study spec (configs/studies/), resumably; "
+               "DIR/study.csv, findings.md and a bar chart per axis (docs/studies.md)");
+  st->add_option("--spec", so->spec, "study spec YAML (base config, axes, seeds, evaluation, metrics)")->required();
+  st->add_option("--out", so->out, "study directory (runs/, evals/, logs/, study.csv, findings.md, <axis>.png)");
+  st->add_option("--cell", so->cell, "run only cell i (a Slurm array task: slurm/study.sbatch), then aggregate if "
+                                     "every cell is done")
+      ->check(cli_int_in(0, INT64_MAX, -1));
+  st->add_flag("--count", so->count, "print the number of cells (trainings) and exit: the size of the job array");
+  st->add_option("--launcher", so->launcher, "command prefix of each jwm train and jwm eval ({ranks}: the spec's "
+                                             "train.ranks); under Slurm: 'srun --mpi=pmix --kill-on-bad-exit=1'")
+      ->capture_default_str();
+  st->add_option("--jwm", so->jwm, "the jwm executable the children run (default: this one)");
+  st->callback([so] { study_run(*so); });
 
 }
 
