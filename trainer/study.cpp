@@ -256,12 +256,7 @@ StudySpec study_spec_load(const std::string& path, std::vector<StudyPoint>& poin
     for (uint64_t es : s.eval_seeds) {
       YAML::Node n = YAML::Clone(en);
       n["env"] = pt.env, n["episodes"] = s.episodes, n["seed"] = es;
-      EvalConfig ec;
-      try {
-        ec = eval_config_from_yaml(n, where + ": evaluation");
-      } catch (const Error& e) {
-        JWM_FAIL("{}", e.what());
-      }
+      const EvalConfig ec = eval_config_from_yaml(n, where + ": evaluation");
       const std::string ej = eval_config_to_json(ec).dump();
       h.update(ej.data(), ej.size());
     }

@@ -173,7 +173,9 @@ std::vector<StudyAxisFinding> study_findings(const std::vector<StudyAxis>& axes,
     } else {
       f.lead = {0, NAN, NAN};
     }
-    f.holds = !ax.paper_best.empty() && f.best == ax.paper_best;
+    // equal means (e.g. every seed 0 % success) order nothing: a tie never confirms the paper
+    f.tied = order.size() > 1 && f.values[order[0]].metric[0].mean == f.values[order[1]].metric[0].mean;
+    f.holds = !ax.paper_best.empty() && f.best == ax.paper_best && !f.tied;
     out.push_back(std::move(f));
   }
   return out;
@@ -210,9 +212,9 @@ std::string study_findings_md(const std::string& title, const std::vector<std::s
     }
     const double z = f.lead.se > 0 ? std::fabs(f.lead.mean) / f.lead.se : NAN;
     const std::string margin =
-        f.runner_up.empty()
-            ? std::string("one value only")
-            : fmt::format("lead over {} {:+.4f} ± {} paired ({} SE: {})", f.runner_up, f.lead.mean, num(f.lead.se),
+        f.runner_up.empty() ? std::string("one value only")
+        : f.tied            ? fmt::format("tied with {}: no direction can be read", f.runner_up)
+                            : fmt::format("lead over {} {:+.4f} ± {} paired ({} SE: {})", f.runner_up, f.lead.mean, num(f.lead.se),
                           std::isnan(z) ? std::string("n/a") : fmt::format("{:.1f}", z),
                           !std::isnan(z) && z >= 2 ? "separated at 2 SE" : "not separated at 2 SE; more seeds needed");
     if (f.axis.paper_best.empty())

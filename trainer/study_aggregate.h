@@ -67,7 +67,8 @@ struct StudyAxisFinding {
   std::string best;                       // best mean of the primary metric
   std::string runner_up;                  // second best ("" with one value)
   StudyStat lead;                         // best − runner_up on the primary metric, paired (sign: best is better)
-  bool holds = false;                     // best == axis.paper_best
+  bool tied = false;                      // best and runner_up have equal means
+  bool holds = false;                     // best == axis.paper_best, not tied
 };
 
 // Note [Study statistics]. metrics: names from study_metric_names().
