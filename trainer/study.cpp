@@ -12,6 +12,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cstdio>
 #include <filesystem>
 #include <map>
@@ -296,10 +297,21 @@ std::string last_line(const std::string& path) {
   } catch (const std::exception&) {
     return "(no log)";
   }
-  while (!text.empty() && (text.back() == '\n' || text.back() == '\r')) text.pop_back();
-  const auto nl = text.rfind('\n');
-  return nl == std::string::npos ? text : text.substr(nl + 1);
+  // the child's own error line if it printed one (mpirun ends a failed job with a banner of dashes), else the
+  // last line with a word in it
+  std::istringstream in(text);
+  std::string line, error, last = "(empty log)";
+  while (std::getline(in, line)) {
+    if (line.find("jwm: error:") != std::string::npos) error = line;
+    if (std::any_of(line.begin(), line.end(), [](unsigned char c) { return std::isalnum(c); })) last = line;
+  }
+  return error.empty() ? last : error;
 }
+
+// A stop signal arrived and the child it was passed to has ended: like `jwm train`, the study stops with exit 0.
+struct StudyStopped {
+  std::string message;
+};
 
 struct Runner {
   const StudyOptions& o;
@@ -346,7 +358,7 @@ struct Runner {
     std::string err;
     const int st = subprocess_run(argv, log, [] { return stop_signals_received() != 0; }, &err);
     if (const int sig = stop_signals_received())
-      JWM_FAIL("study: stopped by signal {} during {}: re-run the same command to resume", sig, what);
+      throw StudyStopped{fmt::format("study: stopped by signal {} during {}: re-run the same command to resume", sig, what)};
     JWM_CHECK(st != -1, "study: {}: cannot start '{}': {}", what, argv[0], err);
     JWM_CHECK(WIFEXITED(st) && WEXITSTATUS(st) == 0, "study: {} failed ({} {}): {} (log: {})", what,
               WIFEXITED(st) ? "exit" : "signal", WIFEXITED(st) ? WEXITSTATUS(st) : WTERMSIG(st), last_line(log), log);
@@ -526,10 +538,15 @@ void study_run(const StudyOptions& o) {
                            {{"--spec", o.spec}, {"base", r.spec.base}});
   study_claim_dir(r.spec, r.cells.size(), o.out);
   StopSignalsArmed armed;  // SIGTERM/SIGUSR1 are passed to the running child, which checkpoints; then we stop
-  if (o.cell >= 0) {
-    r.run_cell(std::size_t(o.cell));
-  } else {
-    for (std::size_t c = 0; c < r.cells.size(); ++c) r.run_cell(c);
+  try {
+    if (o.cell >= 0) {
+      r.run_cell(std::size_t(o.cell));
+    } else {
+      for (std::size_t c = 0; c < r.cells.size(); ++c) r.run_cell(c);
+    }
+  } catch (const StudyStopped& s) {
+    std::fprintf(stderr, "%s\n", s.message.c_str());
+    return;
   }
   std::fprintf(stderr, "study: trained %d cell(s), ran %d evaluation(s)\n", r.trained, r.evaluated);
   std::vector<StudyRow> rows;

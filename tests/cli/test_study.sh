@@ -98,7 +98,7 @@ for d in 1.$((RANDOM % 10)) 3.$((RANDOM % 10)); do
   kill_group "after ${d} s"
 done
 # 4. SIGTERM of the runner alone: passed to the running child, which stops (a training checkpoints); the runner
-#    says so in one line and exits non-zero, leaving no process behind
+#    says so in one line and exits 0 (as jwm train does), leaving no process behind
 start_k
 for _ in $(seq 1 3000); do [ "$(runs run.json)" -ge 3 ] && break; sleep 0.01; done
 kill -TERM $BG
@@ -106,7 +106,7 @@ wait $BG
 rc=$?
 gone $BG && ok "SIGTERM: the runner stopped its child and exited $rc: $(tail -1 "$T/k.log" | cut -c1-160)" \
   || fail "SIGTERM left processes: $(pgrep -g $BG -a)"
-[ $rc != 0 ] && tail -1 "$T/k.log" | grep -q "stopped by signal 15" || fail "SIGTERM: exit $rc, $(tail -1 "$T/k.log")"
+[ $rc = 0 ] && tail -1 "$T/k.log" | grep -q "^study: stopped by signal 15 during .*: re-run the same command to resume" || fail "SIGTERM: exit $rc, $(tail -1 "$T/k.log")"
 BG=
 [ -f "$T/k/study.csv" ] && fail "an interrupted study wrote study.csv"
 "$JWM" study --spec "$SPEC" --out "$T/k" "${LAUNCH[@]}" > "$T/k2.out" 2> "$T/k2.log" || fail "resumed study: $(tail -3 "$T/k2.log")"

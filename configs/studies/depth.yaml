@@ -1,0 +1,27 @@
+# Finding 6 — predictor size: depth 1, 3, 6 at fixed data and width (the base's D = 64).
+# Base: configs/train/wall_cpu.yaml (the Wall cpu model: 2x2 pyramid tokens, D = 64, depth 3) on the demo's cache
+# wall_pyramid.h5 (192 episodes x 50 steps, grid 2; in the working directory):
+#   mpirun -np 2 jwm gen-data --env wall --episodes 192 --seed 1 --out wall.h5
+#   mpirun -np 2 jwm cache --data wall.h5 --out wall_pyramid.h5 --encoder pyramid --grid 2
+# Run: jwm study --spec configs/studies/NAME.yaml --out studies/NAME   (or slurm/study.sbatch; docs/studies.md)
+# Epochs: 20 here, a reduced budget for the lead to tune from the success-against-epochs curve (docs/results.md:
+# 54 % at 20 epochs, 62 % at 40 on 48 episodes; the demo, 192 episodes x 40 epochs, 67.7 %).
+# Compute per cell: training ~2.5 min at depth 3 (the step scales with depth: depth 6 ~2x, depth 1 ~0.4x),
+# evaluation 32 episodes ~2.4 min at depth 3 (the unroll scales the same way). 9 cells: ~50 min.
+name: depth
+base: configs/train/wall_cpu.yaml
+set:
+  optimization.epochs: 20
+axes:
+  - key: predictor.depth
+    values: [1, 3, 6]
+    baseline: 3
+    paper_best: 3
+    paper: "depth does not improve performance on simulated environments; the optimal depth appears to be 6 for most, and possibly as low as 3 for the simplest 2D navigation tasks (Wall, Maze)"
+seeds: [1, 2, 3]
+train:
+  ranks: 2
+evaluation:
+  episodes: 32
+  seeds: [1]
+metrics: [success, end_dist]

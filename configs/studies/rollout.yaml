@@ -1,0 +1,29 @@
+# Finding 4 — the multistep rollout loss: training.rollout_steps R is the paper's k (the loss L1 + ... + Lk; R = 1 is
+# teacher forcing only). R = 1, 2, 3: with the base's 4-frame slices (W + 1 = 4) a rollout needs R <= 3; the
+# paper's 6-step model needs W = 7 (predictor.frames 8), another model, left out here.
+# Base: configs/train/wall_cpu.yaml (the Wall cpu model: 2x2 pyramid tokens, D = 64, depth 3) on the demo's cache
+# wall_pyramid.h5 (192 episodes x 50 steps, grid 2; in the working directory):
+#   mpirun -np 2 jwm gen-data --env wall --episodes 192 --seed 1 --out wall.h5
+#   mpirun -np 2 jwm cache --data wall.h5 --out wall_pyramid.h5 --encoder pyramid --grid 2
+# Run: jwm study --spec configs/studies/NAME.yaml --out studies/NAME   (or slurm/study.sbatch; docs/studies.md)
+# Epochs: 20 here, a reduced budget for the lead to tune from the success-against-epochs curve (docs/results.md:
+# 54 % at 20 epochs, 62 % at 40 on 48 episodes; the demo, 192 episodes x 40 epochs, 67.7 %).
+# Compute per cell: training ~2.5 min at R = 2 (each extra rollout step adds a forward and backward of the
+# predictor: R = 3 ~1.3x), evaluation 32 episodes ~2.4 min. 3 values x 3 seeds = 9 cells: ~45 min.
+name: rollout
+base: configs/train/wall_cpu.yaml
+set:
+  optimization.epochs: 20
+axes:
+  - key: training.rollout_steps
+    values: [1, 2, 3]
+    baseline: 2
+    paper_best: 2
+    paper: "performance increases from pure teacher forcing to the 2-step rollout loss, then decreases for models trained in simulated environments"
+seeds: [1, 2, 3]
+train:
+  ranks: 2
+evaluation:
+  episodes: 32
+  seeds: [1]
+metrics: [success, end_dist]
