@@ -7,12 +7,16 @@
 #include "trainer/study.h"
 
 #include <fmt/format.h>
+#include <fcntl.h>
+#include <sys/file.h>
 #include <sys/wait.h>
 #include <unistd.h>
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
+#include <cstring>
 #include <cstdio>
 #include <filesystem>
 #include <map>
@@ -467,6 +471,7 @@ struct Runner {
   }
 
   void aggregate(const std::vector<StudyRow>& rs) const {
+    const StudyLock lock(o.out);  // two array tasks finishing together write the same files in turn
     const std::string csv = study_csv_write(spec.axes, rs);
     file_write_atomic(dir("study.csv"), csv);
     // the findings are computed from the table as written (the unit test's path: tests/trainer/test_study_aggregate)
@@ -482,35 +487,59 @@ struct Runner {
   }
 };
 
+// DIR/study.lock: the array tasks of one study start and finish together, so the two writes they share — the
+// claim of DIR and the aggregated outputs — are made under an exclusive flock (released when closed or at death).
+class StudyLock {
+ public:
+  explicit StudyLock(const std::string& out) {
+    const std::string p = (fs::path(out) / "study.lock").string();
+    fd_ = ::open(p.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    JWM_CHECK(fd_ >= 0, "{}: cannot open: {}", p, std::strerror(errno));
+    while (::flock(fd_, LOCK_EX) != 0) JWM_CHECK(errno == EINTR, "{}: cannot lock: {}", p, std::strerror(errno));
+  }
+  ~StudyLock() { ::close(fd_); }
+  StudyLock(const StudyLock&) = delete;
+  StudyLock& operator=(const StudyLock&) = delete;
+
+ private:
+  int fd_ = -1;
+};
+
 // DIR/study.json: the spec's content identity. A directory made by another spec (another hash), or not made by
-// jwm study, is refused before anything is written.
+// jwm study, is refused before anything is written in it.
 void study_claim_dir(const StudySpec& s, std::size_t ncells, const std::string& out) {
   const fs::path j = fs::path(out) / "study.json";
-  if (fs::exists(j)) {
-    nlohmann::json old;
-    try {
-      old = nlohmann::json::parse(file_read_all("study record", j.string()));
-    } catch (const nlohmann::json::exception& e) {
-      JWM_FAIL("{}: corrupt JSON: {}", j.string(), e.what());
+  auto check_empty = [&] {
+    if (!fs::exists(out)) return;
+    JWM_CHECK(fs::is_directory(out), "--out {}: exists and is not a directory", out);
+    for (const auto& e : fs::directory_iterator(out)) {
+      const std::string n = e.path().filename().string();
+      JWM_CHECK(n == "study.lock" || n == "study.json.partial" || fs::exists(j),
+                "--out {}: not empty and has no study.json: expected a new directory or one made by jwm study", out);
     }
-    JWM_CHECK(old.is_object() && old.value("format", "") == "jwm-study" && old.contains("spec_hash"),
-              "{}: not a jwm study record: expected format \"jwm-study\" with a spec_hash", j.string());
-    JWM_CHECK(old["spec_hash"] == s.hash,
-              "--out {}: holds the study of another spec (spec {}, hash {}; this spec {} has hash {}): use a new --out, "
-              "or the spec it was made by",
-              out, old.value("spec", "?"), old["spec_hash"].dump(), s.path, s.hash);
+  };
+  if (!fs::exists(j)) check_empty();  // before the lock file is created in a user's directory
+  fs::create_directories(out);
+  const StudyLock lock(out);
+  if (!fs::exists(j)) {
+    check_empty();
+    const nlohmann::json rec{{"format", "jwm-study"}, {"spec", s.path}, {"name", s.name}, {"spec_hash", s.hash},
+                             {"cells", ncells}};
+    file_write_atomic(j.string(), rec.dump(1) + "\n");
     return;
   }
-  if (fs::exists(out)) {
-    JWM_CHECK(fs::is_directory(out), "--out {}: exists and is not a directory", out);
-    for (const auto& e : fs::directory_iterator(out))
-      JWM_CHECK(e.path().filename() == "study.json.partial",
-                "--out {}: not empty and has no study.json: expected a new directory or one made by jwm study", out);
+  nlohmann::json old;
+  try {
+    old = nlohmann::json::parse(file_read_all("study record", j.string()));
+  } catch (const nlohmann::json::exception& e) {
+    JWM_FAIL("{}: corrupt JSON: {}", j.string(), e.what());
   }
-  fs::create_directories(out);
-  const nlohmann::json rec{{"format", "jwm-study"}, {"spec", s.path}, {"name", s.name}, {"spec_hash", s.hash},
-                           {"cells", ncells}};
-  file_write_atomic(j.string(), rec.dump(1) + "\n");
+  JWM_CHECK(old.is_object() && old.value("format", "") == "jwm-study" && old.contains("spec_hash"),
+            "{}: not a jwm study record: expected format \"jwm-study\" with a spec_hash", j.string());
+  JWM_CHECK(old["spec_hash"] == s.hash,
+            "--out {}: holds the study of another spec (spec {}, hash {}; this spec {} has hash {}): use a new --out, "
+            "or the spec it was made by",
+            out, old.value("spec", "?"), old["spec_hash"].dump(), s.path, s.hash);
 }
 
 }  // namespace

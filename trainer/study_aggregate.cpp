@@ -230,7 +230,10 @@ std::string study_chart_png(const StudyAxisFinding& f, const std::vector<std::st
   JWM_CHECK(m < metrics.size(), "study: chart of metric {} of {}", m, metrics.size());
   const int bw = 90, gap = 30, left = 70, top = 50, plot_h = 300, bottom = 60;
   const int n = int(f.values.size());
-  const int w = left + n * (bw + gap) + gap, h = top + plot_h + bottom;
+  const std::string title = fmt::format("{}: {} (mean +- SE over seeds)", f.axis.key, metrics[m]);
+  int base_line = 0;
+  const int title_w = cv::getTextSize(title, cv::FONT_HERSHEY_SIMPLEX, 0.55, 1, &base_line).width;
+  const int w = std::max(left + n * (bw + gap) + gap, left + title_w + 20), h = top + plot_h + bottom;
   cv::Mat img(h, w, CV_8UC3, cv::Scalar(255, 255, 255));
   double ymax = metrics[m] == "success" ? 1.0 : 0.0;
   for (const auto& v : f.values) {
@@ -250,8 +253,7 @@ std::string study_chart_png(const StudyAxisFinding& f, const std::vector<std::st
   }
   cv::line(img, {left, top}, {left, top + plot_h}, black, 1);
   cv::line(img, {left, top + plot_h}, {w - gap / 2, top + plot_h}, black, 1);
-  cv::putText(img, fmt::format("{}: {} (mean +- SE over seeds)", f.axis.key, metrics[m]), {left, 28}, font, 0.55, black,
-              1, cv::LINE_AA);
+  cv::putText(img, title, {left, 28}, font, 0.55, black, 1, cv::LINE_AA);
   for (int i = 0; i < n; ++i) {
     const StudyValueFinding& v = f.values[std::size_t(i)];
     const StudyStat& s = v.metric[m];

@@ -92,7 +92,7 @@ JWM_TRAIN_CRASH_IN_CHECKPOINT=epoch-0002 "$JWM" study --spec "$SPEC" --out "$T/k
   && ok "training killed mid-checkpoint: $(tail -1 "$T/crash.log" | cut -c1-160)" || fail "crash: $(tail -2 "$T/crash.log")"
 cat "$T/crash.log" >> "$T/k.log"
 # 3. at a random moment, twice (training or evaluation, whatever is running then)
-for d in 1.$((RANDOM % 10)) 3.$((RANDOM % 10)); do
+for d in 2.$((RANDOM % 10)) 5.$((RANDOM % 10)); do
   start_k
   sleep "$d"
   kill_group "after ${d} s"
