@@ -70,16 +70,18 @@ std::vector<uint64_t> seed_list(const YAML::Node& n, const std::string& where) {
   std::set<uint64_t> seen;
   for (const auto& v : n) {
     const std::string s = scalar_text(v, where);
+    // digits only (stoull would take '-1' as 2^64 - 1), no leading zero, below 2^64
+    const bool digits = s.find_first_not_of("0123456789") == std::string::npos && (s == "0" || s[0] != '0');
     uint64_t x = 0;
-    std::size_t used = 0;
-    try {
-      JWM_CHECK(s[0] != '-', "");
-      x = std::stoull(s, &used);
-    } catch (const std::exception&) {
-      used = 0;
+    bool fits = digits && s.size() <= 20;
+    if (fits) {
+      try {
+        x = std::stoull(s);
+      } catch (const std::out_of_range&) {
+        fits = false;
+      }
     }
-    JWM_CHECK(used == s.size() && (s == "0" || s[0] != '0'), "{}: seed '{}': expected a non-negative decimal integer",
-              where, s);
+    JWM_CHECK(fits, "{}: seed '{}': expected a non-negative decimal integer below 2^64", where, s);
     JWM_CHECK(seen.insert(x).second, "{}: seed {} appears twice: expected distinct seeds", where, x);
     out.push_back(x);
   }
@@ -312,6 +314,24 @@ std::string last_line(const std::string& path) {
   return error.empty() ? last : error;
 }
 
+// DIR/study.lock: the array tasks of one study start and finish together, so the two writes they share — the
+// claim of DIR and the aggregated outputs — are made under an exclusive flock (released when closed or at death).
+class StudyLock {
+ public:
+  explicit StudyLock(const std::string& out) {
+    const std::string p = (fs::path(out) / "study.lock").string();
+    fd_ = ::open(p.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    JWM_CHECK(fd_ >= 0, "{}: cannot open: {}", p, std::strerror(errno));
+    while (::flock(fd_, LOCK_EX) != 0) JWM_CHECK(errno == EINTR, "{}: cannot lock: {}", p, std::strerror(errno));
+  }
+  ~StudyLock() { ::close(fd_); }
+  StudyLock(const StudyLock&) = delete;
+  StudyLock& operator=(const StudyLock&) = delete;
+
+ private:
+  int fd_ = -1;
+};
+
 // A stop signal arrived and the child it was passed to has ended: like `jwm train`, the study stops with exit 0.
 struct StudyStopped {
   std::string message;
@@ -485,24 +505,6 @@ struct Runner {
     file_write_atomic(dir("findings.md"), md);
     std::printf("%s", md.c_str());
   }
-};
-
-// DIR/study.lock: the array tasks of one study start and finish together, so the two writes they share — the
-// claim of DIR and the aggregated outputs — are made under an exclusive flock (released when closed or at death).
-class StudyLock {
- public:
-  explicit StudyLock(const std::string& out) {
-    const std::string p = (fs::path(out) / "study.lock").string();
-    fd_ = ::open(p.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-    JWM_CHECK(fd_ >= 0, "{}: cannot open: {}", p, std::strerror(errno));
-    while (::flock(fd_, LOCK_EX) != 0) JWM_CHECK(errno == EINTR, "{}: cannot lock: {}", p, std::strerror(errno));
-  }
-  ~StudyLock() { ::close(fd_); }
-  StudyLock(const StudyLock&) = delete;
-  StudyLock& operator=(const StudyLock&) = delete;
-
- private:
-  int fd_ = -1;
 };
 
 // DIR/study.json: the spec's content identity. A directory made by another spec (another hash), or not made by

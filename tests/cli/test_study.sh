@@ -148,6 +148,7 @@ bad empty_axis 's/values: \[1, 2\]/values: []/' "axis 'predictor.depth': values:
 bad bad_value 's/values: \[1, 2\]/values: [1, -2]/; s/paper_best: 2/paper_best: -2/' "depth"
 bad bad_eval_value 's/values: \[L2, L1\]/values: [L2, L3]/' "L3"
 bad duplicate_seeds 's/^seeds: \[1, 2\]/seeds: [1, 2, 1]/' "seed 1 appears twice"
+bad negative_seed 's/^seeds: \[1, 2\]/seeds: [1, -1]/' "seed '-1': expected a non-negative decimal integer"
 bad spec_key 's/^seeds:/sedes:/' "unknown key 'sedes'"
 bad seed_axis 's/key: predictor.depth/key: training.seed/' "training seeds are the spec's 'seeds'"
 # another spec into a's directory: refused, nothing changed
