@@ -8,6 +8,10 @@
 # Run: jwm study --spec configs/studies/NAME.yaml --out studies/NAME   (or slurm/study.sbatch; docs/studies.md)
 # Epochs: 20 here, a reduced budget for the lead to tune from the success-against-epochs curve (docs/results.md:
 # 54 % at 20 epochs, 62 % at 40 on 48 episodes; the demo, 192 episodes x 40 epochs, 67.7 %).
+# Measured for these estimates (2026-12-21, mpirun -np 2, the 2 cores at load 15): one debug-sized epoch of 20
+# and of 220 iterations took 6.1 and 26.7 s, i.e. 0.10 s per step; jwm eval at the paper budget 13 s per episode.
+# Quiet (docs/results.md, README): 0.022 s per step (7.3 s per 333-step epoch), ~4.5 s per episode. The figures
+# below are quiet-machine ones; under load like that multiply by 3-5.
 # Compute per cell: training ~2.5 min at R = 2 (each extra rollout step adds a forward and backward of the
 # predictor: R = 3 ~1.3x), evaluation 32 episodes ~2.4 min. 3 values x 3 seeds = 9 cells: ~45 min.
 name: rollout

@@ -165,5 +165,19 @@ mkdir -p "$T/user" && touch "$T/user/notes.txt"
 "$JWM" study --spec "$SPEC" --out "$T/user" > /dev/null 2> "$T/err.txt" && fail "a non-empty user directory accepted"
 grep -q "not empty and has no study.json" "$T/err.txt" || fail "user directory: $(cat "$T/err.txt")"
 
+# ---- the shipped specs (configs/studies/) pass every check, against a small cache of their 2x2 token grid under
+# each cache name they use (validation only: --count trains nothing)
+mkdir -p "$T/specs"
+"$JWM" cache --data "$T/wall.h5" --out "$T/specs/g2.h5" --encoder pyramid --grid 2 --quiet > /dev/null 2>&1 || fail "grid-2 cache"
+for f in "$SRC"/configs/studies/*.yaml; do
+  for c in $(sed -n 's/^  data.cache: *//p; s/^  cache: *\([^ #]*\).*/\1/p; s/^ *values: \[\(wall_pyramid[^]]*\)\]/\1/p' "$f" "$SRC/configs/train/wall_cpu.yaml" \
+             | tr ',' '\n'); do
+    ln -sf "$T/specs/g2.h5" "$T/specs/$c"
+  done
+  n=$(cd "$T/specs" && ln -sfn "$SRC/configs" configs && "$JWM" study --spec "configs/studies/$(basename "$f")" --count 2> "$T/err.txt")
+  [ -n "$n" ] && [ "$n" -ge 3 ] && ok "$(basename "$f"): $n cells" || fail "$(basename "$f"): $(cat "$T/err.txt")"
+done
+[ "$(ls "$SRC"/configs/studies/*.yaml | wc -l)" -ge 7 ] || fail "expected a spec per finding 1-7 in configs/studies/"
+
 echo "$fails failure(s)"
 [ "$fails" = 0 ]
