@@ -161,6 +161,13 @@ sed -e 's/^seeds: \[1, 2\]/seeds: [1, 3]/' "$SPEC" > "$T/other.yaml"
 { echo "# a comment"; cat "$SPEC"; } > "$T/same.yaml"
 "$JWM" study --spec "$T/same.yaml" --out "$T/a" > /dev/null 2> "$T/err.txt" && ok "the same spec with a comment: accepted" \
   || fail "the same spec with a comment refused: $(cat "$T/err.txt")"
+# --cell out of range: one line naming --cell, nothing written
+for v in 4 -2 1.5 99999999999999999999; do
+  "$JWM" study --spec "$SPEC" --out "$T/cellbad" --cell "$v" > /dev/null 2> "$T/err.txt" && fail "--cell $v accepted"
+  [ "$(wc -l < "$T/err.txt")" = 1 ] && grep -q -- "--cell" "$T/err.txt" && [ ! -e "$T/cellbad" ] \
+    || fail "--cell $v: $(cat "$T/err.txt")"
+done
+ok "--cell out of range: $(cat "$T/err.txt" | cut -c1-120)"
 mkdir -p "$T/user" && touch "$T/user/notes.txt"
 "$JWM" study --spec "$SPEC" --out "$T/user" > /dev/null 2> "$T/err.txt" && fail "a non-empty user directory accepted"
 grep -q "not empty and has no study.json" "$T/err.txt" || fail "user directory: $(cat "$T/err.txt")"
