@@ -1,4 +1,4 @@
-// test_subprocess.cpp — subprocess_capture: output and exit status, and a child that SIGTERM/SIGUSR1 reach even
+// test_subprocess.cpp — subprocess_capture and subprocess_run: output and exit status, and a child that SIGTERM/SIGUSR1 reach even
 // though jwm's routing blocks them in every thread of the parent (Note [Stop signals]). The mask cases run the
 // command under bash, which keeps an inherited mask (Debian's dash clears it, so under dash both would pass).
 #include <gtest/gtest.h>
@@ -87,3 +87,41 @@ TEST(Subprocess, AShellThatCannotStartIsMinusOne) {
 }
 
 }  // namespace
+
+// subprocess_run: argv without a shell, stdout and stderr appended to the log, the exit status; a command that
+// cannot start is −1 with the reason.
+TEST(Subprocess, RunAppendsBothStreamsToTheLog) {
+  const std::string log = ::testing::TempDir() + "jwm_subprocess_run.log";
+  std::remove(log.c_str());
+  { FILE* f = std::fopen(log.c_str(), "w"); std::fputs("kept\n", f); std::fclose(f); }
+  const int st = subprocess_run({"/bin/sh", "-c", "echo out; echo err >&2; exit 4"}, log, [] { return false; });
+  ASSERT_TRUE(WIFEXITED(st));
+  EXPECT_EQ(WEXITSTATUS(st), 4);
+  std::string text;
+  ASSERT_EQ(subprocess_capture("cat " + log, text), 0);
+  EXPECT_EQ(text, "kept\nout\nerr\n");
+  std::string err;
+  EXPECT_EQ(subprocess_run({"/nonexistent/jwm-no-such-command"}, log, [] { return false; }, &err), -1);
+  EXPECT_NE(err.find("jwm-no-such-command"), std::string::npos) << err;
+  std::remove(log.c_str());
+}
+
+// A routed parent (stop signals blocked) asks to stop: the child gets SIGTERM once and its status is returned —
+// a child that handles it (as jwm train does: checkpoint, exit 0) exits 0; one that does not dies of it.
+TEST(Subprocess, RunPassesAStopRequestAsSigterm) {
+  const int st = run_in_child([] {
+    stop_signals_route();
+    const std::string log = ::testing::TempDir() + "jwm_subprocess_stop.log";
+    int polls = 0;
+    auto stop_after_3 = [&] { return ++polls >= 3; };
+    const int handled = subprocess_run({"/bin/bash", "-c", "trap 'exit 0' TERM; sleep 30 & wait"}, log, stop_after_3);
+    if (!WIFEXITED(handled) || WEXITSTATUS(handled) != 0) return 1;
+    polls = 0;
+    const int died = subprocess_run({"/bin/bash", "-c", "exec sleep 30"}, log, stop_after_3);
+    if (!WIFSIGNALED(died) || WTERMSIG(died) != SIGTERM) return 2;
+    std::remove(log.c_str());
+    return 0;
+  });
+  ASSERT_TRUE(WIFEXITED(st));
+  EXPECT_EQ(WEXITSTATUS(st), 0);
+}
