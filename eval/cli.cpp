@@ -9,6 +9,7 @@
 #include "eval/cli.h"
 #include "eval/datagen/datagen.h"
 #include "eval/plan/plan_cli.h"
+#include "eval/probe/probe.h"
 #include "eval/replay.h"
 
 namespace jwm {
@@ -55,6 +56,61 @@ void eval_register_cli(CLI::App& app) {
       if (!init->empty()) opts.init_state = replay_parse_list(*init, "--init-state");
       if (*seed >= 0) opts.seed = static_cast<uint64_t>(*seed);
       replay_run(opts);
+    });
+  }
+  {
+    auto o = std::make_shared<ProbeOptions>();
+    auto readouts = std::make_shared<std::string>("ridge,mlp");
+    CLI::App* c = app.add_subcommand(
+        "probe", "State probes: how well ridge and MLP readouts recover the simulator state from a cache's features "
+                 "(held-out episodes), and from a checkpoint's k-step predictions (docs/probes.md)");
+    c->add_option("--cache", o->cache, "feature cache (jwm cache); its frames are the readouts' inputs")->required();
+    c->add_option("--data", o->data, "read the state from this trajectory file instead of the cache's copy (it must be "
+                  "the dataset the cache was built from)");
+    c->add_option("--out", o->out, "output directory: probe.csv, probe.png")->required();
+    c->add_option("--task", o->task, "target set: wall, pointmaze, pusht, tabletop-reach, tabletop-reach-wall "
+                  "(default: the cache's env)");
+    c->add_option("--readouts", *readouts, "comma-separated: ridge, mlp")->capture_default_str();
+    c->add_option("--val-fraction", o->val_fraction, "held-out fraction of the episodes (default: the checkpoint's "
+                  "validation split, else 0.1)")->check(cli_real_in(0, 1));
+    c->add_option("--seed", o->seed, "episode split seed (default: the checkpoint's data.seed, else 234)")
+        ->check(cli_int_in(0, INT64_MAX));
+    c->add_option("--stride", o->stride, "use every stride-th frame (and context start) of each episode")
+        ->capture_default_str()->check(cli_int_in(1, 1000000));
+    auto* ck = c->add_option("--checkpoint", o->checkpoint, "also probe this checkpoint's k-step predictions on the "
+                             "held-out episodes (readouts fit on true features)");
+    c->add_option("--k", o->k, "with --checkpoint: unroll steps 1..k")->capture_default_str()->check(cli_int_in(1, 6))
+        ->needs(ck);
+    c->add_option("--window", o->window, "with --checkpoint: predictor context window W^p")->capture_default_str()
+        ->check(cli_int_in(1, 4096))->needs(ck);
+    c->add_option("--mlp-hidden", o->mlp_options.hidden, "MLP readout: hidden width")->capture_default_str()
+        ->check(cli_int_in(1, 65536));
+    c->add_option("--mlp-epochs", o->mlp_options.epochs, "MLP readout: epochs (the best on the inner split is kept)")
+        ->capture_default_str()->check(cli_int_in(1, 100000));
+    c->add_option("--mlp-batch", o->mlp_options.batch, "MLP readout: rows per step")->capture_default_str()
+        ->check(cli_int_in(1, 1000000));
+    c->add_option("--mlp-lr", o->mlp_options.lr, "MLP readout: AdamW learning rate")->capture_default_str()
+        ->check(cli_real_in(1e-8, 1));
+    c->add_option("--mlp-wd", o->mlp_options.weight_decay, "MLP readout: AdamW weight decay")->capture_default_str()
+        ->check(cli_real_in(0, 1));
+    c->add_option("--mlp-seed", o->mlp_options.seed, "MLP readout: init and batch-order seed")->capture_default_str()
+        ->check(cli_int_in(0, INT64_MAX));
+    c->add_flag("--trust-unverified", o->trust_unverified, "read a checkpoint without checksums.json");
+    c->add_flag("--quiet,--no-progress", o->quiet, "no progress lines on stderr");
+    c->callback([o, readouts] {
+      ProbeOptions opts = *o;
+      opts.ridge = opts.mlp = false;
+      std::size_t b = 0;
+      while (b <= readouts->size()) {
+        const std::size_t e = std::min(readouts->find(',', b), readouts->size());
+        const std::string r = readouts->substr(b, e - b);
+        JWM_CHECK(r == "ridge" || r == "mlp", "--readouts '{}': unknown readout '{}': expected ridge, mlp or both",
+                  *readouts, r);
+        (r == "ridge" ? opts.ridge : opts.mlp) = true;
+        b = e + 1;
+      }
+      const std::vector<ProbeRow> rows = probe_run(opts);
+      std::printf("%s-> %s/probe.csv, %s/probe.png\n", probe_table(rows).c_str(), opts.out.c_str(), opts.out.c_str());
     });
   }
 }

@@ -40,6 +40,7 @@ jwm_add_tests_in(eval/envs    jwm_envs)
 jwm_add_tests_in(eval         jwm_eval)
 jwm_add_tests_in(eval/datagen jwm_eval)
 jwm_add_tests_in(eval/plan    jwm_eval)
+jwm_add_tests_in(eval/probe   jwm_eval)
 jwm_add_tests_in(trainer      jwm_trainer)
 jwm_add_tests_in(tools        jwm_data jwm_model)
 

@@ -30,7 +30,7 @@ void rollout_run(const RolloutOptions& o) {
   const auto ad = h5::dset_expect(in, "actions", h5::Dtype::f32, {B, -1, c.action_dim});
   const int64_t L = int64_t(ad[1]);
   JWM_CHECK(B >= 1 && L >= 1, "{}: z has {} samples and actions {} steps: expected >= 1 each", o.inputs, B, L);
-  const int64_t V = c.N * c.encoder_dim, Pq = predictor_proprio_floats(c), F = L + 1, A = c.action_dim;
+  const int64_t V = c.N * c.encoder_dim, Pq = predictor_proprio_floats(c), A = c.action_dim;
   std::vector<float> z(static_cast<std::size_t>(B * V)), a(static_cast<std::size_t>(B * L * A));
   h5::dset_read(in, "z", h5::Dtype::f32, z.data());
   h5::dset_read(in, "actions", h5::Dtype::f32, a.data());
@@ -49,24 +49,11 @@ void rollout_run(const RolloutOptions& o) {
   for (float v : z) JWM_CHECK(std::isfinite(v), "{}: z has a non-finite value", o.inputs);
   for (float v : a) JWM_CHECK(std::isfinite(v), "{}: actions has a non-finite value", o.inputs);
 
-  MatmulCtx mm;
-  std::vector<float> sv(static_cast<std::size_t>(B * F * V)), sp(static_cast<std::size_t>(B * F * std::max<int64_t>(Pq, 1)));
-  std::vector<float> qe(static_cast<std::size_t>(B * std::max<int64_t>(Pq, 1)));
-  if (Pq) predictor_encode_proprio(mm, qe.data(), ck.w, q.data(), B);
   feature_stats_apply(ck.meta.stats, z.data(), B);  // inputs and outputs are raw features, as the encoder gives
-  for (int64_t b = 0; b < B; ++b) {
-    std::copy(z.begin() + b * V, z.begin() + (b + 1) * V, sv.begin() + b * F * V);
-    if (Pq) std::copy(qe.begin() + b * Pq, qe.begin() + (b + 1) * Pq, sp.begin() + b * F * Pq);
-  }
-  auto acts = predictor_acts_make<float>(c, B, o.window, false);
-  UnrollScratch<float> scr;
-  predictor_unroll_forward(mm, acts, ck.w, sv.data(), sp.data(), a.data(), B, L, o.window, scr);
+  MatmulCtx mm;
   std::vector<float> vis(static_cast<std::size_t>(B * L * V)), prop(static_cast<std::size_t>(B * L * std::max<int64_t>(Pq, 1)));
-  for (int64_t b = 0; b < B; ++b) {
-    std::copy(sv.begin() + (b * F + 1) * V, sv.begin() + (b + 1) * F * V, vis.begin() + b * L * V);
-    if (Pq) std::copy(sp.begin() + (b * F + 1) * Pq, sp.begin() + (b + 1) * F * Pq, prop.begin() + b * L * Pq);
-  }
-  feature_stats_unapply(ck.meta.stats, vis.data(), B * L);
+  rollout_unroll(mm, ck, z.data(), q.empty() ? nullptr : q.data(), a.data(), B, L, o.window, vis.data(),
+                 Pq ? prop.data() : nullptr);
   const std::string tmp = file_partial_path(o.out);
   {
     const h5::Loc f = h5::file_create(tmp);
@@ -79,6 +66,30 @@ void rollout_run(const RolloutOptions& o) {
   }
   h5::file_seal(tmp);
   file_publish(tmp, o.out);
+}
+
+void rollout_unroll(MatmulCtx& mm, const ModelCheckpoint& ck, const float* z_std, const float* q, const float* a,
+                    int64_t B, int64_t L, int64_t window, float* vis, float* prop) {
+  const PredictorConfig& c = ck.w.cfg;
+  const int64_t wmax = std::min<int64_t>(ck.meta.train_frames, c.frames) - 1;
+  JWM_CHECK(window >= 1 && window <= wmax, "window W^p = {}: expected 1..{} (the checkpoint's W)", window, wmax);
+  JWM_CHECK(c.proprio == ProprioMode::none || q, "rollout: the predictor takes proprio, none given");
+  const int64_t V = c.N * c.encoder_dim, Pq = predictor_proprio_floats(c), F = L + 1;
+  std::vector<float> sv(static_cast<std::size_t>(B * F * V)), sp(static_cast<std::size_t>(B * F * std::max<int64_t>(Pq, 1)));
+  std::vector<float> qe(static_cast<std::size_t>(B * std::max<int64_t>(Pq, 1)));
+  if (Pq) predictor_encode_proprio(mm, qe.data(), ck.w, q, B);
+  for (int64_t b = 0; b < B; ++b) {
+    std::copy(z_std + b * V, z_std + (b + 1) * V, sv.begin() + b * F * V);
+    if (Pq) std::copy(qe.begin() + b * Pq, qe.begin() + (b + 1) * Pq, sp.begin() + b * F * Pq);
+  }
+  auto acts = predictor_acts_make<float>(c, B, window, false);
+  UnrollScratch<float> scr;
+  predictor_unroll_forward(mm, acts, ck.w, sv.data(), sp.data(), a, B, L, window, scr);
+  for (int64_t b = 0; b < B; ++b) {
+    std::copy(sv.begin() + (b * F + 1) * V, sv.begin() + (b + 1) * F * V, vis + b * L * V);
+    if (Pq && prop) std::copy(sp.begin() + (b * F + 1) * Pq, sp.begin() + (b + 1) * F * Pq, prop + b * L * Pq);
+  }
+  feature_stats_unapply(ck.meta.stats, vis, B * L);
 }
 
 }  // namespace jwm

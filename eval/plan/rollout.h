@@ -1,9 +1,12 @@
 // rollout.h — `jwm rollout`: the open-loop planning unroll of given context embeddings and actions, for inspection
 // and tests.
-// defines: RolloutOptions, rollout_run
+// defines: RolloutOptions, rollout_run, rollout_unroll
 #pragma once
 #include <cstdint>
 #include <string>
+
+#include "data/checkpoint.h"
+#include "model/matmul.h"
 
 namespace jwm {
 
@@ -19,5 +22,12 @@ struct RolloutOptions {
 // Validates everything before writing (--out outside the checkpoint and not an input, by identity); writes
 // out + ".partial" and publishes it (base/file_atomic.h).
 void rollout_run(const RolloutOptions& o);
+
+// The unroll itself, in memory (what rollout_run and `jwm probe` run): B context frames z_std (B, N·E), standardized as
+// the predictor sees them (the checkpoint's feature statistics applied), their normalized proprio q (B, Q) (null when
+// the predictor has no proprio), normalized model actions a (B, L, A) → the predicted frames 1..L: vis (B, L, N·E) in
+// raw feature space, prop (B, L, Pq) (null: not wanted). W^p = window ≤ the checkpoint's W.
+void rollout_unroll(MatmulCtx& mm, const ModelCheckpoint& ck, const float* z_std, const float* q, const float* a,
+                    int64_t B, int64_t L, int64_t window, float* vis, float* prop);
 
 }  // namespace jwm
