@@ -126,6 +126,16 @@ void score_rows(std::vector<ProbeRow>& out, const Readouts& ro, const ProbeTask&
   }
 }
 
+// Before any work: some held-out episode must hold a context and k model steps (k·f env steps after it, and the f
+// actions of the training slice's last chunk).
+void check_k_fits(const FeatureCacheReader& cache, const std::vector<int64_t>& episodes, int k, int f) {
+  const SliceSpec spec{k + 1, f};
+  int64_t longest = 0;
+  for (int64_t ep : episodes) longest = std::max(longest, cache.episode_length(ep));
+  JWM_CHECK(slice_count(longest, spec) > 0, "--k {}: a context and {} steps at frameskip {} need {} frames, the longest "
+            "held-out episode has {}: expected a smaller --k", k, k, f, spec.span(), longest);
+}
+
 // The predicted features of every held-out context (every stride-th slice start) after 1..k steps, paired with the
 // true targets of the frames they predict: one ProbeRows per step.
 std::vector<ProbeRows> rows_of_predictions(const FeatureCacheReader& cache, const StateSource& states,
@@ -138,13 +148,9 @@ std::vector<ProbeRows> rows_of_predictions(const FeatureCacheReader& cache, cons
   FeatureCacheSliceSource src(cache);
   const SliceAssembler assembler(src, spec, ck.meta.stats, episodes);  // the checkpoint's normalization
   std::vector<SliceRef> refs;
-  int64_t longest = 0;
-  for (int64_t ep : episodes) {
-    longest = std::max(longest, cache.episode_length(ep));
+  for (int64_t ep : episodes)
     for (int64_t s = 0; s < slice_count(cache.episode_length(ep), spec); s += o.stride) refs.push_back({ep, s});
-  }
-  JWM_CHECK(!refs.empty(), "--k {}: a context and {} steps at frameskip {} need {} frames, the longest held-out "
-            "episode has {}: expected a smaller --k", L, L, f, spec.span(), longest);
+  check_k_fits(cache, episodes, L, f);
   std::vector<ProbeRows> out(static_cast<std::size_t>(L));
   std::map<int64_t, std::vector<double>> targets;  // per episode (T, K)
   MatmulCtx mm;
@@ -236,6 +242,7 @@ std::vector<ProbeRow> probe_run(const ProbeOptions& o) {
   JWM_CHECK(split.train.size() >= 2 && !split.val.empty(), "--val-fraction {}: {} episodes split into {} training and "
             "{} held-out: expected >= 2 and >= 1", val_fraction, ci.n_episodes, split.train.size(), split.val.size());
   // The inner split (λ, MLP epoch) divides the training episodes again, by a seed of its own.
+  if (ck) check_k_fits(cache, split.val, o.k, ck->meta.frameskip);
   const DataSplit inner = split_train_val(int64_t(split.train.size()), 0.8, rng_key(seed, 0x494e4e4552));  // "INNER"
   const ProbeRows train = rows_of_frames(cache, states, task, split.train, o.stride);
   const ProbeRows val = rows_of_frames(cache, states, task, split.val, o.stride);
@@ -315,8 +322,9 @@ std::string probe_png(const std::vector<ProbeRow>& rows) {
   const auto bars = distinct(rows, [](const ProbeRow& r) { return r.source + " " + r.readout; });
   const auto sources = distinct(rows, [](const ProbeRow& r) { return r.source; });
   const int bw = 9, gap = 18, left = 50, right = 20, top = 30 + 16 * int((bars.size() + 3) / 4), bottom = 40, ph = 300;
-  const int gw = int(bars.size()) * bw + gap;
-  const int W = std::max(left + int(targets.size()) * gw + right, 560), H = top + ph + bottom;
+  const int W = std::max(left + int(targets.size()) * (int(bars.size()) * bw + gap) + right, 560), H = top + ph + bottom;
+  const int gw = (W - left - right) / int(targets.size());  // a group per target, its bars centred in it
+  const int pad = (gw - int(bars.size()) * bw) / 2;
   cv::Mat img(H, W, CV_8UC3, cv::Scalar(255, 255, 255));
   const double lo = -0.5, hi = 1.0;  // R² below −0.5 is drawn at −0.5 (the CSV has the value)
   auto y_of = [&](double v) { return top + int((hi - std::clamp(v, lo, hi)) / (hi - lo) * ph); };
@@ -337,20 +345,23 @@ std::string probe_png(const std::vector<ProbeRow>& rows) {
   for (const ProbeRow& r : rows) {
     const int ti = int(std::find(targets.begin(), targets.end(), r.target) - targets.begin());
     const int bi = int(std::find(bars.begin(), bars.end(), r.source + " " + r.readout) - bars.begin());
-    const int x0 = left + gap / 2 + ti * gw + bi * bw;
+    const int x0 = left + ti * gw + pad + bi * bw;
     const double v = std::isfinite(r.score.r2) ? r.score.r2 : 0;
     cv::rectangle(img, cv::Point(x0, std::min(y_of(0), y_of(v))), cv::Point(x0 + bw - 2, std::max(y_of(0), y_of(v))),
                   colour(r.source + " " + r.readout), cv::FILLED);
   }
-  for (std::size_t t = 0; t < targets.size(); ++t)
-    cv::putText(img, targets[t], {left + gap / 2 + int(t) * gw, top + ph + 16}, font, 0.4, cv::Scalar(0, 0, 0), 1,
+  for (std::size_t t = 0; t < targets.size(); ++t) {
+    const int tw = cv::getTextSize(targets[t], font, 0.4, 1, nullptr).width;
+    cv::putText(img, targets[t], {left + int(t) * gw + (gw - tw) / 2, top + ph + 16}, font, 0.4, cv::Scalar(0, 0, 0), 1,
                 cv::LINE_AA);
+  }
   for (std::size_t b = 0; b < bars.size(); ++b) {
     const int x = 10 + int(b % 4) * 140, y = 10 + int(b / 4) * 16;
     cv::rectangle(img, cv::Point(x, y), cv::Point(x + 10, y + 10), colour(bars[b]), cv::FILLED);
     cv::putText(img, bars[b], {x + 14, y + 10}, font, 0.4, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
   }
-  cv::putText(img, "R2 on held-out episodes", {left, H - 10}, font, 0.45, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+  cv::putText(img, "R2 per target, held-out episodes (bars cut at -0.5)", {left, H - 8},
+              font, 0.4, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
   std::vector<uchar> buf;
   JWM_CHECK(cv::imencode(".png", img, buf), "probe: PNG encoding failed");
   return std::string(buf.begin(), buf.end());

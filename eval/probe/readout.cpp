@@ -30,7 +30,15 @@ ProbeScaler probe_scaler_fit(const T* x, int64_t n, int64_t D) {
       const double e = double(x[i * D + d]) - s.mean[std::size_t(d)];
       s.std[std::size_t(d)] += e * e;
     }
-  for (double& v : s.std) v = v > 0 ? std::sqrt(v / double(n)) : 1.0;
+  // std_eff = sqrt(var + floor²), floor = 10 % of the rms std over the columns (the rule of the features' own
+  // standardization, data/norm_stats.h, with a higher floor). A column that barely moves on the fit rows (a cell the
+  // agent seldom visits) would otherwise be scaled up by 1/std and turn a small change on a held-out episode into a
+  // huge input: on 24 Wall episodes at grid 8 (7 held out, 8 splits) the worst y R² of ridge was 0.57 with a 1 %
+  // floor, 0.81 with 10 %, 0.85 with 100 %; medians 0.92-0.94 for all three.
+  double ms = 0;
+  for (double& v : s.std) v /= double(n), ms += v;
+  const double floor2 = 1e-2 * ms / double(D);
+  for (double& v : s.std) v = floor2 > 0 ? std::sqrt(v + floor2) : 1.0;
   return s;
 }
 template ProbeScaler probe_scaler_fit<float>(const float*, int64_t, int64_t);

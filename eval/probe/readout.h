@@ -10,7 +10,9 @@
 
 namespace jwm {
 
-// Per-column mean and population std of a (n, D) matrix; a constant column gets std 1 (it standardizes to 0).
+// Per-column mean and floored population std of a (n, D) matrix: std = sqrt(var + floor²), floor = 0.1 · the rms of
+// the columns' std (as data/norm_stats.h standardizes features), so a column that is constant on the fit rows
+// standardizes to 0 there and a nearly constant one is not blown up; all columns constant: std 1.
 struct ProbeScaler {
   std::vector<double> mean, std;  // (D)
 };
