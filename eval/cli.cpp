@@ -83,6 +83,8 @@ void eval_register_cli(CLI::App& app) {
         ->needs(ck);
     c->add_option("--window", o->window, "with --checkpoint: predictor context window W^p")->capture_default_str()
         ->check(cli_int_in(1, 4096))->needs(ck);
+    c->add_option("--memory-gb", o->memory_gb, "refuse a run whose frames and ridge system need more memory")
+        ->capture_default_str()->check(cli_real_in(1e-6, 1e6));
     c->add_option("--mlp-hidden", o->mlp_options.hidden, "MLP readout: hidden width")->capture_default_str()
         ->check(cli_int_in(1, 65536));
     c->add_option("--mlp-epochs", o->mlp_options.epochs, "MLP readout: epochs (the best on the inner split is kept)")

@@ -126,6 +126,21 @@ void score_rows(std::vector<ProbeRow>& out, const Readouts& ro, const ProbeTask&
   }
 }
 
+// Before any work: the feature rows (training rows twice: as read and standardized, held-out rows once) and the
+// ridge system (min(n, D)² doubles) must fit in --memory-gb; a DINO cache (D = 98 304) needs a --stride.
+void check_memory(const FeatureCacheReader& cache, const DataSplit& split, const ProbeOptions& o, int64_t D) {
+  auto rows = [&](const std::vector<int64_t>& eps) {
+    int64_t n = 0;
+    for (int64_t ep : eps) n += (cache.episode_length(ep) + o.stride - 1) / o.stride;
+    return n;
+  };
+  const int64_t n = rows(split.train), nv = rows(split.val), m = std::min(n, D);
+  const double gb = (double(2 * n + nv) * double(D) * 4 + (o.ridge ? double(m) * double(m) * 8 : 0)) / 1e9;
+  JWM_CHECK(gb <= o.memory_gb, "probe: {} training and {} held-out frames of {} features (and a ridge system of {}^2) "
+            "need {:.1f} GB, more than --memory-gb {:g}: expected a larger --stride (now {})", n, nv, D, m, gb,
+            o.memory_gb, o.stride);
+}
+
 // Before any work: some held-out episode must hold a context and k model steps (k·f env steps after it, and the f
 // actions of the training slice's last chunk).
 void check_k_fits(const FeatureCacheReader& cache, const std::vector<int64_t>& episodes, int k, int f) {
@@ -243,6 +258,7 @@ std::vector<ProbeRow> probe_run(const ProbeOptions& o) {
             "{} held-out: expected >= 2 and >= 1", val_fraction, ci.n_episodes, split.train.size(), split.val.size());
   // The inner split (λ, MLP epoch) divides the training episodes again, by a seed of its own.
   if (ck) check_k_fits(cache, split.val, o.k, ck->meta.frameskip);
+  check_memory(cache, split, o, int64_t(ci.n_tokens) * ci.width);
   const DataSplit inner = split_train_val(int64_t(split.train.size()), 0.8, rng_key(seed, 0x494e4e4552));  // "INNER"
   const ProbeRows train = rows_of_frames(cache, states, task, split.train, o.stride);
   const ProbeRows val = rows_of_frames(cache, states, task, split.val, o.stride);

@@ -23,6 +23,7 @@ struct ProbeOptions {
   int64_t stride = 1;             // every stride-th frame of an episode (and every stride-th context start)
   int k = 6;                      // predictor probes: unroll steps 1..k
   int64_t window = 2;             // W^p of the unroll
+  double memory_gb = 8;           // refuse a run whose feature rows and ridge system would need more (--stride)
   MlpOptions mlp_options;
   bool trust_unverified = false;  // read a checkpoint without checksums.json
   bool quiet = false;             // no progress lines on stderr

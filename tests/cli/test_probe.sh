@@ -91,6 +91,7 @@ bad "--readouts" --cache "$T/cache.h5" --readouts ridge,lasso
 bad "--window" --cache "$T/cache.h5" --checkpoint "$CK" --window 9
 bad "training and" --cache "$T/short.h5" --val-fraction 0.9
 bad "file not found" --cache "$T/nothere.h5"
+bad "expected a larger --stride" --cache "$T/cache.h5" --memory-gb 0.0001
 # --out naming an input, by identity: the checkpoint directory (through its `latest` link), or the cache file
 for out in "$T/run/checkpoints/latest" "$T/cache.h5"; do
   if "$JWM" probe --cache "$T/cache.h5" --checkpoint "$CK" --out "$out" > /dev/null 2> "$T/err"; then
