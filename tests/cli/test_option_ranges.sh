@@ -70,6 +70,11 @@ bad --iters 0 "$JWM" bench train
 bad --batch 99999999999 "$JWM" bench train
 bad --plan-candidates 0 "$JWM" bench predictor --case plan --no-pytorch
 bad --plan-chunk -1 "$JWM" bench predictor --case plan --no-pytorch
+for o in "--stride 0" "--val-fraction inf" "--val-fraction 1.5" "--seed -1" "--memory-gb 0" "--mlp-hidden 0" \
+         "--mlp-epochs 0" "--mlp-lr nan" "--mlp-wd -1" "--mlp-seed 1e23"; do
+  bad ${o% *} ${o#* } "$JWM" probe --cache "$T/w.h5" --out "$T/out_probe"
+done
+for v in 0 7; do bad --k "$v" "$JWM" probe --cache "$T/w.h5" --checkpoint "$T" --out "$T/out_probe"; done
 # Config values given with --set: out of range, beyond int64 or non-finite is one line naming the key.
 badset() {  # badset <key> <command...> (the command already carries the bad --set)
   local key=$1; shift
