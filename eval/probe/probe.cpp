@@ -152,7 +152,9 @@ void check_k_fits(const FeatureCacheReader& cache, const std::vector<int64_t>& e
 }
 
 // The predicted features of every held-out context (every stride-th slice start) after 1..k steps, paired with the
-// true targets of the frames they predict: one ProbeRows per step.
+// true targets of the frames they predict: one ProbeRows per step (0..k−1); then k more with the context's own true
+// features against the same targets (k..2k−1): the copy-last-frame baseline, what a predictor that never moves the
+// state would score.
 std::vector<ProbeRows> rows_of_predictions(const FeatureCacheReader& cache, const StateSource& states,
                                            const ProbeTask& task, const ModelCheckpoint& ck,
                                            const std::vector<int64_t>& episodes, const ProbeOptions& o) {
@@ -166,12 +168,12 @@ std::vector<ProbeRows> rows_of_predictions(const FeatureCacheReader& cache, cons
   for (int64_t ep : episodes)
     for (int64_t s = 0; s < slice_count(cache.episode_length(ep), spec); s += o.stride) refs.push_back({ep, s});
   check_k_fits(cache, episodes, L, f);
-  std::vector<ProbeRows> out(static_cast<std::size_t>(L));
+  std::vector<ProbeRows> out(static_cast<std::size_t>(2 * L));
   std::map<int64_t, std::vector<double>> targets;  // per episode (T, K)
   MatmulCtx mm;
   constexpr int64_t kContexts = 64;  // contexts per unroll call
   Batch b;
-  std::vector<float> z0, q0, a, vis;
+  std::vector<float> z0, q0, a, vis, raw(static_cast<std::size_t>(V));
   for (std::size_t r0 = 0; r0 < refs.size(); r0 += kContexts) {
     const std::vector<SliceRef> chunk(refs.begin() + long(r0), refs.begin() + long(std::min(refs.size(), r0 + kContexts)));
     assembler.assemble(b, chunk);
@@ -194,13 +196,18 @@ std::vector<ProbeRows> rows_of_predictions(const FeatureCacheReader& cache, cons
         probe_targets_compute(y.data(), task, s.data(), T, S);
         it = targets.emplace(ref.episode, std::move(y)).first;
       }
+      cache.read_features(raw.data(), ref.episode, {ref.start});
       for (int64_t j = 0; j < L; ++j) {
-        ProbeRows& r = out[std::size_t(j)];
         const int64_t t = ref.start + (j + 1) * f;  // the frame step j+1 predicts
-        r.x.insert(r.x.end(), vis.begin() + (i * L + j) * V, vis.begin() + (i * L + j + 1) * V);
-        r.y.insert(r.y.end(), it->second.begin() + t * K, it->second.begin() + (t + 1) * K);
-        r.episode.push_back(ref.episode);
-        ++r.n;
+        for (ProbeRows* r : {&out[std::size_t(j)], &out[std::size_t(L + j)]}) {
+          if (r == &out[std::size_t(j)])
+            r->x.insert(r->x.end(), vis.begin() + (i * L + j) * V, vis.begin() + (i * L + j + 1) * V);
+          else
+            r->x.insert(r->x.end(), raw.begin(), raw.end());
+          r->y.insert(r->y.end(), it->second.begin() + t * K, it->second.begin() + (t + 1) * K);
+          r->episode.push_back(ref.episode);
+          ++r->n;
+        }
       }
     }
   }
@@ -286,6 +293,7 @@ std::vector<ProbeRow> probe_run(const ProbeOptions& o) {
     const std::vector<ProbeRows> pred = rows_of_predictions(cache, states, task, *ck, split.val, o);
     say(fmt::format("predictor unrolled from {} held-out contexts, {} steps", pred[0].n, o.k));
     for (int j = 0; j < o.k; ++j) score_rows(rows, ro, task, fmt::format("pred_k{}", j + 1), pred[std::size_t(j)]);
+    for (int j = 0; j < o.k; ++j) score_rows(rows, ro, task, fmt::format("copy_k{}", j + 1), pred[std::size_t(o.k + j)]);
   }
 
   const std::string csv = probe_csv(rows), png = probe_png(rows);
@@ -336,7 +344,6 @@ std::string probe_table(const std::vector<ProbeRow>& rows) {
 std::string probe_png(const std::vector<ProbeRow>& rows) {
   const auto targets = distinct(rows, [](const ProbeRow& r) { return r.target; });
   const auto bars = distinct(rows, [](const ProbeRow& r) { return r.source + " " + r.readout; });
-  const auto sources = distinct(rows, [](const ProbeRow& r) { return r.source; });
   const int bw = 9, gap = 18, left = 50, right = 20, top = 30 + 16 * int((bars.size() + 3) / 4), bottom = 40, ph = 300;
   const int W = std::max(left + int(targets.size()) * (int(bars.size()) * bw + gap) + right, 560), H = top + ph + bottom;
   const int gw = (W - left - right) / int(targets.size());  // a group per target, its bars centred in it
@@ -349,11 +356,13 @@ std::string probe_png(const std::vector<ProbeRow>& rows) {
     cv::line(img, {left, y_of(v)}, {W - right, y_of(v)}, v == 0 ? cv::Scalar(0, 0, 0) : cv::Scalar(210, 210, 210), 1);
     cv::putText(img, fmt::format("{:.1f}", v), {8, y_of(v) + 4}, font, 0.4, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
   }
-  // one hue per source (features first), the MLP bar a lighter shade of its source's
+  // features grey, pred_k blue and copy_k orange (darker with k), the MLP bar a lighter shade of its source's
   auto colour = [&](const std::string& bar) {
-    const std::size_t s = std::size_t(std::find(sources.begin(), sources.end(), bar.substr(0, bar.find(' '))) - sources.begin());
-    cv::Mat hsv(1, 1, CV_8UC3, cv::Scalar(double((s * 23) % 180), bar.ends_with("mlp") ? 110 : 230, 200)), bgr;
-    if (s == 0) hsv = cv::Scalar(0, 0, bar.ends_with("mlp") ? 150 : 60);  // features: grey
+    const std::string src = bar.substr(0, bar.find(' '));
+    const bool mlp = bar.ends_with("mlp");
+    const int k = src.find("_k") == std::string::npos ? 0 : std::stoi(src.substr(src.find("_k") + 2));
+    cv::Mat hsv(1, 1, CV_8UC3, cv::Scalar(0, 0, mlp ? 150 : 60)), bgr;
+    if (k > 0) hsv = cv::Scalar(src.starts_with("pred") ? 110 : 15, mlp ? 110 : 230, 255 - 22 * k);
     cv::cvtColor(hsv, bgr, cv::COLOR_HSV2BGR);
     const cv::Vec3b c = bgr.at<cv::Vec3b>(0, 0);
     return cv::Scalar(c[0], c[1], c[2]);

@@ -30,7 +30,7 @@ struct ProbeOptions {
 };
 
 struct ProbeRow {
-  std::string source;   // "features" | "pred_k1" .. "pred_k6"
+  std::string source;   // "features" | "pred_k1" .. "pred_k6" | "copy_k1" .. "copy_k6"
   std::string readout;  // "ridge" | "mlp"
   std::string target;   // the task row's target name
   ProbeScore score;

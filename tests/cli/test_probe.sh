@@ -2,7 +2,7 @@
 # test_probe.sh — `jwm probe` end to end on a small generated Wall dataset and its 2x2 pyramid cache (the cpu configs'
 # scale): CSV + PNG written, the held-out Wall x/y R² high for both readouts, the same table from --data as from the
 # cache's own copy of the state and from a rerun; --checkpoint on a `train --debug` checkpoint probes its k = 1..2
-# predictions; bad input is one line, a non-zero exit and no probe.csv.
+# predictions and the copy-last-frame baseline; bad input is one line, a non-zero exit and no probe.csv.
 # Usage: bash test_probe.sh <path-to-jwm> <source-dir>
 set -u
 JWM=$1
@@ -52,7 +52,7 @@ if "$JWM" probe --cache "$T/cache.h5" --checkpoint "$CK" --k 2 --readouts ridge 
 else
   fail "probe --checkpoint: $(cat "$T/pk.err")"
 fi
-for s in features pred_k1 pred_k2; do
+for s in features pred_k1 pred_k2 copy_k1 copy_k2; do
   for t in x y; do
     [ -n "$(r2 $s ridge $t "$T/pk/probe.csv")" ] || fail "no $s ridge $t row: $(cat "$T/pk/probe.csv")"
   done
@@ -63,6 +63,9 @@ grep -q 'predictor unrolled from' "$T/pk.err" || fail "no progress line for the 
 awk -F, '$1 == "features" && $6 != 250 { bad = 1 } END { exit bad }' "$T/pk/probe.csv" \
   || fail "expected the checkpoint's 5 validation episodes (250 frames): $(cat "$T/pk/probe.csv")"
 awk -F, '$1 == "pred_k1" && !($6 > 0) { bad = 1 } END { exit bad }' "$T/pk/probe.csv" || fail "pred_k1 has no rows"
+# the copy-last-frame baseline is scored on the same contexts as the predictions
+[ "$(awk -F, '$1 ~ /^(pred|copy)_k/ { print $6 }' "$T/pk/probe.csv" | sort -u | wc -l)" -eq 1 ] \
+  || fail "pred_k and copy_k rows differ in n: $(cat "$T/pk/probe.csv")"
 
 # bad input: one line naming the problem, non-zero exit, no probe.csv
 "$JWM" gen-data --env wall --out "$T/other.h5" --episodes 4 --steps 20 --seed 2 --quiet > /dev/null 2>&1 || fail "gen-data other"
