@@ -246,30 +246,10 @@ void parts_merge(const std::string& dir, const FeatureCacheOptions& o, const Tra
   file_publish(tmp, o.out);  // (a failed rename removes tmp)
 }
 
-}  // namespace
-
-void feature_cache_build(Comm& comm, FrameEncoder& enc, const FeatureCacheOptions& o) {
-  JWM_CHECK(o.compress >= 0 && o.compress <= 9, "--compress {}: expected 0..9", o.compress);
-  JWM_CHECK(o.batch >= 1, "--batch {}: expected >= 1", o.batch);
-  JWM_CHECK(!o.out.empty(), "--out: expected an output path");
-  JWM_CHECK(!fs::is_directory(o.out), "--out {}: is a directory: expected a file path for the cache", o.out);
-  // By identity, not path string: "./v.h5", "../d/v.h5" or a symlink all name the dataset itself.
-  file_check_not_input("--out", o.out, {{"--data", o.data}});
-  const EncoderIdentity id = enc.identity();
-  JWM_CHECK(id.grid_h > 0 && id.grid_w > 0 && id.width > 0, "encoder {}: token grid {}x{} and width {} must be > 0",
-            id.name, id.grid_h, id.grid_w, id.width);
-  const bool show = o.progress && comm.is_root();
-  // Opened under capture: a file visible on some ranks only must fail everywhere, not hang the others.
-  std::unique_ptr<TrajectoryReader> src_ptr;
-  comm.error_agree(error_capture([&] { src_ptr = std::make_unique<TrajectoryReader>(o.data); }));
-  const TrajectoryReader& src = *src_ptr;
-  const TrajectoryInfo& in = src.info();
-  const int64_t n_ep = in.n_episodes;
-  auto mine = [&](int64_t i) { return i % comm.size() == comm.rank(); };
-
-  // 0. Every rank must read the same dataset: with node-local disks one path can name different files,
-  // and each rank hashes only its own episodes below, so a mix would go unnoticed. Ranks compare an
-  // identity (file size, schema, episode lengths, head and tail bytes, first and last episode content).
+// 0. Every rank must read the same dataset: with node-local disks one path can name different files, and each rank
+// hashes only its own episodes below, so a mix would go unnoticed. Ranks compare an identity (file size, schema,
+// episode lengths, head and tail bytes, first and last episode content).
+void source_agree_identity(Comm& comm, const FeatureCacheOptions& o, const TrajectoryReader& src) {
   std::string ident;
   comm.error_agree(error_capture([&] { ident = source_identity(o.data, src); }));
   const std::vector<std::string> all = comm.allgather(ident);
@@ -280,13 +260,17 @@ void feature_cache_build(Comm& comm, FrameEncoder& enc, const FeatureCacheOption
                 "node-local copies?): expected every rank to see the same dataset",
                 o.data, r);
   }));
+}
 
-  // 1. Source content hash: each rank hashes its episodes, then all digests are shared.
+// 1. Source content hash: each rank hashes its episodes (i % size == rank), then all digests are shared.
+std::string source_hash_episodes(Comm& comm, const TrajectoryReader& src, bool show) {
+  const int64_t n_ep = src.info().n_episodes;
+  const auto mine = [&](int64_t i) { return i % comm.size() == comm.rank(); };
   std::vector<std::array<uint8_t, 32>> digests(static_cast<std::size_t>(n_ep));
   int64_t my_frames = 0;
   for (int64_t i = 0; i < n_ep; ++i)
     if (mine(i)) my_frames += src.episode_length(i);
-  std::string err = error_capture([&] {
+  comm.error_agree(error_capture([&] {
     ProgressBar hp(show, "cache: hashing ", my_frames, "frames");
     for (int64_t i = 0; i < n_ep; ++i)
       if (mine(i)) {
@@ -294,21 +278,23 @@ void feature_cache_build(Comm& comm, FrameEncoder& enc, const FeatureCacheOption
         digests[static_cast<std::size_t>(i)] = trajectory_episode_digest(ep);
         hp.add(ep.T);
       }
-  });
-  comm.error_agree(err);
+  }));
   std::string blob(reinterpret_cast<const char*>(digests.data()), digests.size() * 32);
   std::vector<std::string> blobs = comm.allgather(blob);
   for (int64_t i = 0; i < n_ep; ++i) {
     const std::string& b = blobs[static_cast<std::size_t>(i % comm.size())];
     std::memcpy(digests[static_cast<std::size_t>(i)].data(), b.data() + i * 32, 32);
   }
-  const std::string source_hash = trajectory_content_hash(in, digests);
+  return trajectory_content_hash(src.info(), digests);
+}
 
-  // 2. Up to date already? Else prepare (or validate, when resuming) the parts directory.
-  const std::string dir = o.out + ".parts";
+// 2. Rank 0: is o.out already this cache (same source, encoder, dtype, compression, and no parts directory of an
+// unfinished build)? If not, prepares (or validates, when resuming) the parts directory. Agreed on every rank.
+bool cache_check_up_to_date(Comm& comm, const FeatureCacheOptions& o, const EncoderIdentity& id,
+                            const std::string& source_hash, const std::string& dir, int64_t n_ep) {
   const nlohmann::json manifest = build_manifest(id, o, source_hash, n_ep);
   int64_t up_to_date = 0;
-  err = "";
+  std::string err;
   if (comm.is_root()) {
     err = error_capture([&] {
       if (fs::exists(o.out) && !fs::exists(dir)) {
@@ -326,16 +312,22 @@ void feature_cache_build(Comm& comm, FrameEncoder& enc, const FeatureCacheOption
   }
   comm.error_agree(err);
   comm.bcast(&up_to_date, sizeof up_to_date);
-  if (up_to_date) {
-    if (show) std::fprintf(stderr, "cache: %s is up to date (same source and encoder); nothing to do\n", o.out.c_str());
-    return;
-  }
+  return up_to_date != 0;
+}
 
-  // 3. Encode this rank's unfinished episodes.
+struct EncodeCount {
+  double frames = 0;   // frames encoded this run, all ranks
+  double seconds = 0;  // rank 0's encoding time
+};
+
+// 3. Encodes this rank's unfinished episodes into their parts (a finished part is skipped: a resumed build).
+EncodeCount parts_encode_mine(Comm& comm, FrameEncoder& enc, const FeatureCacheOptions& o, const TrajectoryReader& src,
+                              const std::string& source_hash, const std::string& dir, bool show) {
+  const int64_t n_ep = src.info().n_episodes;
   std::vector<int64_t> todo;
   int64_t todo_frames = 0, skipped = 0;
   for (int64_t i = 0; i < n_ep; ++i)
-    if (mine(i)) {
+    if (i % comm.size() == comm.rank()) {
       if (part_done(part_path(dir, i), source_hash)) {
         ++skipped;
       } else {
@@ -348,21 +340,26 @@ void feature_cache_build(Comm& comm, FrameEncoder& enc, const FeatureCacheOption
     std::fprintf(stderr, "cache: resuming: %lld of %lld episodes already encoded\n", (long long)skipped_all,
                  (long long)n_ep);
   ProgressBar prog(show, comm.size() > 1 ? fmt::format("cache: rank 0 of {}", comm.size()) : "cache:", todo_frames, "frames");
-  err = error_capture([&] {
+  comm.error_agree(error_capture([&] {
     int64_t encoded = 0;
     for (int64_t i : todo) {
       JWM_CHECK(o.stop_after < 0 || encoded < o.stop_after,
                 "cache: stopped after {} episodes as requested (--stop-after); rerun without it to resume", encoded);
-      part_write(part_path(dir, i), enc, o, in, src.read_episode(i), source_hash, prog);
+      part_write(part_path(dir, i), enc, o, src.info(), src.read_episode(i), source_hash, prog);
       ++encoded;
     }
-  });
-  comm.error_agree(err);
-  const double enc_seconds = prog.seconds();
-  const double all_frames = comm.allreduce_sum(double(todo_frames));
+  }));
+  EncodeCount c;
+  c.seconds = prog.seconds();
+  c.frames = comm.allreduce_sum(double(todo_frames));
+  return c;
+}
 
-  // 4. Rank 0 merges; everyone learns whether it worked.
-  err = "";
+// 4. Rank 0 merges the parts into o.out; everyone learns whether it worked. Rank 0 reports what it wrote.
+void parts_merge_agreed(Comm& comm, const FeatureCacheOptions& o, const TrajectoryReader& src,
+                        const EncoderIdentity& id, const std::string& source_hash, const std::string& dir,
+                        const EncodeCount& c) {
+  std::string err;
   if (comm.is_root()) err = error_capture([&] { parts_merge(dir, o, src, id, source_hash); });
   comm.error_agree(err);
   if (comm.is_root()) {
@@ -373,12 +370,41 @@ void feature_cache_build(Comm& comm, FrameEncoder& enc, const FeatureCacheOption
       std::fprintf(stderr,
                    "cache: wrote %s: %lld episodes, %lld frames encoded this run (%.1f frames/s over %d rank%s), "
                    "%s %dx%dx%d, %.1f MiB (%lld bytes)\n",
-                   o.out.c_str(), (long long)n_ep, (long long)all_frames, enc_seconds > 0 ? all_frames / enc_seconds : 0.0,
-                   comm.size(), comm.size() > 1 ? "s" : "", feature_dtype_name(o.dtype), id.grid_h, id.grid_w, id.width,
-                   bytes / 1048576.0, (long long)bytes);
+                   o.out.c_str(), (long long)src.info().n_episodes, (long long)c.frames,
+                   c.seconds > 0 ? c.frames / c.seconds : 0.0, comm.size(), comm.size() > 1 ? "s" : "",
+                   feature_dtype_name(o.dtype), id.grid_h, id.grid_w, id.width, bytes / 1048576.0, (long long)bytes);
     }
   }
   comm.barrier();
+}
+
+}  // namespace
+
+void feature_cache_build(Comm& comm, FrameEncoder& enc, const FeatureCacheOptions& o) {
+  JWM_CHECK(o.compress >= 0 && o.compress <= 9, "--compress {}: expected 0..9", o.compress);
+  JWM_CHECK(o.batch >= 1, "--batch {}: expected >= 1", o.batch);
+  JWM_CHECK(!o.out.empty(), "--out: expected an output path");
+  JWM_CHECK(!fs::is_directory(o.out), "--out {}: is a directory: expected a file path for the cache", o.out);
+  // By identity, not path string: "./v.h5", "../d/v.h5" or a symlink all name the dataset itself.
+  file_check_not_input("--out", o.out, {{"--data", o.data}});
+  const EncoderIdentity id = enc.identity();
+  JWM_CHECK(id.grid_h > 0 && id.grid_w > 0 && id.width > 0, "encoder {}: token grid {}x{} and width {} must be > 0",
+            id.name, id.grid_h, id.grid_w, id.width);
+  const bool show = o.progress && comm.is_root();
+  // Opened under capture: a file visible on some ranks only must fail everywhere, not hang the others.
+  std::unique_ptr<TrajectoryReader> src_ptr;
+  comm.error_agree(error_capture([&] { src_ptr = std::make_unique<TrajectoryReader>(o.data); }));
+  const TrajectoryReader& src = *src_ptr;
+
+  source_agree_identity(comm, o, src);
+  const std::string source_hash = source_hash_episodes(comm, src, show);
+  const std::string dir = o.out + ".parts";
+  if (cache_check_up_to_date(comm, o, id, source_hash, dir, src.info().n_episodes)) {
+    if (show) std::fprintf(stderr, "cache: %s is up to date (same source and encoder); nothing to do\n", o.out.c_str());
+    return;
+  }
+  const EncodeCount c = parts_encode_mine(comm, enc, o, src, source_hash, dir, show);
+  parts_merge_agreed(comm, o, src, id, source_hash, dir, c);
 }
 
 }  // namespace jwm
