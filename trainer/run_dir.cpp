@@ -65,7 +65,107 @@ std::string dangling_latest(const fs::path& run) {
   return fs::read_symlink(l, ec).string();
 }
 
+// The JSON value at key of object o (where names it in messages), of the type is_t checks, or a one-line error.
+template <class Is>
+const nlohmann::json& json_field(const nlohmann::json& o, const char* key, const std::string& where, const char* type,
+                                 Is is_t) {
+  const auto it = o.find(key);
+  JWM_CHECK(it != o.end(), "{}: no \"{}\": expected a jwm run.json", where, key);
+  JWM_CHECK(is_t(*it), "{}: \"{}\" is {}: expected {}", where, key, it->type_name(), type);
+  return *it;
+}
+
+bool is_string(const nlohmann::json& v) { return v.is_string(); }
+bool is_object(const nlohmann::json& v) { return v.is_object(); }
+
+// 1 .. 2^31 - 1, an integer (a float, 1e999 or a negative number is not a pid)
+bool pid_valid(int64_t pid) { return pid >= 1 && pid <= 0x7fffffff; }
+bool is_pid(const nlohmann::json& v) {
+  if (v.is_number_unsigned()) return v.get<uint64_t>() >= 1 && v.get<uint64_t>() <= 0x7fffffffu;  // 2^64 - 1 too
+  return v.is_number_integer() && pid_valid(v.get<int64_t>());
+}
+
+// YYYY-MM-DDTHH:MM:SSZ, as utc_now writes it
+bool is_utc(std::string_view t) {
+  static constexpr std::string_view shape = "dddd-dd-ddTdd:dd:ddZ";
+  if (t.size() != shape.size()) return false;
+  for (std::size_t i = 0; i < t.size(); ++i)
+    if (shape[i] == 'd' ? (t[i] < '0' || t[i] > '9') : t[i] != shape[i]) return false;
+  return true;
+}
+
 }  // namespace
+
+RunRecord run_dir_parse_json(std::string_view bytes, const std::string& path) {
+  JWM_CHECK(bytes.size() <= kRunJsonMaxBytes, "{}: {} bytes: expected a run.json of at most {} bytes", path,
+            bytes.size(), kRunJsonMaxBytes);
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(bytes);
+  } catch (const nlohmann::json::exception& e) {
+    JWM_FAIL("{}: malformed: {}", path, e.what());
+  }
+  JWM_CHECK(j.is_object(), "{}: is a JSON {}: expected an object (a jwm run.json)", path, j.type_name());
+  JWM_CHECK(json_field(j, "format", path, "a string", is_string).get<std::string>() == kRunFormat,
+            "{}: format is not '{}'", path, kRunFormat);
+  if (const auto v = j.find("format_version"); v != j.end())
+    JWM_CHECK(v->is_number_integer() && v->get<int64_t>() == 1, "{}: format_version {}: expected 1", path, v->dump());
+  RunRecord r;
+  r.config_hash = json_field(j, "config_hash", path, "a string", is_string).get<std::string>();
+  const std::string cwhere = path + ": cache";
+  const nlohmann::json& c = json_field(j, "cache", path, "an object", is_object);
+  r.cache_id = json_field(c, "identity", cwhere, "a string", is_string).get<std::string>();
+  r.cache_path = c.contains("path") ? json_field(c, "path", cwhere, "a string", is_string).get<std::string>() : "?";
+  if (j.contains("created")) {
+    const std::string where = path + ": created";
+    const nlohmann::json& cr = json_field(j, "created", path, "an object", is_object);
+    r.created_pid = json_field(cr, "pid", where, "an integer in 1 .. 2^31 - 1", is_pid).get<int64_t>();
+    r.created_host = json_field(cr, "host", where, "a string", is_string).get<std::string>();
+    r.created_utc = json_field(cr, "utc", where, "a string", is_string).get<std::string>();
+  }
+  return r;
+}
+
+RunLockHolder run_dir_parse_lock(std::string_view bytes, const std::string& path) {
+  constexpr const char* expected = "expected one line 'pid P on HOST since YYYY-MM-DDTHH:MM:SSZ'";
+  JWM_CHECK(bytes.size() <= kRunLockMaxBytes, "{}: {} bytes: {}", path, bytes.size(), expected);
+  if (!bytes.empty() && bytes.back() == '\n') bytes.remove_suffix(1);
+  // "pid", P, "on", HOST, "since", UTC: six fields split at single spaces
+  std::vector<std::string_view> f;
+  for (std::size_t at = 0;;) {
+    const std::size_t sp = bytes.find(' ', at);
+    f.push_back(bytes.substr(at, sp == std::string_view::npos ? std::string_view::npos : sp - at));
+    if (sp == std::string_view::npos || f.size() > 6) break;
+    at = sp + 1;
+  }
+  JWM_CHECK(f.size() == 6 && f[0] == "pid" && f[2] == "on" && f[4] == "since", "{}: '{}': {}", path, bytes, expected);
+  RunLockHolder h;
+  const std::string_view pid = f[1];
+  JWM_CHECK(!pid.empty() && pid.size() <= 10 && pid[0] != '0' &&
+                std::all_of(pid.begin(), pid.end(), [](char c) { return c >= '0' && c <= '9'; }),
+            "{}: pid '{}': expected a decimal integer in 1 .. 2^31 - 1", path, pid);
+  h.pid = std::stoll(std::string(pid));  // at most 10 digits: no overflow
+  JWM_CHECK(pid_valid(h.pid), "{}: pid {}: expected a decimal integer in 1 .. 2^31 - 1", path, h.pid);
+  JWM_CHECK(!f[3].empty() && std::all_of(f[3].begin(), f[3].end(),
+                                         [](char c) { return static_cast<unsigned char>(c) > 0x20 && c != 0x7f; }),
+            "{}: host '{}': expected a host name", path, f[3]);
+  JWM_CHECK(is_utc(f[5]), "{}: since '{}': expected a UTC time YYYY-MM-DDTHH:MM:SSZ", path, f[5]);
+  h.host = f[3], h.since = f[5];
+  return h;
+}
+
+nlohmann::json run_dir_record_to_json(const RunRecord& r) {
+  nlohmann::json j{{"format", kRunFormat},
+                   {"format_version", 1},
+                   {"config_hash", r.config_hash},
+                   {"cache", {{"path", r.cache_path}, {"identity", r.cache_id}}}};
+  if (r.created_pid != 0) j["created"] = {{"host", r.created_host}, {"pid", r.created_pid}, {"utc", r.created_utc}};
+  return j;
+}
+
+std::string run_lock_holder_describe(const RunLockHolder& h) {
+  return fmt::format("pid {} on {} since {}", h.pid, h.host, h.since);
+}
 
 std::string run_cache_identity(const std::string& cache_path) {
   if (const auto d = h5::file_seal_digest(cache_path)) return fmt::format("seal:{:016x}", *d);
@@ -95,15 +195,20 @@ RunDirLock::RunDirLock(const std::string& run_dir) {
   JWM_CHECK(fd_ >= 0, "{}: run directory is not writable: cannot create {}: {}", run_dir, p, std::strerror(errno));
   if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
     const int e = errno;
-    char holder[512] = {};
-    const ssize_t n = ::pread(fd_, holder, sizeof holder - 1, 0);
+    char holder[kRunLockMaxBytes + 1] = {};  // one byte more than a holder line may have: run_dir_parse_lock refuses it
+    const ssize_t n = ::pread(fd_, holder, sizeof holder, 0);
     ::close(fd_);
     fd_ = -1;
-    std::string who(holder, std::size_t(std::max<ssize_t>(n, 0)));
-    while (!who.empty() && (who.back() == '\n' || who.back() == ' ')) who.pop_back();
+    std::string who = "starting up";  // holds the lock, has not recorded itself yet
+    if (n > 0) {
+      try {
+        who = run_lock_holder_describe(run_dir_parse_lock(std::string_view(holder, std::size_t(n)), p));
+      } catch (const Error& err) {
+        who = fmt::format("holder not recorded: {}", err.what());
+      }
+    }
     JWM_CHECK(e != EWOULDBLOCK, "--run-dir {}: in use by another training ({}; lock {}): a run directory belongs to one "
-              "run: wait for it to end or choose another --run-dir", run_dir,
-              n > 0 ? who : std::string("starting up"), p);
+              "run: wait for it to end or choose another --run-dir", run_dir, who, p);
     JWM_FAIL("{}: cannot lock: {} (the run directory's filesystem must support flock)", p, std::strerror(e));
   }
 }
@@ -148,24 +253,18 @@ std::shared_ptr<RunDirLock> run_dir_claim(const std::string& run_dir, const RunI
   check_marked();
   auto lock = std::make_shared<RunDirLock>(run_dir);  // from here on no other training looks at run_dir
   const bool marked = check_marked();
-  nlohmann::json rj;
+  RunRecord rj;
   if (marked) {
     file_check_regular("--run-dir", rj_path.string());
-    std::ifstream f(rj_path);
-    try {
-      rj = nlohmann::json::parse(f);
-      JWM_CHECK(rj.at("format").get<std::string>() == kRunFormat, "{}: format is not '{}'", rj_path.string(), kRunFormat);
-      (void)rj.at("config_hash").get<std::string>(), (void)rj.at("cache").at("identity").get<std::string>();
-    } catch (const nlohmann::json::exception& e) {
-      JWM_FAIL("{}: malformed: {}", rj_path.string(), e.what());
-    }
+    const std::uintmax_t size = fs::file_size(rj_path, ec);
+    JWM_CHECK(!ec && size <= kRunJsonMaxBytes, "{}: {} bytes: expected a run.json of at most {} bytes",
+              rj_path.string(), ec ? std::string("unknown size, ") + ec.message() : std::to_string(size),
+              kRunJsonMaxBytes);
+    rj = run_dir_parse_json(file_read_all("--run-dir", rj_path.string()), rj_path.string());
   }
-  const auto recorded_cache = [&] {
-    return fmt::format("{} (identity {})", rj["cache"].value("path", std::string("?")),
-                       rj["cache"]["identity"].get<std::string>());
-  };
+  const auto recorded_cache = [&] { return fmt::format("{} (identity {})", rj.cache_path, rj.cache_id); };
   if (resume) {
-    JWM_CHECK(rj["cache"]["identity"] == id.cache_id,
+    JWM_CHECK(rj.cache_id == id.cache_id,
               "--resume: data.cache {} (identity {}) is not the cache this run was trained on, {} recorded in {}: "
               "expected the same cache", id.cache_path, id.cache_id, recorded_cache(), rj_path.string());
     const std::string d = dangling_latest(run);
@@ -181,21 +280,18 @@ std::shared_ptr<RunDirLock> run_dir_claim(const std::string& run_dir, const RunI
   }
   if (marked) {
     // a run that ended before its first checkpoint may start again, if it is the same run
-    JWM_CHECK(rj["cache"]["identity"] == id.cache_id,
+    JWM_CHECK(rj.cache_id == id.cache_id,
               "--run-dir {}: belongs to a run on another cache, {} recorded in {}; data.cache is {} (identity {}): "
               "its norm_stats.json and logs are that run's: choose another --run-dir", run_dir, recorded_cache(),
               rj_path.string(), id.cache_path, id.cache_id);
-    JWM_CHECK(rj["config_hash"] == id.config_hash,
+    JWM_CHECK(rj.config_hash == id.config_hash,
               "--run-dir {}: belongs to a run with another resolved config (hash {} in {}, this run's {}): choose "
-              "another --run-dir", run_dir, rj["config_hash"].get<std::string>().substr(0, 12), rj_path.string(),
+              "another --run-dir", run_dir, rj.config_hash.substr(0, 12), rj_path.string(),
               id.config_hash.substr(0, 12));
     return lock;
   }
-  const nlohmann::json j{{"format", kRunFormat},
-                         {"format_version", 1},
-                         {"config_hash", id.config_hash},
-                         {"cache", {{"path", id.cache_path}, {"identity", id.cache_id}}},
-                         {"created", {{"host", host_name()}, {"pid", ::getpid()}, {"utc", utc_now()}}}};
+  const nlohmann::json j =
+      run_dir_record_to_json(RunRecord{id.config_hash, id.cache_path, id.cache_id, ::getpid(), host_name(), utc_now()});
   const std::string tmp = rj_path.string() + ".partial";
   {
     std::ofstream f(tmp, std::ios::trunc);

@@ -1,5 +1,6 @@
 // run_dir.h — a run directory belongs to one run: jwm creates and marks it (run.json) and locks it while it trains.
-// defines: RunIdentity, RunDirLock, run_cache_identity, run_dir_claim
+// defines: RunIdentity, RunRecord, RunLockHolder, RunDirLock, run_cache_identity, run_dir_parse_json,
+//          run_dir_record_to_json, run_dir_parse_lock, run_lock_holder_describe, run_dir_claim
 //
 // Note [Run directory ownership]: `jwm train --run-dir D` writes config.json, norm_stats.json, the logs and the
 // checkpoints of one run into D, and `--resume` trusts all of them. So D must never be shared:
@@ -17,8 +18,11 @@
 //     Lustre/GPFS/NFSv4 mounts; a filesystem without it is refused with one line rather than left unlocked).
 // Every refusal is one line naming D and what was expected, before anything in D is written.
 #pragma once
+#include <cstdint>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
+#include <string_view>
 
 namespace jwm {
 
@@ -27,6 +31,44 @@ struct RunIdentity {
   std::string cache_path;   // data.cache as given (messages only)
   std::string cache_id;     // run_cache_identity(data.cache)
 };
+
+// run.json of a run directory, as jwm wrote it.
+struct RunRecord {
+  std::string config_hash;  // run_config_hash of the run's resolved config
+  std::string cache_path;   // data.cache as given ("?" if not recorded; messages only)
+  std::string cache_id;     // run_cache_identity of that cache
+  // who created the directory (informational): 0 / "" when run.json has no "created"
+  int64_t created_pid = 0;
+  std::string created_host, created_utc;
+};
+
+// The holder line of run.lock, "pid P on HOST since YYYY-MM-DDTHH:MM:SSZ" (RunDirLock::record_holder).
+struct RunLockHolder {
+  int64_t pid = 0;    // 1 .. 2^31 - 1
+  std::string host;   // gethostname, "?" if unknown; no spaces or control characters
+  std::string since;  // UTC, as above
+};
+
+constexpr std::size_t kRunJsonMaxBytes = 1 << 20;  // a real run.json is under 1 KiB (plus the cache path)
+constexpr std::size_t kRunLockMaxBytes = 1024;     // a holder line: pid, a host name (<= 255), a time
+
+// The bytes of a run.json (path names it in errors): a JSON object with format "jwm-run", format_version 1 if
+// given, config_hash and cache.identity strings, cache.path a string if given, created {host, pid, utc} with a
+// pid in 1 .. 2^31 - 1 if given. Anything else, or more than kRunJsonMaxBytes, is a one-line jwm::Error naming
+// path and the key. Pure: no file is touched (fuzzed by tests/fuzz/fuzz_run_dir.cpp).
+RunRecord run_dir_parse_json(std::string_view bytes, const std::string& path);
+
+// run.json's content for r (what run_dir_claim writes; "created" only if r.created_pid != 0). run_dir_parse_json
+// of its dump gives r back.
+nlohmann::json run_dir_record_to_json(const RunRecord& r);
+
+// The bytes of run.lock (one holder line, an optional trailing newline): the holder, or a one-line jwm::Error
+// naming path and what was expected. Empty bytes (a holder still starting up) are an error too: the caller
+// tells that case apart. Pure, like run_dir_parse_json.
+RunLockHolder run_dir_parse_lock(std::string_view bytes, const std::string& path);
+
+// "pid P on HOST since UTC": the holder line record_holder writes and a refused contender prints.
+std::string run_lock_holder_describe(const RunLockHolder& h);
 
 // Content identity of a feature cache: "seal:<digest64>" for a file jwm sealed (the digest of every byte, which
 // file_open checks), else "head-tail:<SHA-256 of the size and the first and last 64 KiB>".

@@ -1,7 +1,9 @@
 // test_run_dir.cpp — the run directory's claim and lock (trainer/run_dir.h, Note [Run directory ownership]) on
 // planted directories, without training: each rule refuses with its one line and leaves the directory as it was;
 // the lock excludes a second holder (another open file description, as another process would have) and is gone
-// with its holder; the cache identity is the seal's digest, or the head-tail digest of an unsealed file.
+// with its holder; the cache identity is the seal's digest, or the head-tail digest of an unsealed file; the pure
+// parsers of run.json and run.lock refuse bad JSON, missing keys, wrong types, bad pids and huge inputs with one
+// line naming the file and the key (fuzzed: tests/fuzz/fuzz_run_dir.cpp).
 // End to end (two processes, kill -9, MPMD): tests/cli/test_run_dir.sh.
 #include <gtest/gtest.h>
 
@@ -125,6 +127,131 @@ TEST_F(RunDirTest, CacheIdentityIsTheSealOrTheContent) {
   EXPECT_EQ(a.rfind("head-tail:", 0), 0u) << a;
   touch(root / "u.h5", std::string(99999, 'a') + "b");  // the last byte differs
   EXPECT_NE(run_cache_identity(dir("u.h5")), a);
+}
+
+// A valid run.json, as run_dir_claim writes it, with `edit` replacing the text `from` (must occur).
+std::string run_json(const std::string& from = "", const std::string& to = "") {
+  std::string s = R"({"format": "jwm-run", "format_version": 1, "config_hash": "abc",
+    "cache": {"path": "c.h5", "identity": "seal:0123456789abcdef"},
+    "created": {"host": "node1", "pid": 4242, "utc": "2026-12-21T22:00:00Z"}})";
+  if (!from.empty()) {
+    const auto at = s.find(from);
+    if (at == std::string::npos) ADD_FAILURE() << "run_json: no '" << from << "' to replace";
+    else s.replace(at, from.size(), to);
+  }
+  return s;
+}
+
+TEST(RunDirParse, JsonGivesTheTypedRecord) {
+  const RunRecord r = run_dir_parse_json(run_json(), "d/run.json");
+  EXPECT_EQ(r.config_hash, "abc");
+  EXPECT_EQ(r.cache_path, "c.h5");
+  EXPECT_EQ(r.cache_id, "seal:0123456789abcdef");
+  EXPECT_EQ(r.created_pid, 4242);
+  EXPECT_EQ(r.created_host, "node1");
+  EXPECT_EQ(r.created_utc, "2026-12-21T22:00:00Z");
+  // cache.path, format_version and created are optional
+  const RunRecord m = run_dir_parse_json(R"({"format":"jwm-run","config_hash":"h","cache":{"identity":"x"}})", "r");
+  EXPECT_EQ(m.cache_path, "?");
+  EXPECT_EQ(m.created_pid, 0);
+}
+
+// every refusal is one line that names the file and what is wrong
+void expect_refused(const std::string& bytes, const std::string& what, bool lock = false) {
+  const std::string e = error_of([&] {
+    if (lock) run_dir_parse_lock(bytes, "d/run.lock");
+    else run_dir_parse_json(bytes, "d/run.json");
+  });
+  EXPECT_NE(e.find(lock ? "d/run.lock: " : "d/run.json: "), std::string::npos) << e;
+  EXPECT_NE(e.find(what), std::string::npos) << "expected '" << what << "' in: " << e;
+  EXPECT_EQ(e.find('\n'), std::string::npos) << e;
+}
+
+TEST(RunDirParse, JsonRefusesBadJsonMissingKeysWrongTypes) {
+  expect_refused("", "malformed");
+  expect_refused(run_json().substr(0, 40), "malformed");  // truncated
+  expect_refused("{\"format\": \"jwm-run\",\n\"x\": ]", "malformed");
+  expect_refused("[1, 2]", "is a JSON array: expected an object");
+  expect_refused("\"jwm-run\"", "is a JSON string: expected an object");
+  expect_refused(run_json("\"format\": \"jwm-run\", ", ""), "no \"format\"");
+  expect_refused(run_json("\"jwm-run\"", "\"jwm-other\""), "format is not 'jwm-run'");
+  expect_refused(run_json("\"jwm-run\"", "7"), "\"format\" is number: expected a string");
+  expect_refused(run_json("\"format_version\": 1", "\"format_version\": 2"), "format_version 2: expected 1");
+  expect_refused(run_json("\"format_version\": 1", "\"format_version\": \"1\""), "format_version \"1\": expected 1");
+  expect_refused(run_json("\"config_hash\": \"abc\",", ""), "no \"config_hash\"");
+  expect_refused(run_json("\"abc\"", "null"), "\"config_hash\" is null: expected a string");
+  expect_refused(run_json("\"identity\": \"seal:0123456789abcdef\"", "\"id\": \"x\""), "cache: no \"identity\"");
+  expect_refused(run_json("\"seal:0123456789abcdef\"", "[]"), "cache: \"identity\" is array: expected a string");
+  expect_refused(run_json("\"c.h5\"", "5"), "cache: \"path\" is number: expected a string");
+  expect_refused(run_json("{\"path\": \"c.h5\", \"identity\": \"seal:0123456789abcdef\"}", "\"c.h5\""),
+                 "\"cache\" is string: expected an object");
+  expect_refused(run_json("\"node1\"", "false"), "created: \"host\" is boolean: expected a string");
+}
+
+TEST(RunDirParse, JsonRefusesANonIntegerOrOutOfRangePid) {
+  for (const char* pid : {"-1", "0", "2147483648", "18446744073709551615", "1.5", "4242.0", "1e3", "\"4242\"", "null"})
+  {
+    SCOPED_TRACE(pid);
+    expect_refused(run_json("4242", pid), "created: \"pid\" is ");
+  }
+  // NaN and Infinity are not JSON; a number beyond a double is not read as an infinity
+  for (const char* pid : {"NaN", "Infinity", "-Infinity", "1e999", "-1e999"})
+    expect_refused(run_json("4242", pid), "malformed");
+  EXPECT_EQ(run_dir_parse_json(run_json("4242", "2147483647"), "r").created_pid, 2147483647);
+}
+
+TEST(RunDirParse, JsonRefusesAHugeInput) {
+  const std::string huge = run_json("\"abc\"", "\"" + std::string(kRunJsonMaxBytes, 'h') + "\"");
+  expect_refused(huge, std::to_string(huge.size()) + " bytes: expected a run.json of at most");
+  // deep nesting within the bound is a clean refusal (or a record), never a stack overflow
+  const std::string deep = std::string(100000, '[') + std::string(100000, ']');
+  expect_refused(deep, "is a JSON array");
+}
+
+TEST(RunDirParse, LockGivesTheHolder) {
+  const RunLockHolder h = run_dir_parse_lock("pid 4242 on node1.cluster since 2026-12-21T22:00:00Z\n", "l");
+  EXPECT_EQ(h.pid, 4242);
+  EXPECT_EQ(h.host, "node1.cluster");
+  EXPECT_EQ(h.since, "2026-12-21T22:00:00Z");
+  EXPECT_EQ(run_lock_holder_describe(h), "pid 4242 on node1.cluster since 2026-12-21T22:00:00Z");
+  EXPECT_EQ(run_dir_parse_lock("pid 1 on ? since 2026-12-21T22:00:00Z", "l").host, "?");  // no newline, unknown host
+}
+
+TEST(RunDirParse, LockRefusesWhatRecordHolderNeverWrites) {
+  const std::string ok_tail = " on node1 since 2026-12-21T22:00:00Z\n";
+  for (const char* pid : {"-5", "0", "007", "nan", "inf", "1e3", "2147483648", "99999999999999999999", "4 2", ""})
+    expect_refused(std::string("pid ") + pid + ok_tail, "", true);
+  expect_refused("pid -5" + ok_tail, "pid '-5': expected a decimal integer in 1 .. 2^31 - 1", true);
+  expect_refused("pid 2147483648" + ok_tail, "pid 2147483648: expected a decimal integer", true);
+  expect_refused("", "expected one line 'pid P on HOST since", true);
+  expect_refused("pid 4242 on node1", "expected one line", true);  // truncated
+  expect_refused("pid 4242 on node1 since 2026-12-21T22:00", "since '2026-12-21T22:00': expected a UTC time", true);
+  expect_refused("pid 4242 on node1 since 2026-12-21T22:00:00Z\n\n", "since '2026-12-21T22:00:00Z\\n': expected a UTC", true);
+  expect_refused("pid 4242 on node1 since 2026-12-21T22:00:00Z extra", "expected one line", true);
+  expect_refused("pid 4242 on  since 2026-12-21T22:00:00Z", "host '': expected a host name", true);
+  expect_refused(std::string("pid 4242 on no\x01" "de since 2026-12-21T22:00:00Z"), "host 'no\\x01de': expected a host name",
+                 true);
+  expect_refused("pid 4242 on " + std::string(kRunLockMaxBytes, 'h') + " since 2026-12-21T22:00:00Z",
+                 "bytes: expected one line", true);
+}
+
+TEST_F(RunDirTest, ARunJsonTheParserRefusesIsRefusedByTheClaim) {
+  { const auto l = run_dir_claim(dir("r"), kId, false); }
+  touch(root / "r/run.json", run_json("\"format\": \"jwm-run\", ", ""));
+  EXPECT_NE(error_of([&] { run_dir_claim(dir("r"), kId, true); }).find("run.json: no \"format\""), std::string::npos);
+  touch(root / "r/run.json", run_json("\"c.h5\"", "5"));  // before: a bare nlohmann type_error escaped
+  EXPECT_NE(error_of([&] { run_dir_claim(dir("r"), kId, true); }).find("cache: \"path\" is number"), std::string::npos);
+  touch(root / "r/run.json", std::string(kRunJsonMaxBytes + 1, ' '));
+  EXPECT_NE(error_of([&] { run_dir_claim(dir("r"), kId, true); }).find("bytes: expected a run.json of at most"),
+            std::string::npos);
+}
+
+TEST_F(RunDirTest, AnUnreadableHolderLineStillNamesTheLock) {
+  const auto held = run_dir_claim(dir("r"), kId, false);
+  touch(root / "r/run.lock", "pid -1 on x since then\n");  // the same file: the flock stays held
+  const std::string e = error_of([&] { RunDirLock l(dir("r")); });
+  EXPECT_NE(e.find("in use by another training (holder not recorded: "), std::string::npos) << e;
+  EXPECT_NE(e.find("pid '-1': expected a decimal integer"), std::string::npos) << e;
 }
 
 }  // namespace
