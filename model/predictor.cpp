@@ -64,120 +64,141 @@ static void slot_add(std::vector<Slot>& slots, const char* name, int64_t n) {
   slots.push_back({name, n});
 }
 
+// predictor_acts_make's arena, as a list of requests in arena order: buffer *p gets n floats (none if 0); name is
+// its kind in the size report.
 template <class T>
-PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_t T_, bool train, bool allocate) {
-  JWM_CHECK(B > 0 && T_ > 0 && T_ <= c.frames, "predictor activations: B={} T={}: expected B > 0 and 0 < T <= frames={}",
-            B, T_, c.frames);
-  {
-    // Every size below is at most rows B·T·S × a width ≤ wmax × (depth + 8) tensors × sizeof(T): bounded once in
-    // floating point, no int64 product below can overflow (model-info --batch 2^63−1 printed negative sizes).
-    const int64_t wmax = std::max({6 * c.D, c.F, c.encoder_dim, c.embed_dim, c.proprio_embed_dim, c.action_dim,
-                                   c.proprio_dim, c.Aout, int64_t(1)});
-    const long double bound = (long double)B * (long double)T_ * (long double)std::max<int64_t>(c.S, 1) *
-                              (long double)wmax * (long double)(c.depth + 8) * (long double)sizeof(T);
-    JWM_CHECK(bound < 0x1p62L,
-              "predictor activations: B={} T={} at width D={}, depth {}: about {:.3g} bytes, expected < 2^62 (batch or "
-              "candidates too large)",
-              B, T_, c.D, c.depth, double(bound));
-  }
-  PredictorActs<T> a;
-  a.B = B, a.Tf = T_, a.train = train;
-  const int64_t D = c.D, F = c.F, L = T_ * c.S, M = B * L, BT = B * T_, BTN = BT * c.N;
-  const bool adaln = c.cond == Cond::adaln;
-  const int64_t nblk = train ? c.depth : 1;
-  // fused attention (Note [Fused attention]): training keeps the row log-sum-exp only, inference nothing
-  const int64_t prob = train ? attention_fused_stats_size(B, c.heads, T_, c.S) : 0;
+struct ActsRequest {
+  T** p;
+  const char* name;
+  int64_t n;
+};
 
-  struct Req {
-    T** p;
-    const char* name;
-    int64_t n;
-  };
-  std::vector<Req> reqs;
-  auto take = [&](T** p, const char* name, int64_t n) { reqs.push_back({p, name, n}); };
+// The sizes the requests are made of.
+struct ActsDims {
+  int64_t D, F, L, M, BT, BTN;  // width, MLP width, tokens per sample T·S, rows B·L, B·T, B·T·N
+  bool adaln;
+  int64_t nblk;  // blocks with their own buffers: depth when training, 1 (reused by every block) for inference
+  int64_t prob;  // per block: fused attention row statistics (Note [Fused attention]); none for inference
+};
+
+// Every size is at most rows B·T·S × a width ≤ wmax × (depth + 8) tensors × sizeof(T): bounded once in floating
+// point, so no int64 product of the requests can overflow (model-info --batch 2^63−1 printed negative sizes).
+static void acts_check_bound(const PredictorConfig& c, int64_t B, int64_t T_, std::size_t elem_bytes) {
+  const int64_t wmax = std::max({6 * c.D, c.F, c.encoder_dim, c.embed_dim, c.proprio_embed_dim, c.action_dim,
+                                 c.proprio_dim, c.Aout, int64_t(1)});
+  const long double bound = (long double)B * (long double)T_ * (long double)std::max<int64_t>(c.S, 1) *
+                            (long double)wmax * (long double)(c.depth + 8) * (long double)elem_bytes;
+  JWM_CHECK(bound < 0x1p62L,
+            "predictor activations: B={} T={} at width D={}, depth {}: about {:.3g} bytes, expected < 2^62 (batch or "
+            "candidates too large)",
+            B, T_, c.D, c.depth, double(bound));
+}
+
+// Inputs (training keeps its own copies), embeddings, the residual stream and the output heads.
+template <class T>
+static void acts_request_io(std::vector<ActsRequest<T>>& r, PredictorActs<T>& a, const PredictorConfig& c,
+                            const ActsDims& d, bool train) {
+  const auto take = [&](T** p, const char* name, int64_t n) { r.push_back({p, name, n}); };
   if (train) {
-    take(&a.z, "inputs z", BTN * c.encoder_dim);
-    take(&a.a, "inputs a", BT * c.action_dim);
-    take(&a.q, "inputs q", BT * std::max<int64_t>(c.proprio_dim, 1));
+    take(&a.z, "inputs z", d.BTN * c.encoder_dim);
+    take(&a.a, "inputs a", d.BT * c.action_dim);
+    take(&a.q, "inputs q", d.BT * std::max<int64_t>(c.proprio_dim, 1));
   }
-  take(&a.xe, "embed out", BTN * c.embed_dim);
-  take(&a.ae, "action emb", BT * c.Aout);
-  take(&a.sae, "silu(action emb)", adaln ? BT * D : 0);
-  take(&a.qe, "proprio emb", c.proprio != ProprioMode::none ? BT * c.proprio_embed_dim : 0);
-  take(&a.mods, "adaln modulation", adaln ? nblk * BT * 6 * D : 0);
-  take(&a.pos, "sincos table", c.pos == Pos::sincos ? L * D : 0);
-  take(&a.x, "residual", M * D);
-  take(&a.xn, "final norm", M * D);
-  take(&a.meanf, "final norm stats", M);
-  take(&a.rstdf, "final norm stats", M);
-  take(&a.xv, "visual slice", BTN * c.embed_dim);
-  take(&a.vis, "visual out", BTN * c.encoder_dim);
-  take(&a.prop, "proprio out", BT * predictor_proprio_floats(c));
+  take(&a.xe, "embed out", d.BTN * c.embed_dim);
+  take(&a.ae, "action emb", d.BT * c.Aout);
+  take(&a.sae, "silu(action emb)", d.adaln ? d.BT * d.D : 0);
+  take(&a.qe, "proprio emb", c.proprio != ProprioMode::none ? d.BT * c.proprio_embed_dim : 0);
+  take(&a.mods, "adaln modulation", d.adaln ? d.nblk * d.BT * 6 * d.D : 0);
+  take(&a.pos, "sincos table", c.pos == Pos::sincos ? d.L * d.D : 0);
+  take(&a.x, "residual", d.M * d.D);
+  take(&a.xn, "final norm", d.M * d.D);
+  take(&a.meanf, "final norm stats", d.M);
+  take(&a.rstdf, "final norm stats", d.M);
+  take(&a.xv, "visual slice", d.BTN * c.embed_dim);
+  take(&a.vis, "visual out", d.BTN * c.encoder_dim);
+  take(&a.prop, "proprio out", d.BT * predictor_proprio_floats(c));
+}
 
-  a.blocks.resize(std::size_t(nblk));
-  T* shared_qkv = nullptr;
-  T* shared_po = nullptr;
-  T* shared_f2 = nullptr;
-  take(&shared_qkv, "block qkv (shared)", train ? 0 : M * 3 * D);
-  if (train && !adaln) {
-    take(&shared_po, "block proj out (shared)", M * D);
-    take(&shared_f2, "block fc2 out (shared)", M * D);
+// Buffers one block's pointers share (set in acts_place): inference qkv; training proj out / fc2 out without adaLN.
+template <class T>
+struct ActsShared {
+  T* qkv = nullptr;
+  T* po = nullptr;
+  T* f2 = nullptr;
+};
+
+// Per block: training keeps every cache backward reads; inference has one scratch set that every block reuses.
+// a.blocks must have its final size (the requests point into it).
+template <class T>
+static void acts_request_blocks(std::vector<ActsRequest<T>>& r, PredictorActs<T>& a, ActsShared<T>& sh,
+                                const ActsDims& d, bool train) {
+  const auto take = [&](T** p, const char* name, int64_t n) { r.push_back({p, name, n}); };
+  const int64_t M = d.M, D = d.D, F = d.F;
+  take(&sh.qkv, "block qkv (shared)", train ? 0 : M * 3 * D);
+  if (train && !d.adaln) {
+    take(&sh.po, "block proj out (shared)", M * D);
+    take(&sh.f2, "block fc2 out (shared)", M * D);
   }
-  for (int64_t l = 0; l < nblk; ++l) {
-    auto& b = a.blocks[std::size_t(l)];
+  for (auto& b : a.blocks) {
     if (train) {
       take(&b.x_in, "block caches", M * D);
       take(&b.mean1, "block caches", M);
       take(&b.rstd1, "block caches", M);
       take(&b.ln1, "block caches", M * D);
-      take(&b.h1, "block caches", adaln ? M * D : 0);
+      take(&b.h1, "block caches", d.adaln ? M * D : 0);
       // the qkv rows, not split q, k, v: the fused attention reads (and rotates) them in place, both passes
       take(&b.qkv, "block caches", M * 3 * D);
-      take(&b.prob, "attention row stats", prob);
+      take(&b.prob, "attention row stats", d.prob);
       take(&b.ao, "block caches", M * D);
-      take(&b.po, "block caches", adaln ? M * D : 0);
+      take(&b.po, "block caches", d.adaln ? M * D : 0);
       take(&b.xa, "block caches", M * D);
       take(&b.mean2, "block caches", M);
       take(&b.rstd2, "block caches", M);
       take(&b.ln2, "block caches", M * D);
-      take(&b.h2, "block caches", adaln ? M * D : 0);
+      take(&b.h2, "block caches", d.adaln ? M * D : 0);
       take(&b.f1, "block caches", M * F);
       take(&b.g1, "block caches", M * F);
-      take(&b.f2, "block caches", adaln ? M * D : 0);
+      take(&b.f2, "block caches", d.adaln ? M * D : 0);
     } else {
       take(&b.ln1, "block scratch", M * D);
-      take(&b.prob, "attention scores scratch", prob);
+      take(&b.prob, "attention scores scratch", d.prob);
       take(&b.ao, "block scratch", M * D);
       take(&b.f1, "block scratch", M * F);
     }
   }
-  if (train) {
-    take(&a.dx, "backward scratch", M * D);
-    take(&a.dxn, "backward scratch", M * D);
-    take(&a.dxv, "backward scratch", BTN * c.embed_dim);
-    take(&a.dxe, "backward scratch", BTN * c.embed_dim);
-    take(&a.dmod, "backward scratch", adaln ? BT * 6 * D : 0);
-    take(&a.dsae, "backward scratch", adaln ? BT * D : 0);
-    take(&a.dae, "backward scratch", BT * c.Aout);
-    take(&a.dqe, "backward scratch", c.proprio != ProprioMode::none ? BT * c.proprio_embed_dim : 0);
-    take(&a.gs.dh, "backward scratch", M * D);
-    take(&a.gs.dpo, "backward scratch", M * D);
-    take(&a.gs.dq, "backward scratch", M * D);
-    take(&a.gs.dk, "backward scratch", M * D);
-    take(&a.gs.dv, "backward scratch", M * D);
-    take(&a.gs.dqkv, "backward scratch", M * 3 * D);
-    take(&a.gs.dg, "backward scratch", M * F);
-    take(&a.gs.df, "backward scratch", M * F);
-    take(&a.gs.attn, "backward scratch", 0);  // the fused attention backward needs no (L × L) scratch
-  }
-  int64_t total = 0;
-  for (auto& r : reqs) total += r.n;
-  a.floats = total;
-  if (!allocate) {
-    for (auto& r : reqs) slot_add(a.slots, r.name, r.n);
-    return a;  // sizes only (jwm model-info): no pointer is valid
-  }
-  a.arena.assign(std::size_t(total), T(0));
+}
+
+// Training only: the backward's scratch, shared by every block.
+template <class T>
+static void acts_request_backward(std::vector<ActsRequest<T>>& r, PredictorActs<T>& a, const PredictorConfig& c,
+                                  const ActsDims& d) {
+  const auto take = [&](T** p, const char* name, int64_t n) { r.push_back({p, name, n}); };
+  const int64_t M = d.M, D = d.D, F = d.F;
+  take(&a.dx, "backward scratch", M * D);
+  take(&a.dxn, "backward scratch", M * D);
+  take(&a.dxv, "backward scratch", d.BTN * c.embed_dim);
+  take(&a.dxe, "backward scratch", d.BTN * c.embed_dim);
+  take(&a.dmod, "backward scratch", d.adaln ? d.BT * 6 * D : 0);
+  take(&a.dsae, "backward scratch", d.adaln ? d.BT * D : 0);
+  take(&a.dae, "backward scratch", d.BT * c.Aout);
+  take(&a.dqe, "backward scratch", c.proprio != ProprioMode::none ? d.BT * c.proprio_embed_dim : 0);
+  take(&a.gs.dh, "backward scratch", M * D);
+  take(&a.gs.dpo, "backward scratch", M * D);
+  take(&a.gs.dq, "backward scratch", M * D);
+  take(&a.gs.dk, "backward scratch", M * D);
+  take(&a.gs.dv, "backward scratch", M * D);
+  take(&a.gs.dqkv, "backward scratch", M * 3 * D);
+  take(&a.gs.dg, "backward scratch", M * F);
+  take(&a.gs.df, "backward scratch", M * F);
+  take(&a.gs.attn, "backward scratch", 0);  // the fused attention backward needs no (L × L) scratch
+}
+
+// One zeroed arena; each request points at its slice in order, then the block pointers that alias another
+// buffer are set.
+template <class T>
+static void acts_place(PredictorActs<T>& a, const std::vector<ActsRequest<T>>& reqs, const ActsShared<T>& sh,
+                       const ActsDims& d, bool train) {
+  a.arena.assign(std::size_t(a.floats), T(0));
   int64_t off = 0;
   for (auto& r : reqs) {
     *r.p = r.n ? a.arena.data() + off : nullptr;
@@ -186,17 +207,42 @@ PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_
   }
   for (auto& b : a.blocks) {
     if (train) {
-      if (!adaln) {
-        b.h1 = b.ln1, b.h2 = b.ln2, b.po = shared_po, b.f2 = shared_f2;
+      if (!d.adaln) {
+        b.h1 = b.ln1, b.h2 = b.ln2, b.po = sh.po, b.f2 = sh.f2;
       }
     } else {
-      b.qkv = shared_qkv;
+      b.qkv = sh.qkv;
       // inference: one (M, D) buffer serves every (M, D) stage in turn, one (M, F) buffer fc1 and GELU
       b.h1 = b.po = b.ln2 = b.h2 = b.f2 = b.ln1;
       b.g1 = b.f1;
       b.x_in = b.xa = nullptr;
     }
   }
+}
+
+template <class T>
+PredictorActs<T> predictor_acts_make(const PredictorConfig& c, int64_t B, int64_t T_, bool train, bool allocate) {
+  JWM_CHECK(B > 0 && T_ > 0 && T_ <= c.frames, "predictor activations: B={} T={}: expected B > 0 and 0 < T <= frames={}",
+            B, T_, c.frames);
+  acts_check_bound(c, B, T_, sizeof(T));
+  PredictorActs<T> a;
+  a.B = B, a.Tf = T_, a.train = train;
+  const int64_t L = T_ * c.S;
+  const ActsDims d{c.D, c.F, L, B * L, B * T_, B * T_ * c.N, c.cond == Cond::adaln, train ? c.depth : 1,
+                   train ? attention_fused_stats_size(B, c.heads, T_, c.S) : 0};
+  std::vector<ActsRequest<T>> reqs;
+  ActsShared<T> sh;
+  acts_request_io(reqs, a, c, d, train);
+  a.blocks.resize(std::size_t(d.nblk));
+  acts_request_blocks(reqs, a, sh, d, train);
+  if (train) acts_request_backward(reqs, a, c, d);
+  a.floats = 0;
+  for (auto& r : reqs) a.floats += r.n;
+  if (!allocate) {
+    for (auto& r : reqs) slot_add(a.slots, r.name, r.n);
+    return a;  // sizes only (jwm model-info): no pointer is valid
+  }
+  acts_place(a, reqs, sh, d, train);
   if (c.pos == Pos::sincos) sincos_fill(a.pos, c, T_);
   return a;
 }
