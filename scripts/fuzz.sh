@@ -20,7 +20,7 @@ SECONDS_PER=${1:-60}
 [[ "$SECONDS_PER" =~ ^[1-9][0-9]*$ ]] || { echo "fuzz.sh: seconds '$SECONDS_PER': expected a positive integer" >&2; exit 2; }
 B="${JWM_FUZZ_BUILD_DIR:-build-fuzz}"
 JOBS="${JWM_JOBS:-$(nproc)}"
-HARNESSES=(${JWM_FUZZ_ONLY:-safetensors trajectory feature_cache model_config run_config actions_csv eval_records})
+HARNESSES=(${JWM_FUZZ_ONLY:-safetensors trajectory feature_cache model_config run_config actions_csv eval_records run_dir})
 REPLAY=()  # (a failing command substitution here ended the script under set -e whenever JWM_FUZZ_ONLY was set)
 if [ -z "${JWM_FUZZ_ONLY:-}" ]; then REPLAY=(trajectory_file feature_cache_file); fi
 command -v clang++ > /dev/null || { echo "fuzz.sh: clang++ missing (bash scripts/install-deps.sh)" >&2; exit 1; }

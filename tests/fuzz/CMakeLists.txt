@@ -15,7 +15,7 @@ set(JWM_FUZZ_SRCS
     base/digest64.cpp base/file_atomic.cpp base/file_identity.cpp base/rng.cpp base/sha256.cpp base/size_check.cpp
     model/safetensors.cpp model/config.cpp model/config_fields.cpp model/precision.cpp comm/reduce_progress.cpp
     data/hdf5_util.cpp data/trajectory.cpp data/feature_cache.cpp data/slices.cpp
-    trainer/run_config.cpp
+    trainer/run_config.cpp trainer/run_dir.cpp
     eval/actions_csv.cpp eval/plan/episode_record.cpp)
 list(TRANSFORM JWM_FUZZ_SRCS PREPEND ${CMAKE_SOURCE_DIR}/)
 add_library(jwm_fuzz_readers STATIC ${JWM_FUZZ_SRCS})
@@ -27,7 +27,7 @@ target_compile_definitions(jwm_fuzz_readers PUBLIC JWM_SOURCE_DIR="${CMAKE_SOURC
 
 add_custom_target(fuzz_all)
 foreach(h safetensors trajectory feature_cache trajectory_file feature_cache_file model_config run_config actions_csv
-          eval_records)
+          eval_records run_dir)
   add_executable(fuzz_${h} ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_${h}.cpp)
   target_compile_options(fuzz_${h} PRIVATE -fsanitize=fuzzer)
   target_link_options(fuzz_${h} PRIVATE -fsanitize=fuzzer)

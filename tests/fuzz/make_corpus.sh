@@ -12,7 +12,7 @@ T=$(mktemp -d /tmp/jwm_make_corpus.XXXXXX)
 trap 'rm -rf "$T"' EXIT
 export OMP_NUM_THREADS=1
 rm -rf "$C"
-mkdir -p "$C"/{safetensors,trajectory,feature_cache,trajectory_file,feature_cache_file,model_config,run_config,actions_csv,eval_records}
+mkdir -p "$C"/{safetensors,trajectory,feature_cache,trajectory_file,feature_cache_file,model_config,run_config,actions_csv,eval_records,run_dir}
 
 # trajectories (the file-level harness; the sealed ones are also the bases the in-process harness edits): two envs (2-d and 4-d proprio), 8x8 frames, 2 episodes of 3 steps; one deflated and one
 # without checksums (an h5py copy with the filters dropped: what files written before Fletcher-32 look like)
@@ -75,6 +75,31 @@ printf '%s\n' '{"costs":[[1.5,0.25]],"episode":0,"episode_seconds":0.5,"final_di
   > "$C/eval_records/two.jsonl"
 printf '{"costs":[],"episode":3,"episode_seconds":0,"final_dist":0,"final_state":[],"goal_state":[],"init_state":[],"plan_seconds":0,"seed":4,"success":false}\n{"episode":4,"se' \
   > "$C/eval_records/torn.jsonl"
+
+# run directory (trainer/run_dir.h): run.json as jwm writes it, one without the optional keys, a truncated one and
+# one with a negative pid; run.lock holder lines: valid, without newline, truncated, a pid out of range
+printf '%s\n' '{
+  "cache": {
+    "identity": "seal:0123456789abcdef",
+    "path": "runs/wall.cache.h5"
+  },
+  "config_hash": "8c1f0e5d2a",
+  "created": {
+    "host": "node1",
+    "pid": 4242,
+    "utc": "2026-12-21T22:00:00Z"
+  },
+  "format": "jwm-run",
+  "format_version": 1
+}' > "$C/run_dir/run.json"
+printf '{"format":"jwm-run","config_hash":"h","cache":{"identity":"head-tail:ab"}}' > "$C/run_dir/minimal.json"
+printf '{"format": "jwm-run", "format_version": 1, "config_hash": "8c1f", "cache": {"ident' > "$C/run_dir/truncated.json"
+printf '{"format":"jwm-run","config_hash":"h","cache":{"identity":"x"},"created":{"host":"n","pid":-1,"utc":"u"}}' \
+  > "$C/run_dir/negative_pid.json"
+printf 'pid 4242 on node1 since 2026-12-21T22:00:00Z\n' > "$C/run_dir/run.lock"
+printf 'pid 1 on ? since 2026-12-21T22:00:00Z' > "$C/run_dir/no_newline.lock"
+printf 'pid 4242 on node1 sin' > "$C/run_dir/truncated.lock"
+printf 'pid 2147483648 on node1 since 2026-12-21T22:00:00Z\n' > "$C/run_dir/big_pid.lock"
 
 # actions CSV: header + 2-d rows, 4-d rows, spaces/CR/exponents
 printf 'a0,a1\n0.1,-0.2\n1e-3,5\n' > "$C/actions_csv/header.csv"
