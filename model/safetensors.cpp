@@ -83,6 +83,69 @@ std::string st_shape_str(const std::vector<int64_t>& shape) {
   return s + "]";
 }
 
+namespace {
+
+// One tensor entry of the header: dtype, shape and data_offsets, each checked, and the bytes matching the shape.
+StTensor st_tensor_parse(const std::string& path, const std::string& name, const nlohmann::json& e, int64_t buf_size) {
+  JWM_CHECK(e.is_object(), "{}: tensor '{}': header entry is not a JSON object", path, name);
+  JWM_CHECK(e.contains("dtype") && e["dtype"].is_string(), "{}: tensor '{}': missing string 'dtype'", path, name);
+  JWM_CHECK(e.contains("shape") && e["shape"].is_array(), "{}: tensor '{}': missing array 'shape'", path, name);
+  JWM_CHECK(e.contains("data_offsets") && e["data_offsets"].is_array() && e["data_offsets"].size() == 2,
+            "{}: tensor '{}': missing 'data_offsets' [BEGIN, END]", path, name);
+  for (const auto& [k, v] : e.items())
+    JWM_CHECK(k == "dtype" || k == "shape" || k == "data_offsets", "{}: tensor '{}': unknown field '{}'", path, name,
+              k);
+  StTensor t;
+  t.name = name;
+  t.dtype = e["dtype"].get<std::string>();
+  const int64_t es = st_dtype_size(t.dtype);
+  JWM_CHECK(es > 0, "{}: tensor '{}': unknown dtype '{}'", path, name, t.dtype);
+  for (const auto& d : e["shape"]) {
+    JWM_CHECK(d.is_number_unsigned() || (d.is_number_integer() && d.get<int64_t>() >= 0),
+              "{}: tensor '{}': shape entries must be non-negative integers", path, name);
+    JWM_CHECK(d.get<uint64_t>() <= uint64_t(std::numeric_limits<int64_t>::max()), "{}: tensor '{}': dim too large",
+              path, name);
+    t.shape.push_back(d.get<int64_t>());
+  }
+  const auto& off = e["data_offsets"];
+  for (const auto& o : off)
+    JWM_CHECK(o.is_number_unsigned() || (o.is_number_integer() && o.get<int64_t>() >= 0),
+              "{}: tensor '{}': data_offsets must be non-negative integers", path, name);
+  const uint64_t begin = off[0].get<uint64_t>(), end = off[1].get<uint64_t>();
+  JWM_CHECK(begin <= end && end <= uint64_t(buf_size),
+            "{}: tensor '{}': data_offsets [{}, {}] outside the data buffer of {} bytes", path, name, begin, end,
+            buf_size);
+  const int64_t numel = checked_numel(t.shape);
+  JWM_CHECK(numel >= 0 && numel <= std::numeric_limits<int64_t>::max() / es, "{}: tensor '{}': shape {} overflows",
+            path, name, st_shape_str(t.shape));
+  t.offset = int64_t(begin);
+  t.nbytes = int64_t(end - begin);
+  JWM_CHECK(t.nbytes == numel * es, "{}: tensor '{}': {} bytes in data_offsets but {} {} needs {}", path, name,
+            t.nbytes, t.dtype, st_shape_str(t.shape), numel * es);
+  return t;
+}
+
+// Sorts the tensors by data offset and checks that they cover the data buffer exactly once, in order; fills index.
+void st_order_and_check_coverage(const std::string& path, std::vector<StTensor>& tensors,
+                                 std::map<std::string, size_t>& index, int64_t buf_size) {
+  std::stable_sort(tensors.begin(), tensors.end(), [](const StTensor& a, const StTensor& b) {
+    return a.offset != b.offset ? a.offset < b.offset : a.nbytes < b.nbytes;
+  });
+  int64_t expect = 0;  // the buffer must be covered exactly once, in order
+  for (size_t i = 0; i < tensors.size(); ++i) {
+    const StTensor& t = tensors[i];
+    JWM_CHECK(t.offset >= expect, "{}: tensor '{}' (bytes [{}, {})) overlaps tensor '{}'", path, t.name, t.offset,
+              t.offset + t.nbytes, tensors[i - 1].name);
+    JWM_CHECK(t.offset == expect, "{}: hole in the data buffer: bytes [{}, {}) before tensor '{}' are not indexed",
+              path, expect, t.offset, t.name);
+    expect = t.offset + t.nbytes;
+    index[t.name] = i;
+  }
+  JWM_CHECK(expect == buf_size, "{}: data buffer has {} bytes but the tensors index only {}", path, buf_size, expect);
+}
+
+}  // namespace
+
 SafetensorsFile::SafetensorsFile(const std::string& path) : path_(path) {
   const int fd = file_open_read("safetensors file", path);  // a FIFO is refused, not waited on (Note [Checked open])
   struct stat st{};
@@ -124,57 +187,9 @@ SafetensorsFile::SafetensorsFile(const std::string& path) : path_(path) {
         }
         continue;
       }
-      JWM_CHECK(e.is_object(), "{}: tensor '{}': header entry is not a JSON object", path, name);
-      JWM_CHECK(e.contains("dtype") && e["dtype"].is_string(), "{}: tensor '{}': missing string 'dtype'", path, name);
-      JWM_CHECK(e.contains("shape") && e["shape"].is_array(), "{}: tensor '{}': missing array 'shape'", path, name);
-      JWM_CHECK(e.contains("data_offsets") && e["data_offsets"].is_array() && e["data_offsets"].size() == 2,
-                "{}: tensor '{}': missing 'data_offsets' [BEGIN, END]", path, name);
-      for (const auto& [k, v] : e.items())
-        JWM_CHECK(k == "dtype" || k == "shape" || k == "data_offsets", "{}: tensor '{}': unknown field '{}'", path, name,
-                  k);
-      StTensor t;
-      t.name = name;
-      t.dtype = e["dtype"].get<std::string>();
-      const int64_t es = st_dtype_size(t.dtype);
-      JWM_CHECK(es > 0, "{}: tensor '{}': unknown dtype '{}'", path, name, t.dtype);
-      for (const auto& d : e["shape"]) {
-        JWM_CHECK(d.is_number_unsigned() || (d.is_number_integer() && d.get<int64_t>() >= 0),
-                  "{}: tensor '{}': shape entries must be non-negative integers", path, name);
-        JWM_CHECK(d.get<uint64_t>() <= uint64_t(std::numeric_limits<int64_t>::max()), "{}: tensor '{}': dim too large",
-                  path, name);
-        t.shape.push_back(d.get<int64_t>());
-      }
-      const auto& off = e["data_offsets"];
-      for (const auto& o : off)
-        JWM_CHECK(o.is_number_unsigned() || (o.is_number_integer() && o.get<int64_t>() >= 0),
-                  "{}: tensor '{}': data_offsets must be non-negative integers", path, name);
-      const uint64_t begin = off[0].get<uint64_t>(), end = off[1].get<uint64_t>();
-      JWM_CHECK(begin <= end && end <= uint64_t(buf_size),
-                "{}: tensor '{}': data_offsets [{}, {}] outside the data buffer of {} bytes", path, name, begin, end,
-                buf_size);
-      const int64_t numel = checked_numel(t.shape);
-      JWM_CHECK(numel >= 0 && numel <= std::numeric_limits<int64_t>::max() / es, "{}: tensor '{}': shape {} overflows",
-                path, name, st_shape_str(t.shape));
-      t.offset = int64_t(begin);
-      t.nbytes = int64_t(end - begin);
-      JWM_CHECK(t.nbytes == numel * es, "{}: tensor '{}': {} bytes in data_offsets but {} {} needs {}", path, name,
-                t.nbytes, t.dtype, st_shape_str(t.shape), numel * es);
-      tensors_.push_back(std::move(t));
+      tensors_.push_back(st_tensor_parse(path, name, e, buf_size));
     }
-    std::stable_sort(tensors_.begin(), tensors_.end(), [](const StTensor& a, const StTensor& b) {
-      return a.offset != b.offset ? a.offset < b.offset : a.nbytes < b.nbytes;
-    });
-    int64_t expect = 0;  // the buffer must be covered exactly once, in order
-    for (size_t i = 0; i < tensors_.size(); ++i) {
-      const StTensor& t = tensors_[i];
-      JWM_CHECK(t.offset >= expect, "{}: tensor '{}' (bytes [{}, {})) overlaps tensor '{}'", path, t.name, t.offset,
-                t.offset + t.nbytes, tensors_[i - 1].name);
-      JWM_CHECK(t.offset == expect, "{}: hole in the data buffer: bytes [{}, {}) before tensor '{}' are not indexed",
-                path, expect, t.offset, t.name);
-      expect = t.offset + t.nbytes;
-      index_[t.name] = i;
-    }
-    JWM_CHECK(expect == buf_size, "{}: data buffer has {} bytes but the tensors index only {}", path, buf_size, expect);
+    st_order_and_check_coverage(path, tensors_, index_, buf_size);
   } catch (...) {
     if (map_) ::munmap(const_cast<uint8_t*>(map_), size_t(map_size_));
     map_ = nullptr;
