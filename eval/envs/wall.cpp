@@ -23,9 +23,12 @@ void check_finite(std::span<const double> v, const char* what) {
 }
 
 // The reference never clips Wall actions (its declared Box(-1,1) is unused, data reach |a| ≈ 2), so neither
-// do we; but a component beyond ±kWallActionMax moves the dot over 30 arena widths in one step, and near
-// ±1e308 the proposed position overflows to inf and the wall test returns NaN. Such actions are refused.
-constexpr double kWallActionMax = 1000;
+// do we: it simulates whatever a planner proposes, and CMA-ES on a flat cost proposes components in the
+// thousands (1138 and 2833 seen on a barely trained model; a bound of 1000 used to end such an evaluation). Only
+// beyond ±kWallActionMax is an action refused: near ±1e308 the proposed position overflows and the wall test
+// returns NaN, and 1e6 keeps every position (the door quirk lets one long step leave the arena) far inside the
+// int range the renderer rounds to.
+constexpr double kWallActionMax = 1e6;
 
 class WallEnv final : public Env {
  public:

@@ -447,18 +447,33 @@ TEST(WallEnv, DeterministicBySeedAndDataPolicyStatistics) {
   }
 }
 
-// Actions are not clipped (as the reference) but refused beyond ±1000 with a one-line error; before this
-// check 1e308 overflowed the proposed position and wrote a NaN state.
+// Actions are not clipped (as the reference) but refused beyond ±1e6 with a one-line error; before this
+// check 1e308 overflowed the proposed position and wrote a NaN state. Actions in the thousands (what CMA-ES
+// proposes on a flat cost) are simulated by the reference's rule, not refused.
 TEST(WallEnv, RefusesHugeActionsAndStatesInsideWalls) {
   auto env = env_make("wall");
   const double start[2] = {16, 30};
   env->set_state(start);
-  for (double big : {1e308, -1e20, 1000.5}) {
+  for (double big : {1e308, -1e20, 1e6 + 0.5}) {
     EXPECT_THROW(env->step(std::vector<double>{big, 0.5}), Error) << big;
     EXPECT_EQ(env->state(), (std::vector<double>{16, 30})) << "a refused action must not move the dot";
   }
-  env->step(std::vector<double>{1000, 0});  // the largest accepted action: stopped by the wall, finite
+  env->step(std::vector<double>{1e6, 0});  // the largest accepted action: through the door and out, finite
   for (double v : env->state()) EXPECT_TRUE(std::isfinite(v));
+  std::vector<uint8_t> rgb(64 * 64 * 3);
+  env->render(rgb.data(), 64, 64);  // a dot outside the arena renders (nothing of it), no overflow
+  // (2833, 0.5) from (16, 30): the line crosses x = 29 at y* ≈ 30.0 inside the door, so no wall of the left room
+  // is hit and p + 2a is accepted (the reference's door quirk, environments.md §1.3).
+  env->set_state(start);
+  env->step(std::vector<double>{2833, 0.5});
+  EXPECT_EQ(env->state(), (std::vector<double>{16 + 2 * 2833.0, 31}));
+  // (-1138, 0.2): crosses the left wall x = 4 at y* = c + 4k (k = 0.4 / -2276, c = 30 - 16k): hit, pushed back by
+  // the noise (+0.5, +0.5) into the room.
+  env->set_state(start);
+  env->step(std::vector<double>{-1138, 0.2});
+  const double k = 0.4 / -2276.0, ystar = (30 - 16 * k) + 4 * k;
+  EXPECT_NEAR(env->state()[0], 4.5, 1e-9);
+  EXPECT_NEAR(env->state()[1], ystar + 0.5, 1e-9);
   for (auto [x, y] : {std::pair{32.0, 10.0}, std::pair{1e300, 30.0}, std::pair{2.0, 30.0}, std::pair{30.0, 64.0}}) {
     const double s[2] = {x, y};
     EXPECT_THROW(env->set_state(s), Error) << x << "," << y;
