@@ -321,3 +321,44 @@ void comm_agree_file(const Comm& comm, const std::string& what, const std::strin
 }
 
 }  // namespace jwm
+
+namespace jwm {
+
+void comm_agree_options(const Comm& comm, const std::string& cmd,
+                        const std::vector<std::pair<std::string, std::string>>& mine) {
+  // One string per rank: the values in order, each prefixed by its length (a value may hold any byte).
+  const auto pack = [](const std::vector<std::pair<std::string, std::string>>& kv) {
+    std::string p;
+    for (const auto& e : kv) p += std::to_string(e.second.size()) + ":" + e.second;
+    return p;
+  };
+  const auto unpack = [](const std::string& p) {
+    std::vector<std::string> v;
+    for (std::size_t i = 0; i < p.size();) {
+      const std::size_t c = p.find(':', i);
+      const std::size_t n = std::stoull(p.substr(i, c - i));
+      v.push_back(p.substr(c + 1, n));
+      i = c + 1 + n;
+    }
+    return v;
+  };
+  const std::vector<std::string> all = comm.allgather(pack(mine));
+  comm.error_agree(error_capture([&] {
+    const std::vector<std::string> root = unpack(all[0]);
+    for (int r = 1; r < comm.size(); ++r) {
+      if (all[std::size_t(r)] == all[0]) continue;
+      const std::vector<std::string> other = unpack(all[std::size_t(r)]);
+      for (std::size_t k = 0; k < mine.size(); ++k) {
+        const std::string v0 = k < root.size() ? root[k] : "nothing", vr = k < other.size() ? other[k] : "nothing";
+        JWM_CHECK(v0 == vr,
+                  "{}: rank {} was launched with {} = {}, rank 0 with {}: expected every rank of the job to be given "
+                  "the same options (an MPMD launch with different arguments?)",
+                  cmd, r, mine[k].first, vr, v0);
+      }
+      JWM_FAIL("{}: rank {} was launched with other options than rank 0 (an MPMD launch with different arguments?)",
+               cmd, r);
+    }
+  }));
+}
+
+}  // namespace jwm

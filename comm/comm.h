@@ -1,7 +1,7 @@
 // comm.h — the one handle through which jwm talks MPI, and the one home of its protocol: typed collectives,
 // typed point-to-point messages and cross-rank error agreement. Passed explicitly as Comm&; no global MPI state.
 // defines: jwm::MpiSession, jwm::Comm, jwm::Comm::Request, jwm::SharedCounter, error_capture, comm_run_agreed,
-//          comm_wait_idle, comm_recv_idle, comm_agree_file
+//          comm_wait_idle, comm_recv_idle, comm_agree_file, comm_agree_options
 //
 // No MPI type is visible here (only comm/'s own sources include <mpi.h>, through comm/mpi_detail.h): callers
 // outside comm/ cannot make an MPI call, so every protocol of jwm is written in comm/.
@@ -164,5 +164,13 @@ std::string comm_recv_idle(const Comm& comm, int src, int tag, int poll_ms = 20)
 // with rank 0; a mismatch fails on every rank: "<what> <path>: rank r reads a different file than rank 0".
 // Collective. A missing/unreadable file fails too (on every rank, naming it).
 void comm_agree_file(const Comm& comm, const std::string& what, const std::string& path);
+// Note [Launch agreement]: an MPMD launch (`mpirun -np 1 jwm X A : -np 1 jwm X B`) or a wrapper that edits one
+// task's arguments gives ranks different options; ranks that disagree on the shape of the job split their work
+// differently and then wait for each other forever, or write one directory with two configurations. So every
+// rank compares the options that shape the job ({name, value} in a fixed order) with rank 0's before it acts on
+// any of them, and a difference ends every rank with one line naming the option:
+// "<cmd>: rank r was launched with <name> = <value>, rank 0 with <value>: ...". Collective.
+void comm_agree_options(const Comm& comm, const std::string& cmd,
+                        const std::vector<std::pair<std::string, std::string>>& mine);
 
 }  // namespace jwm

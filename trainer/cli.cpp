@@ -33,23 +33,12 @@ struct TrainArgs {
   std::string encoder_weights;
 };
 
-// Note [Launch agreement]: an MPMD launch (`mpirun -np 1 jwm train A : -np 1 jwm train B`) or a wrapper that
-// edits one task's arguments gives ranks different options. Ranks that disagree on the shape of the job split
-// their communicator differently (--eval-ranks), resume or not, stop at other steps, or train another config,
-// and then wait for each other forever. So every rank compares the options that shape the job with rank 0's
-// before it acts on any of them — first as given, then as resolved (config, eval section) — and a difference
-// ends every rank with one line naming the option.
+// Note [Launch agreement] (comm/comm.h): the options that shape a training job, first as given, then as resolved
+// (config, eval section).
 void train_agree_launch(const Comm& comm, const nlohmann::json& mine) {
-  const std::vector<std::string> all = comm.allgather(mine.dump());
-  const nlohmann::json root = nlohmann::json::parse(all[0]);
-  for (int r = 1; r < comm.size(); ++r) {
-    const nlohmann::json other = nlohmann::json::parse(all[std::size_t(r)]);
-    for (auto it = root.begin(); it != root.end(); ++it)
-      JWM_CHECK(other.contains(it.key()) && other[it.key()] == *it,
-                "train: rank {} was launched with {} = {}, rank 0 with {}: expected every rank of the job to be given "
-                "the same options (an MPMD launch with different arguments?)",
-                r, it.key(), other.contains(it.key()) ? other[it.key()].dump() : "nothing", it->dump());
-  }
+  std::vector<std::pair<std::string, std::string>> kv;
+  for (auto it = mine.begin(); it != mine.end(); ++it) kv.emplace_back(it.key(), it->dump());
+  comm_agree_options(comm, "train", kv);
 }
 
 void train_cli_run(const TrainArgs& a) {

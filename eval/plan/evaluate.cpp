@@ -103,6 +103,12 @@ EvalSummary eval_run(Comm& comm, const EvalConfig& c, WorldModel& wm, const Norm
   ident["model"] = o.model;
   ident["checkpoint"] = o.checkpoint;
   ident.erase("video_dir");
+  {  // Note [Launch agreement] (comm/comm.h): ranks given other keys, models or budgets would share one directory
+    std::vector<std::pair<std::string, std::string>> kv;
+    for (auto it = ident.begin(); it != ident.end(); ++it) kv.emplace_back(it.key(), it->dump());
+    kv.emplace_back("--stop-after", std::to_string(o.stop_after));
+    comm_agree_options(comm, "eval", kv);
+  }
   std::vector<int64_t> todo;
   comm_run_agreed(comm, [&] {
     if (!comm.is_root()) return;

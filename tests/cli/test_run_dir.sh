@@ -127,6 +127,14 @@ refused "rank 1 was launched with the resolved config" - \
 refused "rank 1 was launched with --stop-after-steps = 2" - \
   $MPI -np 1 "$JWM" train "${SMALL[@]}" --run-dir "$T/m" : -np 1 "$JWM" train "${SMALL[@]}" --run-dir "$T/m" --stop-after-steps 2
 [ -e "$T/m" ] && fail "a refused launch created its run directory"
+# the same for jwm eval (Note [Launch agreement], comm/comm.h): ranks given other keys or budgets would share
+# one output directory with two configurations
+EV=(eval --oracle --env wall --set samples=8 --set elites=2 --set iterations=1 --quiet)
+refused "eval: rank 1 was launched with episodes = 3, rank 0 with 2" - \
+  $MPI -np 1 "$JWM" "${EV[@]}" --set episodes=2 --out "$T/ev" : -np 1 "$JWM" "${EV[@]}" --set episodes=3 --out "$T/ev"
+refused "eval: rank 1 was launched with --stop-after = 1, rank 0 with -1" - \
+  $MPI -np 1 "$JWM" "${EV[@]}" --set episodes=2 --out "$T/ev" : -np 1 "$JWM" "${EV[@]}" --set episodes=2 --out "$T/ev" --stop-after 1
+[ -e "$T/ev/eval_config.json" ] && fail "a refused eval launch wrote its eval_config.json"
 
 echo "$fails failure(s)"
 [ "$fails" = 0 ]
