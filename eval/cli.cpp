@@ -1,6 +1,7 @@
 // cli.cpp — the eval library's subcommands: `jwm gen-data`, `jwm env-replay`, and the planning commands of plan/.
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <memory>
 
@@ -8,6 +9,7 @@
 #include "base/cli_checks.h"
 #include "eval/cli.h"
 #include "eval/datagen/datagen.h"
+#include "eval/envs/env.h"
 #include "eval/plan/plan_cli.h"
 #include "eval/probe/probe.h"
 #include "eval/replay.h"
@@ -20,7 +22,7 @@ void eval_register_cli(CLI::App& app) {
     auto o = std::make_shared<DatagenOptions>();
     auto quiet = std::make_shared<bool>(false);
     CLI::App* c = app.add_subcommand("gen-data", "Generate a trajectory dataset (random policy / scripted expert); MPI-parallel over episodes");
-    c->add_option("--env", o->env, "wall | pointmaze | pusht | tabletop")->required();
+    c->add_option("--env", o->env, fmt::format("{}", fmt::join(env_names(), " | ")))->required();
     c->add_option("--out", o->out, "output .h5 file (or a directory for --format droid)")->required();
     c->add_option("--format", o->format, "h5 (trajectory format) or droid (tabletop only)")->capture_default_str();
     c->add_option("--episodes", o->episodes, "number of episodes (-1: the reference size)")->capture_default_str()->check(cli_int_in(1, 10000000, -1));

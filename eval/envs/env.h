@@ -43,9 +43,13 @@ class Env {
   virtual bool success(std::span<const double> goal_state) const = 0;
   // Seeded start/goal sampler of the evaluation protocol (reproduces the reference's draws where stated).
   virtual EpisodeInit sample_init_goal(uint64_t seed) = 0;
+  // The scripted expert's next action toward goal_state (S) from the current state: the goal source `expert`
+  // runs it from the initial state. Environments without one throw jwm::Error naming the environment.
+  virtual std::vector<double> expert_act(std::span<const double> goal_state) const;
 };
 
-// Throws jwm::Error naming the value and listing env_names() for an unknown name.
+// Throws jwm::Error naming the value and listing env_names() for an unknown name. The rows behind both:
+// eval/envs/registry.h.
 std::unique_ptr<Env> env_make(const std::string& name);
 std::vector<std::string> env_names();
 

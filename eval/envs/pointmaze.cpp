@@ -9,6 +9,7 @@
 #include "eval/envs/mujoco_render.h"
 #include "eval/envs/pointmaze_model.h"
 #include "eval/envs/policy.h"
+#include "eval/envs/registry.h"
 
 namespace jwm {
 namespace {
@@ -160,6 +161,22 @@ std::unique_ptr<Env> env_make_pointmaze() { return std::make_unique<PointMazeEnv
 
 std::unique_ptr<DataPolicy> data_policy_pointmaze(const DataPolicyOptions& o) {
   return std::make_unique<PointMazeDataPolicy>(o.steps > 0 ? o.steps : 100);
+}
+
+// PointMaze's row of the registry (registry.h): 2000 reference episodes (environments.md §2.6); one task.
+EnvInfo env_info_pointmaze() {
+  TaskInfo pointmaze{.name = "pointmaze",
+                     .make = env_make_pointmaze,
+                     .goal_source = GoalSource::random_state,
+                     .dist_dims = 2,  // ball xy
+                     .success_dist = kPointMazeSuccessDist,
+                     .budget = {.episodes = 96, .max_steps = 30, .act_steps = 6, .planner_iterations = 30},
+                     .stats = {.action_mean = {7.821e-5f, 6.004e-4f},
+                               .action_std = {0.576913f, 0.577588f},
+                               .proprio_mean = {1.813056f, 1.937713f, -0.003928f, -0.019778f},
+                               .proprio_std = {1.005501f, 0.963009f, 1.680277f, 1.931931f}}};
+  return {.name = "pointmaze", .make = env_make_pointmaze, .data_policy = data_policy_pointmaze,
+          .reference_episodes = 2000, .tasks = {pointmaze}};
 }
 
 }  // namespace jwm

@@ -16,6 +16,7 @@
 #include "base/rng.h"
 #include "eval/envs/policy.h"
 #include "eval/envs/pusht_env.h"
+#include "eval/envs/registry.h"
 
 namespace jwm {
 namespace {
@@ -522,5 +523,23 @@ class PushTDataPolicy final : public DataPolicy {
 }  // namespace
 
 std::unique_ptr<DataPolicy> data_policy_pusht(const DataPolicyOptions& o) { return std::make_unique<PushTDataPolicy>(o); }
+
+// Push-T's row of the registry (registry.h): 18500 reference episodes (environments.md §3.6); one task, whose
+// goals replay a dataset segment as the reference's `dset` goals do.
+EnvInfo env_info_pusht() {
+  // the reference's PushT stats are for rel_action/100; our env action is already in units of 100 px
+  TaskInfo pusht{.name = "pusht",
+                 .make = env_make_pusht,
+                 .goal_source = GoalSource::dset,
+                 .dist_dims = 4,  // agent xy + block xy, jointly (the success rule adds the block angle)
+                 .success_dist = kPushTSuccessPos,
+                 .budget = {.episodes = 96, .max_steps = 30, .act_steps = 6, .planner_iterations = 30},
+                 .stats = {.action_mean = {-0.0087f, 0.0068f},
+                           .action_std = {0.2019f, 0.2002f},
+                           .proprio_mean = {236.6155f, 264.5674f, -2.93032f, 2.54308f},
+                           .proprio_std = {101.1202f, 87.0112f, 74.84556f, 74.14009f}}};
+  return {.name = "pusht", .make = env_make_pusht, .data_policy = data_policy_pusht, .reference_episodes = 18500,
+          .tasks = {pusht}};
+}
 
 }  // namespace jwm

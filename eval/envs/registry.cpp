@@ -1,44 +1,68 @@
-// registry.cpp — name → environment and data-policy factories. Each environment's .cpp defines its
-// env_make_<name>() and data_policy_<name>().
+// registry.cpp — the table of environments and their evaluation tasks (registry.h). Each environment's .cpp
+// defines its row, env_info_<name>(); adding one is that file and one line in env_registry().
+#include "eval/envs/registry.h"
+
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
 #include "base/check.h"
-#include "eval/envs/env.h"
-#include "eval/envs/policy.h"
 
 namespace jwm {
 
-std::unique_ptr<Env> env_make_wall();
-std::unique_ptr<Env> env_make_pointmaze();
-std::unique_ptr<Env> env_make_pusht();
-std::unique_ptr<Env> env_make_tabletop();
+EnvInfo env_info_wall();
+EnvInfo env_info_pointmaze();
+EnvInfo env_info_pusht();
+EnvInfo env_info_tabletop();
 
-std::vector<std::string> env_names() { return {"wall", "pointmaze", "pusht", "tabletop"}; }
-
-std::unique_ptr<Env> env_make(const std::string& name) {
-  if (name == "wall") return env_make_wall();
-  if (name == "pointmaze") return env_make_pointmaze();
-  if (name == "pusht") return env_make_pusht();
-  if (name == "tabletop") return env_make_tabletop();
-  JWM_FAIL("unknown environment '{}': expected one of {}", name, fmt::join(env_names(), ", "));
+const std::vector<EnvInfo>& env_registry() {
+  static const std::vector<EnvInfo> rows{env_info_wall(), env_info_pointmaze(), env_info_pusht(), env_info_tabletop()};
+  return rows;
 }
+
+std::vector<std::string> env_names() {
+  std::vector<std::string> names;
+  for (const EnvInfo& e : env_registry()) names.push_back(e.name);
+  return names;
+}
+
+const EnvInfo& env_info(const std::string& env) {
+  for (const EnvInfo& e : env_registry())
+    if (e.name == env) return e;
+  JWM_FAIL("unknown environment '{}': expected one of {}", env, fmt::join(env_names(), ", "));
+}
+
+std::vector<std::string> eval_env_names() {
+  std::vector<std::string> names;
+  for (const EnvInfo& e : env_registry())
+    for (const TaskInfo& t : e.tasks) names.push_back(t.name);
+  return names;
+}
+
+const TaskInfo& task_info(const std::string& task) {
+  for (const EnvInfo& e : env_registry())
+    for (const TaskInfo& t : e.tasks)
+      if (t.name == task) return t;
+  JWM_FAIL("unknown evaluation task '{}': expected one of {}", task, fmt::join(eval_env_names(), ", "));
+}
+
+const std::string& eval_task_of_env(const std::string& env) {
+  const EnvInfo& e = env_info(env);
+  JWM_CHECK(!e.tasks.empty(), "environment '{}' has no evaluation task", env);
+  return e.tasks.front().name;
+}
+
+std::unique_ptr<Env> env_make(const std::string& name) { return env_info(name).make(); }
+std::unique_ptr<Env> eval_env_make(const std::string& task) { return task_info(task).make(); }
 
 std::unique_ptr<DataPolicy> data_policy_make(const std::string& env, const DataPolicyOptions& o) {
-  if (env == "wall") return data_policy_wall(o);
-  if (env == "pointmaze") return data_policy_pointmaze(o);
-  if (env == "pusht") return data_policy_pusht(o);
-  if (env == "tabletop") return data_policy_tabletop(o);
-  JWM_FAIL("unknown environment '{}': expected one of {}", env, fmt::join(env_names(), ", "));
+  return env_info(env).data_policy(o);
 }
 
-int64_t data_policy_reference_episodes(const std::string& env) {
-  // Reference dataset sizes (environments.md §1.6, §2.6, §3.6); tabletop is ours.
-  if (env == "wall") return 1920;
-  if (env == "pointmaze") return 2000;
-  if (env == "pusht") return 18500;
-  if (env == "tabletop") return 200;
-  JWM_FAIL("unknown environment '{}': expected one of {}", env, fmt::join(env_names(), ", "));
+int64_t data_policy_reference_episodes(const std::string& env) { return env_info(env).reference_episodes; }
+
+// The Env default: no scripted expert (registry.cpp is the library's one shared .cpp).
+std::vector<double> Env::expert_act(std::span<const double>) const {
+  JWM_FAIL("env {} has no scripted expert (goal_source expert)", spec().name);
 }
 
 }  // namespace jwm

@@ -12,6 +12,7 @@
 #include "base/rng.h"
 #include "eval/envs/mujoco_render.h"
 #include "eval/envs/policy.h"
+#include "eval/envs/registry.h"
 #include "eval/envs/tabletop_env.h"
 
 namespace jwm {
@@ -248,6 +249,11 @@ class TabletopEnvImpl final : public TabletopEnv {
   }
 
   EpisodeInit sample_init_goal(uint64_t seed) override;
+  std::vector<double> expert_act(std::span<const double> g) const override {
+    JWM_CHECK(g.size() == kTabletopStateDim, "tabletop: goal state has {} values, expected {}", g.size(),
+              kTabletopStateDim);
+    return TabletopReachExpert({g[0], g[1], g[2]}).act(*this);  // the goal's end-effector xyz is its qpos[0:3]
+  }
 
  private:
   void set_wall(bool on) {
@@ -473,6 +479,33 @@ class TabletopDataPolicy final : public DataPolicy {
 
 std::unique_ptr<DataPolicy> data_policy_tabletop(const DataPolicyOptions& o) {
   return std::make_unique<TabletopDataPolicy>(o);
+}
+
+// The tabletop arm's row of the registry (registry.h): 200 reference episodes (ours: the reference has no such
+// dataset) and two reach tasks whose goals the scripted reach expert sets. Their protocol is Metaworld reach's:
+// 100 env steps, replan every 3 model actions, 15 CEM iterations, 48 episodes; no reference DATA_STATS (identity).
+EnvInfo env_info_tabletop() {
+  const TaskBudget reach_budget{.episodes = 48, .max_steps = 100, .act_steps = 3, .planner_iterations = 15};
+  const TaskStats identity{.action_mean = std::vector<float>(7, 0.0f),
+                           .action_std = std::vector<float>(7, 1.0f),
+                           .proprio_mean = std::vector<float>(7, 0.0f),
+                           .proprio_std = std::vector<float>(7, 1.0f)};
+  auto reach_task = [&](const char* name, std::unique_ptr<Env> (*make)()) {
+    return TaskInfo{.name = name,
+                    .make = make,
+                    .goal_source = GoalSource::expert,
+                    .dist_dims = 3,  // hand xyz
+                    .success_dist = kTabletopReachTol,
+                    .budget = reach_budget,
+                    .stats = identity};
+  };
+  return {.name = "tabletop",
+          .make = env_make_tabletop,
+          .data_policy = data_policy_tabletop,
+          .reference_episodes = 200,
+          .tasks = {reach_task("tabletop-reach", [] { return std::unique_ptr<Env>(tabletop_make(TabletopTask::reach)); }),
+                    reach_task("tabletop-reach-wall",
+                               [] { return std::unique_ptr<Env>(tabletop_make(TabletopTask::reach_wall)); })}};
 }
 
 }  // namespace jwm

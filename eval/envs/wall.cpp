@@ -6,6 +6,7 @@
 #include "base/check.h"
 #include "eval/envs/mt19937_numpy.h"
 #include "eval/envs/policy.h"
+#include "eval/envs/registry.h"
 #include "eval/envs/wall_sim.h"
 
 namespace jwm {
@@ -122,6 +123,22 @@ std::unique_ptr<Env> env_make_wall() { return std::make_unique<WallEnv>(); }
 
 std::unique_ptr<DataPolicy> data_policy_wall(const DataPolicyOptions& o) {
   return std::make_unique<WallDataPolicy>(o.steps > 0 ? o.steps : 50);
+}
+
+// Wall's row of the registry (registry.h): 1920 reference episodes (environments.md §1.6); one task.
+EnvInfo env_info_wall() {
+  TaskInfo wall{.name = "wall",
+                .make = env_make_wall,
+                .goal_source = GoalSource::random_state,
+                .dist_dims = 2,  // dot xy
+                .success_dist = kWallSuccessDist,
+                .budget = {.episodes = 96, .max_steps = 30, .act_steps = 6, .planner_iterations = 30},
+                .stats = {.action_mean = {-0.005565f, 0.013198f},
+                          .action_std = {0.752333f, 0.746690f},
+                          .proprio_mean = {31.89451f, 31.81402f},
+                          .proprio_std = {17.66352f, 17.27517f}}};
+  return {.name = "wall", .make = env_make_wall, .data_policy = data_policy_wall, .reference_episodes = 1920,
+          .tasks = {wall}};
 }
 
 }  // namespace jwm

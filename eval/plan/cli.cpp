@@ -1,6 +1,7 @@
 // cli.cpp — the planning subcommands: `jwm eval`, `jwm sweep`, `jwm rollout`, `jwm action-score`
 // (registered by eval/cli.cpp through plan_register_cli).
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <yaml-cpp/yaml.h>
 
 #include <glob.h>
@@ -51,22 +52,10 @@ YAML::Node plan_load_eval_section(const std::string& config, const std::vector<s
 }
 
 NormStats plan_reference_stats(const std::string& env) {
+  const TaskStats& t = task_info(env).stats;
   NormStats s;
-  if (env == "wall") {
-    s.action_mean = {-0.005565f, 0.013198f}, s.action_std = {0.752333f, 0.746690f};
-    s.proprio_mean = {31.89451f, 31.81402f}, s.proprio_std = {17.66352f, 17.27517f};
-  } else if (env == "pointmaze") {
-    s.action_mean = {7.821e-5f, 6.004e-4f}, s.action_std = {0.576913f, 0.577588f};
-    s.proprio_mean = {1.813056f, 1.937713f, -0.003928f, -0.019778f};
-    s.proprio_std = {1.005501f, 0.963009f, 1.680277f, 1.931931f};
-  } else if (env == "pusht") {
-    // the reference's PushT stats are for rel_action/100; our env action is already in units of 100 px
-    s.action_mean = {-0.0087f, 0.0068f}, s.action_std = {0.2019f, 0.2002f};
-    s.proprio_mean = {236.6155f, 264.5674f, -2.93032f, 2.54308f};
-    s.proprio_std = {101.1202f, 87.0112f, 74.84556f, 74.14009f};
-  } else {
-    s = norm_stats_identity(7, 7);
-  }
+  s.action_mean = t.action_mean, s.action_std = t.action_std;
+  s.proprio_mean = t.proprio_mean, s.proprio_std = t.proprio_std;
   s.note = "reference DATA_STATS for " + env;
   return s;
 }
@@ -291,7 +280,7 @@ void plan_register_cli(CLI::App& app) {
   c->add_option("--config", o->config, "YAML run config; its 'eval' section sets the task and planner");
   c->add_option("--checkpoint", o->checkpoint, "checkpoint directory (run/checkpoints/epoch-NNNN or .../latest)");
   c->add_flag("--oracle", o->oracle, "plan with the true dynamics rendered and encoded (no checkpoint)");
-  c->add_option("--env", o->env, "task when there is no config (wall, pointmaze, pusht, tabletop-reach, tabletop-reach-wall)");
+  c->add_option("--env", o->env, fmt::format("task when there is no config ({})", fmt::join(eval_env_names(), ", ")));
   c->add_option("--stats", o->stats, "normalization stats JSON for --oracle (default: the reference DATA_STATS)");
   c->add_option("--encoder-weights", o->encoder_weights, "DINO encoder weights (model.safetensors) if the checkpoint's encoder needs them");
   c->add_option("--out", o->out, "output directory (records, episodes.csv, eval.csv)")->required();

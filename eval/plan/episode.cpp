@@ -16,31 +16,15 @@
 #include "base/file_atomic.h"
 #include "base/rng.h"
 #include "data/trajectory.h"
-#include "eval/envs/tabletop_env.h"
 #include "model/config.h"
 #include "model/config_fields.h"
 #include "base/check.h"
 
 namespace jwm {
 
-std::vector<std::string> eval_env_names() { return {"wall", "pointmaze", "pusht", "tabletop-reach", "tabletop-reach-wall"}; }
-
-std::unique_ptr<Env> eval_env_make(const std::string& name) {
-  if (name == "tabletop-reach") return tabletop_make(TabletopTask::reach);
-  if (name == "tabletop-reach-wall") return tabletop_make(TabletopTask::reach_wall);
-  if (name == "wall" || name == "pointmaze" || name == "pusht") return env_make(name);
-  JWM_FAIL("unknown evaluation task '{}': expected one of {}", name, fmt::join(eval_env_names(), ", "));
-}
-
 namespace {
 const char* goal_source_name(GoalSource g) {
   return g == GoalSource::random_state ? "random_state" : g == GoalSource::dset ? "dset" : "expert";
-}
-// Coordinates the success rule and ep_end_dist look at.
-int dist_dims(const std::string& env) {
-  if (env == "pusht") return 4;
-  if (env.rfind("tabletop", 0) == 0) return 3;
-  return 2;
 }
 }  // namespace
 
@@ -54,15 +38,12 @@ void check_env_name(const std::string& env, const std::string& where) {
 
 EvalConfig eval_config_defaults(const std::string& env) {
   check_env_name(env, "eval config");
+  const TaskInfo& t = task_info(env);
   EvalConfig c;
   c.env = env;
-  if (env == "pusht") c.goal_source = GoalSource::dset;
-  if (env.rfind("tabletop", 0) == 0) {
-    // Metaworld reach protocol: 100 env steps, replan every 3 model actions, 15 CEM iterations, 48 episodes.
-    c.goal_source = GoalSource::expert;
-    c.max_steps = 100, c.act_steps = 3, c.episodes = 48;
-    c.planner.iterations = 15;
-  }
+  c.goal_source = t.goal_source;
+  c.episodes = t.budget.episodes, c.max_steps = t.budget.max_steps, c.act_steps = t.budget.act_steps;
+  c.planner.iterations = t.budget.planner_iterations;
   return c;
 }
 
@@ -85,9 +66,15 @@ void eval_config_check(const EvalConfig& c, const std::string& where) {
             "{}: render_size = {}: expected -1 (native) or 8..2048", where, c.render_size);
   if (c.goal_source == GoalSource::dset)
     JWM_CHECK(!c.goal_dataset.empty(), "{}: goal_source dset needs key 'goal_dataset' (a trajectory .h5)", where);
-  if (c.goal_source == GoalSource::expert)
-    JWM_CHECK(c.env.rfind("tabletop", 0) == 0, "{}: goal_source expert exists for the tabletop tasks only, not '{}'",
-              where, c.env);
+  if (c.goal_source == GoalSource::expert) {
+    // only a task whose row has the expert (its default goal source) may use it: the others' Env has none
+    std::vector<std::string> with_expert;
+    for (const std::string& name : eval_env_names())
+      if (task_info(name).goal_source == GoalSource::expert) with_expert.push_back(name);
+    JWM_CHECK(task_info(c.env).goal_source == GoalSource::expert,
+              "{}: goal_source expert exists for the tasks with a scripted expert only ({}), not '{}'", where,
+              fmt::join(with_expert, ", "), c.env);
+  }
   planner_config_check(c.planner, where + ": planner");
 }
 
@@ -222,12 +209,9 @@ Obs episode_set_goal(const EvalConfig& c, Env& env, uint32_t ep_seed, const Traj
       return g;
     }
     case GoalSource::expert: {
-      auto* tt = dynamic_cast<TabletopEnv*>(&env);
-      JWM_CHECK(tt, "goal_source expert: env {} has no scripted expert", c.env);
       const EpisodeInit ig = env.sample_init_goal(ep_seed);
       env.set_state(ig.init_state);
-      const TabletopReachExpert expert({ig.goal_state[0], ig.goal_state[1], ig.goal_state[2]});
-      for (int t = 0; t < c.max_steps; ++t) env.step(expert.act(*tt));
+      for (int t = 0; t < c.max_steps; ++t) env.step(env.expert_act(ig.goal_state));
       Obs g = observe(env, R);
       env.set_state(ig.init_state);
       return g;
@@ -344,7 +328,7 @@ EpisodeRecord episode_run(const EvalConfig& c, WorldModel& wm, Env& env, const N
   rec.final_state = fin.state;
   rec.success = env.success(goal.state);
   double dd = 0;
-  for (int k = 0; k < dist_dims(c.env); ++k) dd += std::pow(fin.state[std::size_t(k)] - goal.state[std::size_t(k)], 2);
+  for (int k = 0; k < task_info(c.env).dist_dims; ++k) dd += std::pow(fin.state[std::size_t(k)] - goal.state[std::size_t(k)], 2);
   rec.final_dist = std::sqrt(dd);
   rec.episode_seconds = std::chrono::duration<double>(clk::now() - t_ep).count();
   return rec;

@@ -1,8 +1,9 @@
 // episode.h — one planning episode on a simulated task: goal source, MPC loop, success and distance; the typed
-// evaluation config with the paper's per-environment defaults.
-// defines: GoalSource, EvalConfig, eval_env_names, eval_env_make, eval_config_defaults,
-//          eval_config_from_yaml, eval_config_to_json, eval_config_check, eval_episode_seed, episode_run,
-//          (EpisodeRecord and its JSON line: eval/plan/episode_record.h)
+// evaluation config with the paper's per-task defaults (the task table: eval/envs/registry.h).
+// defines: EvalConfig, eval_config_defaults, eval_config_from_yaml, eval_config_to_json, eval_config_check,
+//          eval_episode_seed, episode_run,
+//          (EpisodeRecord and its JSON line: eval/plan/episode_record.h; GoalSource, eval_env_names,
+//          eval_env_make: eval/envs/registry.h)
 #pragma once
 #include <yaml-cpp/yaml.h>
 
@@ -14,6 +15,7 @@
 
 #include "data/norm_stats.h"
 #include "eval/envs/env.h"
+#include "eval/envs/registry.h"
 #include "eval/plan/episode_record.h"
 #include "eval/plan/objective.h"
 #include "eval/plan/planner.h"
@@ -22,16 +24,6 @@
 namespace jwm {
 
 class TrajectoryReader;
-
-// Evaluation task names: the env_names() simulators, with the tabletop arm split into its reach tasks.
-std::vector<std::string> eval_env_names();  // wall, pointmaze, pusht, tabletop-reach, tabletop-reach-wall
-std::unique_ptr<Env> eval_env_make(const std::string& name);
-
-enum class GoalSource {
-  random_state,  // env.sample_init_goal(seed): Wall, PointMaze
-  dset,          // a dataset segment's actions replayed from its first state: Push-T
-  expert         // a scripted expert run from the initial state: tabletop reach tasks
-};
 
 struct EvalConfig {
   std::string env = "wall";
@@ -52,7 +44,8 @@ struct EvalConfig {
   std::string video_dir;             // non-empty: one MP4 per episode (observation | goal) and a cost PNG
 };
 
-// The paper's planning hyperparameters for a task (App. "Planning Optimization"; jepa-wms-code.md §4, §6.2).
+// The paper's planning hyperparameters for a task: its registry row's goal source and budget (TaskInfo) over
+// the defaults above. Throws naming the task and the expected names for an unknown one.
 EvalConfig eval_config_defaults(const std::string& env);
 // The `eval:` section of a run config: `env` first picks the defaults, every other key overrides one.
 // Unknown keys, wrong types and out-of-range values are errors naming `where` and the key.

@@ -12,6 +12,7 @@
 #include <set>
 
 #include "data/trajectory.h"
+#include "eval/envs/registry.h"
 #include "base/check.h"
 #include "base/file_atomic.h"
 #include "base/file_identity.h"
@@ -30,13 +31,6 @@ std::vector<std::string> read_complete_lines(const fs::path& p, int64_t* complet
     if (e > b) lines.push_back(s.substr(b, e - b));
   if (complete_bytes) *complete_bytes = int64_t(b);
   return lines;
-}
-
-double success_threshold(const std::string& env) {
-  if (env == "wall") return 4.5;
-  if (env == "pointmaze") return 0.5;
-  if (env == "pusht") return 20;
-  return 0.05;  // tabletop reach (Metaworld's radius)
 }
 
 }  // namespace
@@ -64,7 +58,7 @@ EvalSummary eval_summarize(const std::vector<EpisodeRecord>& recs, const std::st
   EvalSummary s;
   s.episodes = int64_t(recs.size());
   if (recs.empty()) return s;
-  const double n = double(recs.size()), thr = success_threshold(env);
+  const double n = double(recs.size()), thr = task_info(env).success_dist;
   double ss = 0, sd = 0, sd2 = 0;
   for (const auto& r : recs) {
     ss += r.success ? 1 : 0;
