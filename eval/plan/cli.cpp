@@ -109,13 +109,83 @@ std::vector<std::string> sweep_cell_names(const std::vector<std::string>& ckpts)
   return names;
 }
 
+struct SweepOpts {
+  std::string config, checkpoints, planners = "cem", objectives = "L2", alphas, out, encoder_weights;
+  std::vector<std::string> sets;
+  bool trust_unverified = false;
+};
+
+// The checkpoint directories --checkpoints matches, sorted.
+std::vector<std::string> sweep_checkpoints(const std::string& pattern) {
+  std::vector<std::string> ckpts;
+  glob_t g{};
+  const int rc = glob(pattern.c_str(), 0, nullptr, &g);
+  JWM_CHECK(rc == 0 || rc == GLOB_NOMATCH, "--checkpoints '{}': glob failed", pattern);
+  for (std::size_t i = 0; i < g.gl_pathc; ++i)
+    if (std::filesystem::is_directory(g.gl_pathv[i])) ckpts.push_back(g.gl_pathv[i]);
+  globfree(&g);
+  JWM_CHECK(!ckpts.empty(), "--checkpoints '{}': no checkpoint directory matches", pattern);
+  std::sort(ckpts.begin(), ckpts.end());
+  return ckpts;
+}
+
+struct SweepCell {
+  std::string ck, name, planner, dir;
+  EvalConfig cfg;
+};
+
+// Every (checkpoint, planner, objective, α) cell with its config, all read before any episode runs: a bad
+// planner, objective or key fails first.
+std::vector<SweepCell> sweep_cells(const std::vector<std::string>& ckpts, const SweepOpts& o) {
+  const YAML::Node base = plan_load_eval_section(o.config, o.sets);
+  const auto planners = split_list(o.planners, "--planners"), objectives = split_list(o.objectives, "--objectives");
+  std::vector<std::string> alphas = o.alphas.empty() ? std::vector<std::string>{""} : split_list(o.alphas, "--alphas");
+  std::vector<SweepCell> cells;
+  const std::vector<std::string> names = sweep_cell_names(ckpts);
+  for (std::size_t k = 0; k < ckpts.size(); ++k)
+    for (const auto& pl : planners)
+      for (const auto& ob : objectives)
+        for (const auto& al : alphas) {
+          YAML::Node n = YAML::Clone(base);
+          n["planner"] = pl, n["objective"] = ob;
+          if (!al.empty()) n["alpha"] = YAML::Load(al);
+          const std::string& ck = ckpts[k];
+          SweepCell c{ck, names[k], pl, "", eval_config_from_yaml(n, fmt::format("sweep cell {} {} {} {}", ck, pl, ob, al))};
+          c.dir = (std::filesystem::path(o.out) / c.name /
+                   fmt::format("{}_{}_a{}", pl, objective_kind_name(c.cfg.objective.kind), c.cfg.objective.alpha))
+                      .string();
+          cells.push_back(std::move(c));
+        }
+  return cells;
+}
+
+// One cell's evaluation (resumed where its directory has records), saying on rank 0 when it was finished or
+// partial before.
+EvalSummary sweep_cell_run(Comm& comm, const SweepCell& cell, const SweepOpts& o) {
+  const EvalConfig& cfg = cell.cfg;
+  const char* ob = objective_kind_name(cfg.objective.kind);
+  int64_t done = 0;
+  if (comm.is_root())
+    for (const auto& r : eval_read_records(cell.dir)) done += r.episode < cfg.episodes;
+  comm_agree_file(comm, "--checkpoints", cell.ck + "/model.safetensors");
+  PlanModel pm;
+  comm_run_agreed(comm, [&] { pm = plan_model_load(cell.ck, cfg, o.encoder_weights, unverified(o.trust_unverified)); });
+  EvalRunOptions ro;
+  ro.out_dir = cell.dir, ro.model = pm.wm->describe(), ro.checkpoint = pm.checkpoint_id;
+  const EvalSummary s = eval_run(comm, pm.cfg, *pm.wm, pm.stats, ro);  // refuses another checkpoint's cell
+  // said after eval_run has matched the records to this checkpoint and config: a finished cell ran no episode
+  // (eval_run skips every recorded one), a partial one resumed
+  if (comm.is_root() && done >= cfg.episodes)
+    std::fprintf(stderr, "sweep: %s %s %s a=%g: finished earlier (%lld episodes), skipped\n", cell.name.c_str(),
+                 cell.planner.c_str(), ob, cfg.objective.alpha, (long long)done);
+  else if (comm.is_root() && done > 0)
+    std::fprintf(stderr, "sweep: %s %s %s a=%g: resumed, %lld of %lld episodes were done\n", cell.name.c_str(),
+                 cell.planner.c_str(), ob, cfg.objective.alpha, (long long)done, (long long)cfg.episodes);
+  return s;
+}
+
 // `jwm sweep`: every (checkpoint, planner, objective, α) cell as its own resumable evaluation.
 void sweep_register(CLI::App& app) {
-  struct SweepOpts {
-    std::string config, checkpoints, planners = "cem", objectives = "L2", alphas, out, encoder_weights;
-    std::vector<std::string> sets;
-    bool trust_unverified = false;
-  };
   auto o = std::make_shared<SweepOpts>();
   CLI::App* c = app.add_subcommand("sweep", "Evaluate checkpoints x planners x objectives (x alphas); resumable; CSV + Markdown table");
   c->add_option("--config", o->config, "YAML run config with an 'eval' section");
@@ -131,69 +201,19 @@ void sweep_register(CLI::App& app) {
     MpiSession mpi(nullptr, nullptr);
     Comm comm;
     threads_per_rank_apply(comm.node_size());  // Note [Threads per rank]
-    std::vector<std::string> ckpts;
-    {
-      glob_t g{};
-      const int rc = glob(o->checkpoints.c_str(), 0, nullptr, &g);
-      JWM_CHECK(rc == 0 || rc == GLOB_NOMATCH, "--checkpoints '{}': glob failed", o->checkpoints);
-      for (std::size_t i = 0; i < g.gl_pathc; ++i)
-        if (std::filesystem::is_directory(g.gl_pathv[i])) ckpts.push_back(g.gl_pathv[i]);
-      globfree(&g);
-    }
-    JWM_CHECK(!ckpts.empty(), "--checkpoints '{}': no checkpoint directory matches", o->checkpoints);
+    const std::vector<std::string> ckpts = sweep_checkpoints(o->checkpoints);
     for (const auto& ck : ckpts) {
       file_check_dir_not_input("--out", o->out, {"sweep.csv", "sweep.md"},
                                {{"--checkpoints", ck}, {"--config", o->config}, {"--encoder-weights", o->encoder_weights}});
       file_check_dir_disjoint("--out", o->out, "--checkpoints", ck);  // its cells would land inside the checkpoint
     }
-    std::sort(ckpts.begin(), ckpts.end());
-    const YAML::Node base = plan_load_eval_section(o->config, o->sets);
-    const auto planners = split_list(o->planners, "--planners"), objectives = split_list(o->objectives, "--objectives");
-    std::vector<std::string> alphas = o->alphas.empty() ? std::vector<std::string>{""} : split_list(o->alphas, "--alphas");
     std::string csv = "checkpoint,planner,objective,alpha,episodes,success,success_se,end_dist,end_dist_se,plan_s\n";
     std::string md = "| checkpoint | planner | objective | α | episodes | success | end distance | plan s/episode |\n"
                      "|---|---|---|---|---|---|---|---|\n";
-    // every cell's config first: a bad planner, objective or key fails before any episode runs
-    struct Cell {
-      std::string ck, name, planner, dir;
-      EvalConfig cfg;
-    };
-    std::vector<Cell> cells;
-    const std::vector<std::string> names = sweep_cell_names(ckpts);
-    for (std::size_t k = 0; k < ckpts.size(); ++k)
-      for (const auto& pl : planners)
-        for (const auto& ob : objectives)
-          for (const auto& al : alphas) {
-            YAML::Node n = YAML::Clone(base);
-            n["planner"] = pl, n["objective"] = ob;
-            if (!al.empty()) n["alpha"] = YAML::Load(al);
-            const std::string& ck = ckpts[k];
-            Cell c{ck, names[k], pl, "", eval_config_from_yaml(n, fmt::format("sweep cell {} {} {} {}", ck, pl, ob, al))};
-            c.dir = (std::filesystem::path(o->out) / c.name /
-                     fmt::format("{}_{}_a{}", pl, objective_kind_name(c.cfg.objective.kind), c.cfg.objective.alpha))
-                        .string();
-            cells.push_back(std::move(c));
-          }
-    for (const Cell& cell : cells) {
+    for (const SweepCell& cell : sweep_cells(ckpts, *o)) {
       const EvalConfig& cfg = cell.cfg;
       const char* ob = objective_kind_name(cfg.objective.kind);
-      int64_t done = 0;
-      if (comm.is_root())
-        for (const auto& r : eval_read_records(cell.dir)) done += r.episode < cfg.episodes;
-      comm_agree_file(comm, "--checkpoints", cell.ck + "/model.safetensors");
-      PlanModel pm;
-      comm_run_agreed(comm, [&] { pm = plan_model_load(cell.ck, cfg, o->encoder_weights, unverified(o->trust_unverified)); });
-      EvalRunOptions ro;
-      ro.out_dir = cell.dir, ro.model = pm.wm->describe(), ro.checkpoint = pm.checkpoint_id;
-      const EvalSummary s = eval_run(comm, pm.cfg, *pm.wm, pm.stats, ro);  // refuses another checkpoint's cell
-      // said after eval_run has matched the records to this checkpoint and config: a finished cell ran no episode
-      // (eval_run skips every recorded one), a partial one resumed
-      if (comm.is_root() && done >= cfg.episodes)
-        std::fprintf(stderr, "sweep: %s %s %s a=%g: finished earlier (%lld episodes), skipped\n", cell.name.c_str(),
-                     cell.planner.c_str(), ob, cfg.objective.alpha, (long long)done);
-      else if (comm.is_root() && done > 0)
-        std::fprintf(stderr, "sweep: %s %s %s a=%g: resumed, %lld of %lld episodes were done\n", cell.name.c_str(),
-                     cell.planner.c_str(), ob, cfg.objective.alpha, (long long)done, (long long)cfg.episodes);
+      const EvalSummary s = sweep_cell_run(comm, cell, *o);
       csv += fmt::format("{},{},{},{},{},{:.6f},{:.6f},{:.6f},{:.6f},{:.3f}\n", cell.ck, cell.planner, ob,
                          cfg.objective.alpha, s.episodes, s.success, s.success_se, s.end_dist, s.end_dist_se,
                          s.plan_seconds);

@@ -327,8 +327,14 @@ EpisodeRecord episode_run(const EvalConfig& c, WorldModel& wm, Env& env, const N
   }
   rec.final_state = fin.state;
   rec.success = env.success(goal.state);
+  // Σ Δ² with one fused multiply-add per term: what the compiler contracted the loop to (-march=native) when the
+  // coordinate count was a switch on the task name; written out, the records no longer depend on that choice.
+  const int dist_dims = task_info(c.env).dist_dims;
   double dd = 0;
-  for (int k = 0; k < task_info(c.env).dist_dims; ++k) dd += std::pow(fin.state[std::size_t(k)] - goal.state[std::size_t(k)], 2);
+  for (int k = 0; k < dist_dims; ++k) {
+    const double e = fin.state[std::size_t(k)] - goal.state[std::size_t(k)];
+    dd = std::fma(e, e, dd);
+  }
   rec.final_dist = std::sqrt(dd);
   rec.episode_seconds = std::chrono::duration<double>(clk::now() - t_ep).count();
   return rec;
