@@ -174,9 +174,11 @@ EnvInfo env_info_pointmaze() {
                      .stats = {.action_mean = {7.821e-5f, 6.004e-4f},
                                .action_std = {0.576913f, 0.577588f},
                                .proprio_mean = {1.813056f, 1.937713f, -0.003928f, -0.019778f},
-                               .proprio_std = {1.005501f, 0.963009f, 1.680277f, 1.931931f}}};
+                               .proprio_std = {1.005501f, 0.963009f, 1.680277f, 1.931931f}},
+                     // state (4): qpos x, y, qvel x, y
+                     .probe_targets = {{"x", 0}, {"y", 1}, {"vx", 2}, {"vy", 3}}};
   return {.name = "pointmaze", .make = env_make_pointmaze, .data_policy = data_policy_pointmaze,
-          .reference_episodes = 2000, .tasks = {pointmaze}};
+          .reference_episodes = 2000, .state_dim = 4, .tasks = {pointmaze}};
 }
 
 }  // namespace jwm

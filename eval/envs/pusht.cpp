@@ -537,9 +537,17 @@ EnvInfo env_info_pusht() {
                  .stats = {.action_mean = {-0.0087f, 0.0068f},
                            .action_std = {0.2019f, 0.2002f},
                            .proprio_mean = {236.6155f, 264.5674f, -2.93032f, 2.54308f},
-                           .proprio_std = {101.1202f, 87.0112f, 74.84556f, 74.14009f}}};
+                           .proprio_std = {101.1202f, 87.0112f, 74.84556f, 74.14009f}},
+                 // state (7): agent x, y, block x, y, block angle in [0, 2π), agent vx, vy. The block angle is read
+                 // as sin and cos: the raw angle wraps at 2π, which no smooth readout can follow.
+                 .probe_targets = {{"agent_x", 0},
+                                   {"agent_y", 1},
+                                   {"block_x", 2},
+                                   {"block_y", 3},
+                                   {"block_angle_sin", 4, ProbeTransform::sin},
+                                   {"block_angle_cos", 4, ProbeTransform::cos}}};
   return {.name = "pusht", .make = env_make_pusht, .data_policy = data_policy_pusht, .reference_episodes = 18500,
-          .tasks = {pusht}};
+          .state_dim = 7, .tasks = {pusht}};
 }
 
 }  // namespace jwm

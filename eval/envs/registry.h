@@ -1,12 +1,13 @@
 // registry.h — one table of what differs between simulators and between evaluation tasks. Each environment's
 // .cpp defines its row (env_info_<name>(), beside its Env) and registry.cpp lists the rows, so a new
 // environment or task is one new file and one table row; nothing else switches on a task's name.
-// defines: GoalSource, TaskBudget, TaskStats, TaskInfo, EnvInfo, env_registry, env_info, task_info,
+// defines: GoalSource, TaskBudget, TaskStats, ProbeTransform, ProbeTarget, TaskInfo, EnvInfo, env_registry, env_info, task_info,
 //          eval_env_names, eval_env_make, eval_task_of_env
 //
 // The evaluation code reads its per-task facts from here: the goal source and the paper's budgets
 // (eval_config_defaults), the success radius of the summary (eval_summarize), the coordinates of ep_end_dist
-// (episode_run) and the reference DATA_STATS of the oracle (plan_reference_stats). Behaviour (the success
+// (episode_run), the reference DATA_STATS of the oracle (plan_reference_stats) and the state targets of
+// `jwm probe` (eval/probe/probe_targets.h). Behaviour (the success
 // rule, the scripted expert) stays on Env as virtuals.
 #pragma once
 #include <cstdint>
@@ -41,6 +42,14 @@ struct TaskStats {
   std::vector<float> proprio_mean, proprio_std;  // (Q)
 };
 
+// One state target of `jwm probe`: target = transform(state[index]).
+enum class ProbeTransform { identity, sin, cos };
+struct ProbeTarget {
+  std::string name;  // CSV / plot label, e.g. "block_angle_sin"
+  int index = 0;     // into the state vector (S)
+  ProbeTransform transform = ProbeTransform::identity;
+};
+
 // One evaluation task (`eval.env`): a simulator in one configuration.
 struct TaskInfo {
   std::string name;                  // eval.env: "wall", "tabletop-reach", ...
@@ -50,6 +59,7 @@ struct TaskInfo {
   double success_dist;               // the success radius on those coordinates (EvalSummary::succ_dist)
   TaskBudget budget;
   TaskStats stats;
+  std::vector<ProbeTarget> probe_targets;  // what `jwm probe` reads out of this task's states
 };
 
 // One simulator (`gen-data --env`) and the evaluation tasks run on it.
@@ -58,6 +68,7 @@ struct EnvInfo {
   std::unique_ptr<Env> (*make)();
   std::unique_ptr<DataPolicy> (*data_policy)(const DataPolicyOptions&);
   int64_t reference_episodes;        // episodes of the reference dataset (what `jwm gen-data` writes by default)
+  int state_dim;                     // EnvSpec::state_dim, known without building the simulator
   std::vector<TaskInfo> tasks;       // first: the task evaluated when only the environment is known
 };
 

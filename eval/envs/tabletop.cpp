@@ -497,12 +497,15 @@ EnvInfo env_info_tabletop() {
                     .dist_dims = 3,  // hand xyz
                     .success_dist = kTabletopReachTol,
                     .budget = reach_budget,
-                    .stats = identity};
+                    .stats = identity,
+                    // state (30): qpos (hand x y z, ...), qvel, wall flag
+                    .probe_targets = {{"hand_x", 0}, {"hand_y", 1}, {"hand_z", 2}}};
   };
   return {.name = "tabletop",
           .make = env_make_tabletop,
           .data_policy = data_policy_tabletop,
           .reference_episodes = 200,
+          .state_dim = kTabletopStateDim,
           .tasks = {reach_task("tabletop-reach", [] { return std::unique_ptr<Env>(tabletop_make(TabletopTask::reach)); }),
                     reach_task("tabletop-reach-wall",
                                [] { return std::unique_ptr<Env>(tabletop_make(TabletopTask::reach_wall)); })}};

@@ -136,9 +136,10 @@ EnvInfo env_info_wall() {
                 .stats = {.action_mean = {-0.005565f, 0.013198f},
                           .action_std = {0.752333f, 0.746690f},
                           .proprio_mean = {31.89451f, 31.81402f},
-                          .proprio_std = {17.66352f, 17.27517f}}};
+                          .proprio_std = {17.66352f, 17.27517f}},
+                .probe_targets = {{"x", 0}, {"y", 1}}};  // state (2): dot x, y
   return {.name = "wall", .make = env_make_wall, .data_policy = data_policy_wall, .reference_episodes = 1920,
-          .tasks = {wall}};
+          .state_dim = 2, .tasks = {wall}};
 }
 
 }  // namespace jwm

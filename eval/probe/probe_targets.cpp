@@ -1,4 +1,5 @@
-// probe_targets.cpp — the per-task probe targets (one row per task) and their evaluation on a state sequence.
+// probe_targets.cpp — the per-task probe targets (the task table's, one row per task) and their evaluation on a
+// state sequence.
 #include "eval/probe/probe_targets.h"
 
 #include <fmt/format.h>
@@ -10,19 +11,13 @@
 namespace jwm {
 
 const std::vector<ProbeTask>& probe_tasks() {
-  using P = ProbeTransform;
-  // State layouts: Wall (2) dot x, y; PointMaze (4) qpos x, y, qvel x, y; Push-T (7) agent x, y, block x, y, block
-  // angle in [0, 2π), agent vx, vy; tabletop (30) qpos (hand x y z, ...), qvel, wall flag. The block angle is read
-  // as sin and cos: the raw angle wraps at 2π, which no smooth readout can follow.
-  static const std::vector<ProbeTask> rows = {
-      {"wall", "wall", 2, {{"x", 0}, {"y", 1}}},
-      {"pointmaze", "pointmaze", 4, {{"x", 0}, {"y", 1}, {"vx", 2}, {"vy", 3}}},
-      {"pusht", "pusht", 7,
-       {{"agent_x", 0}, {"agent_y", 1}, {"block_x", 2}, {"block_y", 3}, {"block_angle_sin", 4, P::sin},
-        {"block_angle_cos", 4, P::cos}}},
-      {"tabletop-reach", "tabletop", 30, {{"hand_x", 0}, {"hand_y", 1}, {"hand_z", 2}}},
-      {"tabletop-reach-wall", "tabletop", 30, {{"hand_x", 0}, {"hand_y", 1}, {"hand_z", 2}}},
-  };
+  // the task table's rows, in its order
+  static const std::vector<ProbeTask> rows = [] {
+    std::vector<ProbeTask> r;
+    for (const EnvInfo& e : env_registry())
+      for (const TaskInfo& t : e.tasks) r.push_back({t.name, e.name, e.state_dim, t.probe_targets});
+    return r;
+  }();
   return rows;
 }
 

@@ -1,23 +1,17 @@
-// probe_targets.h — what `jwm probe` reads out of each task's simulator state: ONE table, one row per task, each
-// target named and defined as a function of the state vector stored in the dataset (data/trajectory.h `state`).
-// defines: ProbeTransform, ProbeTarget, ProbeTask, probe_tasks, probe_task_find, probe_targets_compute
+// probe_targets.h — what `jwm probe` reads out of each task's simulator state: one row per task, each target named
+// and defined as a function of the state vector stored in the dataset (data/trajectory.h `state`).
+// defines: ProbeTask, probe_tasks, probe_task_find, probe_targets_compute
 //
-// The state layouts are the environments' (eval/envs/*.cpp, docs/environments/*.md). A task's row sits beside
-// the others here until the per-task registry (eval/envs/registry.cpp) takes it.
+// The targets are the task table's (TaskInfo::probe_targets, ProbeTarget: eval/envs/registry.h), beside each
+// environment's state layout (eval/envs/*.cpp, docs/environments/*.md).
 #pragma once
 #include <cstdint>
 #include <string>
 #include <vector>
 
+#include "eval/envs/registry.h"
+
 namespace jwm {
-
-enum class ProbeTransform { identity, sin, cos };  // target = f(state[index])
-
-struct ProbeTarget {
-  std::string name;  // CSV / plot label, e.g. "block_angle_sin"
-  int index = 0;     // into the state vector (S)
-  ProbeTransform transform = ProbeTransform::identity;
-};
 
 struct ProbeTask {
   std::string task;  // the planning task's name (jwm eval --env), e.g. "tabletop-reach"

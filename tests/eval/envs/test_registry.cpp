@@ -38,6 +38,7 @@ TEST(Registry, EveryEnvironmentNameHasOneRow) {
     const EnvInfo& e = env_info(n);
     EXPECT_EQ(e.name, n);
     EXPECT_EQ(env_make(n)->spec().name, n);  // the row makes its own simulator
+    EXPECT_EQ(env_make(n)->spec().state_dim, e.state_dim);
     EXPECT_NE(data_policy_make(n, DataPolicyOptions{}), nullptr);
     EXPECT_EQ(data_policy_reference_episodes(n), e.reference_episodes);
     EXPECT_GT(e.reference_episodes, 0);
@@ -76,6 +77,8 @@ TEST(Registry, EveryTaskNameHasOneRowThatFitsItsEnv) {
       EXPECT_GT(row.budget.max_steps, 0);
       EXPECT_GT(row.budget.act_steps, 0);
       EXPECT_GT(row.budget.planner_iterations, 0);
+      EXPECT_FALSE(row.probe_targets.empty());
+      for (const ProbeTarget& g : row.probe_targets) EXPECT_TRUE(g.index >= 0 && g.index < sp.state_dim) << g.name;
     }
   // the tabletop reach tasks are two configurations of one arm: with and without the wall
   const auto reach = eval_env_make("tabletop-reach"), wall = eval_env_make("tabletop-reach-wall");
