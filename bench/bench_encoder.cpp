@@ -30,6 +30,7 @@
 
 #include "base/cli_checks.h"
 #include "base/check.h"
+#include "base/rank_stats.h"
 #include "bench/bench_util.h"
 #include "bench/cli.h"
 #include "eval/envs/wall_sim.h"
@@ -162,33 +163,6 @@ void bench_encoder_run(const BenchEncOpts& o) {
 // ---------------------------------------------------------------------------------------------------------
 // monotonicity of embedding distance vs true distance on Wall frames
 
-std::vector<double> ranks(const std::vector<double>& v) {
-  std::vector<size_t> idx(v.size());
-  std::iota(idx.begin(), idx.end(), 0);
-  std::sort(idx.begin(), idx.end(), [&](size_t a, size_t b) { return v[a] < v[b]; });
-  std::vector<double> r(v.size());
-  for (size_t i = 0; i < idx.size();) {
-    size_t j = i;
-    while (j + 1 < idx.size() && v[idx[j + 1]] == v[idx[i]]) ++j;
-    for (size_t k = i; k <= j; ++k) r[idx[k]] = 0.5 * (i + j);  // ties share the average rank
-    i = j + 1;
-  }
-  return r;
-}
-
-double spearman(const std::vector<double>& a, const std::vector<double>& b) {
-  const std::vector<double> ra = ranks(a), rb = ranks(b);
-  const double n = static_cast<double>(a.size());
-  const double ma = std::accumulate(ra.begin(), ra.end(), 0.0) / n, mb = std::accumulate(rb.begin(), rb.end(), 0.0) / n;
-  double sab = 0, saa = 0, sbb = 0;
-  for (size_t i = 0; i < ra.size(); ++i) {
-    sab += (ra[i] - ma) * (rb[i] - mb);
-    saa += (ra[i] - ma) * (ra[i] - ma);
-    sbb += (rb[i] - mb) * (rb[i] - mb);
-  }
-  return saa > 0 && sbb > 0 ? sab / std::sqrt(saa * sbb) : 0.0;
-}
-
 struct MonoOpts {
   bool json = false;
   int goals = 32;
@@ -265,9 +239,9 @@ void monotonicity_run(const MonoOpts& o) {
         if (dt[i] >= 12 && dt[i] <= 20) near_sum += de[i], ++near_n;
         if (dt[i] >= 30 && dt[i] <= 45) far_sum += de[i], ++far_n;
       }
-      rho += spearman(de, dt) / G;
-      rho_far += spearman(de_far, dt_far) / G;
-      rho_near += spearman(de_near, dt_near) / G;
+      rho += stats_spearman(de, dt) / G;
+      rho_far += stats_spearman(de_far, dt_far) / G;
+      rho_near += stats_spearman(de_near, dt_near) / G;
       if (near_n && far_n) contrast += (far_sum / far_n) / (near_sum / near_n) / G;
     }
     contrast -= 1.0;

@@ -110,6 +110,42 @@ bool wall_in_solid(double x, double y) {
   return x > kWallLeftFace && x < kWallRightFace && (y < kWallDoorLo || y > kWallDoorHi);
 }
 
+namespace {
+// True if the segment p→q passes through the open interior of a solid block of the middle wall: where the segment
+// lies strictly between the faces (29 < x < 35), y is linear along it, so its extremes on that open piece are at
+// the piece's ends; touching a door corner or running along a face is clear.
+bool wall_segment_blocked(WallPos p, WallPos q) {
+  double t0 = 0, t1 = 1;
+  const double dx = q.x - p.x;
+  if (dx == 0) {
+    if (!(p.x > kWallLeftFace && p.x < kWallRightFace)) return false;
+  } else {
+    const double ta = (kWallLeftFace - p.x) / dx, tb = (kWallRightFace - p.x) / dx;
+    t0 = std::max(t0, std::min(ta, tb));
+    t1 = std::min(t1, std::max(ta, tb));
+    if (!(t0 < t1)) return false;  // the segment does not enter the wall's x-range (or only touches a face)
+  }
+  const double ya = p.y + t0 * (q.y - p.y), yb = p.y + t1 * (q.y - p.y);
+  return std::min(ya, yb) < kWallDoorLo || std::max(ya, yb) > kWallDoorHi;
+}
+}  // namespace
+
+double wall_geodesic(WallPos a, WallPos b) {
+  // Shortest path in a polygonal domain: a path through the visibility graph of a, b and the obstacle corners
+  // that the free space can bend around (the four door corners); 6 nodes, Floyd–Warshall.
+  constexpr int K = 6;
+  const WallPos node[K] = {a, b, {kWallLeftFace, kWallDoorLo}, {kWallRightFace, kWallDoorLo},
+                           {kWallLeftFace, kWallDoorHi}, {kWallRightFace, kWallDoorHi}};
+  double d[K][K];
+  for (int i = 0; i < K; ++i)
+    for (int j = 0; j < K; ++j)
+      d[i][j] = i == j ? 0.0 : wall_segment_blocked(node[i], node[j]) ? INFINITY : dist(node[i], node[j]);
+  for (int k = 0; k < K; ++k)
+    for (int i = 0; i < K; ++i)
+      for (int j = 0; j < K; ++j) d[i][j] = std::min(d[i][j], d[i][k] + d[k][j]);
+  return d[0][1];
+}
+
 void wall_render_native(uint8_t* rgb, WallPos p) {
   constexpr int S = kWallImg;
   // Dot in the reference's op order: exp(-|c-p|^2 / (2σσ)) / (2πσσ), then divided by the grid max.

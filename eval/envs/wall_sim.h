@@ -2,7 +2,7 @@
 // the deterministic step rule, the 65×65 renderer, the bilinear resize to other sizes, and the
 // numpy-RandomState init/goal sampler. eval/envs/wall.cpp wraps these in the Env interface.
 // defines: kWall* constants, WallPos, wall_step, wall_render_native, wall_render, image_resize_bilinear,
-//          wall_sample_init_goal, wall_success, wall_in_solid
+//          wall_sample_init_goal, wall_success, wall_in_solid, wall_geodesic
 #pragma once
 #include <cmath>
 #include <cstdint>
@@ -31,6 +31,12 @@ WallPos wall_step(WallPos p, double ax, double ay);
 
 // True if (x, y) lies strictly inside the solid middle wall (outside the door) or beyond a border line.
 bool wall_in_solid(double x, double y);
+
+// Length of the shortest path from a to b that stays out of the solid middle wall (the true distance around the
+// wall, through the door): exact, as a taut string — straight when the segment is clear, otherwise bent at the
+// door's corners (29, 26), (35, 26), (29, 34), (35, 34). The agent is a point, as in wall_step. a and b are free
+// positions (!wall_in_solid); the borders never matter (the arena is convex).
+double wall_geodesic(WallPos a, WallPos b);
 
 // Native render (65, 65, 3): white background, black walls, red Gaussian dot (σ = 1.7) normalized
 // so its brightest pixel is 255.

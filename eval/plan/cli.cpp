@@ -1,4 +1,4 @@
-// cli.cpp — the planning subcommands: `jwm eval`, `jwm sweep`, `jwm rollout`, `jwm action-score`
+// cli.cpp — the planning subcommands: `jwm eval`, `jwm sweep`, `jwm rollout`, `jwm action-score`, `jwm landscape`
 // (registered by eval/cli.cpp through plan_register_cli).
 #include <fmt/format.h>
 #include <yaml-cpp/yaml.h>
@@ -19,6 +19,7 @@
 #include "eval/plan/action_score.h"
 #include "eval/plan/checkpoint_eval.h"
 #include "eval/plan/evaluate.h"
+#include "eval/plan/landscape.h"
 #include "eval/plan/oracle_model.h"
 #include "eval/plan/plan_cli.h"
 #include "eval/plan/rollout.h"
@@ -343,6 +344,7 @@ void plan_register_cli(CLI::App& app) {
   sweep_register(app);
   rollout_register(app);
   action_score_register(app);
+  landscape_register_cli(app);  // eval/plan/landscape.cpp
 }
 
 }  // namespace jwm

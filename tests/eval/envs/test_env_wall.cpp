@@ -1,9 +1,11 @@
 // test_env_wall.cpp — Wall environment: numpy RandomState reproduction, hand-computed wall hits, the
-// no-crossing property over long random rollouts, rendering, success rule, state round trip.
+// no-crossing property over long random rollouts, the geodesic distance around the wall, rendering, success rule,
+// state round trip.
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
+#include <queue>
 #include <random>
 #include <vector>
 
@@ -239,6 +241,67 @@ TEST(WallStep, NeverCrossesTheWallExceptThroughTheDoor) {
     p = q;
   }
   EXPECT_GT(crossings, 100);  // the property was actually exercised
+}
+
+// --- geodesic distance ------------------------------------------------------------------------------
+
+TEST(WallGeodesic, HandComputedPaths) {
+  auto h = [](double x, double y) { return std::hypot(x, y); };
+  // same room: straight
+  EXPECT_DOUBLE_EQ(wall_geodesic({10, 10}, {20, 50}), h(10, 40));
+  // straight through the door (y = 30 is inside [26, 34]); a door corner is touched, not blocked
+  EXPECT_DOUBLE_EQ(wall_geodesic({10, 30}, {50, 30}), 40.0);
+  EXPECT_DOUBLE_EQ(wall_geodesic({10, 26}, {50, 26}), 40.0);
+  // both high up: around the upper block, over both upper door corners (29, 26) and (35, 26)
+  EXPECT_NEAR(wall_geodesic({10, 10}, {50, 10}), h(19, 16) + 6 + h(15, 16), 1e-12);
+  // the diagonal (10, 50) → (50, 10) would cross x = 35 at y = 25, inside the upper block: bent at (35, 26) only
+  EXPECT_NEAR(wall_geodesic({10, 50}, {50, 10}), h(25, 24) + h(15, 16), 1e-12);
+  // both low: around the lower block over (29, 34), (35, 34); symmetric in its arguments
+  EXPECT_NEAR(wall_geodesic({50, 58}, {6, 40}), h(15, 24) + 6 + h(23, 6), 1e-12);
+  EXPECT_DOUBLE_EQ(wall_geodesic({6, 40}, {50, 58}), wall_geodesic({50, 58}, {6, 40}));
+  // inside the door and along a face
+  EXPECT_DOUBLE_EQ(wall_geodesic({32, 30}, {32, 27}), 3.0);
+  EXPECT_DOUBLE_EQ(wall_geodesic({29, 10}, {29, 50}), 40.0);  // x = 29 is the face, free (wall_in_solid is strict)
+}
+
+// An independent bound: the shortest 8-connected path over the free 1-px lattice (Dijkstra; a diagonal move between
+// two free lattice points cannot cut a 6-px wall) is a feasible path, so it is never shorter than the exact
+// geodesic, and it is at most the octile factor (1.0824) longer plus a lattice step at each end.
+TEST(WallGeodesic, BoundedByTheLatticeShortestPath) {
+  const int lo = 5, hi = 59, n = hi - lo + 1;
+  auto id = [&](int x, int y) { return (y - lo) * n + (x - lo); };
+  std::mt19937_64 gen(3);
+  std::uniform_int_distribution<int> u(lo, hi);
+  int cross = 0;
+  for (int trial = 0; trial < 12; ++trial) {
+    int sx, sy, gx, gy;
+    do sx = u(gen), sy = u(gen); while (wall_in_solid(sx, sy));
+    do gx = u(gen), gy = u(gen); while (wall_in_solid(gx, gy));
+    std::vector<double> d(std::size_t(n) * n, INFINITY);
+    using QE = std::pair<double, int>;
+    std::priority_queue<QE, std::vector<QE>, std::greater<QE>> q;
+    d[std::size_t(id(sx, sy))] = 0, q.push({0, id(sx, sy)});
+    while (!q.empty()) {
+      auto [dc, c] = q.top();
+      q.pop();
+      if (dc > d[std::size_t(c)]) continue;
+      const int x = lo + c % n, y = lo + c / n;
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int X = x + dx, Y = y + dy;
+          if ((!dx && !dy) || X < lo || X > hi || Y < lo || Y > hi || wall_in_solid(X, Y)) continue;
+          const double nd = dc + ((dx && dy) ? std::sqrt(2.0) : 1.0);
+          if (nd < d[std::size_t(id(X, Y))]) d[std::size_t(id(X, Y))] = nd, q.push({nd, id(X, Y)});
+        }
+    }
+    const double lat = d[std::size_t(id(gx, gy))], geo = wall_geodesic({double(sx), double(sy)}, {double(gx), double(gy)});
+    ASSERT_TRUE(std::isfinite(lat));
+    EXPECT_LE(geo, lat + 1e-9) << sx << "," << sy << " -> " << gx << "," << gy;
+    EXPECT_LE(lat, 1.0824 * geo + 2.0) << sx << "," << sy << " -> " << gx << "," << gy;
+    EXPECT_GE(geo, std::hypot(gx - sx, gy - sy) - 1e-9);
+    cross += (sx < kWallX) != (gx < kWallX);
+  }
+  EXPECT_GE(cross, 3);  // pairs in opposite rooms were drawn
 }
 
 // --- rendering -------------------------------------------------------------------------------------
