@@ -236,6 +236,11 @@ Obs episode_set_goal(const EvalConfig& c, Env& env, uint32_t ep_seed, const Traj
   JWM_FAIL("unknown goal source");
 }
 
+// The episode video: every panel at least kVideoScale× and kVideoMinPanel px wide, label strips of kVideoStrip px
+// (even sizes: MPEG-4 needs them), kVideoFps frames per second — a 30-step Wall episode plays for 3 s.
+constexpr int kVideoScale = 4, kVideoMinPanel = 256, kVideoStrip = 24;
+constexpr double kVideoFps = 10;
+
 void write_cost_png(const std::string& path, const std::vector<std::vector<double>>& costs) {
   const int W = 480, H = 320, m = 30;
   cv::Mat img(H, W, CV_8UC3, cv::Scalar(255, 255, 255));
@@ -286,20 +291,46 @@ EpisodeRecord episode_run(const EvalConfig& c, WorldModel& wm, Env& env, const N
   const bool video = !c.video_dir.empty();
   cv::VideoWriter vw;
   std::filesystem::path mp4, mp4_tmp;
-  auto video_frame = [&](const Obs& o) {
+  auto goal_dist = [&](const std::vector<double>& s) {
+    double dd = 0;
+    for (int k = 0; k < dist_dims(c.env); ++k) dd += std::pow(s[std::size_t(k)] - goal.state[std::size_t(k)], 2);
+    return std::sqrt(dd);
+  };
+  // The video a person can watch (docs/planning.md "Pictures"): observation | goal, each upscaled kVideoScale×
+  // nearest-neighbour (no blur: the pixels the model saw), a header naming the halves and a footer with the
+  // step, the distance to the goal and the plan being executed; one frame per env step at kVideoFps.
+  const int scale = std::max(kVideoScale, (kVideoMinPanel + R - 1) / R), P = R * scale;
+  const int vw_w = 2 * P, vw_h = P + 2 * kVideoStrip;
+  auto video_frame = [&](const Obs& o, int64_t step, const std::string& plan) {
     cv::Mat both(R, 2 * R, CV_8UC3);
     cv::Mat l(R, R, CV_8UC3, const_cast<uint8_t*>(o.rgb.data())), r(R, R, CV_8UC3, const_cast<uint8_t*>(goal.rgb.data()));
     l.copyTo(both(cv::Rect(0, 0, R, R)));
     r.copyTo(both(cv::Rect(R, 0, R, R)));
     cv::cvtColor(both, both, cv::COLOR_RGB2BGR);
-    vw.write(both);
+    cv::Mat frame(vw_h, vw_w, CV_8UC3, cv::Scalar(255, 255, 255)), big;
+    cv::resize(both, big, {vw_w, P}, 0, 0, cv::INTER_NEAREST);
+    big.copyTo(frame(cv::Rect(0, kVideoStrip, vw_w, P)));
+    cv::line(frame, {P, kVideoStrip}, {P, kVideoStrip + P - 1}, cv::Scalar(255, 255, 255), 2);
+    auto put = [&](const std::string& t, int x, int y, cv::Scalar col) {
+      cv::putText(frame, t, {x, y}, cv::FONT_HERSHEY_SIMPLEX, 0.5, col, 1, cv::LINE_AA);
+    };
+    const cv::Scalar ink(0, 0, 0), green(0, 140, 0);
+    put("observation", 8, kVideoStrip - 8, ink);
+    put("goal", P + 8, kVideoStrip - 8, ink);
+    const bool reached = env.success(goal.state);
+    put(fmt::format("step {}/{}  distance to goal {:.2f}{}", step, c.max_steps, goal_dist(o.state),
+                    reached ? "  (success)" : ""),
+        8, vw_h - 8, reached ? green : ink);
+    int base = 0;
+    const cv::Size ts = cv::getTextSize(plan, cv::FONT_HERSHEY_SIMPLEX, 0.5, 1, &base);
+    put(plan, vw_w - ts.width - 8, vw_h - 8, ink);
+    vw.write(frame);
   };
   if (video) {
     std::filesystem::create_directories(c.video_dir);
     mp4 = std::filesystem::path(c.video_dir) / fmt::format("episode_{:06d}.mp4", episode);
     mp4_tmp = mp4.string() + ".partial.mp4";  // (OpenCV picks the container from the extension)
-    vw.open(mp4_tmp.string(), cv::VideoWriter::fourcc('m', 'p', '4', 'v'), std::max(1.0, env.spec().control_hz),
-            cv::Size(2 * R, R));
+    vw.open(mp4_tmp.string(), cv::VideoWriter::fourcc('m', 'p', '4', 'v'), kVideoFps, cv::Size(vw_w, vw_h));
     JWM_CHECK(vw.isOpened(), "{}: OpenCV cannot open an mp4v video writer", mp4_tmp.string());
   }
 
@@ -310,7 +341,7 @@ EpisodeRecord episode_run(const EvalConfig& c, WorldModel& wm, Env& env, const N
     const int64_t plan_left = std::max<int64_t>((steps_left + 1) / c.frameskip, 1);
     const int64_t L = std::min(c.horizon, plan_left);
     const Obs o = observe(env, R);
-    if (video) video_frame(o);
+    if (video && replan == 0) video_frame(o, 0, "start");  // later replans observe the last step's frame
     const WmFrame z = wm.encode(o.rgb.data(), R, R, o.proprio);
     wm.observe_state(o.state);
     const uint64_t pseed = rng_key(rec.seed, uint64_t(replan), 0x504c414e);  // "PLAN"
@@ -329,13 +360,12 @@ EpisodeRecord episode_run(const EvalConfig& c, WorldModel& wm, Env& env, const N
         for (int j = 0; j < Ae; ++j) a[std::size_t(j)] = double(src[j]) * stats.action_std[j] + stats.action_mean[j];
         env.step(a);
         --steps_left;
-        if (video && (k + 1 < c.frameskip)) video_frame(observe(env, R));
+        if (video) video_frame(observe(env, R), c.max_steps - steps_left, fmt::format("plan {}", replan + 1));
       }
     ++replan;
   }
   const Obs fin = observe(env, R);
   if (video) {
-    video_frame(fin);
     vw.release();
     file_publish(mp4_tmp.string(), mp4.string());
     write_cost_png((std::filesystem::path(c.video_dir) / fmt::format("episode_{:06d}_cost.png", episode)).string(),
@@ -343,9 +373,7 @@ EpisodeRecord episode_run(const EvalConfig& c, WorldModel& wm, Env& env, const N
   }
   rec.final_state = fin.state;
   rec.success = env.success(goal.state);
-  double dd = 0;
-  for (int k = 0; k < dist_dims(c.env); ++k) dd += std::pow(fin.state[std::size_t(k)] - goal.state[std::size_t(k)], 2);
-  rec.final_dist = std::sqrt(dd);
+  rec.final_dist = goal_dist(fin.state);
   rec.episode_seconds = std::chrono::duration<double>(clk::now() - t_ep).count();
   return rec;
 }

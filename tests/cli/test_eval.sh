@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # test_eval.sh — `jwm eval` under MPI with the oracle world model on Wall: 1 and 3 ranks give identical per-episode
 # results; an evaluation killed (SIGKILL) half-way and restarted (on another rank count) gives the same table; the
-# video/PNG outputs; bad input fails with one line and a non-zero exit.
+# video (its size, frame rate and frame count, by ffprobe) and PNG outputs; bad input fails with one line and a
+# non-zero exit.
 # Usage: bash test_eval.sh <path-to-jwm> <source-dir>
 set -u
 JWM=$1
@@ -51,6 +52,12 @@ echo "killed after $done_before of 8 episodes; restart completed the same table"
 "$JWM" eval --oracle --env wall --out "$T/vid" --set episodes=1 --set samples=20 --set elites=4 --set iterations=3 \
   --set "video_dir=$T/vid/videos" --no-progress > /dev/null || fail "video eval failed"
 head -c 12 "$T/vid/videos/episode_000000.mp4" | grep -q ftyp || fail "no MP4 for episode 0"
+# a video a person can watch: observation | goal at 4x nearest-neighbour (2 x 4 x 65 = 520 wide, 4 x 65 plus two
+# 24-px label strips = 308 high), 10 fps, one frame per env step (the start and the 30 steps)
+command -v ffprobe > /dev/null || fail "ffprobe missing (apt-get install ffmpeg; scripts/install-deps.sh has it)"
+probe=$(ffprobe -v error -select_streams v:0 -count_frames -show_entries stream=width,height,r_frame_rate,nb_read_frames \
+  -of csv=p=0 "$T/vid/videos/episode_000000.mp4") || fail "ffprobe cannot read the episode video"
+[ "$probe" = "520,308,10/1,31" ] || fail "video width,height,fps,frames: expected 520,308,10/1,31, got $probe"
 [ -s "$T/vid/videos/episode_000000_cost.png" ] || fail "no cost PNG"
 ls "$T/vid/videos" | grep -q partial && fail "temporary video left"
 
