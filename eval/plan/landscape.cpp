@@ -219,7 +219,8 @@ std::string landscape_png(const Landscape& L) {
   }
   text(img, "grey: wall; star: goal; circle: start; magenta: the door's opening", {m, img.rows - 8}, 0.4, {60, 60, 60});
   std::vector<uint8_t> buf;
-  JWM_CHECK(cv::imencode(".png", img, buf), "landscape: OpenCV cannot encode the PNG");
+  // the strongest zlib level: a docs-sized file (OpenCV's default favours speed)
+  JWM_CHECK(cv::imencode(".png", img, buf, {cv::IMWRITE_PNG_COMPRESSION, 9}), "landscape: OpenCV cannot encode the PNG");
   return std::string(buf.begin(), buf.end());
 }
 

@@ -75,6 +75,10 @@ TEST(Landscape, LatticeFreeCellsAndGeodesic) {
 
 TEST(Landscape, OracleCostIsMinimalAtTheGoalAndRanksLikeTheGeodesic) {
   // The first four evaluation episodes' goals (eval seed 1), and one in the door: the cost of `jwm eval --oracle`.
+  // The bound does not hold for every goal: over the 96 evaluation goals ρ has median 0.949 and minimum 0.741, 21
+  // below 0.9 (goals far above or below the door). There the oracle's cost ranks like the straight-line distance
+  // (ρ ≥ 0.9997: frames know nothing of the wall), which itself reaches only 0.75–0.90 against the geodesic
+  // (docs/planning.md "Pictures").
   const EvalConfig cfg = eval_config_defaults("wall");
   std::vector<WallPos> goals;
   for (int64_t e = 0; e < 4; ++e) goals.push_back(wall_sample_init_goal(eval_episode_seed(cfg.seed, e)).goal);
