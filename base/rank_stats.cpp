@@ -11,7 +11,8 @@ namespace jwm {
 
 std::vector<double> stats_ranks(const std::vector<double>& v) {
   // a NaN would break the sort's ordering and rank arbitrarily
-  for (size_t i = 0; i < v.size(); ++i) JWM_CHECK(!std::isnan(v[i]), "stats_ranks: value {} is NaN: expected numbers", i);
+  for (size_t i = 0; i < v.size(); ++i)
+    JWM_CHECK(!std::isnan(v[i]), "stats_ranks: value {} is NaN: expected numbers", i);
   std::vector<size_t> idx(v.size());
   std::iota(idx.begin(), idx.end(), 0);
   std::sort(idx.begin(), idx.end(), [&](size_t a, size_t b) { return v[a] < v[b]; });

@@ -33,8 +33,8 @@ void check_free(WallPos p, const char* what) {
 }  // namespace
 
 Landscape landscape_lattice(double step, WallPos goal) {
-  JWM_CHECK(std::isfinite(step) && step >= 0.25 && step <= 8, "landscape: step {}: expected a lattice step in [0.25, 8] px",
-            step);
+  JWM_CHECK(std::isfinite(step) && step >= 0.25 && step <= 8,
+            "landscape: step {}: expected a lattice step in [0.25, 8] px", step);
   check_free(goal, "landscape: goal");
   Landscape L;
   L.goal = goal;
@@ -81,7 +81,8 @@ void landscape_costs(std::vector<double>* embed, std::vector<double>* pred, Worl
   // the zero env action in the model's normalized layout "(f d)": every one of the f slots (0 − μ)/σ
   std::vector<float> zero(std::size_t(d.A));  // (1, 1, A)
   for (int64_t k = 0; k < d.A; ++k) zero[std::size_t(k)] = float(-stats.action_mean[k % Ae] / stats.action_std[k % Ae]);
-  std::vector<float> vis(static_cast<std::size_t>(V)), prop(static_cast<std::size_t>(std::max<int64_t>(d.Pq, 1)));  // (1, 1, N·E), (1, 1, Pq)
+  std::vector<float> vis(static_cast<std::size_t>(V));                              // (1, 1, N·E)
+  std::vector<float> prop(static_cast<std::size_t>(std::max<int64_t>(d.Pq, 1)));  // (1, 1, Pq)
   const std::size_t n = L.free.size();
   embed->assign(n, NAN);
   if (pred) pred->assign(n, NAN);
@@ -166,8 +167,8 @@ std::string landscape_png(const Landscape& L) {
   for (int p = 0; p < P; ++p) {
     const int ox = m + p * (pw + m), oy = head + title;
     const std::vector<double>& v = *panels[std::size_t(p)].v;
-    JWM_CHECK(v.size() == L.free.size(), "landscape: panel '{}' has {} cells, the lattice {}", panels[std::size_t(p)].title,
-              v.size(), L.free.size());
+    JWM_CHECK(v.size() == L.free.size(), "landscape: panel '{}' has {} cells, the lattice {}",
+              panels[std::size_t(p)].title, v.size(), L.free.size());
     double lo = INFINITY, hi = -INFINITY;
     for (std::size_t k = 0; k < v.size(); ++k)
       if (L.free[k] && std::isfinite(v[k])) lo = std::min(lo, v[k]), hi = std::max(hi, v[k]);

@@ -10,7 +10,12 @@ SRC=$2
 . "$SRC/tests/cli/cli_test_lib.sh" landscape
 
 # PNG width and height from its IHDR chunk
-png_size() { $PY -c 'import struct,sys; d=open(sys.argv[1],"rb").read(24); assert d[:8]==b"\x89PNG\r\n\x1a\n", "not a PNG"; print("%d %d" % struct.unpack(">II", d[16:24]))' "$1"; }
+png_size() {
+  $PY -c 'import struct, sys
+d = open(sys.argv[1], "rb").read(24)
+assert d[:8] == b"\x89PNG\r\n\x1a\n", "not a PNG"
+print("%d %d" % struct.unpack(">II", d[16:24]))' "$1"
+}
 
 # ---- the oracle alone: CSV, PNG, JSON; the minimum at the goal
 "$JWM" landscape --out "$T/o" --goal 50,10 --step 2 > "$T/o.log" 2>&1 || fail "oracle landscape: $(cat "$T/o.log")"
@@ -36,7 +41,8 @@ wall_cache_make "$T" 8 30 1
 CFG=$(wall_cpu_config "$T") || exit 1
 "$JWM" train --config "$CFG" --set data.cache="$T/cache.h5" --set predictor.depth=1 \
   --set optimization.epochs=1 --set optimization.iterations_per_epoch=2 --set optimization.global_batch=2 \
-  --set training.val_every=0 --run-dir "$T/run" --quiet > "$T/train.log" 2>&1 || { echo "FAIL: train: $(tail -3 "$T/train.log")"; exit 1; }
+  --set training.val_every=0 --run-dir "$T/run" --quiet > "$T/train.log" 2>&1 \
+  || { echo "FAIL: train: $(tail -3 "$T/train.log")"; exit 1; }
 CK="$T/run/checkpoints/latest"
 "$JWM" landscape --checkpoint "$CK" --out "$T/m" --episode 3 --step 2 > "$T/m.log" 2>&1 \
   || fail "landscape --checkpoint: $(cat "$T/m.log")"
