@@ -35,14 +35,9 @@ assert 0 < j["oracle"]["spearman_vs_geodesic"] <= 1, j
 EOF
 read -r w2 h2 <<< "$(png_size "$T/o/landscape.png")" || fail "oracle PNG"
 
-# ---- a tiny checkpoint: the learned panel
+# ---- a tiny checkpoint (depth 1, 4 steps: the shared stopped run, latest -> step-00000004): the learned panel
 . "$SRC/tests/cli/wall_cache.sh"
-wall_cache_make "$T" 8 30 1
-CFG=$(wall_cpu_config "$T") || exit 1
-"$JWM" train --config "$CFG" --set data.cache="$T/cache.h5" --set predictor.depth=1 \
-  --set optimization.epochs=1 --set optimization.iterations_per_epoch=2 --set optimization.global_batch=2 \
-  --set training.val_every=0 --run-dir "$T/run" --quiet > "$T/train.log" 2>&1 \
-  || { echo "FAIL: train: $(tail -3 "$T/train.log")"; exit 1; }
+wall_stopped_run "$T"
 CK="$T/run/checkpoints/latest"
 "$JWM" landscape --checkpoint "$CK" --out "$T/m" --episode 3 --step 2 > "$T/m.log" 2>&1 \
   || fail "landscape --checkpoint: $(cat "$T/m.log")"
