@@ -99,8 +99,15 @@ for d in 2.$((RANDOM % 10)) 5.$((RANDOM % 10)); do
 done
 # 4. SIGTERM of the runner alone: passed to the running child, which stops (a training checkpoints); the runner
 #    says so in one line and exits 0 (as jwm train does), leaving no process behind
+#    The signal is sent once this runner has started a cell (its first "study: cell/evaluation ...: <action>" line,
+#    printed after it armed its stop signals): the run.json count is already >= 3 from the runs killed above, and a
+#    signal before the runner arms ends it like any process (exit 143), which is not the case under test.
+n0=$(wc -l < "$T/k.log")
 start_k
-for _ in $(seq 1 3000); do [ "$(runs run.json)" -ge 3 ] && break; sleep 0.01; done
+for _ in $(seq 1 3000); do
+  tail -n +$((n0 + 1)) "$T/k.log" | grep -qE '^study: (cell|evaluation) .*: (training|resuming|evaluating)' && break
+  sleep 0.01
+done
 kill -TERM $BG
 wait $BG
 rc=$?
