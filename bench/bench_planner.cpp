@@ -10,6 +10,7 @@
 #include <omp.h>
 
 #include <cstdio>
+#include <functional>
 #include <cstdlib>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -84,15 +85,15 @@ double run_pytorch(const PredictorConfig& c, int64_t K, int64_t H, int64_t W, in
   return j->at("s").get<double>();
 }
 
-void bench_planner_run(const PlanBenchOpts& o) {
-  const int threads = omp_get_max_threads();
-  const Precision prec = precision_parse(o.precision);
-  struct Case {
-    std::string name;
-    PredictorConfig cfg;
-    int64_t J;  // CEM iterations timed
-  };
-  std::vector<Case> cases;
+struct PlanCase {
+  std::string name;
+  PredictorConfig cfg;
+  int64_t J;  // CEM iterations timed
+};
+
+// The cases `--case` names, in the order they are run and printed.
+std::vector<PlanCase> bench_planner_cases(const PlanBenchOpts& o) {
+  std::vector<PlanCase> cases;
   JWM_CHECK(o.horizon >= 1 && o.window >= 1 && o.samples >= 1 && o.iterations >= 1 && o.reps >= 1 &&
                 o.paper_iterations >= 1,
             "bench planner: horizon, window, samples, iterations, reps, paper-iterations must be >= 1");
@@ -109,6 +110,106 @@ void bench_planner_run(const PlanBenchOpts& o) {
   JWM_CHECK(o.sets.empty() || !o.config.empty(), "bench planner: --set needs --config");
   JWM_CHECK(!cases.empty(), "--case '{}': expected paper, cpu, all, configs or one of {}", o.cases,
             fmt::join(bench_cpu_config_names(), ", "));
+  return cases;
+}
+
+// One case's replans over the repetitions, scaled to the config's full J iterations.
+struct PlanMeasured {
+  BenchStat sec, frac, peak, csec, cfrac;  // replan wall s, wall fraction, peak GFLOP/s, replan CPU s, CPU fraction
+  double flops = 0;                        // matmul FLOPs of the timed bc.J iterations (last repetition)
+  double gflops = 0;                       // at the median replan
+  int64_t chunk = 0;                       // candidates per chunk of the eval's chunk rule
+};
+
+// reps interleaved (peak, replan) pairs after one warm-up replan (Note [Interleaved peak]).
+PlanMeasured bench_planner_measure(const PlanBenchOpts& o, Precision prec, const PlanCase& bc) {
+  const PredictorConfig& c = bc.cfg;
+  JWM_CHECK(o.window <= c.frames - 1, "--window {}: expected <= {} for case {}", o.window, c.frames - 1, bc.name);
+  MatmulCtx mm(prec);
+  const auto w = predictor_weights_make<float>(c, false, 1);
+  PlanUnroll pu = plan_unroll_make(c, o.samples, o.horizon, o.window, o.memory_mb);
+  time_replan(mm, pu, w, o.samples, 1, o.horizon, 99);  // warm-up: primitives, pages
+  std::vector<double> peaks, secs, fracs, cpu_secs, cpu_fracs;
+  double flops = 0;
+  for (int r = 0; r < o.reps; ++r) {
+    const BenchPeak pk = bench_peak_measure(prec);
+    peaks.push_back(pk.wall_gflops);
+    const UnrollRun run = time_replan(mm, pu, w, o.samples, bc.J, o.horizon, 7 + uint64_t(r));
+    flops = run.flops;
+    const double scale = double(o.iterations) / double(bc.J);  // J timed of the config's iterations
+    secs.push_back(run.s * scale), cpu_secs.push_back(run.cpu_s * scale);
+    fracs.push_back(run.flops / run.s / 1e9 / pk.wall_gflops);
+    cpu_fracs.push_back(run.cpu_s > 0 && pk.cpu_gflops > 0 ? run.flops / run.cpu_s / 1e9 / pk.cpu_gflops : 0.0);
+  }
+  PlanMeasured m;
+  m.sec = bench_stat(secs), m.frac = bench_stat(fracs), m.peak = bench_stat(peaks), m.csec = bench_stat(cpu_secs),
+  m.cfrac = bench_stat(cpu_fracs);
+  m.flops = flops;
+  m.gflops = flops / (m.sec.median * double(bc.J) / double(o.iterations)) / 1e9;
+  m.chunk = pu.chunk;
+  return m;
+}
+
+// The two lines of one case and, with --json, its JSON line on stdout. torch_s <= 0: no reference (note says why).
+void bench_planner_report(const PlanBenchOpts& o, Precision prec, int threads, const PlanCase& bc, const PlanMeasured& m,
+                          int64_t tk, double torch_s, const std::string& note,
+                          const std::function<void(const std::string&)>& log) {
+  const BenchStat &sec = m.sec, &frac = m.frac, &peak = m.peak, &csec = m.csec, &cfrac = m.cfrac;
+  const double flops = m.flops, gflops = m.gflops;
+  const std::string verdict = bench_verdict(cfrac);
+  log(fmt::format("{}: {} | replan {:.3f} s (median of {}; range {:.3f}-{:.3f}{}), {:.1f} GFLOP/replan, {:.1f} GFLOP/s "
+                  "= {:.1f}% of the wall-clock peak (range {:.1f}-{:.1f}%; peak {:.1f} GFLOP/s, range {:.1f}-{:.1f}); "
+                  "{} candidates per chunk{}{}",
+                  bc.name, predictor_config_describe(bc.cfg), sec.median, o.reps, sec.lo, sec.hi,
+                  bc.J < o.iterations ? fmt::format("; {} of {} iterations timed", bc.J, o.iterations) : "",
+                  flops / 1e9 * double(o.iterations) / double(bc.J), gflops, 100 * frac.median, 100 * frac.lo,
+                  100 * frac.hi, peak.median, peak.lo, peak.hi, m.chunk,
+                  torch_s > 0 ? fmt::format("; pytorch {}-candidate unroll {:.3f} s", tk, torch_s) : "",
+                  verdict.empty() ? "" : " | " + verdict));
+  log(fmt::format("{}: by CPU time (robust to other load at 1 thread): replan {:.3f} CPU-s (range {:.3f}-{:.3f}), "
+                  "{} of the CPU-time peak (range {:.1f}-{:.1f}%)",
+                  bc.name, csec.median, csec.lo, csec.hi,
+                  cfrac.median > 1 ? std::string("n/a") : fmt::format("{:.1f}%", 100 * cfrac.median), 100 * cfrac.lo,
+                  100 * cfrac.hi));
+  if (!o.json) return;
+  nlohmann::json j{{"case", bc.name},
+                   {"precision", precision_name(prec)},
+                   {"threads", threads},
+                   {"samples", o.samples},
+                   {"iterations", o.iterations},
+                   {"iterations_timed", bc.J},
+                   {"horizon", o.horizon},
+                   {"window", o.window},
+                   {"chunk", m.chunk},
+                   {"replan_s", sec.median},
+                   {"replan_s_range", {sec.lo, sec.hi}},
+                   {"gflop_per_replan", flops / 1e9 * double(o.iterations) / double(bc.J)},
+                   {"gflops", gflops},
+                   {"peak_gflops", peak.median},
+                   {"peak_gflops_range", {peak.lo, peak.hi}},
+                   {"fraction_of_peak", cfrac.median > 1 ? nlohmann::json(nullptr) : nlohmann::json(cfrac.median)},
+                   {"fraction_of_peak_range", {cfrac.lo, cfrac.hi}},
+                   {"fraction_of_peak_clock", "cpu"},
+                   {"fraction_of_peak_wall", frac.median},
+                   {"fraction_of_peak_wall_range", {frac.lo, frac.hi}},
+                   {"repetitions", o.reps},
+                   {"replan_cpu_s", csec.median},
+                   {"replan_cpu_s_range", {csec.lo, csec.hi}},
+
+                   {"noisy", !verdict.empty()},
+                   {"pytorch_unroll_s", torch_s > 0 ? nlohmann::json(torch_s) : nlohmann::json(nullptr)},
+                   {"pytorch_candidates", tk}};
+  if (!verdict.empty()) j["note"] = verdict;
+  if (torch_s <= 0 && !o.no_pytorch) j["pytorch_note"] = note;
+  std::printf("%s\n", j.dump().c_str());
+  std::fflush(stdout);
+}
+
+void bench_planner_run(const PlanBenchOpts& o) {
+  const int threads = omp_get_max_threads();
+  const Precision prec = precision_parse(o.precision);
+  const std::vector<PlanCase> cases = bench_planner_cases(o);
+  // with --json, stdout carries only the JSON lines: the table goes to stderr
   auto log = [&](const std::string& s) {
     std::fprintf(o.json ? stderr : stdout, "%s\n", s.c_str());
     std::fflush(o.json ? stderr : stdout);
@@ -117,78 +218,11 @@ void bench_planner_run(const PlanBenchOpts& o) {
                   "peak (1024^3 oneDNN, best of 2) then the replan (Note [Interleaved peak])",
                   threads, precision_name(prec), o.samples, o.iterations, o.horizon, o.window, o.reps));
   for (const auto& bc : cases) {
-    const PredictorConfig& c = bc.cfg;
-    JWM_CHECK(o.window <= c.frames - 1, "--window {}: expected <= {} for case {}", o.window, c.frames - 1, bc.name);
-    MatmulCtx mm(prec);
-    const auto w = predictor_weights_make<float>(c, false, 1);
-    PlanUnroll pu = plan_unroll_make(c, o.samples, o.horizon, o.window, o.memory_mb);
-    time_replan(mm, pu, w, o.samples, 1, o.horizon, 99);  // warm-up: primitives, pages
-    std::vector<double> peaks, secs, fracs, cpu_secs, cpu_fracs;
-    double flops = 0;
-    for (int r = 0; r < o.reps; ++r) {
-      const BenchPeak pk = bench_peak_measure(prec);
-      peaks.push_back(pk.wall_gflops);
-      const UnrollRun run = time_replan(mm, pu, w, o.samples, bc.J, o.horizon, 7 + uint64_t(r));
-      flops = run.flops;
-      const double scale = double(o.iterations) / double(bc.J);  // J timed of the config's iterations
-      secs.push_back(run.s * scale), cpu_secs.push_back(run.cpu_s * scale);
-      fracs.push_back(run.flops / run.s / 1e9 / pk.wall_gflops);
-      cpu_fracs.push_back(run.cpu_s > 0 && pk.cpu_gflops > 0 ? run.flops / run.cpu_s / 1e9 / pk.cpu_gflops : 0.0);
-    }
-    const BenchStat sec = bench_stat(secs), frac = bench_stat(fracs), peak = bench_stat(peaks),
-                    csec = bench_stat(cpu_secs), cfrac = bench_stat(cpu_fracs);
-    const double gflops = flops / (sec.median * double(bc.J) / double(o.iterations)) / 1e9;
+    const PlanMeasured m = bench_planner_measure(o, prec, bc);
     std::string note;
     const int64_t tk = bc.name == "paper" ? o.paper_k : o.cpu_k;  // PyTorch: a K-candidate unroll, as before
-    const double torch_s = o.no_pytorch ? -1 : run_pytorch(c, tk, o.horizon, o.window, threads, note);
-    const std::string verdict = bench_verdict(cfrac);
-    log(fmt::format("{}: {} | replan {:.3f} s (median of {}; range {:.3f}-{:.3f}{}), {:.1f} GFLOP/replan, {:.1f} GFLOP/s "
-                    "= {:.1f}% of the wall-clock peak (range {:.1f}-{:.1f}%; peak {:.1f} GFLOP/s, range {:.1f}-{:.1f}); "
-                    "{} candidates per chunk{}{}",
-                    bc.name, predictor_config_describe(c), sec.median, o.reps, sec.lo, sec.hi,
-                    bc.J < o.iterations ? fmt::format("; {} of {} iterations timed", bc.J, o.iterations) : "",
-                    flops / 1e9 * double(o.iterations) / double(bc.J), gflops, 100 * frac.median, 100 * frac.lo,
-                    100 * frac.hi, peak.median, peak.lo, peak.hi, pu.chunk,
-                    torch_s > 0 ? fmt::format("; pytorch {}-candidate unroll {:.3f} s", tk, torch_s) : "",
-                    verdict.empty() ? "" : " | " + verdict));
-    log(fmt::format("{}: by CPU time (robust to other load at 1 thread): replan {:.3f} CPU-s (range {:.3f}-{:.3f}), "
-                    "{} of the CPU-time peak (range {:.1f}-{:.1f}%)",
-                    bc.name, csec.median, csec.lo, csec.hi,
-                    cfrac.median > 1 ? std::string("n/a") : fmt::format("{:.1f}%", 100 * cfrac.median), 100 * cfrac.lo,
-                    100 * cfrac.hi));
-    if (o.json) {
-      nlohmann::json j{{"case", bc.name},
-                       {"precision", precision_name(prec)},
-                       {"threads", threads},
-                       {"samples", o.samples},
-                       {"iterations", o.iterations},
-                       {"iterations_timed", bc.J},
-                       {"horizon", o.horizon},
-                       {"window", o.window},
-                       {"chunk", pu.chunk},
-                       {"replan_s", sec.median},
-                       {"replan_s_range", {sec.lo, sec.hi}},
-                       {"gflop_per_replan", flops / 1e9 * double(o.iterations) / double(bc.J)},
-                       {"gflops", gflops},
-                       {"peak_gflops", peak.median},
-                       {"peak_gflops_range", {peak.lo, peak.hi}},
-                       {"fraction_of_peak", cfrac.median > 1 ? nlohmann::json(nullptr) : nlohmann::json(cfrac.median)},
-                       {"fraction_of_peak_range", {cfrac.lo, cfrac.hi}},
-                       {"fraction_of_peak_clock", "cpu"},
-                       {"fraction_of_peak_wall", frac.median},
-                       {"fraction_of_peak_wall_range", {frac.lo, frac.hi}},
-                       {"repetitions", o.reps},
-                       {"replan_cpu_s", csec.median},
-                       {"replan_cpu_s_range", {csec.lo, csec.hi}},
-
-                       {"noisy", !verdict.empty()},
-                       {"pytorch_unroll_s", torch_s > 0 ? nlohmann::json(torch_s) : nlohmann::json(nullptr)},
-                       {"pytorch_candidates", tk}};
-      if (!verdict.empty()) j["note"] = verdict;
-      if (torch_s <= 0 && !o.no_pytorch) j["pytorch_note"] = note;
-      std::printf("%s\n", j.dump().c_str());
-      std::fflush(stdout);
-    }
+    const double torch_s = o.no_pytorch ? -1 : run_pytorch(bc.cfg, tk, o.horizon, o.window, threads, note);
+    bench_planner_report(o, prec, threads, bc, m, tk, torch_s, note, log);
   }
 }
 

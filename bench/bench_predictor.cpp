@@ -306,9 +306,10 @@ double probe_train_rss_mib(const std::string& case_name, const std::string& vari
   }
 }
 
-void bench_predictor_run(const Opts& o) {
-  MpiSession session(nullptr, nullptr);  // TrainStep reduces over a Comm (here MPI_COMM_SELF)
-  const int threads = omp_get_max_threads();
+using BenchLog = std::function<void(const std::string&)>;
+
+// The cases `--case` (or `--config`) names, in the order they are run and printed.
+std::vector<BenchCase> bench_predictor_cases(const Opts& o) {
   std::vector<BenchCase> cases;
   if (o.cases == "all" || o.cases == "paper")
     cases.push_back({"paper", bench_paper_config(o.variant), 8, 4, "Wall JEPA-WM per-rank shapes"});
@@ -336,24 +337,20 @@ void bench_predictor_run(const Opts& o) {
     }
   JWM_CHECK(!cases.empty() || o.cases == "attn", "--case '{}': expected paper, cpu, plan, attn, all, configs or one of {}", o.cases,
             fmt::join(bench_cpu_config_names(), ", "));
+  return cases;
+}
+
+std::vector<Precision> bench_predictor_precisions(const Opts& o) {
   std::vector<Precision> precs;
   for (const char* p : {"fp32", "bf16"})
     if (o.precisions.find(p) != std::string::npos) precs.push_back(precision_parse(p));
   JWM_CHECK(!precs.empty(), "--precision '{}': expected fp32, bf16 or fp32,bf16", o.precisions);
+  return precs;
+}
 
-  if (o.mem_probe) {
-    JWM_CHECK(cases.size() >= 1, "--mem-probe needs one case");
-    run_train(cases[0], precs.at(0), 1);
-    std::printf("%lld\n", (long long)rss_peak_kib());
-    return;
-  }
-  auto log = [&](const std::string& s) {
-    if (!o.json) std::fprintf(stdout, "%s\n", s.c_str());
-    else std::fprintf(stderr, "%s\n", s.c_str());
-    std::fflush(o.json ? stderr : stdout);
-  };
-  log(fmt::format("jwm bench predictor: variant {}, {} threads, median of {} iterations", o.variant, threads, o.iters));
-  double peak[2];
+// The GEMM peak per precision, measured once at start-up (the header of the table; the fractions use the peak
+// re-measured next to each case). peak[int(p)] is written for every p in precs.
+void bench_predictor_log_peaks(const Opts& o, const std::vector<Precision>& precs, double* peak, const BenchLog& log) {
   for (Precision p : precs) {
     peak[int(p)] = matmul_measure_peak_gflops(p, 2048, 5);
     log(fmt::format("GEMM peak ({}): {:.1f} GFLOP/s  [2048^3 oneDNN matmul, best of 5]{}", precision_name(p), peak[int(p)],
@@ -361,6 +358,107 @@ void bench_predictor_run(const Opts& o) {
   }
   log(fmt::format("(fraction of peak: per repetition of {} calls against a 1024^3 peak measured just before it, by "
                   "CPU time; median and range over 5 repetitions, Note [Interleaved peak])", o.iters));
+}
+
+// One case, mode and precision timed; a training step's peak RSS comes from a fresh child process.
+Measured bench_predictor_measure(const Opts& o, const BenchCase& bc, const std::string& mode, Precision p) {
+  const bool plan = bc.name == "plan";
+  // the peak is re-measured next to every case and the best seen is used: a transient load on a
+  // shared machine must not make a case look closer to the peak than it is
+  Measured m = plan ? run_plan(bc, p, o.iters, o.plan_chunk)
+               : mode == "train" ? run_train(bc, p, o.iters)
+                                 : run_infer(bc, p, o.iters);
+  if (mode == "train") m.rss_mib = probe_train_rss_mib(bc.name, o.variant, p, o.config, o.batch);
+  return m;
+}
+
+// The table rows of one measurement and, with --json, its JSON line on stdout. torch_ms <= 0: no reference
+// (note says why).
+void bench_predictor_report(const Opts& o, const BenchCase& bc, const std::string& mode, Precision p, const Measured& m,
+                            double torch_ms, const std::string& note, int threads, const BenchLog& log) {
+  const bool plan = bc.name == "plan";
+  const std::string label = plan ? "plan/" + bc.shape : bc.name;
+  const std::string verdict = bench_verdict(m.fraction);
+  const bool impossible = m.fraction.median > 1.0;  // printed as n/a: never an impossible figure
+  const double frac = m.fraction.median;
+  const double speedup = torch_ms > 0 ? torch_ms / m.ms : -1;
+  log(fmt::format("{:<6} {:<6} {:<5} {:>10.2f} {:>10.1f} {:>8} {:>12} {:>9} {:>10.3f}", label, mode,
+                  precision_name(p), m.ms, m.gflops,
+                  impossible ? std::string("n/a") : fmt::format("{:.1f}%", 100 * frac),
+                  torch_ms > 0 ? fmt::format("{:.0f}", torch_ms) : std::string("n/a"),
+                  speedup > 0 ? fmt::format("{:.1f}x", speedup) : std::string("n/a"), m.flops_per_iter / 1e9));
+  const double elem_ms = m.mean_ms - m.matmul_ms - m.attention_ms;
+  JWM_CHECK(elem_ms >= -1e-9 * m.mean_ms, "bench: a negative split ({} ms) is a bug of the bench", elem_ms);
+  log(fmt::format("       fraction of peak by CPU time {} (range {:.1f}-{:.1f}% over {} repetitions; CPU-time peak "
+                  "{:.1f} GFLOP/s, range {:.1f}-{:.1f}); by wall time {:.1f}% (range {:.1f}-{:.1f}%){}",
+                  impossible ? std::string("n/a") : fmt::format("{:.1f}%", 100 * m.fraction.median),
+                  100 * m.fraction.lo, 100 * m.fraction.hi, m.fraction.n, m.peak.median, m.peak.lo, m.peak.hi,
+                  100 * m.wall_fraction.median, 100 * m.wall_fraction.lo, 100 * m.wall_fraction.hi,
+                  verdict.empty() ? "" : "  " + verdict));
+  log(fmt::format("       split (means over every call, {:.2f} ms): oneDNN matmuls {:.2f} ms ({:.0f}%), fused "
+                  "attention {:.2f} ms ({:.0f}%), elementwise and copies {:.2f} ms ({:.0f}%){}",
+                  m.mean_ms, m.matmul_ms, 100 * m.matmul_ms / m.mean_ms, m.attention_ms,
+                  100 * m.attention_ms / m.mean_ms, elem_ms, 100 * elem_ms / m.mean_ms,
+                  plan ? fmt::format("; {} candidates per chunk", m.chunk) : ""));
+  log("       arenas: " + m.arenas);
+  if (mode == "train")
+    log(fmt::format("       memory: peak RSS of a training step (fresh process) {:.0f} MiB; analytic arenas (params+grads+AdamW m,v + "
+                    "training activations) {:.0f} MiB; ratio {:.2f}",
+                    m.rss_mib, m.analytic_mib, m.rss_mib / m.analytic_mib));
+  if (!o.json) return;
+  nlohmann::json j{{"case", bc.name},
+                   {"mode", mode},
+                   {"precision", precision_name(p)},
+                   {"variant", o.variant},
+                   {"threads", threads},
+                   {"ms", m.ms},
+                   {"gflops", m.gflops},
+                   {"gflop_per_iter", m.flops_per_iter / 1e9},
+                   {"peak_gflops", m.peak.median}, {"bf16_native", matmul_bf16_native()},
+                   {"peak_gflops_range", {m.peak.lo, m.peak.hi}},
+                   {"fraction_of_peak", impossible ? nlohmann::json(nullptr) : nlohmann::json(frac)},
+                   {"fraction_of_peak_wall", m.wall_fraction.median},
+                   {"fraction_of_peak_wall_range", {m.wall_fraction.lo, m.wall_fraction.hi}},
+                   {"fraction_of_peak_clock", "cpu"},
+                   {"fraction_of_peak_range", {m.fraction.lo, m.fraction.hi}},
+                   {"noisy", !verdict.empty()},
+                   {"mean_ms", m.mean_ms},
+                   {"pytorch_ms", torch_ms > 0 ? nlohmann::json(torch_ms) : nlohmann::json(nullptr)},
+                   {"speedup_vs_pytorch", speedup > 0 ? nlohmann::json(speedup) : nlohmann::json(nullptr)},
+                   {"analytic_mib", m.analytic_mib},
+                   {"matmul_ms", m.matmul_ms},
+                   {"attention_ms", m.attention_ms},
+                   {"elementwise_ms", elem_ms},
+                   {"elementwise_share", elem_ms / m.mean_ms},
+                   {"batch", bc.B},
+                   {"frames", bc.T}};
+  if (plan) j["shape"] = bc.shape, j["chunk"] = m.chunk;
+  if (mode == "train") j["peak_rss_mib"] = m.rss_mib;
+  if (torch_ms <= 0 && !o.no_pytorch) j["pytorch_note"] = plan ? "not run at planning shapes" : note;
+  std::printf("%s\n", j.dump().c_str());
+  std::fflush(stdout);
+}
+
+void bench_predictor_run(const Opts& o) {
+  MpiSession session(nullptr, nullptr);  // TrainStep reduces over a Comm (here MPI_COMM_SELF)
+  const int threads = omp_get_max_threads();
+  const std::vector<BenchCase> cases = bench_predictor_cases(o);
+  const std::vector<Precision> precs = bench_predictor_precisions(o);
+  if (o.mem_probe) {
+    JWM_CHECK(cases.size() >= 1, "--mem-probe needs one case");
+    run_train(cases[0], precs.at(0), 1);
+    std::printf("%lld\n", (long long)rss_peak_kib());
+    return;
+  }
+  // with --json, stdout carries only the JSON lines: the table goes to stderr
+  const BenchLog log = [&](const std::string& s) {
+    if (!o.json) std::fprintf(stdout, "%s\n", s.c_str());
+    else std::fprintf(stderr, "%s\n", s.c_str());
+    std::fflush(o.json ? stderr : stdout);
+  };
+  log(fmt::format("jwm bench predictor: variant {}, {} threads, median of {} iterations", o.variant, threads, o.iters));
+  double peak[2];
+  bench_predictor_log_peaks(o, precs, peak, log);
   if (o.cases == "attn") {
     bench_attention(o.iters, precs, peak, o.json, log);
     return;
@@ -370,81 +468,14 @@ void bench_predictor_run(const Opts& o) {
   for (const auto& bc : cases) {
     log(fmt::format("# {}: {} (B={}, T={}; {})", bc.name, predictor_config_describe(bc.cfg), bc.B, bc.T, bc.why));
     const bool plan = bc.name == "plan";
-    for (const char* mode : {"train", "infer"}) {
-      if (plan && std::string(mode) == "train") continue;
+    for (const std::string mode : {"train", "infer"}) {
+      if (plan && mode == "train") continue;
       std::string note;
       double torch_ms = -1;
       // the reference takes minutes at planning shapes: it is compared on the paper and cpu cases only
       if (!o.no_pytorch && !plan) torch_ms = run_pytorch(bc, mode, o.torch_iters, threads, note);
-      for (Precision p : precs) {
-        // the peak is re-measured next to every case and the best seen is used: a transient load on a
-        // shared machine must not make a case look closer to the peak than it is
-        Measured m = plan ? run_plan(bc, p, o.iters, o.plan_chunk)
-                     : std::string(mode) == "train" ? run_train(bc, p, o.iters)
-                                                    : run_infer(bc, p, o.iters);
-        const std::string label = plan ? "plan/" + bc.shape : bc.name;
-        if (std::string(mode) == "train") m.rss_mib = probe_train_rss_mib(bc.name, o.variant, p, o.config, o.batch);
-        const std::string verdict = bench_verdict(m.fraction);
-        const bool impossible = m.fraction.median > 1.0;  // printed as n/a: never an impossible figure
-        const double frac = m.fraction.median;
-        const double speedup = torch_ms > 0 ? torch_ms / m.ms : -1;
-        log(fmt::format("{:<6} {:<6} {:<5} {:>10.2f} {:>10.1f} {:>8} {:>12} {:>9} {:>10.3f}", label, mode,
-                        precision_name(p), m.ms, m.gflops,
-                        impossible ? std::string("n/a") : fmt::format("{:.1f}%", 100 * frac),
-                        torch_ms > 0 ? fmt::format("{:.0f}", torch_ms) : std::string("n/a"),
-                        speedup > 0 ? fmt::format("{:.1f}x", speedup) : std::string("n/a"), m.flops_per_iter / 1e9));
-        const double elem_ms = m.mean_ms - m.matmul_ms - m.attention_ms;
-        JWM_CHECK(elem_ms >= -1e-9 * m.mean_ms, "bench: a negative split ({} ms) is a bug of the bench", elem_ms);
-        log(fmt::format("       fraction of peak by CPU time {} (range {:.1f}-{:.1f}% over {} repetitions; CPU-time peak "
-                        "{:.1f} GFLOP/s, range {:.1f}-{:.1f}); by wall time {:.1f}% (range {:.1f}-{:.1f}%){}",
-                        impossible ? std::string("n/a") : fmt::format("{:.1f}%", 100 * m.fraction.median),
-                        100 * m.fraction.lo, 100 * m.fraction.hi, m.fraction.n, m.peak.median, m.peak.lo, m.peak.hi,
-                        100 * m.wall_fraction.median, 100 * m.wall_fraction.lo, 100 * m.wall_fraction.hi,
-                        verdict.empty() ? "" : "  " + verdict));
-        log(fmt::format("       split (means over every call, {:.2f} ms): oneDNN matmuls {:.2f} ms ({:.0f}%), fused "
-                        "attention {:.2f} ms ({:.0f}%), elementwise and copies {:.2f} ms ({:.0f}%){}",
-                        m.mean_ms, m.matmul_ms, 100 * m.matmul_ms / m.mean_ms, m.attention_ms,
-                        100 * m.attention_ms / m.mean_ms, elem_ms, 100 * elem_ms / m.mean_ms,
-                        plan ? fmt::format("; {} candidates per chunk", m.chunk) : ""));
-        log("       arenas: " + m.arenas);
-        if (std::string(mode) == "train")
-          log(fmt::format("       memory: peak RSS of a training step (fresh process) {:.0f} MiB; analytic arenas (params+grads+AdamW m,v + "
-                          "training activations) {:.0f} MiB; ratio {:.2f}",
-                          m.rss_mib, m.analytic_mib, m.rss_mib / m.analytic_mib));
-        if (o.json) {
-          nlohmann::json j{{"case", bc.name},
-                           {"mode", mode},
-                           {"precision", precision_name(p)},
-                           {"variant", o.variant},
-                           {"threads", threads},
-                           {"ms", m.ms},
-                           {"gflops", m.gflops},
-                           {"gflop_per_iter", m.flops_per_iter / 1e9},
-                           {"peak_gflops", m.peak.median}, {"bf16_native", matmul_bf16_native()},
-                           {"peak_gflops_range", {m.peak.lo, m.peak.hi}},
-                           {"fraction_of_peak", impossible ? nlohmann::json(nullptr) : nlohmann::json(frac)},
-                           {"fraction_of_peak_wall", m.wall_fraction.median},
-                           {"fraction_of_peak_wall_range", {m.wall_fraction.lo, m.wall_fraction.hi}},
-                           {"fraction_of_peak_clock", "cpu"},
-                           {"fraction_of_peak_range", {m.fraction.lo, m.fraction.hi}},
-                           {"noisy", !verdict.empty()},
-                           {"mean_ms", m.mean_ms},
-                           {"pytorch_ms", torch_ms > 0 ? nlohmann::json(torch_ms) : nlohmann::json(nullptr)},
-                           {"speedup_vs_pytorch", speedup > 0 ? nlohmann::json(speedup) : nlohmann::json(nullptr)},
-                           {"analytic_mib", m.analytic_mib},
-                           {"matmul_ms", m.matmul_ms},
-                           {"attention_ms", m.attention_ms},
-                           {"elementwise_ms", elem_ms},
-                           {"elementwise_share", elem_ms / m.mean_ms},
-                           {"batch", bc.B},
-                           {"frames", bc.T}};
-          if (plan) j["shape"] = bc.shape, j["chunk"] = m.chunk;
-          if (std::string(mode) == "train") j["peak_rss_mib"] = m.rss_mib;
-          if (torch_ms <= 0 && !o.no_pytorch) j["pytorch_note"] = plan ? "not run at planning shapes" : note;
-          std::printf("%s\n", j.dump().c_str());
-          std::fflush(stdout);
-        }
-      }
+      for (Precision p : precs)
+        bench_predictor_report(o, bc, mode, p, bench_predictor_measure(o, bc, mode, p), torch_ms, note, threads, log);
       if (torch_ms <= 0 && !o.no_pytorch && !plan) log("       pytorch reference unavailable: " + note);
     }
   }

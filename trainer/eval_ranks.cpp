@@ -16,6 +16,7 @@
 #include "base/check.h"
 #include "base/file_atomic.h"
 #include "base/stop_signals.h"
+#include "eval/envs/registry.h"
 #include "eval/plan/checkpoint_eval.h"
 #include "trainer/train_checkpoint.h"
 
@@ -222,13 +223,12 @@ EvalConfig eval_ranks_config(const YAML::Node& section, const std::string& cache
   YAML::Node n = section && !section.IsNull() ? YAML::Clone(section) : YAML::Node(YAML::NodeType::Map);
   JWM_CHECK(n.IsMap(), "{}: eval: expected a mapping of eval keys", where);
   if (!n["env"]) {
-    std::string env = cache_env;
-    if (env == "tabletop") env = "tabletop-reach";
-    const auto names = eval_env_names();
-    JWM_CHECK(std::find(names.begin(), names.end(), env) != names.end(),
+    // the registry's row for the cache's simulator names the task evaluated on its data (tabletop → tabletop-reach)
+    const auto envs = env_names();
+    JWM_CHECK(std::find(envs.begin(), envs.end(), cache_env) != envs.end(),
               "{}: eval.env not given and the cache's environment '{}' is not an evaluation task (expected one of {})",
-              where, cache_env, fmt::join(names, ", "));
-    n["env"] = env;
+              where, cache_env, fmt::join(eval_env_names(), ", "));
+    n["env"] = eval_task_of_env(cache_env);
   }
   if (!n["episodes"]) n["episodes"] = 8;
   const EvalConfig c = eval_config_from_yaml(n, where + ": eval");

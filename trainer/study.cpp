@@ -110,132 +110,135 @@ std::string cell_where(const StudySpec& s, const StudyPoint& p) {
 
 }  // namespace
 
-StudySpec study_spec_load(const std::string& path, std::vector<StudyPoint>& points, std::vector<StudyCell>& cells) {
-  StudySpec s;
-  s.path = path;
-  const YAML::Node root = config_load_yaml(path);
-  check_keys(root, {"name", "base", "set", "axes", "seeds", "train", "evaluation", "metrics"}, path);
-  s.name = root["name"] ? scalar_text(root["name"], path + ": name") : fs::path(path).stem().string();
-  JWM_CHECK(root["base"], "{}: missing key 'base' (the base run config)", path);
-  s.base = scalar_text(root["base"], path + ": base");
-  s.sets = set_list(root["set"], path + ": set");
-  for (const auto& kv : s.sets)
-    JWM_CHECK(!is_eval_key(kv), "{}: set: '{}': evaluation keys go in evaluation.set", path, kv.substr(0, kv.find('=')));
-  // axes
-  JWM_CHECK(root["axes"] && root["axes"].IsSequence() && root["axes"].size() > 0,
-            "{}: axes: expected a non-empty list of {{key, values, baseline, paper_best, paper}}", path);
-  std::set<std::string> keys;
-  for (std::size_t i = 0; i < root["axes"].size(); ++i) {
-    const YAML::Node a = root["axes"][i];
-    const std::string where = fmt::format("{}: axes[{}]", path, i);
-    check_keys(a, {"key", "values", "baseline", "paper_best", "paper"}, where);
-    StudyAxis ax;
-    JWM_CHECK(a["key"], "{}: missing key 'key' (a dotted config key: section.key, or eval.key)", where);
-    ax.key = scalar_text(a["key"], where + ": key");
-    const std::string aw = fmt::format("{}: axis '{}'", path, ax.key);
-    const auto dot = ax.key.find('.');
-    JWM_CHECK(dot != std::string::npos && dot > 0 && dot + 1 < ax.key.size(),
-              "{}: expected a dotted key section.key (or eval.key)", aw);
-    JWM_CHECK(ax.key != "training.seed", "{}: training seeds are the spec's 'seeds', not an axis", aw);
-    JWM_CHECK(ax.key != "eval.seed" && ax.key != "eval.episodes",
-              "{}: evaluation seeds and episodes are evaluation.seeds and evaluation.episodes, not an axis", aw);
-    JWM_CHECK(keys.insert(ax.key).second, "{}: appears twice in axes", aw);
-    for (const auto& kv : s.sets)
-      JWM_CHECK(kv.substr(0, kv.find('=')) != ax.key, "{}: also in the spec's set: give it in one place", aw);
-    JWM_CHECK(a["values"] && a["values"].IsSequence() && a["values"].size() > 0,
-              "{}: values: expected a non-empty list", aw);
-    for (const auto& v : a["values"]) {
-      const std::string t = scalar_text(v, aw + ": values");
-      JWM_CHECK(std::find(ax.values.begin(), ax.values.end(), t) == ax.values.end(),
-                "{}: value {} appears twice", aw, t);
-      ax.values.push_back(t);
-    }
-    ax.baseline = a["baseline"] ? scalar_text(a["baseline"], aw + ": baseline") : ax.values[0];
-    JWM_CHECK(std::find(ax.values.begin(), ax.values.end(), ax.baseline) != ax.values.end(),
-              "{}: baseline {}: expected one of its values", aw, ax.baseline);
-    if (a["paper_best"]) {
-      ax.paper_best = scalar_text(a["paper_best"], aw + ": paper_best");
-      JWM_CHECK(std::find(ax.values.begin(), ax.values.end(), ax.paper_best) != ax.values.end(),
-                "{}: paper_best {}: expected one of its values", aw, ax.paper_best);
-    }
-    if (a["paper"]) {
-      JWM_CHECK(a["paper"].IsScalar(), "{}: paper: expected text", aw);
-      ax.paper = a["paper"].Scalar();
-      config_check_text(ax.paper, aw, "paper");
-      std::replace(ax.paper.begin(), ax.paper.end(), '\n', ' ');
-    }
-    s.axes.push_back(std::move(ax));
-  }
-  s.seeds = seed_list(root["seeds"], path + ": seeds");
-  if (root["train"]) {
-    check_keys(root["train"], {"ranks"}, path + ": train");
-    if (root["train"]["ranks"]) {
-      const std::string r = scalar_text(root["train"]["ranks"], path + ": train: ranks");
-      JWM_CHECK(r.find_first_not_of("0123456789") == std::string::npos && r.size() <= 4 && r[0] != '0',
-                "{}: train: ranks '{}': expected an integer in [1, 4096]", path, r);
-      s.ranks = std::stoi(r);
-      JWM_CHECK(s.ranks >= 1 && s.ranks <= 4096, "{}: train: ranks {}: expected an integer in [1, 4096]", path, s.ranks);
-    }
-  }
-  JWM_CHECK(root["evaluation"], "{}: missing section 'evaluation' (episodes, seeds, set)", path);
-  {
-    const YAML::Node e = root["evaluation"];
-    check_keys(e, {"episodes", "seeds", "set"}, path + ": evaluation");
-    JWM_CHECK(e["episodes"], "{}: evaluation: missing key 'episodes'", path);
-    const std::string n = scalar_text(e["episodes"], path + ": evaluation: episodes");
-    JWM_CHECK(n.find_first_not_of("0123456789") == std::string::npos && n[0] != '0' && n.size() <= 8,
-              "{}: evaluation: episodes '{}': expected an integer in [1, 99999999]", path, n);
-    s.episodes = std::stoll(n);
-    s.eval_seeds = e["seeds"] ? seed_list(e["seeds"], path + ": evaluation: seeds") : std::vector<uint64_t>{1};
-    s.eval_sets = set_list(e["set"], path + ": evaluation: set");
-    for (const auto& kv : s.eval_sets) {
-      const std::string k = kv.substr(0, kv.find('='));
-      JWM_CHECK(k != "seed" && k != "episodes", "{}: evaluation: set: '{}' is evaluation.{}s", path, k,
-                k == "seed" ? "seed" : "episode");
-      JWM_CHECK(!keys.count("eval." + k), "{}: evaluation: set: '{}' is also the axis eval.{}: give it in one place",
-                path, k, k);
-    }
-  }
-  if (root["metrics"]) {
-    JWM_CHECK(root["metrics"].IsSequence() && root["metrics"].size() > 0, "{}: metrics: expected a non-empty list",
-              path);
-    for (const auto& m : root["metrics"]) {
-      const std::string t = scalar_text(m, path + ": metrics");
-      const auto& known = study_metric_names();
-      JWM_CHECK(std::find(known.begin(), known.end(), t) != known.end(), "{}: metrics: unknown metric '{}' (closest: '{}')",
-                path, t, config_closest_key(t, known));
-      JWM_CHECK(std::find(s.metrics.begin(), s.metrics.end(), t) == s.metrics.end(), "{}: metrics: '{}' appears twice",
-                path, t);
-      s.metrics.push_back(t);
-    }
-  } else {
-    s.metrics = study_metric_names();
-  }
+namespace {
 
-  // The grid, every point checked as `jwm train` and `jwm eval` will check it, before anything runs.
+// One entry of the spec's `axes`: its key is new (`keys` collects them), not a seed, not in the spec's `set`.
+StudyAxis study_axis_parse(const YAML::Node& a, const std::string& path, std::size_t i,
+                           const std::vector<std::string>& sets, std::set<std::string>& keys) {
+  const std::string where = fmt::format("{}: axes[{}]", path, i);
+  check_keys(a, {"key", "values", "baseline", "paper_best", "paper"}, where);
+  StudyAxis ax;
+  JWM_CHECK(a["key"], "{}: missing key 'key' (a dotted config key: section.key, or eval.key)", where);
+  ax.key = scalar_text(a["key"], where + ": key");
+  const std::string aw = fmt::format("{}: axis '{}'", path, ax.key);
+  const auto dot = ax.key.find('.');
+  JWM_CHECK(dot != std::string::npos && dot > 0 && dot + 1 < ax.key.size(),
+            "{}: expected a dotted key section.key (or eval.key)", aw);
+  JWM_CHECK(ax.key != "training.seed", "{}: training seeds are the spec's 'seeds', not an axis", aw);
+  JWM_CHECK(ax.key != "eval.seed" && ax.key != "eval.episodes",
+            "{}: evaluation seeds and episodes are evaluation.seeds and evaluation.episodes, not an axis", aw);
+  JWM_CHECK(keys.insert(ax.key).second, "{}: appears twice in axes", aw);
+  for (const auto& kv : sets)
+    JWM_CHECK(kv.substr(0, kv.find('=')) != ax.key, "{}: also in the spec's set: give it in one place", aw);
+  JWM_CHECK(a["values"] && a["values"].IsSequence() && a["values"].size() > 0,
+            "{}: values: expected a non-empty list", aw);
+  for (const auto& v : a["values"]) {
+    const std::string t = scalar_text(v, aw + ": values");
+    JWM_CHECK(std::find(ax.values.begin(), ax.values.end(), t) == ax.values.end(),
+              "{}: value {} appears twice", aw, t);
+    ax.values.push_back(t);
+  }
+  ax.baseline = a["baseline"] ? scalar_text(a["baseline"], aw + ": baseline") : ax.values[0];
+  JWM_CHECK(std::find(ax.values.begin(), ax.values.end(), ax.baseline) != ax.values.end(),
+            "{}: baseline {}: expected one of its values", aw, ax.baseline);
+  if (a["paper_best"]) {
+    ax.paper_best = scalar_text(a["paper_best"], aw + ": paper_best");
+    JWM_CHECK(std::find(ax.values.begin(), ax.values.end(), ax.paper_best) != ax.values.end(),
+              "{}: paper_best {}: expected one of its values", aw, ax.paper_best);
+  }
+  if (a["paper"]) {
+    JWM_CHECK(a["paper"].IsScalar(), "{}: paper: expected text", aw);
+    ax.paper = a["paper"].Scalar();
+    config_check_text(ax.paper, aw, "paper");
+    std::replace(ax.paper.begin(), ax.paper.end(), '\n', ' ');
+  }
+  return ax;
+}
+
+// The spec's optional `train` section: the rank count of every cell's `jwm train` (s.ranks keeps its default
+// without it).
+void study_train_parse(const YAML::Node& t, const std::string& path, StudySpec& s) {
+  if (!t) return;
+  check_keys(t, {"ranks"}, path + ": train");
+  if (!t["ranks"]) return;
+  const std::string r = scalar_text(t["ranks"], path + ": train: ranks");
+  JWM_CHECK(r.find_first_not_of("0123456789") == std::string::npos && r.size() <= 4 && r[0] != '0',
+            "{}: train: ranks '{}': expected an integer in [1, 4096]", path, r);
+  s.ranks = std::stoi(r);
+  JWM_CHECK(s.ranks >= 1 && s.ranks <= 4096, "{}: train: ranks {}: expected an integer in [1, 4096]", path, s.ranks);
+}
+
+// The spec's `evaluation` section; axis_keys: the axes' keys (an evaluation key is given in one place only).
+void study_evaluation_parse(const YAML::Node& e, const std::string& path, const std::set<std::string>& axis_keys,
+                            StudySpec& s) {
+  JWM_CHECK(e, "{}: missing section 'evaluation' (episodes, seeds, set)", path);
+  check_keys(e, {"episodes", "seeds", "set"}, path + ": evaluation");
+  JWM_CHECK(e["episodes"], "{}: evaluation: missing key 'episodes'", path);
+  const std::string n = scalar_text(e["episodes"], path + ": evaluation: episodes");
+  JWM_CHECK(n.find_first_not_of("0123456789") == std::string::npos && n[0] != '0' && n.size() <= 8,
+            "{}: evaluation: episodes '{}': expected an integer in [1, 99999999]", path, n);
+  s.episodes = std::stoll(n);
+  s.eval_seeds = e["seeds"] ? seed_list(e["seeds"], path + ": evaluation: seeds") : std::vector<uint64_t>{1};
+  s.eval_sets = set_list(e["set"], path + ": evaluation: set");
+  for (const auto& kv : s.eval_sets) {
+    const std::string k = kv.substr(0, kv.find('='));
+    JWM_CHECK(k != "seed" && k != "episodes", "{}: evaluation: set: '{}' is evaluation.{}s", path, k,
+              k == "seed" ? "seed" : "episode");
+    JWM_CHECK(!axis_keys.count("eval." + k), "{}: evaluation: set: '{}' is also the axis eval.{}: give it in one place",
+              path, k, k);
+  }
+}
+
+// The spec's optional `metrics`: known names, each once; without it, every metric.
+std::vector<std::string> study_metrics_parse(const YAML::Node& m, const std::string& path) {
+  if (!m) return study_metric_names();
+  JWM_CHECK(m.IsSequence() && m.size() > 0, "{}: metrics: expected a non-empty list", path);
+  std::vector<std::string> out;
+  for (const auto& v : m) {
+    const std::string t = scalar_text(v, path + ": metrics");
+    const auto& known = study_metric_names();
+    JWM_CHECK(std::find(known.begin(), known.end(), t) != known.end(), "{}: metrics: unknown metric '{}' (closest: '{}')",
+              path, t, config_closest_key(t, known));
+    JWM_CHECK(std::find(out.begin(), out.end(), t) == out.end(), "{}: metrics: '{}' appears twice", path, t);
+    out.push_back(t);
+  }
+  return out;
+}
+
+// Grid point p (row-major over the axes, the last axis fastest): its values and the train and eval overrides.
+StudyPoint study_point_make(const StudySpec& s, std::size_t p) {
+  StudyPoint pt;
+  std::size_t rest = p;
+  std::vector<std::size_t> idx(s.axes.size());
+  for (std::size_t a = s.axes.size(); a-- > 0;) idx[a] = rest % s.axes[a].values.size(), rest /= s.axes[a].values.size();
+  pt.train_sets = s.sets, pt.eval_sets = s.eval_sets;
+  for (std::size_t a = 0; a < s.axes.size(); ++a) {
+    const std::string& v = s.axes[a].values[idx[a]];
+    pt.values.push_back(v);
+    if (is_eval_key(s.axes[a].key)) pt.eval_sets.push_back(s.axes[a].key.substr(5) + "=" + v);
+    else pt.train_sets.push_back(s.axes[a].key + "=" + v);
+  }
+  return pt;
+}
+
+// The grid, every point checked as `jwm train` and `jwm eval` will check it, before anything runs: fills points
+// and cells (one per distinct training config: points that train the same config share a cell) and returns the
+// study hash over the canonical spec, every evaluation config and every cell's config hash, in that order.
+std::string study_grid_expand(const StudySpec& s, const YAML::Node& root, std::vector<StudyPoint>& points,
+                              std::vector<StudyCell>& cells) {
   std::size_t npoints = 1;
   for (const auto& a : s.axes) {
-    JWM_CHECK(npoints <= 100000 / a.values.size(), "{}: the grid has over 100000 points", path);
+    JWM_CHECK(npoints <= 100000 / a.values.size(), "{}: the grid has over 100000 points", s.path);
     npoints *= a.values.size();
   }
-  std::map<std::string, FeatureCacheInfo> caches;
+  std::map<std::string, FeatureCacheInfo> caches;  // cache path -> its header, read once
   std::map<std::string, std::size_t> cell_of_hash;
   Sha256 h;
   const std::string canon = YAML::Dump(root);
   h.update(canon.data(), canon.size());
   points.clear(), cells.clear();
   for (std::size_t p = 0; p < npoints; ++p) {
-    StudyPoint pt;
-    std::size_t rest = p;
-    std::vector<std::size_t> idx(s.axes.size());
-    for (std::size_t a = s.axes.size(); a-- > 0;) idx[a] = rest % s.axes[a].values.size(), rest /= s.axes[a].values.size();
-    pt.train_sets = s.sets, pt.eval_sets = s.eval_sets;
-    for (std::size_t a = 0; a < s.axes.size(); ++a) {
-      const std::string& v = s.axes[a].values[idx[a]];
-      pt.values.push_back(v);
-      if (is_eval_key(s.axes[a].key)) pt.eval_sets.push_back(s.axes[a].key.substr(5) + "=" + v);
-      else pt.train_sets.push_back(s.axes[a].key + "=" + v);
-    }
+    StudyPoint pt = study_point_make(s, p);
     const std::string where = cell_where(s, pt);
     RunConfig rc;
     try {
@@ -283,7 +286,32 @@ StudySpec study_spec_load(const std::string& path, std::vector<StudyPoint>& poin
     }
     points.push_back(std::move(pt));
   }
-  s.hash = sha256_hex(h.digest());
+  return sha256_hex(h.digest());
+}
+
+}  // namespace
+
+StudySpec study_spec_load(const std::string& path, std::vector<StudyPoint>& points, std::vector<StudyCell>& cells) {
+  StudySpec s;
+  s.path = path;
+  const YAML::Node root = config_load_yaml(path);
+  check_keys(root, {"name", "base", "set", "axes", "seeds", "train", "evaluation", "metrics"}, path);
+  s.name = root["name"] ? scalar_text(root["name"], path + ": name") : fs::path(path).stem().string();
+  JWM_CHECK(root["base"], "{}: missing key 'base' (the base run config)", path);
+  s.base = scalar_text(root["base"], path + ": base");
+  s.sets = set_list(root["set"], path + ": set");
+  for (const auto& kv : s.sets)
+    JWM_CHECK(!is_eval_key(kv), "{}: set: '{}': evaluation keys go in evaluation.set", path, kv.substr(0, kv.find('=')));
+  JWM_CHECK(root["axes"] && root["axes"].IsSequence() && root["axes"].size() > 0,
+            "{}: axes: expected a non-empty list of {{key, values, baseline, paper_best, paper}}", path);
+  std::set<std::string> keys;  // the axes' keys
+  for (std::size_t i = 0; i < root["axes"].size(); ++i)
+    s.axes.push_back(study_axis_parse(root["axes"][i], path, i, s.sets, keys));
+  s.seeds = seed_list(root["seeds"], path + ": seeds");
+  study_train_parse(root["train"], path, s);
+  study_evaluation_parse(root["evaluation"], path, keys, s);
+  s.metrics = study_metrics_parse(root["metrics"], path);
+  s.hash = study_grid_expand(s, root, points, cells);
   return s;
 }
 
