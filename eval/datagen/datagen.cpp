@@ -124,41 +124,28 @@ void mpi_idle() { std::this_thread::sleep_for(std::chrono::microseconds(200)); }
 
 }  // namespace
 
-void datagen_run(Comm& comm, const DatagenOptions& o) {
-  bool known = false;
-  for (const auto& n : env_names()) known |= n == o.env;
-  JWM_CHECK(known, "gen-data: --env '{}': expected one of {}", o.env, fmt::join(env_names(), ", "));
-  if (o.format == "droid") {
-    datagen_droid_run(comm, o);
-    return;
-  }
+namespace {
+
+void datagen_check_options(const DatagenOptions& o) {
   JWM_CHECK(o.format == "h5", "gen-data: --format '{}': expected h5 or droid", o.format);
   JWM_CHECK(!o.out.empty(), "gen-data: --out is required");
   JWM_CHECK(!std::filesystem::is_directory(o.out), "gen-data: --out {}: is a directory: expected a file path", o.out);
   JWM_CHECK(o.episodes == -1 || o.episodes > 0, "gen-data: --episodes {}: expected a positive count", o.episodes);
   JWM_CHECK(o.steps == -1 || o.steps >= 2, "gen-data: --steps {}: expected at least 2 frames per episode", o.steps);
+}
 
-  // Mesa's llvmpipe (OSMesa) renders with one thread per core in every process; with several ranks per
-  // machine that oversubscribes the cores. Unless the user chose, give each rank its share (read by Mesa
-  // when the first GL context of the process is created, which happens after this point).
+// Mesa's llvmpipe (OSMesa) renders with one thread per core in every process; with several ranks per
+// machine that oversubscribes the cores. Unless the user chose, give each rank its share (read by Mesa
+// when the first GL context of the process is created, which happens after this point).
+void datagen_share_render_threads(const Comm& comm) {
   if (comm.size() > 1 && std::getenv("LP_NUM_THREADS") == nullptr) {
     const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
     const std::string n = std::to_string(std::max(1u, hw / static_cast<unsigned>(comm.size())));
     setenv("LP_NUM_THREADS", n.c_str(), 0);
   }
+}
 
-  // Every rank builds its env and policy first, so a configuration error is raised identically on all
-  // ranks before any message is exchanged.
-  auto env = env_make(o.env);
-  auto policy = data_policy_make(o.env, DataPolicyOptions{o.steps, o.noise});
-  const EnvSpec sp = env->spec();
-  JWM_CHECK(o.render_size == -1 || o.render_size > 0, "gen-data: --render-size {}: expected a positive size (or -1: native)",
-            o.render_size);
-  const int R = o.render_size > 0 ? o.render_size : sp.render_size;
-  JWM_CHECK(R > 0 && R <= 2048, "gen-data: --render-size {}: expected 1..2048", R);
-  const int64_t N = o.episodes > 0 ? o.episodes : data_policy_reference_episodes(o.env);
-  const int W = comm.size(), me = comm.rank();
-
+TrajectoryInfo datagen_info(const DatagenOptions& o, const EnvSpec& sp, int64_t N, int R) {
   TrajectoryInfo info;
   info.env = sp.name;
   info.control_hz = sp.control_hz;
@@ -170,89 +157,132 @@ void datagen_run(Comm& comm, const DatagenOptions& o) {
   // No rank count or time in here: the file must not depend on how it was generated in parallel.
   info.provenance = fmt::format("jwm gen-data --env {} --episodes {} --steps {} --seed {} --render-size {} --noise {}",
                                 o.env, N, o.steps, o.seed, R, o.noise);
+  return info;
+}
 
-  // Rank 0 opens the output before any episode is exchanged and everyone learns whether that worked, so a
-  // bad --out is one clean error on every rank.
+// Rank 0 opens the output before any episode is exchanged and everyone learns whether that worked, so a
+// bad --out is one clean error on every rank.
+std::unique_ptr<TrajectoryWriter> datagen_open_writer(const Comm& comm, const DatagenOptions& o,
+                                                      const TrajectoryInfo& info) {
   std::unique_ptr<TrajectoryWriter> writer;
   try {
     comm_run_agreed(comm, [&] {
-      if (me == 0) writer = std::make_unique<TrajectoryWriter>(o.out, info);
+      if (comm.rank() == 0) writer = std::make_unique<TrajectoryWriter>(o.out, info);
     });
   } catch (const Error&) {
     std::error_code ec;
-    if (me == 0) std::filesystem::remove(file_partial_path(o.out), ec);
+    if (comm.rank() == 0) std::filesystem::remove(file_partial_path(o.out), ec);
     throw;
   }
+  return writer;
+}
 
+// A worker: generates its episodes (i = rank, rank + W, ...) and sends them to rank 0; returns its error, if any.
+std::string datagen_worker_send(Comm& comm, const DatagenOptions& o, Env& env, DataPolicy& policy, int64_t N, int R) {
+  const int W = comm.size(), me = comm.rank();
   std::string err;
-  if (me != 0) {
-    // Non-blocking sends with a bounded window: the worker keeps generating while rank 0 is busy with its
-    // own episodes or the disk, instead of stepping in lockstep with it (a blocking send of a large
-    // message waits for the matching receive).
-    constexpr size_t kWindow = 8;
-    std::deque<std::pair<std::string, Comm::Request>> inflight;
-    auto wait_oldest = [&] {
-      while (!comm.test(inflight.front().second)) mpi_idle();
-      inflight.pop_front();
-    };
-    auto send = [&](std::string msg) {
-      if (inflight.size() >= kWindow) wait_oldest();
-      inflight.emplace_back(std::move(msg), Comm::Request{});
-      auto& [buf, req] = inflight.back();
-      req = comm.isend(buf.data(), buf.size(), 0, kEpisodeTag);
-    };
-    bool stopped = false;
-    for (int64_t i = me; i < N; i += W) {
-      if (comm.iprobe(0, kStopTag)) {  // rank 0 failed: generating more would be wasted
-        comm.recv(0, kStopTag);
-        stopped = true;
-        break;
-      }
-      err = error_capture([&] { send(episode_pack(datagen_episode(*env, *policy, datagen_episode_seed(o.seed, i), R))); });
-      if (!err.empty()) {
-        send(record_pack(kRecordError, err));  // rank 0 reports it at episode i
-        break;
-      }
-    }
-    send(record_pack(kRecordEnd, ""));
-    while (!inflight.empty()) wait_oldest();
-    // Rank 0 sends every worker exactly one stop message, at its end or at its failure.
-    if (!stopped) {
-      while (!comm.iprobe(0, kStopTag)) mpi_idle();
+  // Non-blocking sends with a bounded window: the worker keeps generating while rank 0 is busy with its
+  // own episodes or the disk, instead of stepping in lockstep with it (a blocking send of a large
+  // message waits for the matching receive).
+  constexpr size_t kWindow = 8;
+  std::deque<std::pair<std::string, Comm::Request>> inflight;
+  auto wait_oldest = [&] {
+    while (!comm.test(inflight.front().second)) mpi_idle();
+    inflight.pop_front();
+  };
+  auto send = [&](std::string msg) {
+    if (inflight.size() >= kWindow) wait_oldest();
+    inflight.emplace_back(std::move(msg), Comm::Request{});
+    auto& [buf, req] = inflight.back();
+    req = comm.isend(buf.data(), buf.size(), 0, kEpisodeTag);
+  };
+  bool stopped = false;
+  for (int64_t i = me; i < N; i += W) {
+    if (comm.iprobe(0, kStopTag)) {  // rank 0 failed: generating more would be wasted
       comm.recv(0, kStopTag);
+      stopped = true;
+      break;
     }
-  } else {
-    err = error_capture([&] {
-      ProgressBar bar(o.progress, "gen-data", N, "episodes", "ep/s");
-      for (int64_t i = 0; i < N; ++i) {
-        const int src = static_cast<int>(i % W);
-        if (src == 0) {
-          writer->write_episode(i, datagen_episode(*env, *policy, datagen_episode_seed(o.seed, i), R));
-        } else {
-          while (!comm.iprobe(src, kEpisodeTag)) mpi_idle();
-          writer->write_episode(i, episode_unpack(comm.recv(src, kEpisodeTag), info, i));
-        }
-        bar.set(i + 1);
-      }
-      writer->finalize();
-    });
+    err = error_capture([&] { send(episode_pack(datagen_episode(env, policy, datagen_episode_seed(o.seed, i), R))); });
     if (!err.empty()) {
-      writer.reset();  // closes the unfinished file before it is removed
-      std::error_code ec;
-      std::filesystem::remove(file_partial_path(o.out), ec);
+      send(record_pack(kRecordError, err));  // rank 0 reports it at episode i
+      break;
     }
-    // Stop every worker, then take what each still sends up to its end record, so no send is left pending.
-    // Non-blocking stops: a worker blocked on a full send window only reads its stop once we drain it.
-    const int64_t stop = 1;
-    std::vector<Comm::Request> stops;
-    for (int r = 1; r < W; ++r) stops.push_back(comm.isend(&stop, sizeof stop, r, kStopTag));
-    for (int r = 1; r < W; ++r)
-      while (true) {
-        while (!comm.iprobe(r, kEpisodeTag)) mpi_idle();
-        if (record_status(comm.recv(r, kEpisodeTag)) == kRecordEnd) break;
-      }
-    for (auto& s : stops) comm.wait(s);
   }
+  send(record_pack(kRecordEnd, ""));
+  while (!inflight.empty()) wait_oldest();
+  // Rank 0 sends every worker exactly one stop message, at its end or at its failure.
+  if (!stopped) {
+    while (!comm.iprobe(0, kStopTag)) mpi_idle();
+    comm.recv(0, kStopTag);
+  }
+  return err;
+}
+
+// Rank 0: writes every episode in order (its own, and the workers' as they arrive), then stops the workers;
+// returns its error, if any (the unfinished file is removed).
+std::string datagen_root_write(Comm& comm, const DatagenOptions& o, Env& env, DataPolicy& policy,
+                               std::unique_ptr<TrajectoryWriter>& writer, const TrajectoryInfo& info, int64_t N, int R) {
+  const int W = comm.size();
+  std::string err = error_capture([&] {
+    ProgressBar bar(o.progress, "gen-data", N, "episodes", "ep/s");
+    for (int64_t i = 0; i < N; ++i) {
+      const int src = static_cast<int>(i % W);
+      if (src == 0) {
+        writer->write_episode(i, datagen_episode(env, policy, datagen_episode_seed(o.seed, i), R));
+      } else {
+        while (!comm.iprobe(src, kEpisodeTag)) mpi_idle();
+        writer->write_episode(i, episode_unpack(comm.recv(src, kEpisodeTag), info, i));
+      }
+      bar.set(i + 1);
+    }
+    writer->finalize();
+  });
+  if (!err.empty()) {
+    writer.reset();  // closes the unfinished file before it is removed
+    std::error_code ec;
+    std::filesystem::remove(file_partial_path(o.out), ec);
+  }
+  // Stop every worker, then take what each still sends up to its end record, so no send is left pending.
+  // Non-blocking stops: a worker blocked on a full send window only reads its stop once we drain it.
+  const int64_t stop = 1;
+  std::vector<Comm::Request> stops;
+  for (int r = 1; r < W; ++r) stops.push_back(comm.isend(&stop, sizeof stop, r, kStopTag));
+  for (int r = 1; r < W; ++r)
+    while (true) {
+      while (!comm.iprobe(r, kEpisodeTag)) mpi_idle();
+      if (record_status(comm.recv(r, kEpisodeTag)) == kRecordEnd) break;
+    }
+  for (auto& s : stops) comm.wait(s);
+  return err;
+}
+
+}  // namespace
+
+void datagen_run(Comm& comm, const DatagenOptions& o) {
+  bool known = false;
+  for (const auto& n : env_names()) known |= n == o.env;
+  JWM_CHECK(known, "gen-data: --env '{}': expected one of {}", o.env, fmt::join(env_names(), ", "));
+  if (o.format == "droid") {
+    datagen_droid_run(comm, o);
+    return;
+  }
+  datagen_check_options(o);
+  datagen_share_render_threads(comm);
+  // Every rank builds its env and policy first, so a configuration error is raised identically on all
+  // ranks before any message is exchanged.
+  auto env = env_make(o.env);
+  auto policy = data_policy_make(o.env, DataPolicyOptions{o.steps, o.noise});
+  const EnvSpec sp = env->spec();
+  JWM_CHECK(o.render_size == -1 || o.render_size > 0, "gen-data: --render-size {}: expected a positive size (or -1: native)",
+            o.render_size);
+  const int R = o.render_size > 0 ? o.render_size : sp.render_size;
+  JWM_CHECK(R > 0 && R <= 2048, "gen-data: --render-size {}: expected 1..2048", R);
+  const int64_t N = o.episodes > 0 ? o.episodes : data_policy_reference_episodes(o.env);
+  const TrajectoryInfo info = datagen_info(o, sp, N, R);
+  std::unique_ptr<TrajectoryWriter> writer = datagen_open_writer(comm, o, info);
+  const std::string err = comm.rank() != 0 ? datagen_worker_send(comm, o, *env, *policy, N, R)
+                                           : datagen_root_write(comm, o, *env, *policy, writer, info, N, R);
   comm.error_agree(err);
 }
 
